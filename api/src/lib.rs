@@ -1,0 +1,1 @@
+//! Wire types of the design service and a typed HTTP client.

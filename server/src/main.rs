@@ -1,0 +1,2 @@
+//! The `auxetic` binary.
+fn main() {}

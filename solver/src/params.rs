@@ -1,0 +1,296 @@
+//! Design parameters of one run, their defaults and their admissible ranges.
+
+/// How the linkage is pushed to maximal expansion.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Deployment {
+    #[default]
+    Inflation,
+    Gravity,
+}
+
+impl Deployment {
+    pub fn name(self) -> &'static str {
+        match self {
+            Deployment::Inflation => "inflation",
+            Deployment::Gravity => "gravity",
+        }
+    }
+}
+
+/// Which side of the input surface is the outward (inflated) side.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum OrientationChoice {
+    /// The side with positive total mean curvature.
+    #[default]
+    Auto,
+    /// The face orientation as given in the file.
+    AsGiven,
+    /// The opposite of the file's face orientation.
+    Flipped,
+}
+
+/// Length unit of the input coordinates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum InputUnits {
+    #[default]
+    Millimetres,
+    Centimetres,
+    Metres,
+    Inches,
+}
+
+impl InputUnits {
+    pub fn millimetres_per_unit(self) -> f64 {
+        match self {
+            InputUnits::Millimetres => 1.0,
+            InputUnits::Centimetres => 10.0,
+            InputUnits::Metres => 1000.0,
+            InputUnits::Inches => 25.4,
+        }
+    }
+}
+
+/// How the rigid triangles are joined in the fabricated sheet.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum JointStyle {
+    /// One sheet; openings are cut out, leaving material bridges at the hinges.
+    #[default]
+    Bridge,
+    /// Separate triangles with holes for rings or pins near the hinge corners.
+    Ring,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct RepairParams {
+    pub enabled: bool,
+    /// Lower bound on mean curvature after repair, relative to 1 / bbox diagonal.
+    pub epsilon: f64,
+    pub iterations_max: usize,
+}
+
+impl Default for RepairParams {
+    fn default() -> Self {
+        Self { enabled: true, epsilon: 0.05, iterations_max: 200 }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverParams {
+    pub iterations_max_3d: usize,
+    pub iterations_max_2d: usize,
+    pub iterations_max_simulation: usize,
+    /// Stop when the relative change of positions per iteration falls below this.
+    pub tolerance: f64,
+    /// Weights of equation 2 of the paper: co-circular openings, equilateral triangles, closeness to the surface.
+    pub weight_expand: f64,
+    pub weight_equilateral: f64,
+    pub weight_surface: f64,
+}
+
+impl Default for SolverParams {
+    fn default() -> Self {
+        Self {
+            iterations_max_3d: 600,
+            iterations_max_2d: 600,
+            iterations_max_simulation: 4000,
+            tolerance: 1e-7,
+            weight_expand: 100.0,
+            weight_equilateral: 100.0,
+            weight_surface: 1.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct OperationColours {
+    pub cut: String,
+    pub score: String,
+    pub engrave: String,
+}
+
+impl Default for OperationColours {
+    fn default() -> Self {
+        Self { cut: "#ff0000".into(), score: "#0000ff".into(), engrave: "#000000".into() }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct FabricationParams {
+    pub joint: JointStyle,
+    pub hinge_width_mm: f64,
+    pub kerf_mm: f64,
+    pub hole_diameter_mm: f64,
+    /// Usable sheet size as [width, height].
+    pub sheet_size_mm: [f64; 2],
+    pub colours: OperationColours,
+    pub engrave_labels: bool,
+}
+
+impl Default for FabricationParams {
+    fn default() -> Self {
+        Self {
+            joint: JointStyle::Bridge,
+            hinge_width_mm: 1.0,
+            kerf_mm: 0.1,
+            hole_diameter_mm: 1.5,
+            sheet_size_mm: [1000.0, 600.0],
+            colours: OperationColours::default(),
+            engrave_labels: true,
+        }
+    }
+}
+
+/// Everything that shapes one design run. `Default` gives the documented defaults.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DesignParams {
+    pub deployment: Deployment,
+    pub orientation: OrientationChoice,
+    /// Number of rigid linkage triangles wanted.
+    pub triangles_target: usize,
+    pub lattice_rotation_deg: f64,
+    pub input_units: InputUnits,
+    /// Extra factor applied after the unit conversion.
+    pub scale: f64,
+    /// Largest admissible exp(max u - min u); the mechanism's hard limit is 2.
+    pub scale_ratio_max: f64,
+    pub repair: RepairParams,
+    /// 0: as closed as the largest triangles allow; 1: as open as the smallest allow.
+    pub pre_open: f64,
+    pub solver: SolverParams,
+    pub fabrication: FabricationParams,
+    /// Largest input mesh accepted, in faces.
+    pub faces_max: usize,
+}
+
+impl Default for DesignParams {
+    fn default() -> Self {
+        Self {
+            deployment: Deployment::Inflation,
+            orientation: OrientationChoice::Auto,
+            triangles_target: 2000,
+            lattice_rotation_deg: 0.0,
+            input_units: InputUnits::Millimetres,
+            scale: 1.0,
+            scale_ratio_max: 1.8,
+            repair: RepairParams::default(),
+            pre_open: 0.5,
+            solver: SolverParams::default(),
+            fabrication: FabricationParams::default(),
+            faces_max: 2_000_000,
+        }
+    }
+}
+
+/// A parameter outside its admissible range; `field` is the dotted JSON path.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("parameter `{field}` {reason}")]
+pub struct ParamError {
+    pub field: &'static str,
+    pub reason: String,
+}
+
+fn require(ok: bool, field: &'static str, reason: impl FnOnce() -> String) -> Result<(), ParamError> {
+    if ok { Ok(()) } else { Err(ParamError { field, reason: reason() }) }
+}
+
+fn finite_in(value: f64, lo: f64, hi: f64, field: &'static str) -> Result<(), ParamError> {
+    require(value.is_finite() && value >= lo && value <= hi, field, || {
+        format!("must be a number between {lo} and {hi}, got {value}")
+    })
+}
+
+/// Limits shared by the command line and the API.
+pub const TRIANGLES_TARGET_MIN: usize = 8;
+pub const TRIANGLES_TARGET_MAX: usize = 1_000_000;
+
+impl DesignParams {
+    /// Millimetres per input coordinate unit.
+    pub fn millimetres_per_unit(&self) -> f64 {
+        self.input_units.millimetres_per_unit() * self.scale
+    }
+
+    /// Checks every range; the first offending field is named in the error.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        require(
+            (TRIANGLES_TARGET_MIN..=TRIANGLES_TARGET_MAX).contains(&self.triangles_target),
+            "triangles_target",
+            || format!("must be between {TRIANGLES_TARGET_MIN} and {TRIANGLES_TARGET_MAX}, got {}", self.triangles_target),
+        )?;
+        finite_in(self.lattice_rotation_deg, -360.0, 360.0, "lattice_rotation_deg")?;
+        require(self.scale.is_finite() && self.scale > 0.0, "scale", || format!("must be a positive number, got {}", self.scale))?;
+        require(
+            self.scale_ratio_max.is_finite() && self.scale_ratio_max > 1.0 && self.scale_ratio_max < 2.0,
+            "scale_ratio_max",
+            || format!("must be greater than 1 and less than 2 (the linkage expands at most twofold), got {}", self.scale_ratio_max),
+        )?;
+        finite_in(self.repair.epsilon, 0.0, 10.0, "repair.epsilon")?;
+        require((1..=100_000).contains(&self.repair.iterations_max), "repair.iterations_max", || {
+            format!("must be between 1 and 100000, got {}", self.repair.iterations_max)
+        })?;
+        finite_in(self.pre_open, 0.0, 1.0, "pre_open")?;
+        for (value, field) in [
+            (self.solver.iterations_max_3d, "solver.iterations_max_3d"),
+            (self.solver.iterations_max_2d, "solver.iterations_max_2d"),
+            (self.solver.iterations_max_simulation, "solver.iterations_max_simulation"),
+        ] {
+            require((1..=100_000).contains(&value), field, || format!("must be between 1 and 100000, got {value}"))?;
+        }
+        require(
+            self.solver.tolerance.is_finite() && self.solver.tolerance > 0.0 && self.solver.tolerance < 1.0,
+            "solver.tolerance",
+            || format!("must be between 0 and 1 (exclusive), got {}", self.solver.tolerance),
+        )?;
+        for (value, field) in [
+            (self.solver.weight_expand, "solver.weight_expand"),
+            (self.solver.weight_equilateral, "solver.weight_equilateral"),
+            (self.solver.weight_surface, "solver.weight_surface"),
+        ] {
+            require(value.is_finite() && value > 0.0 && value <= 1e6, field, || {
+                format!("must be a positive number up to 1e6, got {value}")
+            })?;
+        }
+        let fab = &self.fabrication;
+        finite_in(fab.hinge_width_mm, 0.01, 100.0, "fabrication.hinge_width_mm")?;
+        finite_in(fab.kerf_mm, 0.0, 10.0, "fabrication.kerf_mm")?;
+        finite_in(fab.hole_diameter_mm, 0.01, 100.0, "fabrication.hole_diameter_mm")?;
+        for (value, field) in [(fab.sheet_size_mm[0], "fabrication.sheet_size_mm[0]"), (fab.sheet_size_mm[1], "fabrication.sheet_size_mm[1]")] {
+            finite_in(value, 1.0, 100_000.0, field)?;
+        }
+        for (colour, field) in [
+            (&fab.colours.cut, "fabrication.colours.cut"),
+            (&fab.colours.score, "fabrication.colours.score"),
+            (&fab.colours.engrave, "fabrication.colours.engrave"),
+        ] {
+            require(is_hex_colour(colour), field, || format!("must be a colour like #ff0000, got {colour:?}"))?;
+        }
+        require(self.faces_max >= 1, "faces_max", || "must be at least 1".into())?;
+        Ok(())
+    }
+}
+
+fn is_hex_colour(s: &str) -> bool {
+    s.len() == 7 && s.starts_with('#') && s[1..].chars().all(|c| c.is_ascii_hexdigit())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        DesignParams::default().validate().unwrap();
+    }
+
+    #[test]
+    fn out_of_range_names_the_field() {
+        let mut p = DesignParams::default();
+        p.scale_ratio_max = 2.5;
+        assert_eq!(p.validate().unwrap_err().field, "scale_ratio_max");
+        let mut p = DesignParams::default();
+        p.fabrication.colours.cut = "red".into();
+        assert_eq!(p.validate().unwrap_err().field, "fabrication.colours.cut");
+        let mut p = DesignParams::default();
+        p.pre_open = f64::NAN;
+        assert_eq!(p.validate().unwrap_err().field, "pre_open");
+    }
+}

@@ -1,0 +1,82 @@
+//! Progress reporting and cooperative cancellation shared by every solver stage.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// The pipeline stages, in the order they run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Stage {
+    Read,
+    Validate,
+    Orient,
+    Repair,
+    Flatten,
+    Lattice,
+    Optimize3d,
+    Optimize2d,
+    Simulate,
+    Export,
+}
+
+impl Stage {
+    /// The stable snake_case name used in reports, progress lines and the API.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Read => "read",
+            Stage::Validate => "validate",
+            Stage::Orient => "orient",
+            Stage::Repair => "repair",
+            Stage::Flatten => "flatten",
+            Stage::Lattice => "lattice",
+            Stage::Optimize3d => "optimize_3d",
+            Stage::Optimize2d => "optimize_2d",
+            Stage::Simulate => "simulate",
+            Stage::Export => "export",
+        }
+    }
+}
+
+/// One progress report: which stage, how far (0 to 1), and for iterative stages the
+/// iteration number and current residual.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    pub stage: Stage,
+    pub fraction: f64,
+    pub iteration: Option<usize>,
+    pub residual: Option<f64>,
+}
+
+/// The run was cancelled through the monitor's flag.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("cancelled")]
+pub struct Cancelled;
+
+/// What every stage receives: a progress sink and a cancellation flag.
+///
+/// Stages call `check` in every loop so that a cancellation reaches them within one
+/// iteration; the callback must be cheap because it is called from inner loops.
+pub struct Monitor<'a> {
+    callback: &'a (dyn Fn(&Progress) + Sync),
+    cancel: &'a AtomicBool,
+}
+
+impl<'a> Monitor<'a> {
+    pub fn new(callback: &'a (dyn Fn(&Progress) + Sync), cancel: &'a AtomicBool) -> Self {
+        Self { callback, cancel }
+    }
+
+    /// A monitor that reports nowhere and is never cancelled (tests, benchmarks).
+    pub fn silent() -> Monitor<'static> {
+        static NEVER: AtomicBool = AtomicBool::new(false);
+        fn ignore(_: &Progress) {}
+        Monitor { callback: &ignore, cancel: &NEVER }
+    }
+
+    pub fn report(&self, stage: Stage, fraction: f64, iteration: Option<usize>, residual: Option<f64>) {
+        (self.callback)(&Progress { stage, fraction: fraction.clamp(0.0, 1.0), iteration, residual });
+    }
+
+    /// Fails with `Cancelled` once the flag is set.
+    pub fn check(&self) -> Result<(), Cancelled> {
+        if self.cancel.load(Ordering::Relaxed) { Err(Cancelled) } else { Ok(()) }
+    }
+}

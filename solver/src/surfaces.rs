@@ -1,0 +1,152 @@
+//! Analytic test surfaces generated in code (disks, sphere caps, paraboloids, saddles, cylinders, bumps), where exact answers are known.
+
+use crate::mesh::TriMesh;
+use glam::{DVec2, DVec3};
+use std::f64::consts::PI;
+
+/// A triangulated unit disk of `rings` concentric rings (ring k has 6k vertices), so the
+/// triangles are nearly equilateral; about 3 rings^2 vertices and 6 rings^2 faces.
+/// Faces are counter-clockwise seen from +z.
+pub fn unit_disk(rings: usize) -> (Vec<DVec2>, Vec<[usize; 3]>) {
+    let rings = rings.max(1);
+    let mut points = vec![DVec2::ZERO];
+    let mut ring_start = vec![0usize];
+    for k in 1..=rings {
+        ring_start.push(points.len());
+        let r = k as f64 / rings as f64;
+        let n = 6 * k;
+        for j in 0..n {
+            let t = 2.0 * PI * j as f64 / n as f64;
+            points.push(DVec2::new(r * t.cos(), r * t.sin()));
+        }
+    }
+    let mut faces = Vec::new();
+    for k in 1..=rings {
+        // Stitch ring k-1 (inner, n_in vertices) to ring k (outer, n_out) by walking both by angle.
+        let (n_in, n_out) = (if k == 1 { 1 } else { 6 * (k - 1) }, 6 * k);
+        let (s_in, s_out) = (ring_start[k - 1], ring_start[k]);
+        let (mut i, mut o) = (0usize, 0usize);
+        while i < n_in || o < n_out {
+            let angle_in = if n_in == 1 { f64::INFINITY } else { (i as f64 + 0.5) / n_in as f64 };
+            let angle_out = (o as f64 + 0.5) / n_out as f64;
+            let inner = s_in + i % n_in;
+            let outer = s_out + o % n_out;
+            if o < n_out && (angle_out <= angle_in || i >= n_in) {
+                faces.push([inner, outer, s_out + (o + 1) % n_out]);
+                o += 1;
+            } else {
+                faces.push([inner, outer, s_in + (i + 1) % n_in]);
+                i += 1;
+            }
+            if n_in == 1 && o == n_out {
+                break;
+            }
+        }
+    }
+    (points, faces)
+}
+
+fn height_field(rings: usize, radius: f64, height: impl Fn(f64, f64) -> f64) -> TriMesh {
+    let (points, faces) = unit_disk(rings);
+    let positions = points
+        .iter()
+        .map(|p| {
+            let (x, y) = (p.x * radius, p.y * radius);
+            DVec3::new(x, y, height(x, y))
+        })
+        .collect();
+    TriMesh::new(positions, faces)
+}
+
+/// A flat disk of the given radius in the z = 0 plane.
+pub fn flat_disk(radius: f64, rings: usize) -> TriMesh {
+    height_field(rings, radius, |_, _| 0.0)
+}
+
+/// A spherical cap of sphere radius `radius` spanning `half_angle` (radians) from the pole
+/// at +z, with outward normals (mean curvature 1 / radius). Vertices lie exactly on the sphere.
+pub fn sphere_cap(radius: f64, half_angle: f64, rings: usize) -> TriMesh {
+    let (points, faces) = unit_disk(rings);
+    // Equal steps in polar angle keep the triangles well shaped on the sphere.
+    let positions = points
+        .iter()
+        .map(|p| {
+            let rho = p.length();
+            let theta = rho * half_angle;
+            let phi = p.y.atan2(p.x);
+            radius * DVec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos())
+        })
+        .collect();
+    TriMesh::new(positions, faces)
+}
+
+/// The paraboloid dome z = height (1 - (r / radius)^2) over a disk of `radius`.
+pub fn paraboloid_dome(radius: f64, height: f64, rings: usize) -> TriMesh {
+    height_field(rings, radius, |x, y| height * (1.0 - (x * x + y * y) / (radius * radius)))
+}
+
+/// The saddle z = (x^2 - y^2) / (2 curvature_radius) over a disk of `radius`; H = 0 at the centre.
+pub fn saddle(radius: f64, curvature_radius: f64, rings: usize) -> TriMesh {
+    height_field(rings, radius, |x, y| (x * x - y * y) / (2.0 * curvature_radius))
+}
+
+/// Two Gaussian bumps on an elongated dome: positive mean curvature everywhere for the
+/// default proportions, but negative Gaussian curvature in the valley between the bumps.
+pub fn two_bump_dome(length: f64, rings: usize) -> TriMesh {
+    let (points, faces) = unit_disk(rings);
+    let (a, b) = (0.5 * length, 0.25 * length);
+    let positions = points
+        .iter()
+        .map(|p| {
+            let (x, y) = (p.x * a, p.y * b);
+            let base = 1.0 - (p.x * p.x + p.y * p.y);
+            let bump = |cx: f64| (-((x - cx).powi(2) + y * y) / (0.08 * length * length)).exp();
+            let z = 0.18 * length * base + 0.08 * length * (bump(-0.22 * length) + bump(0.22 * length)) * base;
+            DVec3::new(x, y, z)
+        })
+        .collect();
+    TriMesh::new(positions, faces)
+}
+
+/// A patch of a cylinder of `radius` around the y axis, spanning `angle` radians and
+/// `length` along y, outward normals (H = 1 / (2 radius)), as an n by n grid split into triangles.
+pub fn cylinder_patch(radius: f64, angle: f64, length: f64, n: usize) -> TriMesh {
+    let n = n.max(1);
+    let mut positions = Vec::with_capacity((n + 1) * (n + 1));
+    for j in 0..=n {
+        for i in 0..=n {
+            let t = angle * (i as f64 / n as f64 - 0.5);
+            let y = length * (j as f64 / n as f64 - 0.5);
+            positions.push(DVec3::new(radius * t.sin(), y, radius * t.cos()));
+        }
+    }
+    let id = |i: usize, j: usize| j * (n + 1) + i;
+    let mut faces = Vec::with_capacity(2 * n * n);
+    for j in 0..n {
+        for i in 0..n {
+            // Alternate the diagonal so the mesh has no preferred direction.
+            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            if (i + j) % 2 == 0 {
+                faces.push([a, c, b]);
+                faces.push([a, d, c]);
+            } else {
+                faces.push([a, d, b]);
+                faces.push([b, d, c]);
+            }
+        }
+    }
+    TriMesh::new(positions, faces)
+}
+
+/// A disk-shaped patch of Enneper's minimal surface (H = 0 everywhere) with parameter radius `r`.
+pub fn enneper_patch(r: f64, rings: usize) -> TriMesh {
+    let (points, faces) = unit_disk(rings);
+    let positions = points
+        .iter()
+        .map(|p| {
+            let (u, v) = (p.x * r, p.y * r);
+            DVec3::new(u - u * u * u / 3.0 + u * v * v, v - v * v * v / 3.0 + u * u * v, u * u - v * v)
+        })
+        .collect();
+    TriMesh::new(positions, faces)
+}
