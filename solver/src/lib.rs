@@ -3,9 +3,11 @@
 //! No async, no network, no database: every stage is a plain function with a typed result.
 
 pub mod design;
+pub mod io;
 pub mod linkage;
 pub mod mesh;
 pub mod params;
 pub mod progress;
 pub mod surfaces;
 pub mod topology;
+pub mod validate;

@@ -30,6 +30,8 @@ pub enum TopologyError {
     NonManifoldVertex { vertex: usize, fans: usize },
     #[error("faces {face_a} and {face_b} are oriented inconsistently across edge ({a}, {b})")]
     InconsistentOrientation { a: usize, b: usize, face_a: usize, face_b: usize },
+    #[error("the surface is not orientable (like a Moebius strip): no choice of face orientations is consistent at face {face}")]
+    NonOrientable { face: usize },
 }
 
 impl Topology {
@@ -86,12 +88,10 @@ impl DisjointSets {
     }
 }
 
-/// Builds the edge topology, failing on the first non-manifold edge or vertex, or on
-/// inconsistent orientation. Face indices must be in range (validation checks that first).
-pub fn topology(mesh: &TriMesh) -> Result<Topology, TopologyError> {
-    let n_faces = mesh.faces.len();
-    // One record per face corner: the directed edge opposite that corner.
-    let mut half: Vec<(usize, usize, usize, usize)> = Vec::with_capacity(3 * n_faces);
+/// One record per face corner: the undirected edge opposite it as `(lo, hi)`, the face and
+/// the corner, sorted so that the records of one edge are adjacent.
+fn sorted_face_edges(mesh: &TriMesh) -> Vec<(usize, usize, usize, usize)> {
+    let mut half: Vec<(usize, usize, usize, usize)> = Vec::with_capacity(3 * mesh.faces.len());
     for (f, face) in mesh.faces.iter().enumerate() {
         for i in 0..3 {
             let (from, to) = (face[(i + 1) % 3], face[(i + 2) % 3]);
@@ -99,30 +99,107 @@ pub fn topology(mesh: &TriMesh) -> Result<Topology, TopologyError> {
         }
     }
     half.sort_unstable();
+    half
+}
 
+/// Faces turned for a consistent orientation, and how many were turned.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Orientation {
+    pub faces: Vec<[usize; 3]>,
+    pub flipped: usize,
+}
+
+/// Turns faces so that the two faces at every interior edge traverse it in opposite
+/// directions. In each connected component the orientation shared by the majority of faces
+/// wins (on a tie, that of the component's first face), so a mesh that is already consistent
+/// comes back unchanged. Fails on an edge with more than two faces, or if a component is not
+/// orientable (a Moebius strip, for example).
+pub fn consistently_oriented(mesh: &TriMesh) -> Result<Orientation, TopologyError> {
+    let n_faces = mesh.faces.len();
+    let half = sorted_face_edges(mesh);
+    // Neighbours across interior edges, with whether the two faces run the edge the same way
+    // (then exactly one of them must turn).
+    let mut links: Vec<(usize, usize, bool)> = Vec::with_capacity(half.len());
+    for group in half.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
+        let (lo, hi, _, _) = group[0];
+        if group.len() > 2 {
+            return Err(TopologyError::NonManifoldEdge { a: lo, b: hi, faces: group.len() });
+        }
+        if let &[(_, _, fa, ia), (_, _, fb, ib)] = group {
+            let same = mesh.faces[fa][(ia + 1) % 3] == mesh.faces[fb][(ib + 1) % 3];
+            links.push((fa, fb, same));
+            links.push((fb, fa, same));
+        }
+    }
+    links.sort_unstable();
+    let mut first_link = vec![0usize; n_faces + 1];
+    for &(f, _, _) in &links {
+        first_link[f + 1] += 1;
+    }
+    for f in 0..n_faces {
+        first_link[f + 1] += first_link[f];
+    }
+
+    let mut turn: Vec<Option<bool>> = vec![None; n_faces];
+    let mut faces = mesh.faces.clone();
+    let mut flipped = 0;
+    let mut queue = std::collections::VecDeque::new();
+    for seed in 0..n_faces {
+        if turn[seed].is_some() {
+            continue;
+        }
+        turn[seed] = Some(false);
+        queue.push_back(seed);
+        let mut component = Vec::new();
+        while let Some(f) = queue.pop_front() {
+            component.push(f);
+            let turned = turn[f] == Some(true);
+            for &(_, g, same) in &links[first_link[f]..first_link[f + 1]] {
+                let wanted = turned ^ same;
+                match turn[g] {
+                    None => {
+                        turn[g] = Some(wanted);
+                        queue.push_back(g);
+                    }
+                    Some(t) if t != wanted => return Err(TopologyError::NonOrientable { face: g }),
+                    Some(_) => {}
+                }
+            }
+        }
+        let n_turned = component.iter().filter(|&&f| turn[f] == Some(true)).count();
+        let keep_turned = 2 * n_turned <= component.len();
+        for &f in &component {
+            if (turn[f] == Some(true)) == keep_turned {
+                let [a, b, c] = faces[f];
+                faces[f] = [a, c, b];
+                flipped += 1;
+            }
+        }
+    }
+    Ok(Orientation { faces, flipped })
+}
+
+/// Builds the edge topology, failing on the first non-manifold edge or vertex, or on
+/// inconsistent orientation. Face indices must be in range (validation checks that first).
+pub fn topology(mesh: &TriMesh) -> Result<Topology, TopologyError> {
+    let n_faces = mesh.faces.len();
+    let half = sorted_face_edges(mesh);
     let mut edges = Vec::with_capacity(3 * n_faces / 2 + 1);
     let mut edge_faces = Vec::with_capacity(edges.capacity());
     let mut face_edges = vec![[0usize; 3]; n_faces];
-    let mut start = 0;
-    while start < half.len() {
-        let (lo, hi, _, _) = half[start];
-        let mut end = start + 1;
-        while end < half.len() && half[end].0 == lo && half[end].1 == hi {
-            end += 1;
-        }
-        if end - start > 2 {
-            return Err(TopologyError::NonManifoldEdge { a: lo, b: hi, faces: end - start });
+    for group in half.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
+        let (lo, hi, _, _) = group[0];
+        if group.len() > 2 {
+            return Err(TopologyError::NonManifoldEdge { a: lo, b: hi, faces: group.len() });
         }
         let e = edges.len();
         edges.push([lo, hi]);
         let mut sides = [NO_FACE; 2];
-        for (k, &(_, _, f, i)) in half[start..end].iter().enumerate() {
+        for (k, &(_, _, f, i)) in group.iter().enumerate() {
             sides[k] = f;
             face_edges[f][i] = e;
         }
-        if end - start == 2 {
-            let (fa, ia) = (half[start].2, half[start].3);
-            let (fb, ib) = (half[start + 1].2, half[start + 1].3);
+        if let &[(_, _, fa, ia), (_, _, fb, ib)] = group {
             let from_a = mesh.faces[fa][(ia + 1) % 3];
             let from_b = mesh.faces[fb][(ib + 1) % 3];
             if from_a == from_b {
@@ -130,7 +207,6 @@ pub fn topology(mesh: &TriMesh) -> Result<Topology, TopologyError> {
             }
         }
         edge_faces.push(sides);
-        start = end;
     }
 
     // Corners around a vertex that are joined through interior edges form one fan; a

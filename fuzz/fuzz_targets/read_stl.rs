@@ -1,0 +1,13 @@
+//! Fuzz target: the Stl reader and validation must return Ok or a typed error on any bytes.
+
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use solver::io::{MeshFormat, read_mesh};
+use solver::validate::{ValidationLimits, validated_mesh};
+
+fuzz_target!(|bytes: &[u8]| {
+    if let Ok(raw) = read_mesh(bytes, MeshFormat::Stl) {
+        let _ = validated_mesh(raw, &ValidationLimits { faces_max: 100_000 });
+    }
+});
