@@ -2,6 +2,7 @@
 
 use crate::params::{DesignParams, ParamError};
 use crate::progress::{Cancelled, Monitor};
+use crate::validate::{InputError, ValidMesh, ValidationLimits, valid_mesh_from_bytes};
 
 /// One output file of a design; `name` is part of the API (for example `pattern.svg`).
 #[derive(Clone, Debug, PartialEq)]
@@ -23,6 +24,8 @@ pub enum DesignError {
     #[error(transparent)]
     Params(#[from] ParamError),
     #[error(transparent)]
+    Input(#[from] InputError),
+    #[error(transparent)]
     Cancelled(#[from] Cancelled),
 }
 
@@ -31,6 +34,7 @@ impl DesignError {
     pub fn code(&self) -> &'static str {
         match self {
             DesignError::Params(_) => "invalid_parameters",
+            DesignError::Input(e) => e.code(),
             DesignError::Cancelled(_) => "cancelled",
         }
     }
@@ -56,9 +60,15 @@ pub struct Analysis {
 /// Cheap checks run when a job is submitted: parameters, mesh parsing and validation.
 /// Everything that can make a design fail on bad input fails here first.
 pub fn check_input(input: &[u8], file_name: Option<&str>, params: &DesignParams) -> Result<InputSummary, DesignError> {
+    let valid = valid_input(input, file_name, params)?;
+    Ok(InputSummary { n_vertices: valid.mesh.n_vertices(), n_faces: valid.mesh.n_faces() })
+}
+
+/// Parameters checked, then the mesh read and validated under the parameters' limits.
+fn valid_input(input: &[u8], file_name: Option<&str>, params: &DesignParams) -> Result<ValidMesh, DesignError> {
     params.validate()?;
-    let _ = (input, file_name);
-    Ok(InputSummary { n_vertices: 0, n_faces: 0 })
+    let limits = ValidationLimits { faces_max: params.faces_max };
+    Ok(valid_mesh_from_bytes(input, file_name, &limits)?)
 }
 
 /// Validation, orientation, repair, flattening and the scale-feasibility verdict.

@@ -176,7 +176,7 @@ impl Default for DesignParams {
             pre_open: 0.5,
             solver: SolverParams::default(),
             fabrication: FabricationParams::default(),
-            faces_max: 2_000_000,
+            faces_max: 1_000_000,
         }
     }
 }
