@@ -38,8 +38,11 @@ fn box_is_triangulated_then_rejected_as_closed() {
     let bytes = data_file("box.obj");
     let raw = read_mesh(&bytes, MeshFormat::Obj).unwrap();
     assert!(raw.warnings.iter().any(|w| w.contains("triangulated")), "{:?}", raw.warnings);
-    // 24 quads and 12 pentagons: 24 * 2 + 12 * 3 triangles.
-    assert_eq!(raw.mesh.n_faces(), 24 * 2 + 12 * 3);
+    // An n-corner face becomes n - 2 triangles.
+    let text = String::from_utf8_lossy(&bytes);
+    let expected: usize = text.lines().filter(|l| l.starts_with("f ")).map(|l| l.split_whitespace().count() - 3).sum();
+    assert!(expected > text.lines().filter(|l| l.starts_with("f ")).count(), "box.obj is expected to have polygons");
+    assert_eq!(raw.mesh.n_faces(), expected);
     let err = validated_mesh(raw, &ValidationLimits::default()).unwrap_err();
     assert_eq!(err, ValidationError::UnsupportedTopology { kind: SurfaceKind::Sphere });
     assert_eq!(err.code(), "unsupported_topology");
@@ -70,21 +73,30 @@ fn triple_vierbein_is_rejected_as_non_manifold() {
 }
 
 #[test]
-fn inverted_triangles_are_reoriented_with_a_warning() {
+fn inverted_triangles_are_reoriented_then_rejected_for_their_holes() {
     let bytes = data_file("inverted_triangles.obj");
     let raw = read_mesh(&bytes, MeshFormat::Obj).unwrap();
-    assert!(solver::topology::topology(&raw.mesh).is_err(), "the file is expected to be inconsistent");
-    let valid = validated_mesh(raw.clone(), &ValidationLimits::default()).unwrap();
-    assert!(valid.warnings.iter().any(|w| w.contains("turned around")), "{:?}", valid.warnings);
-    assert_eq!(valid.kind, SurfaceKind::Disk);
+    assert!(matches!(
+        solver::topology::topology(&raw.mesh),
+        Err(solver::topology::TopologyError::InconsistentOrientation { .. })
+    ));
+    let oriented = solver::topology::consistently_oriented(&raw.mesh).unwrap();
+    assert!(oriented.flipped > 0 && 2 * oriented.flipped <= raw.mesh.n_faces());
     // Every face is either kept or turned, never changed otherwise.
-    for (new, old) in valid.mesh.faces.iter().zip(&raw.mesh.faces) {
-        let mut a = *new;
-        let mut b = *old;
+    for (new, old) in oriented.faces.iter().zip(&raw.mesh.faces) {
+        let (mut a, mut b) = (*new, *old);
         a.sort_unstable();
         b.sort_unstable();
         assert_eq!(a, b);
     }
+    let fixed = TriMesh::new(raw.mesh.positions.clone(), oriented.faces);
+    let topology = solver::topology::topology(&fixed).unwrap();
+    // Once oriented, the file turns out to be a disk with holes, which is rejected as such.
+    let loops = topology.boundary_loops.len();
+    assert!(loops > 1);
+    let err = validated_mesh(raw, &ValidationLimits::default()).unwrap_err();
+    assert_eq!(err, ValidationError::UnsupportedTopology { kind: SurfaceKind::Other { genus: 0, boundary_loops: loops } });
+    assert!(err.to_string().contains(&format!("{loops} holes")), "{err}");
 }
 
 #[test]

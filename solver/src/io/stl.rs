@@ -28,7 +28,10 @@ pub(crate) fn read_stl(bytes: &[u8]) -> Result<RawMesh, ReadError> {
     let ascii_like = trim_start(bytes).starts_with(b"solid");
     if is_binary_stl_size(bytes) {
         // A binary header may begin with "solid" too; the exact size rule is the stronger sign.
-        if ascii_like && let Ok(raw) = read_ascii_stl(bytes) {
+        if ascii_like
+            && let Ok(raw) = read_ascii_stl(bytes)
+            && !raw.mesh.faces.is_empty()
+        {
             return Ok(raw);
         }
         return read_binary_stl(bytes);
