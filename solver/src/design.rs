@@ -1,6 +1,9 @@
 //! The whole pipeline as one function: input bytes and parameters in, artifacts and report out.
 
+use crate::analyze::{AnalysisError, AnalysisResult, analysis};
+use crate::io::obj_bytes;
 use crate::params::{DesignParams, ParamError};
+use glam::DVec3;
 use crate::progress::{Cancelled, Monitor};
 use crate::validate::{InputError, ValidMesh, ValidationLimits, valid_mesh_from_bytes};
 
@@ -26,6 +29,11 @@ pub enum DesignError {
     #[error(transparent)]
     Input(#[from] InputError),
     #[error(transparent)]
+    Analysis(#[from] AnalysisError),
+    /// The surface cannot be realised by the linkage; the analysis says why and where.
+    #[error("{}", .0.summary)]
+    Infeasible(Box<Analysis>),
+    #[error(transparent)]
     Cancelled(#[from] Cancelled),
 }
 
@@ -35,6 +43,8 @@ impl DesignError {
         match self {
             DesignError::Params(_) => "invalid_parameters",
             DesignError::Input(e) => e.code(),
+            DesignError::Analysis(e) => e.code(),
+            DesignError::Infeasible(_) => "infeasible_surface",
             DesignError::Cancelled(_) => "cancelled",
         }
     }
@@ -73,10 +83,97 @@ fn valid_input(input: &[u8], file_name: Option<&str>, params: &DesignParams) -> 
 
 /// Validation, orientation, repair, flattening and the scale-feasibility verdict.
 pub fn analyze(input: &[u8], file_name: Option<&str>, params: &DesignParams, monitor: &Monitor) -> Result<Analysis, DesignError> {
-    params.validate()?;
+    let (result, warnings) = analysis_of_input(input, file_name, params, monitor)?;
+    Ok(analysis_outcome(&result, warnings))
+}
+
+/// Reads and validates the input, converts it to millimetres and runs part one.
+fn analysis_of_input(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<(AnalysisResult, Vec<String>), DesignError> {
     monitor.check()?;
-    let _ = (input, file_name);
-    Ok(Analysis { feasible: false, summary: String::new(), artifacts: Vec::new() })
+    let mut valid = valid_input(input, file_name, params)?;
+    let mm_per_unit = params.millimetres_per_unit();
+    for p in &mut valid.mesh.positions {
+        *p *= mm_per_unit;
+    }
+    monitor.report(crate::progress::Stage::Validate, 1.0, None, None);
+    let result = analysis(&valid.mesh, &valid.topology, params, monitor)?;
+    Ok((result, valid.warnings))
+}
+
+/// The artifacts and summary text of part one. Validation warnings come first in the report.
+fn analysis_outcome(result: &AnalysisResult, input_warnings: Vec<String>) -> Analysis {
+    let mut report = result.to_json();
+    if let Some(list) = report.get_mut("warnings").and_then(|w| w.as_array_mut()) {
+        let mut all: Vec<serde_json::Value> = input_warnings.iter().map(|w| serde_json::Value::from(w.as_str())).collect();
+        all.append(list);
+        *list = all;
+    }
+    let flat: Vec<DVec3> = result.flattening.positions.iter().map(|p| DVec3::new(p.x, p.y, 0.0)).collect();
+    let mut report_bytes = serde_json::to_vec_pretty(&report).unwrap_or_default();
+    report_bytes.push(b'\n');
+    let artifacts = vec![
+        Artifact { name: "target.obj", media_type: "model/obj", bytes: obj_bytes(&result.mesh.positions, &result.mesh.faces) },
+        Artifact { name: "flat.obj", media_type: "model/obj", bytes: obj_bytes(&flat, &result.mesh.faces) },
+        Artifact { name: "analysis.json", media_type: "application/json", bytes: report_bytes },
+    ];
+    Analysis { feasible: result.feasible, summary: analysis_summary(result, &input_warnings), artifacts }
+}
+
+/// A few lines a person reads on the terminal: topology, curvature, repair, scale, verdict.
+fn analysis_summary(result: &AnalysisResult, input_warnings: &[String]) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let c = &result.curvature;
+    let _ = writeln!(out, "surface: disk, {} vertices, {} faces, area {:.4} mm^2", result.mesh.n_vertices(), result.mesh.n_faces(), c.area);
+    let _ = writeln!(
+        out,
+        "orientation: {} (total mean curvature {:.4})",
+        if result.flipped { "flipped so that the inflated side is outward" } else { "as given" },
+        result.total_mean_curvature
+    );
+    let _ = writeln!(
+        out,
+        "mean curvature: min {:.4e}, max {:.4e}, mean {:.4e} per mm; {} interior vertices with H <= 0",
+        c.mean_min, c.mean_max, c.mean_mean, c.vertices_nonpositive_mean
+    );
+    let _ = writeln!(out, "gaussian curvature: min {:.4e}, max {:.4e} per mm^2", c.gaussian_min, c.gaussian_max);
+    match &result.repair {
+        Some(r) => {
+            let _ = writeln!(
+                out,
+                "repair: {} vertices moved, max displacement {:.3e} and mean {:.3e} of the bbox diagonal, {} iterations{}",
+                r.vertices_moved,
+                r.displacement_max_rel,
+                r.displacement_mean_rel,
+                r.iterations,
+                if r.converged { "" } else { " (did not reach H >= epsilon)" }
+            );
+        }
+        None => {
+            let _ = writeln!(out, "repair: off");
+        }
+    }
+    let s = &result.scale;
+    let _ = writeln!(
+        out,
+        "scale ratio: {:.4} (limit {:.4}); least expanded at vertex {} {:?}, most at vertex {} {:?}",
+        s.ratio,
+        s.ratio_max,
+        s.u_min_at.vertex,
+        s.u_min_at.position.to_array(),
+        s.u_max_at.vertex,
+        s.u_max_at.position.to_array()
+    );
+    for w in input_warnings.iter().chain(&result.warnings) {
+        let _ = writeln!(out, "warning: {w}");
+    }
+    let _ = write!(out, "verdict: {}", if result.feasible { "feasible" } else { "infeasible" });
+    out
 }
 
 /// Runs every stage that exists on the mesh in `input` (format detected from `file_name`
