@@ -1,0 +1,170 @@
+//! End-to-end checks of the linkage stages (lattice, lift, Kagome, deployed and rest states) on generated surfaces.
+
+use glam::{DVec2, DVec3};
+use solver::closest_point::SurfaceIndex;
+use solver::kagome::kagome_linkage;
+use solver::lattice::triangle_lattice;
+use solver::lift::{FlatLocator, lifted_points};
+use solver::linkage::linkage_json_bytes;
+use solver::linkage_design::{LinkageDesign, linkage_design};
+use solver::mesh::TriMesh;
+use solver::optimize_3d::{COCIRCULARITY_ERROR_MAX, EQUILATERAL_ERROR_MAX, SURFACE_DISTANCE_MAX};
+use solver::params::DesignParams;
+use solver::progress::{Monitor, Stage};
+use solver::projective::{ConstraintSet, Projection, ProjectiveSolver, SolveOptions};
+use solver::rest_2d::REST_EDGE_ERROR_MAX;
+use solver::surfaces;
+use std::f64::consts::PI;
+
+/// A shallow paraboloid dome (radius 100 mm, height 15 mm) flattened by its xy projection,
+/// which is close to conformal for a shallow dome.
+fn shallow_dome() -> (TriMesh, Vec<DVec2>) {
+    let mesh = surfaces::paraboloid_dome(100.0, 15.0, 20);
+    let flat = mesh.positions.iter().map(|p| p.truncate()).collect();
+    (mesh, flat)
+}
+
+/// A spherical cap of radius 100 mm reaching 60 degrees from the pole, flattened by the
+/// stereographic projection from the opposite pole, which is exactly conformal.
+fn sphere_cap_60() -> (TriMesh, Vec<DVec2>) {
+    let r = 100.0;
+    let mesh = surfaces::sphere_cap(r, PI / 3.0, 20);
+    let flat = mesh.positions.iter().map(|p| p.truncate() * (r / (r + p.z))).collect();
+    (mesh, flat)
+}
+
+/// The elongated two-bump dome (length 200 mm) flattened by its xy projection.
+fn two_bump() -> (TriMesh, Vec<DVec2>) {
+    let mesh = surfaces::two_bump_dome(200.0, 20);
+    let flat = mesh.positions.iter().map(|p| p.truncate()).collect();
+    (mesh, flat)
+}
+
+fn params(triangles: usize) -> DesignParams {
+    DesignParams { triangles_target: triangles, ..DesignParams::default() }
+}
+
+fn check_quality(name: &str, design: &LinkageDesign, target: usize) {
+    let q = &design.quality;
+    println!("{name}: {:?}", q);
+    let count_error = (q.triangles as f64 - target as f64).abs() / target as f64;
+    assert!(count_error < 0.03, "{name}: {} triangles for a target of {target}", q.triangles);
+    assert!(q.equilateral_error < EQUILATERAL_ERROR_MAX, "{name}: equilateral error {}", q.equilateral_error);
+    assert!(q.cocircularity_error < COCIRCULARITY_ERROR_MAX, "{name}: co-circularity {}", q.cocircularity_error);
+    assert!(q.surface_distance < SURFACE_DISTANCE_MAX, "{name}: surface distance {}", q.surface_distance);
+    assert!(q.coverage_spacings < 2.0, "{name}: coverage {}", q.coverage_spacings);
+    assert!(q.rest_edge_error < REST_EDGE_ERROR_MAX, "{name}: rest edge error {}", q.rest_edge_error);
+    assert_eq!(q.overlapping_pairs, 0, "{name}: overlapping rest triangles");
+    assert_eq!(q.mirrored, 0, "{name}: mirrored rest triangles");
+    // Combinatorial invariants: every vertex in one or two triangles, anchors are the single ones.
+    let l = &design.linkage;
+    let mut uses = vec![0usize; l.n_vertices()];
+    for t in &l.triangles {
+        for &v in t {
+            uses[v] += 1;
+        }
+    }
+    assert!(uses.iter().all(|&u| u == 1 || u == 2));
+    let singles: Vec<usize> = (0..uses.len()).filter(|&v| uses[v] == 1).collect();
+    assert_eq!(singles, l.anchors);
+    assert!(l.openings.iter().all(|o| o.len() == 6));
+    // Rest triangles counter-clockwise.
+    for t in &l.triangles {
+        let [a, b, c] = t.map(|v| l.vertices_rest[v]);
+        assert!((b - a).perp_dot(c - a) > 0.0);
+    }
+}
+
+#[test]
+fn shallow_dome_meets_every_target() {
+    let (mesh, flat) = shallow_dome();
+    let design = linkage_design(&mesh, &flat, &params(800), &Monitor::silent()).unwrap();
+    check_quality("shallow dome", &design, 800);
+}
+
+#[test]
+fn sphere_cap_meets_every_target_and_is_deterministic() {
+    let (mesh, flat) = sphere_cap_60();
+    let p = DesignParams { lattice_rotation_deg: 10.0, ..params(1200) };
+    let a = linkage_design(&mesh, &flat, &p, &Monitor::silent()).unwrap();
+    check_quality("sphere cap", &a, 1200);
+    let b = linkage_design(&mesh, &flat, &p, &Monitor::silent()).unwrap();
+    assert_eq!(linkage_json_bytes(&a.linkage), linkage_json_bytes(&b.linkage));
+}
+
+#[test]
+fn two_bump_dome_meets_every_target() {
+    let (mesh, flat) = two_bump();
+    let design = linkage_design(&mesh, &flat, &DesignParams { pre_open: 0.2, ..params(1000) }, &Monitor::silent()).unwrap();
+    check_quality("two-bump dome", &design, 1000);
+}
+
+/// The deployed-state problem solved with plain local/global iterations: exact projections
+/// (equilateral, closest point) never let the energy rise.
+#[test]
+fn plain_local_global_energy_never_increases() {
+    let (mesh, flat) = sphere_cap_60();
+    let locator = FlatLocator::new(&mesh, &flat).unwrap();
+    let lattice = triangle_lattice(&mesh, &flat, &locator, 400, 0.0, &Monitor::silent()).unwrap();
+    let kagome = kagome_linkage(&lattice).unwrap();
+    let initial = lifted_points(&mesh, &locator, &kagome.vertex_flat).unwrap();
+    let surface = SurfaceIndex::new(&mesh);
+    let mut cs = ConstraintSet::new();
+    for t in &kagome.triangles {
+        let [a, b, c] = t.map(|v| initial[v]);
+        cs.push(Projection::Equilateral { normal: (b - a).cross(c - a) }, 100.0, t);
+    }
+    for v in 0..kagome.n_vertices() {
+        cs.push(Projection::ClosestOnSurface, 1.0, &[v]);
+    }
+    // Perturb the start so there is something to decrease.
+    let mut x: Vec<f64> = initial.iter().enumerate().flat_map(|(i, p)| (*p + DVec3::splat(((i * 7919) % 13) as f64 * 0.05)).to_array()).collect();
+    let mut solver = ProjectiveSolver::new(3, kagome.n_vertices(), cs, Some(&surface)).unwrap();
+    let opts = SolveOptions { iterations_max: 200, tolerance: 1e-12, anderson_history: 0, stage: Stage::Optimize3d };
+    let report = solver.solve(&mut x, &opts, &Monitor::silent()).unwrap();
+    assert!(report.energies.len() > 10);
+    let mut previous = report.energy_initial;
+    for &e in &report.energies {
+        assert!(e <= previous * (1.0 + 1e-12) + 1e-18, "energy rose from {previous} to {e}");
+        previous = e;
+    }
+    assert!(report.energy_final < 0.01 * report.energy_initial);
+}
+
+/// Anderson acceleration reaches the plain solver's final energy in fewer iterations.
+#[test]
+fn anderson_acceleration_needs_fewer_iterations() {
+    let (mesh, flat) = sphere_cap_60();
+    let locator = FlatLocator::new(&mesh, &flat).unwrap();
+    let lattice = triangle_lattice(&mesh, &flat, &locator, 400, 0.0, &Monitor::silent()).unwrap();
+    let kagome = kagome_linkage(&lattice).unwrap();
+    let initial = lifted_points(&mesh, &locator, &kagome.vertex_flat).unwrap();
+    let surface = SurfaceIndex::new(&mesh);
+    let build = || {
+        let mut cs = ConstraintSet::new();
+        for o in &kagome.openings {
+            cs.push(Projection::Circle, 100.0, o);
+        }
+        for t in &kagome.triangles {
+            let [a, b, c] = t.map(|v| initial[v]);
+            cs.push(Projection::Equilateral { normal: (b - a).cross(c - a) }, 100.0, t);
+        }
+        for v in 0..kagome.n_vertices() {
+            cs.push(Projection::ClosestOnSurface, 1.0, &[v]);
+        }
+        ProjectiveSolver::new(3, kagome.n_vertices(), cs, Some(&surface)).unwrap()
+    };
+    let x0: Vec<f64> = initial.iter().flat_map(|p| p.to_array()).collect();
+    let run = |history: usize| {
+        let mut x = x0.clone();
+        let opts = SolveOptions { iterations_max: 600, tolerance: 1e-9, anderson_history: history, stage: Stage::Optimize3d };
+        build().solve(&mut x, &opts, &Monitor::silent()).unwrap()
+    };
+    let plain = run(0);
+    let accelerated = run(6);
+    println!("plain: {} iterations, energy {}; anderson: {} iterations, energy {}", plain.iterations, plain.energy_final, accelerated.iterations, accelerated.energy_final);
+    // The accelerated solver is never above the plain one's energy when it stops, and the
+    // first iteration where it reaches the plain final energy comes well before the plain end.
+    let reach = accelerated.energies.iter().position(|&e| e <= plain.energy_final * (1.0 + 1e-6)).map_or(usize::MAX, |i| i + 1);
+    assert!(reach < plain.iterations / 2, "anderson reached the plain energy at {reach}, plain took {}", plain.iterations);
+}
