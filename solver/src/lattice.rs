@@ -69,7 +69,7 @@ pub fn triangle_lattice(
     let mut best: Option<Lattice> = None;
     for step in 0..12 {
         monitor.check()?;
-        let lattice = lattice_at(&domain, spacing, rotation_deg, monitor)?;
+        let lattice = lattice_at(&domain, spacing, rotation_deg, DVec2::ZERO, monitor)?;
         let kept = lattice.faces.len();
         monitor.report(Stage::Lattice, 0.1 + 0.07 * step as f64, Some(step), Some(kept as f64));
         let error = (kept as f64 - wanted).abs() / wanted;
@@ -86,7 +86,28 @@ pub fn triangle_lattice(
         }
         spacing *= (kept as f64 / wanted).sqrt();
     }
-    let lattice = best.ok_or(LatticeError::TooFew { kept: 0, min: TRIANGLES_MIN })?;
+    let mut lattice = best.ok_or(LatticeError::TooFew { kept: 0, min: TRIANGLES_MIN })?;
+    // The count jumps as rows of triangles enter the domain, so the secant can circle the
+    // target; a short scan around the best spacing then picks the closest count.
+    let error_of = |l: &Lattice| (l.faces.len() as f64 - wanted).abs() / wanted;
+    // Symmetric domains make whole symmetric rows enter together, so the scan also shifts
+    // the lattice origin by a fraction of a cell. Only small lattices need it: large ones
+    // land within one percent by the secant alone.
+    if error_of(&lattice) >= 0.01 {
+        let centre = lattice.spacing;
+        'scan: for offset in [DVec2::ZERO, DVec2::new(0.5, 0.0), DVec2::new(0.0, 0.5), DVec2::splat(1.0 / 3.0)] {
+            for k in 0..=16 {
+                monitor.check()?;
+                let candidate = lattice_at(&domain, centre * (0.97 + 0.06 * k as f64 / 16.0), rotation_deg, offset, monitor)?;
+                if error_of(&candidate) < error_of(&lattice) {
+                    lattice = candidate;
+                    if error_of(&lattice) < 0.01 {
+                        break 'scan;
+                    }
+                }
+            }
+        }
+    }
     if lattice.faces.len() < TRIANGLES_MIN {
         return Err(LatticeError::TooFew { kept: lattice.faces.len(), min: TRIANGLES_MIN });
     }
@@ -133,12 +154,13 @@ fn edge_crosses_boundary(domain: &Domain, p: DVec2, q: DVec2) -> bool {
     })
 }
 
-/// The cleaned lattice at one spacing.
-fn lattice_at(domain: &Domain, spacing: f64, rotation_deg: f64, monitor: &Monitor) -> Result<Lattice, LatticeError> {
+/// The cleaned lattice at one spacing, its origin at the domain's box centre shifted by
+/// `offset` (in lattice coordinates).
+fn lattice_at(domain: &Domain, spacing: f64, rotation_deg: f64, offset: DVec2, monitor: &Monitor) -> Result<Lattice, LatticeError> {
     let r = rotation_deg.to_radians();
     let e1 = DVec2::new(r.cos(), r.sin()) * spacing;
     let e2 = DVec2::new((r + std::f64::consts::FRAC_PI_3).cos(), (r + std::f64::consts::FRAC_PI_3).sin()) * spacing;
-    let origin = 0.5 * (domain.lo + domain.hi);
+    let origin = 0.5 * (domain.lo + domain.hi) + e1 * offset.x + e2 * offset.y;
     // Lattice coordinates (i, j) of a point: solve origin + i e1 + j e2 = p.
     let det = e1.perp_dot(e2);
     let coords = |p: DVec2| {
