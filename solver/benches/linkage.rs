@@ -9,21 +9,43 @@ use std::f64::consts::PI;
 
 fn main() {
     // `cargo bench --bench linkage -- 100000` adds sizes; the default covers the brief's table.
-    let mut sizes: Vec<usize> = std::env::args().skip(1).filter_map(|a| a.parse().ok()).collect();
+    let mut sizes: Vec<usize> = std::env::args()
+        .skip(1)
+        .filter_map(|a| a.parse().ok())
+        .collect();
     if sizes.is_empty() {
         sizes = vec![2000, 8000, 32000];
     }
     let r = 100.0;
     let mesh = surfaces::sphere_cap(r, PI / 3.0, 60);
     // Stereographic projection: an exact conformal flattening of the cap.
-    let flat: Vec<DVec2> = mesh.positions.iter().map(|p| p.truncate() * (r / (r + p.z))).collect();
+    let flat: Vec<DVec2> = mesh
+        .positions
+        .iter()
+        .map(|p| p.truncate() * (r / (r + p.z)))
+        .collect();
     println!("threads: {}", rayon::current_num_threads());
     println!(
         "{:>8} {:>9} {:>10} {:>8} {:>13} {:>6} {:>13} {:>6} {:>10} {:>9} {:>9} {:>9} {:>9}",
-        "target", "triangles", "lattice_s", "lift_s", "optimize_3d_s", "it_3d", "optimize_2d_s", "it_2d", "3d+2d_s", "equi", "cocirc", "surface", "rest_edge"
+        "target",
+        "triangles",
+        "lattice_s",
+        "lift_s",
+        "optimize_3d_s",
+        "it_3d",
+        "optimize_2d_s",
+        "it_2d",
+        "3d+2d_s",
+        "equi",
+        "cocirc",
+        "surface",
+        "rest_edge"
     );
     for n in sizes {
-        let params = DesignParams { triangles_target: n, ..DesignParams::default() };
+        let params = DesignParams {
+            triangles_target: n,
+            ..DesignParams::default()
+        };
         match linkage_design(&mesh, &flat, &params, &Monitor::silent()) {
             Ok(d) => {
                 let (t, q) = (d.timings, &d.quality);

@@ -55,19 +55,25 @@ impl SurfaceIndex {
                 face,
             })
             .collect();
-        Self { tree: RTree::bulk_load(triangles) }
+        Self {
+            tree: RTree::bulk_load(triangles),
+        }
     }
 
     /// The exact closest point on the mesh, or `None` for an empty mesh.
     pub fn closest_point(&self, p: DVec3) -> Option<SurfacePoint> {
         let t = self.tree.nearest_neighbor(p.to_array())?;
         let [a, b, c] = t.corners;
-        Some(SurfacePoint { point: closest_point_on_triangle(p, a, b, c), face: t.face })
+        Some(SurfacePoint {
+            point: closest_point_on_triangle(p, a, b, c),
+            face: t.face,
+        })
     }
 
     /// Distance from `p` to the mesh (infinite for an empty mesh).
     pub fn distance(&self, p: DVec3) -> f64 {
-        self.closest_point(p).map_or(f64::INFINITY, |s| (s.point - p).length())
+        self.closest_point(p)
+            .map_or(f64::INFINITY, |s| (s.point - p).length())
     }
 }
 
@@ -88,7 +94,11 @@ pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec
     let vc = d1 * d4 - d3 * d2;
     if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
         let denom = d1 - d3;
-        return if denom > 0.0 { a + ab * (d1 / denom) } else { a };
+        return if denom > 0.0 {
+            a + ab * (d1 / denom)
+        } else {
+            a
+        };
     }
     let cp = p - c;
     let (d5, d6) = (ab.dot(cp), ac.dot(cp));
@@ -98,12 +108,20 @@ pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec
     let vb = d5 * d2 - d1 * d6;
     if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
         let denom = d2 - d6;
-        return if denom > 0.0 { a + ac * (d2 / denom) } else { a };
+        return if denom > 0.0 {
+            a + ac * (d2 / denom)
+        } else {
+            a
+        };
     }
     let va = d3 * d6 - d5 * d4;
     if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
         let denom = (d4 - d3) + (d5 - d6);
-        return if denom > 0.0 { b + (c - b) * ((d4 - d3) / denom) } else { b };
+        return if denom > 0.0 {
+            b + (c - b) * ((d4 - d3) / denom)
+        } else {
+            b
+        };
     }
     let sum = va + vb + vc;
     if sum.abs() <= f64::MIN_POSITIVE {
@@ -121,9 +139,18 @@ mod tests {
     #[test]
     fn closest_point_matches_brute_force_and_regions() {
         let (a, b, c) = (DVec3::ZERO, DVec3::X, DVec3::Y);
-        assert_eq!(closest_point_on_triangle(DVec3::new(0.25, 0.25, 3.0), a, b, c), DVec3::new(0.25, 0.25, 0.0));
-        assert_eq!(closest_point_on_triangle(DVec3::new(-1.0, -1.0, 0.0), a, b, c), a);
-        assert_eq!(closest_point_on_triangle(DVec3::new(0.5, -2.0, 1.0), a, b, c), DVec3::new(0.5, 0.0, 0.0));
+        assert_eq!(
+            closest_point_on_triangle(DVec3::new(0.25, 0.25, 3.0), a, b, c),
+            DVec3::new(0.25, 0.25, 0.0)
+        );
+        assert_eq!(
+            closest_point_on_triangle(DVec3::new(-1.0, -1.0, 0.0), a, b, c),
+            a
+        );
+        assert_eq!(
+            closest_point_on_triangle(DVec3::new(0.5, -2.0, 1.0), a, b, c),
+            DVec3::new(0.5, 0.0, 0.0)
+        );
         let q = closest_point_on_triangle(DVec3::new(1.0, 1.0, 0.0), a, b, c);
         assert!((q - DVec3::new(0.5, 0.5, 0.0)).length() < 1e-15);
     }
@@ -136,7 +163,11 @@ mod tests {
         let index = SurfaceIndex::new(&mesh);
         for k in 0..20 {
             let t = 0.7 * k as f64 / 20.0;
-            let dir = DVec3::new(t.sin() * (k as f64).cos(), t.sin() * (k as f64).sin(), t.cos());
+            let dir = DVec3::new(
+                t.sin() * (k as f64).cos(),
+                t.sin() * (k as f64).sin(),
+                t.cos(),
+            );
             for offset in [0.1, -0.1] {
                 let d = index.distance(dir * (1.0 + offset));
                 assert!((d - 0.1).abs() < 2e-3, "distance {d}");

@@ -55,25 +55,48 @@ pub struct Analysis {
 
 /// Cheap checks run when a job is submitted: parameters, mesh parsing and validation.
 /// Everything that can make a design fail on bad input fails here first.
-pub fn check_input(input: &[u8], file_name: Option<&str>, params: &DesignParams) -> Result<InputSummary, DesignError> {
+pub fn check_input(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+) -> Result<InputSummary, DesignError> {
     params.validate()?;
     let _ = (input, file_name);
-    Ok(InputSummary { n_vertices: 0, n_faces: 0 })
+    Ok(InputSummary {
+        n_vertices: 0,
+        n_faces: 0,
+    })
 }
 
 /// Validation, orientation, repair, flattening and the scale-feasibility verdict.
-pub fn analyze(input: &[u8], file_name: Option<&str>, params: &DesignParams, monitor: &Monitor) -> Result<Analysis, DesignError> {
+pub fn analyze(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<Analysis, DesignError> {
     params.validate()?;
     monitor.check()?;
     let _ = (input, file_name);
-    Ok(Analysis { feasible: false, summary: String::new(), artifacts: Vec::new() })
+    Ok(Analysis {
+        feasible: false,
+        summary: String::new(),
+        artifacts: Vec::new(),
+    })
 }
 
 /// Runs every stage that exists on the mesh in `input` (format detected from `file_name`
 /// and the bytes) and returns the artifacts.
-pub fn design(input: &[u8], file_name: Option<&str>, params: &DesignParams, monitor: &Monitor) -> Result<Design, DesignError> {
+pub fn design(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<Design, DesignError> {
     params.validate()?;
     monitor.check()?;
     let _ = (input, file_name);
-    Ok(Design { artifacts: Vec::new() })
+    Ok(Design {
+        artifacts: Vec::new(),
+    })
 }

@@ -52,13 +52,25 @@ pub enum KagomeError {
 
 /// Builds the Kagome linkage of a lattice.
 pub fn kagome_linkage(lattice: &Lattice) -> Result<Kagome, KagomeError> {
-    let mesh = TriMesh::new(lattice.positions.iter().map(|p| p.extend(0.0)).collect(), lattice.faces.clone());
+    let mesh = TriMesh::new(
+        lattice.positions.iter().map(|p| p.extend(0.0)).collect(),
+        lattice.faces.clone(),
+    );
     let topo = topology(&mesh)?;
     let vertex_edge = topo.edges.clone();
-    let vertex_flat = vertex_edge.iter().map(|&[a, b]| 0.5 * (lattice.positions[a] + lattice.positions[b])).collect();
+    let vertex_flat = vertex_edge
+        .iter()
+        .map(|&[a, b]| 0.5 * (lattice.positions[a] + lattice.positions[b]))
+        .collect();
     // Medial triangle of face (a, b, c): midpoints of ab, bc, ca (edge opposite c, a, b).
-    let triangles = topo.face_edges.iter().map(|fe| [fe[2], fe[0], fe[1]]).collect();
-    let anchors = (0..topo.n_edges()).filter(|&e| topo.is_boundary_edge(e)).collect();
+    let triangles = topo
+        .face_edges
+        .iter()
+        .map(|fe| [fe[2], fe[0], fe[1]])
+        .collect();
+    let anchors = (0..topo.n_edges())
+        .filter(|&e| topo.is_boundary_edge(e))
+        .collect();
 
     let n_lattice = lattice.positions.len();
     let on_boundary = topo.boundary_vertex_flags(n_lattice);
@@ -71,13 +83,20 @@ pub fn kagome_linkage(lattice: &Lattice) -> Result<Kagome, KagomeError> {
     }
     wedges.sort_unstable();
     let next_around = |p: usize, q: usize| -> Option<usize> {
-        wedges.binary_search_by(|w| (w.0, w.1).cmp(&(p, q))).ok().map(|i| wedges[i].2)
+        wedges
+            .binary_search_by(|w| (w.0, w.1).cmp(&(p, q)))
+            .ok()
+            .map(|i| wedges[i].2)
     };
 
     // The wedges of p are contiguous in the sorted list; at most six of them.
     let prev_around = |p: usize, r: usize| -> Option<usize> {
         let lo = wedges.partition_point(|w| w.0 < p);
-        wedges[lo..].iter().take_while(|w| w.0 == p).find(|w| w.2 == r).map(|w| w.1)
+        wedges[lo..]
+            .iter()
+            .take_while(|w| w.0 == p)
+            .find(|w| w.2 == r)
+            .map(|w| w.1)
     };
     let mut openings = Vec::new();
     let mut opening_centre = Vec::new();
@@ -116,13 +135,22 @@ pub fn kagome_linkage(lattice: &Lattice) -> Result<Kagome, KagomeError> {
             let r = next_around(a, b);
             let s = prev_around(a, b);
             if let (Some(r), Some(s)) = (r, s) {
-                if let (Some(next), Some(prev)) = (edge_index(&topo, a, r), edge_index(&topo, a, s)) {
+                if let (Some(next), Some(prev)) = (edge_index(&topo, a, r), edge_index(&topo, a, s))
+                {
                     hinge_gaps.push([e, next, prev]);
                 }
             }
         }
     }
-    Ok(Kagome { vertex_edge, vertex_flat, triangles, openings, opening_centre, anchors, hinge_gaps })
+    Ok(Kagome {
+        vertex_edge,
+        vertex_flat,
+        triangles,
+        openings,
+        opening_centre,
+        anchors,
+        hinge_gaps,
+    })
 }
 
 fn edge_index(topo: &Topology, a: usize, b: usize) -> Option<usize> {

@@ -29,7 +29,9 @@ pub enum LatticeError {
     EmptyDomain,
     #[error("the flat mesh is not a manifold: {0}")]
     Topology(#[from] crate::topology::TopologyError),
-    #[error("only {kept} lattice triangles fit inside the domain (at least {min} are needed); raise triangles_target")]
+    #[error(
+        "only {kept} lattice triangles fit inside the domain (at least {min} are needed); raise triangles_target"
+    )]
     TooFew { kept: usize, min: usize },
     #[error(transparent)]
     Cancelled(#[from] Cancelled),
@@ -50,7 +52,11 @@ pub fn triangle_lattice(
     monitor: &Monitor,
 ) -> Result<Lattice, LatticeError> {
     if flat.len() != target.n_vertices() || flat.is_empty() {
-        return Err(crate::lift::LiftError::VertexCountMismatch { flat: flat.len(), target: target.n_vertices() }.into());
+        return Err(crate::lift::LiftError::VertexCountMismatch {
+            flat: flat.len(),
+            target: target.n_vertices(),
+        }
+        .into());
     }
     let boundary = boundary_segments(target, flat)?;
     let area: f64 = target
@@ -62,8 +68,15 @@ pub fn triangle_lattice(
     if !(area.is_finite() && area > 0.0) {
         return Err(LatticeError::EmptyDomain);
     }
-    let (lo, hi) = flat.iter().fold((flat[0], flat[0]), |(lo, hi), &p| (lo.min(p), hi.max(p)));
-    let domain = Domain { locator, boundary: &boundary, lo, hi };
+    let (lo, hi) = flat
+        .iter()
+        .fold((flat[0], flat[0]), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+    let domain = Domain {
+        locator,
+        boundary: &boundary,
+        lo,
+        hi,
+    };
     let wanted = triangles_target.max(1) as f64;
     let mut spacing = (4.0 * area / (3f64.sqrt() * wanted)).sqrt();
     let mut best: Option<Lattice> = None;
@@ -71,9 +84,16 @@ pub fn triangle_lattice(
         monitor.check()?;
         let lattice = lattice_at(&domain, spacing, rotation_deg, DVec2::ZERO, monitor)?;
         let kept = lattice.faces.len();
-        monitor.report(Stage::Lattice, 0.1 + 0.07 * step as f64, Some(step), Some(kept as f64));
+        monitor.report(
+            Stage::Lattice,
+            0.1 + 0.07 * step as f64,
+            Some(step),
+            Some(kept as f64),
+        );
         let error = (kept as f64 - wanted).abs() / wanted;
-        let better = best.as_ref().is_none_or(|b| error < (b.faces.len() as f64 - wanted).abs() / wanted);
+        let better = best
+            .as_ref()
+            .is_none_or(|b| error < (b.faces.len() as f64 - wanted).abs() / wanted);
         if better {
             best = Some(lattice);
         }
@@ -86,7 +106,10 @@ pub fn triangle_lattice(
         }
         spacing *= (kept as f64 / wanted).sqrt();
     }
-    let mut lattice = best.ok_or(LatticeError::TooFew { kept: 0, min: TRIANGLES_MIN })?;
+    let mut lattice = best.ok_or(LatticeError::TooFew {
+        kept: 0,
+        min: TRIANGLES_MIN,
+    })?;
     // The count jumps as rows of triangles enter the domain, so the secant can circle the
     // target; a short scan around the best spacing then picks the closest count.
     let error_of = |l: &Lattice| (l.faces.len() as f64 - wanted).abs() / wanted;
@@ -95,10 +118,21 @@ pub fn triangle_lattice(
     // land within one percent by the secant alone.
     if error_of(&lattice) >= 0.01 {
         let centre = lattice.spacing;
-        'scan: for offset in [DVec2::ZERO, DVec2::new(0.5, 0.0), DVec2::new(0.0, 0.5), DVec2::splat(1.0 / 3.0)] {
+        'scan: for offset in [
+            DVec2::ZERO,
+            DVec2::new(0.5, 0.0),
+            DVec2::new(0.0, 0.5),
+            DVec2::splat(1.0 / 3.0),
+        ] {
             for k in 0..=16 {
                 monitor.check()?;
-                let candidate = lattice_at(&domain, centre * (0.97 + 0.06 * k as f64 / 16.0), rotation_deg, offset, monitor)?;
+                let candidate = lattice_at(
+                    &domain,
+                    centre * (0.97 + 0.06 * k as f64 / 16.0),
+                    rotation_deg,
+                    offset,
+                    monitor,
+                )?;
                 if error_of(&candidate) < error_of(&lattice) {
                     lattice = candidate;
                     if error_of(&lattice) < 0.01 {
@@ -109,7 +143,10 @@ pub fn triangle_lattice(
         }
     }
     if lattice.faces.len() < TRIANGLES_MIN {
-        return Err(LatticeError::TooFew { kept: lattice.faces.len(), min: TRIANGLES_MIN });
+        return Err(LatticeError::TooFew {
+            kept: lattice.faces.len(),
+            min: TRIANGLES_MIN,
+        });
     }
     Ok(lattice)
 }
@@ -122,7 +159,10 @@ struct Domain<'a> {
 }
 
 /// Boundary edges of the flat domain as segments in an R-tree.
-fn boundary_segments(target: &TriMesh, flat: &[DVec2]) -> Result<RTree<Line<[f64; 2]>>, LatticeError> {
+fn boundary_segments(
+    target: &TriMesh,
+    flat: &[DVec2],
+) -> Result<RTree<Line<[f64; 2]>>, LatticeError> {
     let topo = topology(target)?;
     let lines = (0..topo.n_edges())
         .filter(|&e| topo.is_boundary_edge(e))
@@ -140,26 +180,47 @@ fn segments_touch(p: DVec2, q: DVec2, a: DVec2, b: DVec2) -> bool {
     let d2 = (q - p).perp_dot(b - p);
     let d3 = (b - a).perp_dot(p - a);
     let d4 = (b - a).perp_dot(q - a);
-    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0)) && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0)) {
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    {
         return true;
     }
-    let on = |s: DVec2, t: DVec2, r: DVec2, d: f64| d == 0.0 && r.cmpge(s.min(t)).all() && r.cmple(s.max(t)).all();
+    let on = |s: DVec2, t: DVec2, r: DVec2, d: f64| {
+        d == 0.0 && r.cmpge(s.min(t)).all() && r.cmple(s.max(t)).all()
+    };
     on(p, q, a, d1) || on(p, q, b, d2) || on(a, b, p, d3) || on(a, b, q, d4)
 }
 
 fn edge_crosses_boundary(domain: &Domain, p: DVec2, q: DVec2) -> bool {
     let env = rstar::AABB::from_corners(p.min(q).to_array(), p.max(q).to_array());
-    domain.boundary.locate_in_envelope_intersecting(env).any(|line| {
-        segments_touch(p, q, DVec2::from_array(line.from), DVec2::from_array(line.to))
-    })
+    domain
+        .boundary
+        .locate_in_envelope_intersecting(env)
+        .any(|line| {
+            segments_touch(
+                p,
+                q,
+                DVec2::from_array(line.from),
+                DVec2::from_array(line.to),
+            )
+        })
 }
 
 /// The cleaned lattice at one spacing, its origin at the domain's box centre shifted by
 /// `offset` (in lattice coordinates).
-fn lattice_at(domain: &Domain, spacing: f64, rotation_deg: f64, offset: DVec2, monitor: &Monitor) -> Result<Lattice, LatticeError> {
+fn lattice_at(
+    domain: &Domain,
+    spacing: f64,
+    rotation_deg: f64,
+    offset: DVec2,
+    monitor: &Monitor,
+) -> Result<Lattice, LatticeError> {
     let r = rotation_deg.to_radians();
     let e1 = DVec2::new(r.cos(), r.sin()) * spacing;
-    let e2 = DVec2::new((r + std::f64::consts::FRAC_PI_3).cos(), (r + std::f64::consts::FRAC_PI_3).sin()) * spacing;
+    let e2 = DVec2::new(
+        (r + std::f64::consts::FRAC_PI_3).cos(),
+        (r + std::f64::consts::FRAC_PI_3).sin(),
+    ) * spacing;
     let origin = 0.5 * (domain.lo + domain.hi) + e1 * offset.x + e2 * offset.y;
     // Lattice coordinates (i, j) of a point: solve origin + i e1 + j e2 = p.
     let det = e1.perp_dot(e2);
@@ -167,7 +228,12 @@ fn lattice_at(domain: &Domain, spacing: f64, rotation_deg: f64, offset: DVec2, m
         let d = p - origin;
         DVec2::new(d.perp_dot(e2) / det, e1.perp_dot(d) / det)
     };
-    let corners = [domain.lo, domain.hi, DVec2::new(domain.lo.x, domain.hi.y), DVec2::new(domain.hi.x, domain.lo.y)];
+    let corners = [
+        domain.lo,
+        domain.hi,
+        DVec2::new(domain.lo.x, domain.hi.y),
+        DVec2::new(domain.hi.x, domain.lo.y),
+    ];
     let (mut cmin, mut cmax) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
     for c in corners {
         let l = coords(c);
@@ -175,9 +241,13 @@ fn lattice_at(domain: &Domain, spacing: f64, rotation_deg: f64, offset: DVec2, m
         cmax = cmax.max(l);
     }
     let (i0, j0) = (cmin.x.floor() as i64 - 1, cmin.y.floor() as i64 - 1);
-    let (ni, nj) = ((cmax.x.ceil() as i64 + 1 - i0 + 1) as usize, (cmax.y.ceil() as i64 + 1 - j0 + 1) as usize);
+    let (ni, nj) = (
+        (cmax.x.ceil() as i64 + 1 - i0 + 1) as usize,
+        (cmax.y.ceil() as i64 + 1 - j0 + 1) as usize,
+    );
     let grid = Grid { ni, nj };
-    let position = |i: usize, j: usize| origin + e1 * (i as i64 + i0) as f64 + e2 * (j as i64 + j0) as f64;
+    let position =
+        |i: usize, j: usize| origin + e1 * (i as i64 + i0) as f64 + e2 * (j as i64 + j0) as f64;
 
     let mut inside = vec![false; ni * nj];
     for j in 0..nj {
@@ -199,7 +269,8 @@ fn lattice_at(domain: &Domain, spacing: f64, rotation_deg: f64, offset: DVec2, m
                 let vs = grid.face_vertices(i, j, up);
                 if vs.iter().all(|&(a, b)| inside[grid.vertex(a, b)]) {
                     let p = vs.map(|(a, b)| position(a, b));
-                    let crosses = (0..3).any(|k| edge_crosses_boundary(domain, p[k], p[(k + 1) % 3]));
+                    let crosses =
+                        (0..3).any(|k| edge_crosses_boundary(domain, p[k], p[(k + 1) % 3]));
                     keep[grid.face(i, j, up)] = !crosses;
                 }
             }
@@ -238,7 +309,13 @@ fn lattice_at(domain: &Domain, spacing: f64, rotation_deg: f64, offset: DVec2, m
     for face in &mut faces {
         *face = face.map(|v| index[v]);
     }
-    Ok(Lattice { positions, faces, face_up, spacing, rotation_deg })
+    Ok(Lattice {
+        positions,
+        faces,
+        face_up,
+        spacing,
+        rotation_deg,
+    })
 }
 
 #[derive(Clone, Copy)]
@@ -263,25 +340,42 @@ impl Grid {
 
     /// Counter-clockwise corners of a face.
     fn face_vertices(&self, i: usize, j: usize, up: bool) -> [(usize, usize); 3] {
-        if up { [(i, j), (i + 1, j), (i, j + 1)] } else { [(i + 1, j), (i + 1, j + 1), (i, j + 1)] }
+        if up {
+            [(i, j), (i + 1, j), (i, j + 1)]
+        } else {
+            [(i + 1, j), (i + 1, j + 1), (i, j + 1)]
+        }
     }
 
     /// The six faces around vertex (i, j) in counter-clockwise order (None off the grid).
     fn vertex_faces(&self, i: usize, j: usize) -> [Option<usize>; 6] {
         let cell = |di: i64, dj: i64, up: bool| {
             let (a, b) = (i as i64 + di, j as i64 + dj);
-            (a >= 0 && b >= 0 && (a as usize) + 1 < self.ni && (b as usize) + 1 < self.nj).then(|| self.face(a as usize, b as usize, up))
+            (a >= 0 && b >= 0 && (a as usize) + 1 < self.ni && (b as usize) + 1 < self.nj)
+                .then(|| self.face(a as usize, b as usize, up))
         };
-        [cell(0, 0, true), cell(-1, 0, false), cell(-1, 0, true), cell(-1, -1, false), cell(0, -1, true), cell(0, -1, false)]
+        [
+            cell(0, 0, true),
+            cell(-1, 0, false),
+            cell(-1, 0, true),
+            cell(-1, -1, false),
+            cell(0, -1, true),
+            cell(0, -1, false),
+        ]
     }
 
     /// The three faces across the edges of a face (None off the grid).
     fn face_neighbours(&self, i: usize, j: usize, up: bool) -> [Option<usize>; 3] {
         let cell = |di: i64, dj: i64, up: bool| {
             let (a, b) = (i as i64 + di, j as i64 + dj);
-            (a >= 0 && b >= 0 && (a as usize) + 1 < self.ni && (b as usize) + 1 < self.nj).then(|| self.face(a as usize, b as usize, up))
+            (a >= 0 && b >= 0 && (a as usize) + 1 < self.ni && (b as usize) + 1 < self.nj)
+                .then(|| self.face(a as usize, b as usize, up))
         };
-        if up { [cell(0, -1, false), cell(0, 0, false), cell(-1, 0, false)] } else { [cell(1, 0, true), cell(0, 1, true), cell(0, 0, true)] }
+        if up {
+            [cell(0, -1, false), cell(0, 0, false), cell(-1, 0, false)]
+        } else {
+            [cell(1, 0, true), cell(0, 1, true), cell(0, 0, true)]
+        }
     }
 }
 
@@ -296,7 +390,11 @@ fn clean_manifold(grid: &Grid, keep: &mut [bool]) {
                 continue;
             }
             let (i, j, up) = grid.face_cell(id);
-            let open = grid.face_neighbours(i, j, up).iter().filter(|n| !n.is_some_and(|n| keep[n])).count();
+            let open = grid
+                .face_neighbours(i, j, up)
+                .iter()
+                .filter(|n| !n.is_some_and(|n| keep[n]))
+                .count();
             if open >= 2 {
                 keep[id] = false;
                 changed = true;
@@ -326,7 +424,8 @@ fn clean_manifold(grid: &Grid, keep: &mut [bool]) {
                     runs.push(current);
                 }
                 if runs.len() > 1 {
-                    let longest = (0..runs.len()).fold(0, |b, r| if runs[r].len() > runs[b].len() { r } else { b });
+                    let longest = (0..runs.len())
+                        .fold(0, |b, r| if runs[r].len() > runs[b].len() { r } else { b });
                     for (r, run) in runs.iter().enumerate() {
                         if r != longest {
                             for &k in run {
@@ -389,10 +488,18 @@ mod tests {
         let (mesh, flat) = disk();
         for (target, rotation) in [(300, 0.0), (1000, 17.0), (2000, -40.0)] {
             let locator = FlatLocator::new(&mesh, &flat).unwrap();
-            let lat = triangle_lattice(&mesh, &flat, &locator, target, rotation, &Monitor::silent()).unwrap();
+            let lat =
+                triangle_lattice(&mesh, &flat, &locator, target, rotation, &Monitor::silent())
+                    .unwrap();
             let n = lat.faces.len() as f64;
-            assert!((n - target as f64).abs() / (target as f64) < 0.03, "{n} for {target}");
-            let tm = TriMesh::new(lat.positions.iter().map(|p| p.extend(0.0)).collect(), lat.faces.clone());
+            assert!(
+                (n - target as f64).abs() / (target as f64) < 0.03,
+                "{n} for {target}"
+            );
+            let tm = TriMesh::new(
+                lat.positions.iter().map(|p| p.extend(0.0)).collect(),
+                lat.faces.clone(),
+            );
             let topo = topology(&tm).unwrap();
             assert_eq!(topo.boundary_loops.len(), 1);
             assert_eq!(topo.euler_characteristic(), 1);

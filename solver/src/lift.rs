@@ -7,7 +7,9 @@ use rstar::{AABB, Envelope, PointDistance, RTree, RTreeObject};
 /// Why the flat domain cannot be indexed or a point cannot be lifted.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum LiftError {
-    #[error("the flattening has {flat} positions but the target mesh has {target} vertices; they must correspond one to one")]
+    #[error(
+        "the flattening has {flat} positions but the target mesh has {target} vertices; they must correspond one to one"
+    )]
     VertexCountMismatch { flat: usize, target: usize },
     #[error("face {face} refers to vertex {vertex}, which does not exist")]
     FaceOutOfRange { face: usize, vertex: usize },
@@ -37,7 +39,12 @@ impl PointDistance for FlatTriangle {
     fn distance_2(&self, point: &[f64; 2]) -> f64 {
         let p = DVec2::from_array(*point);
         let [a, b, c] = self.corners;
-        let q = crate::closest_point::closest_point_on_triangle(p.extend(0.0), a.extend(0.0), b.extend(0.0), c.extend(0.0));
+        let q = crate::closest_point::closest_point_on_triangle(
+            p.extend(0.0),
+            a.extend(0.0),
+            b.extend(0.0),
+            c.extend(0.0),
+        );
         (q.truncate() - p).length_squared()
     }
 
@@ -66,7 +73,10 @@ impl FlatLocator {
     /// Indexes the flat faces; `flat[v]` is the flat position of target vertex v.
     pub fn new(target: &TriMesh, flat: &[DVec2]) -> Result<Self, LiftError> {
         if flat.len() != target.n_vertices() {
-            return Err(LiftError::VertexCountMismatch { flat: flat.len(), target: target.n_vertices() });
+            return Err(LiftError::VertexCountMismatch {
+                flat: flat.len(),
+                target: target.n_vertices(),
+            });
         }
         if let Some(vertex) = flat.iter().position(|p| !p.is_finite()) {
             return Err(LiftError::NonFinite { vertex });
@@ -76,9 +86,15 @@ impl FlatLocator {
             if let Some(&vertex) = f.iter().find(|&&v| v >= flat.len()) {
                 return Err(LiftError::FaceOutOfRange { face, vertex });
             }
-            triangles.push(FlatTriangle { corners: [flat[f[0]], flat[f[1]], flat[f[2]]], face });
+            triangles.push(FlatTriangle {
+                corners: [flat[f[0]], flat[f[1]], flat[f[2]]],
+                face,
+            });
         }
-        Ok(Self { tree: RTree::bulk_load(triangles), slack: 1e-10 })
+        Ok(Self {
+            tree: RTree::bulk_load(triangles),
+            slack: 1e-10,
+        })
     }
 
     /// The face containing `p` (on a shared edge, the face where `p` is deepest inside, then
@@ -86,7 +102,9 @@ impl FlatLocator {
     pub fn locate(&self, p: DVec2) -> Option<FlatLocation> {
         let mut best: Option<(f64, FlatLocation)> = None;
         for t in self.tree.locate_all_at_point(p.to_array()) {
-            let Some(bary) = barycentric(p, t.corners) else { continue };
+            let Some(bary) = barycentric(p, t.corners) else {
+                continue;
+            };
             let depth = bary[0].min(bary[1]).min(bary[2]);
             if depth < -self.slack {
                 continue;
@@ -96,7 +114,13 @@ impl FlatLocator {
                 Some((d, loc)) => depth > d || (depth == d && t.face < loc.face),
             };
             if better {
-                best = Some((depth, FlatLocation { face: t.face, barycentric: bary }));
+                best = Some((
+                    depth,
+                    FlatLocation {
+                        face: t.face,
+                        barycentric: bary,
+                    },
+                ));
             }
         }
         best.map(|(_, loc)| loc)
@@ -113,13 +137,22 @@ impl FlatLocator {
         let q = crate::closest_point::closest_point_on_triangle(p.extend(0.0), a, b, c).truncate();
         let bary = barycentric(q, t.corners)?.map(|b| b.max(0.0));
         let s: f64 = bary.iter().sum();
-        Some((FlatLocation { face: t.face, barycentric: bary.map(|b| b / s) }, (q - p).length()))
+        Some((
+            FlatLocation {
+                face: t.face,
+                barycentric: bary.map(|b| b / s),
+            },
+            (q - p).length(),
+        ))
     }
 
     /// Size of the domain (its bounding-box diagonal), the scale for rounding tolerances.
     pub fn domain_size(&self) -> f64 {
         let env = self.tree.root().envelope();
-        let (lo, hi) = (DVec2::from_array(env.lower()), DVec2::from_array(env.upper()));
+        let (lo, hi) = (
+            DVec2::from_array(env.lower()),
+            DVec2::from_array(env.upper()),
+        );
         (hi - lo).length()
     }
 }
@@ -152,7 +185,11 @@ pub fn interpolated(field: &[f64], target: &TriMesh, loc: &FlatLocation) -> f64 
 
 /// Lifts every flat point to the surface; a point outside the domain beyond rounding
 /// (1e-9 of the domain size) is an error.
-pub fn lifted_points(target: &TriMesh, locator: &FlatLocator, points: &[DVec2]) -> Result<Vec<DVec3>, LiftError> {
+pub fn lifted_points(
+    target: &TriMesh,
+    locator: &FlatLocator,
+    points: &[DVec2],
+) -> Result<Vec<DVec3>, LiftError> {
     let tolerance = 1e-9 * locator.domain_size();
     points
         .iter()
@@ -181,10 +218,16 @@ mod tests {
         // Interior points land on the piecewise-linear surface: within the chord sag of the paraboloid.
         for k in 0..50 {
             let t = k as f64 * 0.37;
-            let p = DVec2::new(0.8 * (k as f64 / 50.0) * t.cos(), 0.8 * (k as f64 / 50.0) * t.sin());
+            let p = DVec2::new(
+                0.8 * (k as f64 / 50.0) * t.cos(),
+                0.8 * (k as f64 / 50.0) * t.sin(),
+            );
             let q = lifted_points(&mesh, &locator, &[p]).unwrap()[0];
             assert!((q.z - 0.3 * (1.0 - p.length_squared())).abs() < 0.01);
         }
-        assert!(matches!(lifted_points(&mesh, &locator, &[DVec2::new(2.0, 0.0)]), Err(LiftError::Outside { .. })));
+        assert!(matches!(
+            lifted_points(&mesh, &locator, &[DVec2::new(2.0, 0.0)]),
+            Err(LiftError::Outside { .. })
+        ));
     }
 }

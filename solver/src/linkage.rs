@@ -63,17 +63,27 @@ fn json_rows<T>(out: &mut String, key: &str, rows: &[T], mut row: impl FnMut(&mu
 /// shortest round-trip form, so equal linkages give byte-identical files.
 pub fn linkage_json_bytes(linkage: &Linkage) -> Vec<u8> {
     let mut out = String::with_capacity(64 * linkage.n_vertices() + 256);
-    out.push_str("{\n  \"format\": \"auxetic-linkage\",\n  \"version\": 1,\n  \"units\": \"mm\",\n");
-    out.push_str(&format!("  \"deployment\": \"{}\"", linkage.deployment.name()));
-    json_rows(&mut out, "vertices_deployed", &linkage.vertices_deployed, |o, p| {
-        o.push('[');
-        json_number(o, p.x);
-        o.push(',');
-        json_number(o, p.y);
-        o.push(',');
-        json_number(o, p.z);
-        o.push(']');
-    });
+    out.push_str(
+        "{\n  \"format\": \"auxetic-linkage\",\n  \"version\": 1,\n  \"units\": \"mm\",\n",
+    );
+    out.push_str(&format!(
+        "  \"deployment\": \"{}\"",
+        linkage.deployment.name()
+    ));
+    json_rows(
+        &mut out,
+        "vertices_deployed",
+        &linkage.vertices_deployed,
+        |o, p| {
+            o.push('[');
+            json_number(o, p.x);
+            o.push(',');
+            json_number(o, p.y);
+            o.push(',');
+            json_number(o, p.z);
+            o.push(']');
+        },
+    );
     json_rows(&mut out, "vertices_rest", &linkage.vertices_rest, |o, p| {
         o.push('[');
         json_number(o, p.x);
@@ -81,11 +91,17 @@ pub fn linkage_json_bytes(linkage: &Linkage) -> Vec<u8> {
         json_number(o, p.y);
         o.push(']');
     });
-    json_rows(&mut out, "triangles", &linkage.triangles, |o, t| json_index_list(o, t));
-    json_rows(&mut out, "openings", &linkage.openings, |o, c| json_index_list(o, c));
+    json_rows(&mut out, "triangles", &linkage.triangles, |o, t| {
+        json_index_list(o, t)
+    });
+    json_rows(&mut out, "openings", &linkage.openings, |o, c| {
+        json_index_list(o, c)
+    });
     out.push_str(",\n  \"anchors\": ");
     json_index_list(&mut out, &linkage.anchors);
-    json_rows(&mut out, "seams", &linkage.seams, |o, s| json_index_list(o, s));
+    json_rows(&mut out, "seams", &linkage.seams, |o, s| {
+        json_index_list(o, s)
+    });
     out.push_str("\n}\n");
     out.into_bytes()
 }
@@ -98,7 +114,11 @@ mod tests {
     fn json_follows_the_schema() {
         let linkage = Linkage {
             deployment: Deployment::Gravity,
-            vertices_deployed: vec![DVec3::new(0.0, -0.0, 1.5), DVec3::new(1e-20, 2.0, 3.0), DVec3::X],
+            vertices_deployed: vec![
+                DVec3::new(0.0, -0.0, 1.5),
+                DVec3::new(1e-20, 2.0, 3.0),
+                DVec3::X,
+            ],
             vertices_rest: vec![DVec2::ZERO, DVec2::X, DVec2::Y],
             triangles: vec![[0, 1, 2]],
             openings: vec![vec![0, 1, 2]],

@@ -61,7 +61,13 @@ pub struct LinkageQuality {
 impl LinkageQuality {
     /// The figures as a JSON object with snake_case keys.
     pub fn to_json(&self) -> serde_json::Value {
-        let num = |v: f64| if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null };
+        let num = |v: f64| {
+            if v.is_finite() {
+                serde_json::json!(v)
+            } else {
+                serde_json::Value::Null
+            }
+        };
         serde_json::json!({
             "triangles": self.triangles,
             "openings": self.openings,
@@ -118,13 +124,25 @@ pub enum LinkageError {
 
 /// Designs the linkage for `target` (in mm) given its flattening `flat` (one flat position
 /// per target vertex, same faces).
-pub fn linkage_design(target: &TriMesh, flat: &[DVec2], params: &DesignParams, monitor: &Monitor) -> Result<LinkageDesign, LinkageError> {
+pub fn linkage_design(
+    target: &TriMesh,
+    flat: &[DVec2],
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<LinkageDesign, LinkageError> {
     let mut timings = LinkageTimings::default();
     monitor.check()?;
     monitor.report(Stage::Lattice, 0.0, None, None);
     let start = Instant::now();
     let locator = FlatLocator::new(target, flat)?;
-    let lattice = triangle_lattice(target, flat, &locator, params.triangles_target, params.lattice_rotation_deg, monitor)?;
+    let lattice = triangle_lattice(
+        target,
+        flat,
+        &locator,
+        params.triangles_target,
+        params.lattice_rotation_deg,
+        monitor,
+    )?;
     let kagome = kagome_linkage(&lattice)?;
     timings.lattice_s = start.elapsed().as_secs_f64();
 
@@ -137,11 +155,25 @@ pub fn linkage_design(target: &TriMesh, flat: &[DVec2], params: &DesignParams, m
 
     let start = Instant::now();
     let diagonal = target.bbox_diagonal();
-    let (deployed, report_3d) = deployed_positions(&kagome, &initial, &surface, diagonal, &params.solver, monitor)?;
+    let (deployed, report_3d) = deployed_positions(
+        &kagome,
+        &initial,
+        &surface,
+        diagonal,
+        &params.solver,
+        monitor,
+    )?;
     timings.optimize_3d_s = start.elapsed().as_secs_f64();
 
     let start = Instant::now();
-    let (rest, report_2d) = rest_positions(&kagome, &lattice, &deployed, params.pre_open, &params.solver, monitor)?;
+    let (rest, report_2d) = rest_positions(
+        &kagome,
+        &lattice,
+        &deployed,
+        params.pre_open,
+        &params.solver,
+        monitor,
+    )?;
     timings.optimize_2d_s = start.elapsed().as_secs_f64();
 
     let mean_edge = mean_edge_length(&deployed, &kagome.triangles);
@@ -158,7 +190,11 @@ pub fn linkage_design(target: &TriMesh, flat: &[DVec2], params: &DesignParams, m
         iterations_3d: report_3d.iterations,
         converged_3d: report_3d.converged,
         energy_3d: report_3d.phases.last().map_or(0.0, |r| r.energy_final),
-        accelerations_rejected_3d: report_3d.phases.iter().map(|r| r.accelerations_rejected).sum(),
+        accelerations_rejected_3d: report_3d
+            .phases
+            .iter()
+            .map(|r| r.accelerations_rejected)
+            .sum(),
         rest_spacing: report_2d.spacing,
         side_min: report_2d.side_min,
         side_max: report_2d.side_max,
@@ -178,5 +214,12 @@ pub fn linkage_design(target: &TriMesh, flat: &[DVec2], params: &DesignParams, m
         anchors: kagome.anchors,
         seams: Vec::new(),
     };
-    Ok(LinkageDesign { linkage, lattice, timings, optimize_3d: report_3d, rest_2d: report_2d, quality })
+    Ok(LinkageDesign {
+        linkage,
+        lattice,
+        timings,
+        optimize_3d: report_3d,
+        rest_2d: report_2d,
+        quality,
+    })
 }

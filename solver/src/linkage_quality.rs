@@ -13,7 +13,11 @@ pub fn mean_edge_length(positions: &[DVec3], triangles: &[[usize; 3]]) -> f64 {
             sum += (positions[t[k]] - positions[t[(k + 1) % 3]]).length();
         }
     }
-    if triangles.is_empty() { 0.0 } else { sum / (3 * triangles.len()) as f64 }
+    if triangles.is_empty() {
+        0.0
+    } else {
+        sum / (3 * triangles.len()) as f64
+    }
 }
 
 /// Max over triangles of (longest - shortest side) / mean side.
@@ -24,7 +28,11 @@ pub fn equilateral_error(positions: &[DVec3], triangles: &[[usize; 3]]) -> f64 {
             let s = [0, 1, 2].map(|k| (positions[t[k]] - positions[t[(k + 1) % 3]]).length());
             let (lo, hi) = (s[0].min(s[1]).min(s[2]), s[0].max(s[1]).max(s[2]));
             let mean = (s[0] + s[1] + s[2]) / 3.0;
-            if mean > 0.0 { (hi - lo) / mean } else { f64::INFINITY }
+            if mean > 0.0 {
+                (hi - lo) / mean
+            } else {
+                f64::INFINITY
+            }
         })
         .fold(0.0, f64::max)
 }
@@ -38,16 +46,34 @@ pub fn cocircularity_error(positions: &[DVec3], openings: &[Vec<usize>], mean_ed
             let mean = o.iter().map(|&v| positions[v]).sum::<DVec3>() / o.len() as f64;
             let pts: Vec<DVec3> = o.iter().map(|&v| positions[v] - mean).collect();
             let q = circle_projection(&pts, 3);
-            pts.iter().zip(&q).map(|(a, b)| (*a - *b).length()).fold(0.0, f64::max)
+            pts.iter()
+                .zip(&q)
+                .map(|(a, b)| (*a - *b).length())
+                .fold(0.0, f64::max)
         })
         .fold(0.0, f64::max);
-    if mean_edge > 0.0 { worst / mean_edge } else { f64::INFINITY }
+    if mean_edge > 0.0 {
+        worst / mean_edge
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// Max distance of a vertex from the surface over the surface's bounding-box diagonal.
-pub fn surface_distance_relative(positions: &[DVec3], surface: &SurfaceIndex, bbox_diagonal: f64) -> f64 {
-    let worst = positions.iter().map(|&p| surface.distance(p)).fold(0.0, f64::max);
-    if bbox_diagonal > 0.0 { worst / bbox_diagonal } else { f64::INFINITY }
+pub fn surface_distance_relative(
+    positions: &[DVec3],
+    surface: &SurfaceIndex,
+    bbox_diagonal: f64,
+) -> f64 {
+    let worst = positions
+        .iter()
+        .map(|&p| surface.distance(p))
+        .fold(0.0, f64::max);
+    if bbox_diagonal > 0.0 {
+        worst / bbox_diagonal
+    } else {
+        f64::INFINITY
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -71,9 +97,16 @@ pub fn coverage_spacings(target_points: &[DVec3], linkage_points: &[DVec3], spac
     let tree = RTree::bulk_load(linkage_points.iter().map(|&p| IndexedPoint(p)).collect());
     let worst = target_points
         .iter()
-        .map(|p| tree.nearest_neighbor(p.to_array()).map_or(f64::INFINITY, |q| (q.0 - *p).length()))
+        .map(|p| {
+            tree.nearest_neighbor(p.to_array())
+                .map_or(f64::INFINITY, |q| (q.0 - *p).length())
+        })
         .fold(0.0, f64::max);
-    if spacing > 0.0 { worst / spacing } else { f64::INFINITY }
+    if spacing > 0.0 {
+        worst / spacing
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// Max over triangle edges of |rest length - deployed length| / deployed length.
@@ -84,7 +117,11 @@ pub fn rest_edge_error(rest: &[DVec2], deployed: &[DVec3], triangles: &[[usize; 
             let (a, b) = (t[k], t[(k + 1) % 3]);
             let d = (deployed[a] - deployed[b]).length();
             let r = (rest[a] - rest[b]).length();
-            worst = worst.max(if d > 0.0 { (r - d).abs() / d } else { f64::INFINITY });
+            worst = worst.max(if d > 0.0 {
+                (r - d).abs() / d
+            } else {
+                f64::INFINITY
+            });
         }
     }
     worst
@@ -128,7 +165,10 @@ pub fn interiors_overlap(p: [DVec2; 3], q: [DVec2; 3], tolerance: f64) -> bool {
             }
             // Outward normal of a ccw triangle; the triangle lies at signed distance <= 0.
             let n = DVec2::new(edge.y, -edge.x) / len;
-            let min_other = other.iter().map(|&v| n.dot(v - a)).fold(f64::INFINITY, f64::min);
+            let min_other = other
+                .iter()
+                .map(|&v| n.dot(v - a))
+                .fold(f64::INFINITY, f64::min);
             if min_other >= -tolerance {
                 return false;
             }
@@ -140,7 +180,14 @@ pub fn interiors_overlap(p: [DVec2; 3], q: [DVec2; 3], tolerance: f64) -> bool {
 /// Number of pairs of rest triangles whose interiors overlap, over all pairs (an R-tree over
 /// all triangles finds the candidates, not only the linkage neighbours).
 pub fn overlapping_pairs(rest: &[DVec2], triangles: &[[usize; 3]], tolerance: f64) -> usize {
-    let items: Vec<FlatTriangle> = triangles.iter().enumerate().map(|(index, t)| FlatTriangle { corners: t.map(|v| rest[v]), index }).collect();
+    let items: Vec<FlatTriangle> = triangles
+        .iter()
+        .enumerate()
+        .map(|(index, t)| FlatTriangle {
+            corners: t.map(|v| rest[v]),
+            index,
+        })
+        .collect();
     let tree = RTree::bulk_load(items.clone());
     let mut count = 0;
     for t in &items {
@@ -162,7 +209,11 @@ mod tests {
         let a = [DVec2::ZERO, DVec2::X, DVec2::Y];
         let touching = [DVec2::X, DVec2::new(1.0, 1.0), DVec2::Y];
         let shared_corner = [DVec2::X, DVec2::new(2.0, 0.0), DVec2::new(1.5, 1.0)];
-        let through = [DVec2::new(0.2, 0.2), DVec2::new(2.0, 0.2), DVec2::new(0.2, 2.0)];
+        let through = [
+            DVec2::new(0.2, 0.2),
+            DVec2::new(2.0, 0.2),
+            DVec2::new(0.2, 2.0),
+        ];
         assert!(!interiors_overlap(a, touching, 1e-12));
         assert!(!interiors_overlap(a, shared_corner, 1e-12));
         assert!(interiors_overlap(a, through, 1e-12));

@@ -2,10 +2,14 @@
 
 use crate::closest_point::SurfaceIndex;
 use crate::kagome::Kagome;
-use crate::linkage_quality::{cocircularity_error, equilateral_error, mean_edge_length, surface_distance_relative};
+use crate::linkage_quality::{
+    cocircularity_error, equilateral_error, mean_edge_length, surface_distance_relative,
+};
 use crate::params::SolverParams;
 use crate::progress::{Cancelled, Monitor, Stage};
-use crate::projective::{ConstraintSet, Projection, ProjectiveSolver, SolveOptions, SolveReport, SolverError};
+use crate::projective::{
+    ConstraintSet, Projection, ProjectiveSolver, SolveOptions, SolveReport, SolverError,
+};
 use glam::DVec3;
 
 /// Targets of the deployed state (section 2 step 7 of the design brief).
@@ -57,7 +61,10 @@ pub fn deployed_positions(
 ) -> Result<(Vec<DVec3>, Optimize3dReport), Optimize3dError> {
     let n = kagome.n_vertices();
     if initial.len() != n {
-        return Err(Optimize3dError::Positions { expected: n, got: initial.len() });
+        return Err(Optimize3dError::Positions {
+            expected: n,
+            got: initial.len(),
+        });
     }
     let mut cs = ConstraintSet::new();
     for o in &kagome.openings {
@@ -65,7 +72,13 @@ pub fn deployed_positions(
     }
     for t in &kagome.triangles {
         let [a, b, c] = t.map(|v| initial[v]);
-        cs.push(Projection::Equilateral { normal: (b - a).cross(c - a) }, params.weight_equilateral, t);
+        cs.push(
+            Projection::Equilateral {
+                normal: (b - a).cross(c - a),
+            },
+            params.weight_equilateral,
+            t,
+        );
     }
     for v in 0..n {
         cs.push(Projection::ClosestOnSurface, params.weight_surface, &[v]);
@@ -79,16 +92,42 @@ pub fn deployed_positions(
         stage: Stage::Optimize3d,
     };
     let mut phases = vec![solver.solve(&mut x, &options, monitor)?];
-    let positions = |x: &[f64]| -> Vec<DVec3> { x.chunks_exact(3).map(|c| DVec3::new(c[0], c[1], c[2])).collect() };
+    let positions = |x: &[f64]| -> Vec<DVec3> {
+        x.chunks_exact(3)
+            .map(|c| DVec3::new(c[0], c[1], c[2]))
+            .collect()
+    };
     let mut p = positions(&x);
     let mut surface_distance = surface_distance_relative(&p, surface, bbox_diagonal);
     if surface_distance > 0.5 * SURFACE_DISTANCE_MAX {
-        solver.reweight(|proj| if matches!(proj, Projection::ClosestOnSurface) { 100.0 } else { 1.0 })?;
+        solver.reweight(|proj| {
+            if matches!(proj, Projection::ClosestOnSurface) {
+                100.0
+            } else {
+                1.0
+            }
+        })?;
         phases.push(solver.solve(&mut x, &options, monitor)?);
         p = positions(&x);
         surface_distance = surface_distance_relative(&p, surface, bbox_diagonal);
     }
-    let mean_edge = mean_edge_length(&p, &kagome.triangles);
+    let mut mean_edge = mean_edge_length(&p, &kagome.triangles);
+    // Where the surface has negative Gaussian curvature the openings trade circularity for
+    // closeness to the surface; a last phase with the expansion term ten times stronger
+    // restores the co-circularity target when needed.
+    if cocircularity_error(&p, &kagome.openings, mean_edge) > 0.5 * COCIRCULARITY_ERROR_MAX {
+        solver.reweight(|proj| {
+            if matches!(proj, Projection::Circle) {
+                10.0
+            } else {
+                1.0
+            }
+        })?;
+        phases.push(solver.solve(&mut x, &options, monitor)?);
+        p = positions(&x);
+        surface_distance = surface_distance_relative(&p, surface, bbox_diagonal);
+        mean_edge = mean_edge_length(&p, &kagome.triangles);
+    }
     let report = Optimize3dReport {
         iterations: phases.iter().map(|r| r.iterations).sum(),
         converged: phases.last().is_some_and(|r| r.converged),

@@ -70,7 +70,11 @@ pub struct RepairParams {
 
 impl Default for RepairParams {
     fn default() -> Self {
-        Self { enabled: true, epsilon: 0.05, iterations_max: 200 }
+        Self {
+            enabled: true,
+            epsilon: 0.05,
+            iterations_max: 200,
+        }
     }
 }
 
@@ -110,7 +114,11 @@ pub struct OperationColours {
 
 impl Default for OperationColours {
     fn default() -> Self {
-        Self { cut: "#ff0000".into(), score: "#0000ff".into(), engrave: "#000000".into() }
+        Self {
+            cut: "#ff0000".into(),
+            score: "#0000ff".into(),
+            engrave: "#000000".into(),
+        }
     }
 }
 
@@ -189,14 +197,27 @@ pub struct ParamError {
     pub reason: String,
 }
 
-fn require(ok: bool, field: &'static str, reason: impl FnOnce() -> String) -> Result<(), ParamError> {
-    if ok { Ok(()) } else { Err(ParamError { field, reason: reason() }) }
+fn require(
+    ok: bool,
+    field: &'static str,
+    reason: impl FnOnce() -> String,
+) -> Result<(), ParamError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ParamError {
+            field,
+            reason: reason(),
+        })
+    }
 }
 
 fn finite_in(value: f64, lo: f64, hi: f64, field: &'static str) -> Result<(), ParamError> {
-    require(value.is_finite() && value >= lo && value <= hi, field, || {
-        format!("must be a number between {lo} and {hi}, got {value}")
-    })
+    require(
+        value.is_finite() && value >= lo && value <= hi,
+        field,
+        || format!("must be a number between {lo} and {hi}, got {value}"),
+    )
 }
 
 /// Limits shared by the command line and the API.
@@ -214,46 +235,99 @@ impl DesignParams {
         require(
             (TRIANGLES_TARGET_MIN..=TRIANGLES_TARGET_MAX).contains(&self.triangles_target),
             "triangles_target",
-            || format!("must be between {TRIANGLES_TARGET_MIN} and {TRIANGLES_TARGET_MAX}, got {}", self.triangles_target),
+            || {
+                format!(
+                    "must be between {TRIANGLES_TARGET_MIN} and {TRIANGLES_TARGET_MAX}, got {}",
+                    self.triangles_target
+                )
+            },
         )?;
-        finite_in(self.lattice_rotation_deg, -360.0, 360.0, "lattice_rotation_deg")?;
-        require(self.scale.is_finite() && self.scale > 0.0, "scale", || format!("must be a positive number, got {}", self.scale))?;
+        finite_in(
+            self.lattice_rotation_deg,
+            -360.0,
+            360.0,
+            "lattice_rotation_deg",
+        )?;
+        require(self.scale.is_finite() && self.scale > 0.0, "scale", || {
+            format!("must be a positive number, got {}", self.scale)
+        })?;
         require(
-            self.scale_ratio_max.is_finite() && self.scale_ratio_max > 1.0 && self.scale_ratio_max < 2.0,
+            self.scale_ratio_max.is_finite()
+                && self.scale_ratio_max > 1.0
+                && self.scale_ratio_max < 2.0,
             "scale_ratio_max",
-            || format!("must be greater than 1 and less than 2 (the linkage expands at most twofold), got {}", self.scale_ratio_max),
+            || {
+                format!(
+                    "must be greater than 1 and less than 2 (the linkage expands at most twofold), got {}",
+                    self.scale_ratio_max
+                )
+            },
         )?;
         finite_in(self.repair.epsilon, 0.0, 10.0, "repair.epsilon")?;
-        require((1..=100_000).contains(&self.repair.iterations_max), "repair.iterations_max", || {
-            format!("must be between 1 and 100000, got {}", self.repair.iterations_max)
-        })?;
+        require(
+            (1..=100_000).contains(&self.repair.iterations_max),
+            "repair.iterations_max",
+            || {
+                format!(
+                    "must be between 1 and 100000, got {}",
+                    self.repair.iterations_max
+                )
+            },
+        )?;
         finite_in(self.pre_open, 0.0, 1.0, "pre_open")?;
         for (value, field) in [
             (self.solver.iterations_max_3d, "solver.iterations_max_3d"),
             (self.solver.iterations_max_2d, "solver.iterations_max_2d"),
-            (self.solver.iterations_max_simulation, "solver.iterations_max_simulation"),
+            (
+                self.solver.iterations_max_simulation,
+                "solver.iterations_max_simulation",
+            ),
         ] {
-            require((1..=100_000).contains(&value), field, || format!("must be between 1 and 100000, got {value}"))?;
+            require((1..=100_000).contains(&value), field, || {
+                format!("must be between 1 and 100000, got {value}")
+            })?;
         }
         require(
-            self.solver.tolerance.is_finite() && self.solver.tolerance > 0.0 && self.solver.tolerance < 1.0,
+            self.solver.tolerance.is_finite()
+                && self.solver.tolerance > 0.0
+                && self.solver.tolerance < 1.0,
             "solver.tolerance",
-            || format!("must be between 0 and 1 (exclusive), got {}", self.solver.tolerance),
+            || {
+                format!(
+                    "must be between 0 and 1 (exclusive), got {}",
+                    self.solver.tolerance
+                )
+            },
         )?;
         for (value, field) in [
             (self.solver.weight_expand, "solver.weight_expand"),
             (self.solver.weight_equilateral, "solver.weight_equilateral"),
             (self.solver.weight_surface, "solver.weight_surface"),
         ] {
-            require(value.is_finite() && value > 0.0 && value <= 1e6, field, || {
-                format!("must be a positive number up to 1e6, got {value}")
-            })?;
+            require(
+                value.is_finite() && value > 0.0 && value <= 1e6,
+                field,
+                || format!("must be a positive number up to 1e6, got {value}"),
+            )?;
         }
         let fab = &self.fabrication;
-        finite_in(fab.hinge_width_mm, 0.01, 100.0, "fabrication.hinge_width_mm")?;
+        finite_in(
+            fab.hinge_width_mm,
+            0.01,
+            100.0,
+            "fabrication.hinge_width_mm",
+        )?;
         finite_in(fab.kerf_mm, 0.0, 10.0, "fabrication.kerf_mm")?;
-        finite_in(fab.hole_diameter_mm, 0.01, 100.0, "fabrication.hole_diameter_mm")?;
-        for (value, field) in [(fab.sheet_size_mm[0], "fabrication.sheet_size_mm[0]"), (fab.sheet_size_mm[1], "fabrication.sheet_size_mm[1]")] {
+        finite_in(
+            fab.hole_diameter_mm,
+            0.01,
+            100.0,
+            "fabrication.hole_diameter_mm",
+        )?;
+        for (value, field) in [
+            (fab.sheet_size_mm[0], "fabrication.sheet_size_mm[0]"),
+            (fab.sheet_size_mm[1], "fabrication.sheet_size_mm[1]"),
+        ] {
             finite_in(value, 1.0, 100_000.0, field)?;
         }
         for (colour, field) in [
@@ -261,9 +335,13 @@ impl DesignParams {
             (&fab.colours.score, "fabrication.colours.score"),
             (&fab.colours.engrave, "fabrication.colours.engrave"),
         ] {
-            require(is_hex_colour(colour), field, || format!("must be a colour like #ff0000, got {colour:?}"))?;
+            require(is_hex_colour(colour), field, || {
+                format!("must be a colour like #ff0000, got {colour:?}")
+            })?;
         }
-        require(self.faces_max >= 1, "faces_max", || "must be at least 1".into())?;
+        require(self.faces_max >= 1, "faces_max", || {
+            "must be at least 1".into()
+        })?;
         Ok(())
     }
 }

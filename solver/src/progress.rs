@@ -68,15 +68,33 @@ impl<'a> Monitor<'a> {
     pub fn silent() -> Monitor<'static> {
         static NEVER: AtomicBool = AtomicBool::new(false);
         fn ignore(_: &Progress) {}
-        Monitor { callback: &ignore, cancel: &NEVER }
+        Monitor {
+            callback: &ignore,
+            cancel: &NEVER,
+        }
     }
 
-    pub fn report(&self, stage: Stage, fraction: f64, iteration: Option<usize>, residual: Option<f64>) {
-        (self.callback)(&Progress { stage, fraction: fraction.clamp(0.0, 1.0), iteration, residual });
+    pub fn report(
+        &self,
+        stage: Stage,
+        fraction: f64,
+        iteration: Option<usize>,
+        residual: Option<f64>,
+    ) {
+        (self.callback)(&Progress {
+            stage,
+            fraction: fraction.clamp(0.0, 1.0),
+            iteration,
+            residual,
+        });
     }
 
     /// Fails with `Cancelled` once the flag is set.
     pub fn check(&self) -> Result<(), Cancelled> {
-        if self.cancel.load(Ordering::Relaxed) { Err(Cancelled) } else { Ok(()) }
+        if self.cancel.load(Ordering::Relaxed) {
+            Err(Cancelled)
+        } else {
+            Ok(())
+        }
     }
 }

@@ -12,7 +12,9 @@ use crate::closest_point::SurfaceIndex;
 use crate::progress::{Cancelled, Monitor, Stage};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::linalg::cholesky::{LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky};
+use faer::sparse::linalg::cholesky::{
+    LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+};
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Conj, Mat, Par, Side};
 use glam::{DMat3, DVec2, DVec3};
@@ -54,13 +56,18 @@ impl Projection {
 
     /// Shape constraints act on mean-centred vertices; point constraints on absolute positions.
     fn is_centred(&self) -> bool {
-        !matches!(self, Projection::Closeness { .. } | Projection::ClosestOnSurface)
+        !matches!(
+            self,
+            Projection::Closeness { .. } | Projection::ClosestOnSurface
+        )
     }
 
     fn arity_ok(&self, k: usize) -> bool {
         match self {
             Projection::Circle => k >= 3,
-            Projection::Equilateral { .. } | Projection::RigidTriangle { .. } | Projection::HingeAngle { .. } => k == 3,
+            Projection::Equilateral { .. }
+            | Projection::RigidTriangle { .. }
+            | Projection::HingeAngle { .. } => k == 3,
             Projection::Closeness { .. } | Projection::ClosestOnSurface => k == 1,
         }
     }
@@ -71,18 +78,35 @@ impl Projection {
 pub enum SolverError {
     #[error("points have dimension {dim}; the solver handles 2 or 3")]
     Dimension { dim: usize },
-    #[error("constraint {constraint} refers to vertex {vertex}, but there are only {n_points} points")]
-    VertexOutOfRange { constraint: usize, vertex: usize, n_points: usize },
+    #[error(
+        "constraint {constraint} refers to vertex {vertex}, but there are only {n_points} points"
+    )]
+    VertexOutOfRange {
+        constraint: usize,
+        vertex: usize,
+        n_points: usize,
+    },
     #[error("constraint {constraint} ({kind}) cannot take {got} vertices")]
-    Arity { constraint: usize, kind: &'static str, got: usize },
+    Arity {
+        constraint: usize,
+        kind: &'static str,
+        got: usize,
+    },
     #[error("constraint {constraint} has weight {weight}; weights must be positive and finite")]
     Weight { constraint: usize, weight: f64 },
     #[error("constraint {constraint} ({kind}) is only defined for 2D points")]
-    NeedsPlane { constraint: usize, kind: &'static str },
+    NeedsPlane {
+        constraint: usize,
+        kind: &'static str,
+    },
     #[error("constraint {constraint} needs a surface, but the solver was given none")]
     NoSurface { constraint: usize },
     #[error("expected {expected} coordinates ({n_points} points), got {got}")]
-    PositionsLength { expected: usize, got: usize, n_points: usize },
+    PositionsLength {
+        expected: usize,
+        got: usize,
+        n_points: usize,
+    },
     #[error("coordinate {index} of the initial positions is not a finite number")]
     NonFinite { index: usize },
     #[error("the global matrix could not be factored ({reason}); some points may be unconstrained")]
@@ -102,7 +126,12 @@ pub struct ConstraintSet {
 
 impl ConstraintSet {
     pub fn new() -> Self {
-        Self { projections: Vec::new(), weights: Vec::new(), offsets: vec![0], indices: Vec::new() }
+        Self {
+            projections: Vec::new(),
+            weights: Vec::new(),
+            offsets: vec![0],
+            indices: Vec::new(),
+        }
     }
 
     /// Appends a constraint; its index is the number of constraints before it.
@@ -185,7 +214,12 @@ pub struct ProjectiveSolver<'s> {
 
 impl<'s> ProjectiveSolver<'s> {
     /// Checks the constraints, assembles the global matrix, and factors it (symbolic then numeric).
-    pub fn new(dim: usize, n_points: usize, constraints: ConstraintSet, surface: Option<&'s SurfaceIndex>) -> Result<Self, SolverError> {
+    pub fn new(
+        dim: usize,
+        n_points: usize,
+        constraints: ConstraintSet,
+        surface: Option<&'s SurfaceIndex>,
+    ) -> Result<Self, SolverError> {
         if dim != 2 && dim != 3 {
             return Err(SolverError::Dimension { dim });
         }
@@ -193,17 +227,36 @@ impl<'s> ProjectiveSolver<'s> {
             let p = constraints.projection(c);
             let verts = constraints.vertices(c);
             if !p.arity_ok(verts.len()) {
-                return Err(SolverError::Arity { constraint: c, kind: p.name(), got: verts.len() });
+                return Err(SolverError::Arity {
+                    constraint: c,
+                    kind: p.name(),
+                    got: verts.len(),
+                });
             }
             if let Some(&vertex) = verts.iter().find(|&&v| v >= n_points) {
-                return Err(SolverError::VertexOutOfRange { constraint: c, vertex, n_points });
+                return Err(SolverError::VertexOutOfRange {
+                    constraint: c,
+                    vertex,
+                    n_points,
+                });
             }
             let w = constraints.weight(c);
             if !(w.is_finite() && w > 0.0) {
-                return Err(SolverError::Weight { constraint: c, weight: w });
+                return Err(SolverError::Weight {
+                    constraint: c,
+                    weight: w,
+                });
             }
-            if dim != 2 && matches!(p, Projection::RigidTriangle { .. } | Projection::HingeAngle { .. }) {
-                return Err(SolverError::NeedsPlane { constraint: c, kind: p.name() });
+            if dim != 2
+                && matches!(
+                    p,
+                    Projection::RigidTriangle { .. } | Projection::HingeAngle { .. }
+                )
+            {
+                return Err(SolverError::NeedsPlane {
+                    constraint: c,
+                    kind: p.name(),
+                });
             }
             if surface.is_none() && matches!(p, Projection::ClosestOnSurface) {
                 return Err(SolverError::NoSurface { constraint: c });
@@ -212,8 +265,15 @@ impl<'s> ProjectiveSolver<'s> {
         let (_, max_diag) = global_matrix(n_points, &constraints, 0.0)?;
         let proximal = 1e-9 * max_diag.max(1e-300);
         let (a, _) = global_matrix(n_points, &constraints, proximal)?;
-        let symbolic = factorize_symbolic_cholesky(a.symbolic(), Side::Lower, SymmetricOrdering::Amd, Default::default())
-            .map_err(|e| SolverError::Factorization { reason: format!("{e:?}") })?;
+        let symbolic = factorize_symbolic_cholesky(
+            a.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .map_err(|e| SolverError::Factorization {
+            reason: format!("{e:?}"),
+        })?;
         let solve_scratch = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(dim, Par::Seq));
         let projected = vec![0.0; constraints.indices.len() * dim];
         let mut solver = Self {
@@ -234,7 +294,10 @@ impl<'s> ProjectiveSolver<'s> {
 
     fn factor_numeric(&mut self, a: &SparseColMat<usize, f64>) -> Result<(), SolverError> {
         self.factor = vec![0.0; self.symbolic.len_val()];
-        let mut scratch = MemBuffer::new(self.symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()));
+        let mut scratch = MemBuffer::new(
+            self.symbolic
+                .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+        );
         self.symbolic
             .factorize_numeric_llt(
                 &mut self.factor,
@@ -245,7 +308,9 @@ impl<'s> ProjectiveSolver<'s> {
                 MemStack::new(&mut scratch),
                 Default::default(),
             )
-            .map_err(|e| SolverError::Factorization { reason: format!("{e:?}") })?;
+            .map_err(|e| SolverError::Factorization {
+                reason: format!("{e:?}"),
+            })?;
         Ok(())
     }
 
@@ -256,7 +321,10 @@ impl<'s> ProjectiveSolver<'s> {
             let f = factor(&self.constraints.projections[c]);
             let w = self.constraints.weights[c] * f;
             if !(w.is_finite() && w > 0.0) {
-                return Err(SolverError::Weight { constraint: c, weight: w });
+                return Err(SolverError::Weight {
+                    constraint: c,
+                    weight: w,
+                });
             }
             self.constraints.weights[c] = w;
         }
@@ -306,7 +374,15 @@ impl<'s> ProjectiveSolver<'s> {
                 for c in first..end {
                     let (o0, o1) = (cs.offsets[c], cs.offsets[c + 1]);
                     let slot = &mut out[(o0 - base) * dim..(o1 - base) * dim];
-                    energy += cs.weights[c] * project(&cs.projections[c], &cs.indices[o0..o1], x, dim, surface, slot);
+                    energy += cs.weights[c]
+                        * project(
+                            &cs.projections[c],
+                            &cs.indices[o0..o1],
+                            x,
+                            dim,
+                            surface,
+                            slot,
+                        );
                 }
                 energy
             })
@@ -353,10 +429,19 @@ impl<'s> ProjectiveSolver<'s> {
     }
 
     /// Runs local/global iterations from `x` (updated in place, `dim` numbers per point).
-    pub fn solve(&mut self, x: &mut [f64], options: &SolveOptions, monitor: &Monitor) -> Result<SolveReport, SolverError> {
+    pub fn solve(
+        &mut self,
+        x: &mut [f64],
+        options: &SolveOptions,
+        monitor: &Monitor,
+    ) -> Result<SolveReport, SolverError> {
         let expected = self.n_points * self.dim;
         if x.len() != expected {
-            return Err(SolverError::PositionsLength { expected, got: x.len(), n_points: self.n_points });
+            return Err(SolverError::PositionsLength {
+                expected,
+                got: x.len(),
+                n_points: self.n_points,
+            });
         }
         if let Some(index) = x.iter().position(|v| !v.is_finite()) {
             return Err(SolverError::NonFinite { index });
@@ -423,13 +508,23 @@ impl<'s> ProjectiveSolver<'s> {
                 candidate.copy_from_slice(&g);
                 new_energy = self.local_step(&candidate);
             }
-            let change = candidate.iter().zip(x.iter()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / scale;
+            let change = candidate
+                .iter()
+                .zip(x.iter())
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+                / scale;
             x.copy_from_slice(&candidate);
             energy = new_energy;
             report.iterations = it;
             report.relative_change = change;
             report.energies.push(energy);
-            monitor.report(options.stage, it as f64 / options.iterations_max as f64, Some(it), Some(energy));
+            monitor.report(
+                options.stage,
+                it as f64 / options.iterations_max as f64,
+                Some(it),
+                Some(energy),
+            );
             if change < options.tolerance {
                 report.converged = true;
                 break;
@@ -472,7 +567,11 @@ fn anderson_coefficients(d_f: &[Vec<f64>], f: &[f64]) -> Option<Vec<f64>> {
 }
 
 /// The lower triangle of sum_c w_c A_c^T A_c + proximal I, and its largest diagonal entry.
-fn global_matrix(n_points: usize, cs: &ConstraintSet, proximal: f64) -> Result<(SparseColMat<usize, f64>, f64), SolverError> {
+fn global_matrix(
+    n_points: usize,
+    cs: &ConstraintSet,
+    proximal: f64,
+) -> Result<(SparseColMat<usize, f64>, f64), SolverError> {
     let mut triplets = Vec::with_capacity(cs.indices.len() * 4 + n_points);
     let mut diag = vec![proximal; n_points];
     for c in 0..cs.len() {
@@ -493,13 +592,20 @@ fn global_matrix(n_points: usize, cs: &ConstraintSet, proximal: f64) -> Result<(
     }
     let max_diag = diag.iter().copied().fold(0.0, f64::max);
     triplets.extend(diag.iter().enumerate().map(|(v, &d)| Triplet::new(v, v, d)));
-    let a = SparseColMat::try_new_from_triplets(n_points, n_points, &triplets)
-        .map_err(|e| SolverError::Factorization { reason: format!("{e:?}") })?;
+    let a = SparseColMat::try_new_from_triplets(n_points, n_points, &triplets).map_err(|e| {
+        SolverError::Factorization {
+            reason: format!("{e:?}"),
+        }
+    })?;
     Ok((a, max_diag))
 }
 
 fn point(x: &[f64], dim: usize, v: usize) -> DVec3 {
-    if dim == 2 { DVec3::new(x[2 * v], x[2 * v + 1], 0.0) } else { DVec3::new(x[3 * v], x[3 * v + 1], x[3 * v + 2]) }
+    if dim == 2 {
+        DVec3::new(x[2 * v], x[2 * v + 1], 0.0)
+    } else {
+        DVec3::new(x[3 * v], x[3 * v + 1], x[3 * v + 2])
+    }
 }
 
 fn bbox_diagonal(x: &[f64], dim: usize) -> f64 {
@@ -518,7 +624,14 @@ fn bbox_diagonal(x: &[f64], dim: usize) -> f64 {
 
 /// Writes the projection of one constraint into `out` (`dim` numbers per vertex) and returns
 /// its unweighted squared distance |A x_c - P(x_c)|^2.
-fn project(p: &Projection, verts: &[usize], x: &[f64], dim: usize, surface: Option<&SurfaceIndex>, out: &mut [f64]) -> f64 {
+fn project(
+    p: &Projection,
+    verts: &[usize],
+    x: &[f64],
+    dim: usize,
+    surface: Option<&SurfaceIndex>,
+    out: &mut [f64],
+) -> f64 {
     let k = verts.len();
     let write = |out: &mut [f64], j: usize, q: DVec3| {
         out[j * dim] = q.x;
@@ -530,8 +643,16 @@ fn project(p: &Projection, verts: &[usize], x: &[f64], dim: usize, surface: Opti
     if !p.is_centred() {
         let xv = point(x, dim, verts[0]);
         let q = match p {
-            Projection::Closeness { target } => if dim == 2 { DVec3::new(target.x, target.y, 0.0) } else { *target },
-            _ => surface.and_then(|s| s.closest_point(xv)).map_or(xv, |s| s.point),
+            Projection::Closeness { target } => {
+                if dim == 2 {
+                    DVec3::new(target.x, target.y, 0.0)
+                } else {
+                    *target
+                }
+            }
+            _ => surface
+                .and_then(|s| s.closest_point(xv))
+                .map_or(xv, |s| s.point),
         };
         write(out, 0, q);
         return (xv - q).length_squared();
@@ -570,7 +691,11 @@ fn project(p: &Projection, verts: &[usize], x: &[f64], dim: usize, surface: Opti
                 c += r[j].x * pts[j].x + r[j].y * pts[j].y;
                 s += r[j].x * pts[j].y - r[j].y * pts[j].x;
             }
-            let rot = if s == 0.0 && c == 0.0 { DVec2::X } else { DVec2::new(c, s).normalize() };
+            let rot = if s == 0.0 && c == 0.0 {
+                DVec2::X
+            } else {
+                DVec2::new(c, s).normalize()
+            };
             for j in 0..3 {
                 let q = rot.rotate(r[j]);
                 let q = DVec3::new(q.x, q.y, 0.0);
@@ -613,7 +738,10 @@ pub fn circle_projection(pts: &[DVec3], dim: usize) -> Vec<DVec3> {
         newell.normalize()
     };
     let (e1, e2) = plane_basis(n);
-    let uv: Vec<DVec2> = pts.iter().map(|p| DVec2::new(p.dot(e1), p.dot(e2))).collect();
+    let uv: Vec<DVec2> = pts
+        .iter()
+        .map(|p| DVec2::new(p.dot(e1), p.dot(e2)))
+        .collect();
     // Kasa: minimise sum (u^2 + v^2 + D u + E v + F)^2 over D, E, F.
     let mut m = DMat3::ZERO;
     let mut b = DVec3::ZERO;
@@ -635,7 +763,11 @@ pub fn circle_projection(pts: &[DVec3], dim: usize) -> Vec<DVec3> {
     uv.iter()
         .map(|q| {
             let d = *q - centre;
-            let on = if d.length_squared() > 0.0 { centre + d.normalize() * r } else { centre + DVec2::X * r };
+            let on = if d.length_squared() > 0.0 {
+                centre + d.normalize() * r
+            } else {
+                centre + DVec2::X * r
+            };
             e1 * on.x + e2 * on.y
         })
         .collect()
@@ -646,7 +778,11 @@ pub fn circle_projection(pts: &[DVec3], dim: usize) -> Vec<DVec3> {
 /// centred triangle splits orthogonally into a ccw part alpha w^k and a cw part beta w^-k
 /// (w = exp(2 pi i / 3)); the ccw part is the projection.
 pub fn equilateral_projection(pts: [DVec3; 3], n_ref: DVec3) -> [DVec3; 3] {
-    let n_ref = if n_ref.length_squared() > 0.0 { n_ref.normalize() } else { DVec3::Z };
+    let n_ref = if n_ref.length_squared() > 0.0 {
+        n_ref.normalize()
+    } else {
+        DVec3::Z
+    };
     let own = (pts[1] - pts[0]).cross(pts[2] - pts[0]);
     let n = if own.length_squared() > 1e-24 * (pts[1] - pts[0]).length_squared().powi(2) {
         let own = own.normalize();
@@ -705,7 +841,11 @@ mod tests {
 
     #[test]
     fn equilateral_projection_is_exact_on_equilateral_and_unmirrors() {
-        let tri = [DVec3::new(1.0, 0.0, 0.0), DVec3::new(-0.5, 0.75f64.sqrt(), 0.0), DVec3::new(-0.5, -0.75f64.sqrt(), 0.0)];
+        let tri = [
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(-0.5, 0.75f64.sqrt(), 0.0),
+            DVec3::new(-0.5, -0.75f64.sqrt(), 0.0),
+        ];
         let q = equilateral_projection(tri, DVec3::Z);
         for j in 0..3 {
             assert!((q[j] - tri[j]).length() < 1e-14);
@@ -716,11 +856,19 @@ mod tests {
         let n = (q[1] - q[0]).cross(q[2] - q[0]);
         assert!(n.z >= 0.0);
         // A tilted, distorted triangle projects to an equilateral triangle.
-        let t = [DVec3::new(0.9, 0.1, 0.3), DVec3::new(-0.4, 0.8, -0.1), DVec3::new(-0.5, -0.9, -0.2)];
+        let t = [
+            DVec3::new(0.9, 0.1, 0.3),
+            DVec3::new(-0.4, 0.8, -0.1),
+            DVec3::new(-0.5, -0.9, -0.2),
+        ];
         let mean = (t[0] + t[1] + t[2]) / 3.0;
         let t = [t[0] - mean, t[1] - mean, t[2] - mean];
         let q = equilateral_projection(t, DVec3::Z);
-        let sides = [(q[0] - q[1]).length(), (q[1] - q[2]).length(), (q[2] - q[0]).length()];
+        let sides = [
+            (q[0] - q[1]).length(),
+            (q[1] - q[2]).length(),
+            (q[2] - q[0]).length(),
+        ];
         assert!((sides[0] - sides[1]).abs() < 1e-12 && (sides[1] - sides[2]).abs() < 1e-12);
     }
 
@@ -744,15 +892,52 @@ mod tests {
     fn global_matrix_sums_duplicates() {
         // Two closeness constraints on one point: the solve must find their weighted mean.
         let mut cs = ConstraintSet::new();
-        cs.push(Projection::Closeness { target: DVec3::new(1.0, 0.0, 0.0) }, 1.0, &[0]);
-        cs.push(Projection::Closeness { target: DVec3::new(4.0, 3.0, 0.0) }, 2.0, &[0]);
-        cs.push(Projection::Equilateral { normal: DVec3::Z }, 1.0, &[0, 1, 2]);
-        cs.push(Projection::Equilateral { normal: DVec3::Z }, 1.0, &[0, 1, 2]);
-        cs.push(Projection::Closeness { target: DVec3::new(0.0, 2.0, 0.0) }, 1.0, &[1]);
-        cs.push(Projection::Closeness { target: DVec3::new(0.0, -2.0, 0.0) }, 1.0, &[2]);
+        cs.push(
+            Projection::Closeness {
+                target: DVec3::new(1.0, 0.0, 0.0),
+            },
+            1.0,
+            &[0],
+        );
+        cs.push(
+            Projection::Closeness {
+                target: DVec3::new(4.0, 3.0, 0.0),
+            },
+            2.0,
+            &[0],
+        );
+        cs.push(
+            Projection::Equilateral { normal: DVec3::Z },
+            1.0,
+            &[0, 1, 2],
+        );
+        cs.push(
+            Projection::Equilateral { normal: DVec3::Z },
+            1.0,
+            &[0, 1, 2],
+        );
+        cs.push(
+            Projection::Closeness {
+                target: DVec3::new(0.0, 2.0, 0.0),
+            },
+            1.0,
+            &[1],
+        );
+        cs.push(
+            Projection::Closeness {
+                target: DVec3::new(0.0, -2.0, 0.0),
+            },
+            1.0,
+            &[2],
+        );
         let mut solver = ProjectiveSolver::new(2, 3, cs, None).unwrap();
         let mut x = vec![0.0, 0.0, 0.1, 1.0, -0.1, -1.0];
-        let opts = SolveOptions { iterations_max: 2000, tolerance: 1e-13, anderson_history: 0, stage: Stage::Optimize2d };
+        let opts = SolveOptions {
+            iterations_max: 2000,
+            tolerance: 1e-13,
+            anderson_history: 0,
+            stage: Stage::Optimize2d,
+        };
         let rep = solver.solve(&mut x, &opts, &Monitor::silent()).unwrap();
         assert!(rep.converged);
         // At the optimum the gradient of the point terms balances the shape terms.

@@ -5,7 +5,9 @@ use crate::lattice::Lattice;
 use crate::linkage_quality::{mirrored_triangles, overlapping_pairs, rest_edge_error};
 use crate::params::SolverParams;
 use crate::progress::{Cancelled, Monitor, Stage};
-use crate::projective::{ConstraintSet, Projection, ProjectiveSolver, SolveOptions, SolveReport, SolverError};
+use crate::projective::{
+    ConstraintSet, Projection, ProjectiveSolver, SolveOptions, SolveReport, SolverError,
+};
 use glam::{DVec2, DVec3};
 
 /// Largest relative difference between rest and deployed edge lengths accepted.
@@ -50,11 +52,25 @@ pub enum Rest2dError {
 
 /// Mean deployed side of every triangle.
 fn triangle_sides(kagome: &Kagome, deployed: &[DVec3]) -> Vec<f64> {
-    kagome.triangles.iter().map(|t| (0..3).map(|k| (deployed[t[k]] - deployed[t[(k + 1) % 3]]).length()).sum::<f64>() / 3.0).collect()
+    kagome
+        .triangles
+        .iter()
+        .map(|t| {
+            (0..3)
+                .map(|k| (deployed[t[k]] - deployed[t[(k + 1) % 3]]).length())
+                .sum::<f64>()
+                / 3.0
+        })
+        .collect()
 }
 
 /// The rotating-triangle initial guess (design brief section 2 step 8) and its spacing H.
-pub fn rest_initial_guess(kagome: &Kagome, lattice: &Lattice, deployed: &[DVec3], pre_open: f64) -> Result<(Vec<DVec2>, f64, f64, f64), Rest2dError> {
+pub fn rest_initial_guess(
+    kagome: &Kagome,
+    lattice: &Lattice,
+    deployed: &[DVec3],
+    pre_open: f64,
+) -> Result<(Vec<DVec2>, f64, f64, f64), Rest2dError> {
     let sides = triangle_sides(kagome, deployed);
     let side_min = sides.iter().copied().fold(f64::INFINITY, f64::min);
     let side_max = sides.iter().copied().fold(0.0, f64::max);
@@ -80,7 +96,11 @@ pub fn rest_initial_guess(kagome: &Kagome, lattice: &Lattice, deployed: &[DVec3]
             count[v] += 1;
         }
     }
-    let guess = sum.iter().zip(&count).map(|(s, &c)| if c > 0 { *s / c as f64 } else { *s }).collect();
+    let guess = sum
+        .iter()
+        .zip(&count)
+        .map(|(s, &c)| if c > 0 { *s / c as f64 } else { *s })
+        .collect();
     Ok((guess, spacing, side_min, side_max))
 }
 
@@ -106,19 +126,41 @@ pub fn rest_positions(
 ) -> Result<(Vec<DVec2>, Rest2dReport), Rest2dError> {
     let n = kagome.n_vertices();
     if deployed.len() != n {
-        return Err(Rest2dError::Positions { expected: n, got: deployed.len() });
+        return Err(Rest2dError::Positions {
+            expected: n,
+            got: deployed.len(),
+        });
     }
-    let (guess, spacing, side_min, side_max) = rest_initial_guess(kagome, lattice, deployed, pre_open)?;
+    let (guess, spacing, side_min, side_max) =
+        rest_initial_guess(kagome, lattice, deployed, pre_open)?;
     let mut cs = ConstraintSet::new();
     for t in &kagome.triangles {
         let l = |a: usize, b: usize| (deployed[t[a]] - deployed[t[b]]).length();
-        cs.push(Projection::RigidTriangle { reference: flat_reference(l(0, 1), l(1, 2), l(2, 0)) }, WEIGHT_RIGID, t);
+        cs.push(
+            Projection::RigidTriangle {
+                reference: flat_reference(l(0, 1), l(1, 2), l(2, 0)),
+            },
+            WEIGHT_RIGID,
+            t,
+        );
     }
     for g in &kagome.hinge_gaps {
-        cs.push(Projection::HingeAngle { min_angle: HINGE_ANGLE_MIN }, WEIGHT_HINGE, g);
+        cs.push(
+            Projection::HingeAngle {
+                min_angle: HINGE_ANGLE_MIN,
+            },
+            WEIGHT_HINGE,
+            g,
+        );
     }
     for (v, p) in guess.iter().enumerate() {
-        cs.push(Projection::Closeness { target: p.extend(0.0) }, WEIGHT_CLOSENESS, &[v]);
+        cs.push(
+            Projection::Closeness {
+                target: p.extend(0.0),
+            },
+            WEIGHT_CLOSENESS,
+            &[v],
+        );
     }
     let mut solver = ProjectiveSolver::new(2, n, cs, None)?;
     let mut x: Vec<f64> = guess.iter().flat_map(|p| p.to_array()).collect();
@@ -129,7 +171,8 @@ pub fn rest_positions(
         stage: Stage::Optimize2d,
     };
     let mut phases = vec![solver.solve(&mut x, &options, monitor)?];
-    let to_points = |x: &[f64]| -> Vec<DVec2> { x.chunks_exact(2).map(|c| DVec2::new(c[0], c[1])).collect() };
+    let to_points =
+        |x: &[f64]| -> Vec<DVec2> { x.chunks_exact(2).map(|c| DVec2::new(c[0], c[1])).collect() };
     let mut rest = to_points(&x);
     if rest_edge_error(&rest, deployed, &kagome.triangles) > 0.5 * REST_EDGE_ERROR_MAX {
         solver.retarget_closeness(&x);

@@ -27,7 +27,11 @@ pub fn unit_disk(rings: usize) -> (Vec<DVec2>, Vec<[usize; 3]>) {
         let (s_in, s_out) = (ring_start[k - 1], ring_start[k]);
         let (mut i, mut o) = (0usize, 0usize);
         while i < n_in || o < n_out {
-            let angle_in = if n_in == 1 { f64::INFINITY } else { (i as f64 + 0.5) / n_in as f64 };
+            let angle_in = if n_in == 1 {
+                f64::INFINITY
+            } else {
+                (i as f64 + 0.5) / n_in as f64
+            };
             let angle_out = (o as f64 + 0.5) / n_out as f64;
             let inner = s_in + i % n_in;
             let outer = s_out + o % n_out;
@@ -74,7 +78,12 @@ pub fn sphere_cap(radius: f64, half_angle: f64, rings: usize) -> TriMesh {
             let rho = p.length();
             let theta = rho * half_angle;
             let phi = p.y.atan2(p.x);
-            radius * DVec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos())
+            radius
+                * DVec3::new(
+                    theta.sin() * phi.cos(),
+                    theta.sin() * phi.sin(),
+                    theta.cos(),
+                )
         })
         .collect();
     TriMesh::new(positions, faces)
@@ -82,12 +91,16 @@ pub fn sphere_cap(radius: f64, half_angle: f64, rings: usize) -> TriMesh {
 
 /// The paraboloid dome z = height (1 - (r / radius)^2) over a disk of `radius`.
 pub fn paraboloid_dome(radius: f64, height: f64, rings: usize) -> TriMesh {
-    height_field(rings, radius, |x, y| height * (1.0 - (x * x + y * y) / (radius * radius)))
+    height_field(rings, radius, |x, y| {
+        height * (1.0 - (x * x + y * y) / (radius * radius))
+    })
 }
 
 /// The saddle z = (x^2 - y^2) / (2 curvature_radius) over a disk of `radius`; H = 0 at the centre.
 pub fn saddle(radius: f64, curvature_radius: f64, rings: usize) -> TriMesh {
-    height_field(rings, radius, |x, y| (x * x - y * y) / (2.0 * curvature_radius))
+    height_field(rings, radius, |x, y| {
+        (x * x - y * y) / (2.0 * curvature_radius)
+    })
 }
 
 /// Two Gaussian bumps on an elongated dome: positive mean curvature everywhere for the
@@ -101,7 +114,8 @@ pub fn two_bump_dome(length: f64, rings: usize) -> TriMesh {
             let (x, y) = (p.x * a, p.y * b);
             let base = 1.0 - (p.x * p.x + p.y * p.y);
             let bump = |cx: f64| (-((x - cx).powi(2) + y * y) / (0.08 * length * length)).exp();
-            let z = 0.18 * length * base + 0.08 * length * (bump(-0.22 * length) + bump(0.22 * length)) * base;
+            let z = 0.18 * length * base
+                + 0.08 * length * (bump(-0.22 * length) + bump(0.22 * length)) * base;
             DVec3::new(x, y, z)
         })
         .collect();
@@ -145,7 +159,11 @@ pub fn enneper_patch(r: f64, rings: usize) -> TriMesh {
         .iter()
         .map(|p| {
             let (u, v) = (p.x * r, p.y * r);
-            DVec3::new(u - u * u * u / 3.0 + u * v * v, v - v * v * v / 3.0 + u * u * v, u * u - v * v)
+            DVec3::new(
+                u - u * u * u / 3.0 + u * v * v,
+                v - v * v * v / 3.0 + u * u * v,
+                u * u - v * v,
+            )
         })
         .collect();
     TriMesh::new(positions, faces)

@@ -29,31 +29,143 @@ fn shallow_dome() -> (TriMesh, Vec<DVec2>) {
 fn sphere_cap_60() -> (TriMesh, Vec<DVec2>) {
     let r = 100.0;
     let mesh = surfaces::sphere_cap(r, PI / 3.0, 20);
-    let flat = mesh.positions.iter().map(|p| p.truncate() * (r / (r + p.z))).collect();
+    let flat = mesh
+        .positions
+        .iter()
+        .map(|p| p.truncate() * (r / (r + p.z)))
+        .collect();
     (mesh, flat)
 }
 
-/// The elongated two-bump dome (length 200 mm) flattened by its xy projection.
+/// A least-squares conformal map (Levy et al. 2002) with two boundary vertices pinned: the
+/// energy E_D(u) + E_D(v) - Area(u, v) with the cotan Dirichlet energy. The xy projection of
+/// the elongated two-bump dome is far from conformal, so the test flattens it with this until
+/// the BFF stage is merged.
+fn conformal_flattening(mesh: &TriMesh) -> Vec<DVec2> {
+    use faer::Side;
+    use faer::linalg::solvers::SolveCore;
+    use faer::sparse::{SparseColMat, Triplet};
+    let n = mesh.n_vertices();
+    let topo = solver::topology::topology(mesh).unwrap();
+    let boundary = &topo.boundary_loops[0];
+    let pins = [boundary[0], boundary[boundary.len() / 2]];
+    // Unknowns: u of the free vertices, then v.
+    let mut free_index = vec![usize::MAX; n];
+    let mut n_free = 0;
+    for v in 0..n {
+        if !pins.contains(&v) {
+            free_index[v] = n_free;
+            n_free += 1;
+        }
+    }
+    let pinned = |v: usize| mesh.positions[v].truncate();
+    let mut triplets = Vec::new();
+    let mut rhs = vec![0.0; 2 * n_free];
+    // Adds q * z_i z_j (symmetrised) to the quadratic form, z_k = coordinate c_k of vertex v_k.
+    let mut add = |(vi, ci): (usize, usize), (vj, cj): (usize, usize), q: f64| {
+        for ((va, ca), (vb, cb)) in [((vi, ci), (vj, cj)), ((vj, cj), (vi, ci))] {
+            let row = free_index[va];
+            if row == usize::MAX {
+                continue;
+            }
+            let r = row + ca * n_free;
+            if free_index[vb] == usize::MAX {
+                let p = pinned(vb);
+                rhs[r] -= 0.5 * q * if cb == 0 { p.x } else { p.y };
+            } else {
+                triplets.push(Triplet::new(r, free_index[vb] + cb * n_free, 0.5 * q));
+            }
+        }
+    };
+    for &[a, b, c] in &mesh.faces {
+        for (i, j, k) in [(a, b, c), (b, c, a), (c, a, b)] {
+            let (pi, pj, pk) = (mesh.positions[i], mesh.positions[j], mesh.positions[k]);
+            let cot = (pi - pk).dot(pj - pk) / (pi - pk).cross(pj - pk).length();
+            // Dirichlet energy: (cot / 4) (z_i - z_j)^2 per corner, for u and for v.
+            let w = 0.25 * cot;
+            for coord in 0..2 {
+                add((i, coord), (i, coord), w);
+                add((j, coord), (j, coord), w);
+                add((i, coord), (j, coord), -2.0 * w);
+            }
+        }
+    }
+    for w in 0..boundary.len() {
+        let (i, j) = (boundary[w], boundary[(w + 1) % boundary.len()]);
+        // -Area: -0.5 (u_i v_j - u_j v_i).
+        add((i, 0), (j, 1), -0.5);
+        add((j, 0), (i, 1), 0.5);
+    }
+    let matrix =
+        SparseColMat::<usize, f64>::try_new_from_triplets(2 * n_free, 2 * n_free, &triplets)
+            .unwrap();
+    let llt = matrix.sp_cholesky(Side::Lower).unwrap();
+    let mut sol = faer::Mat::<f64>::from_fn(2 * n_free, 1, |i, _| rhs[i]);
+    llt.solve_in_place_with_conj(faer::Conj::No, sol.as_mut());
+    (0..n)
+        .map(|v| {
+            if free_index[v] == usize::MAX {
+                pinned(v)
+            } else {
+                DVec2::new(sol[(free_index[v], 0)], sol[(free_index[v] + n_free, 0)])
+            }
+        })
+        .collect()
+}
+
+/// The elongated two-bump dome (length 200 mm) at half its height, with a least-squares
+/// conformal flattening. At full height its conformal scale ratio (free boundary) exceeds the
+/// factor 2 the linkage can expand, which the rest stage rightly rejects.
 fn two_bump() -> (TriMesh, Vec<DVec2>) {
-    let mesh = surfaces::two_bump_dome(200.0, 20);
-    let flat = mesh.positions.iter().map(|p| p.truncate()).collect();
+    let mut mesh = surfaces::two_bump_dome(200.0, 20);
+    for p in &mut mesh.positions {
+        p.z *= 0.5;
+    }
+    let flat = conformal_flattening(&mesh);
     (mesh, flat)
 }
 
 fn params(triangles: usize) -> DesignParams {
-    DesignParams { triangles_target: triangles, ..DesignParams::default() }
+    DesignParams {
+        triangles_target: triangles,
+        ..DesignParams::default()
+    }
 }
 
 fn check_quality(name: &str, design: &LinkageDesign, target: usize) {
     let q = &design.quality;
     println!("{name}: {:?}", q);
     let count_error = (q.triangles as f64 - target as f64).abs() / target as f64;
-    assert!(count_error < 0.03, "{name}: {} triangles for a target of {target}", q.triangles);
-    assert!(q.equilateral_error < EQUILATERAL_ERROR_MAX, "{name}: equilateral error {}", q.equilateral_error);
-    assert!(q.cocircularity_error < COCIRCULARITY_ERROR_MAX, "{name}: co-circularity {}", q.cocircularity_error);
-    assert!(q.surface_distance < SURFACE_DISTANCE_MAX, "{name}: surface distance {}", q.surface_distance);
-    assert!(q.coverage_spacings < 2.0, "{name}: coverage {}", q.coverage_spacings);
-    assert!(q.rest_edge_error < REST_EDGE_ERROR_MAX, "{name}: rest edge error {}", q.rest_edge_error);
+    assert!(
+        count_error < 0.03,
+        "{name}: {} triangles for a target of {target}",
+        q.triangles
+    );
+    assert!(
+        q.equilateral_error < EQUILATERAL_ERROR_MAX,
+        "{name}: equilateral error {}",
+        q.equilateral_error
+    );
+    assert!(
+        q.cocircularity_error < COCIRCULARITY_ERROR_MAX,
+        "{name}: co-circularity {}",
+        q.cocircularity_error
+    );
+    assert!(
+        q.surface_distance < SURFACE_DISTANCE_MAX,
+        "{name}: surface distance {}",
+        q.surface_distance
+    );
+    assert!(
+        q.coverage_spacings < 2.0,
+        "{name}: coverage {}",
+        q.coverage_spacings
+    );
+    assert!(
+        q.rest_edge_error < REST_EDGE_ERROR_MAX,
+        "{name}: rest edge error {}",
+        q.rest_edge_error
+    );
     assert_eq!(q.overlapping_pairs, 0, "{name}: overlapping rest triangles");
     assert_eq!(q.mirrored, 0, "{name}: mirrored rest triangles");
     // Combinatorial invariants: every vertex in one or two triangles, anchors are the single ones.
@@ -76,6 +188,22 @@ fn check_quality(name: &str, design: &LinkageDesign, target: usize) {
 }
 
 #[test]
+fn conformal_flattening_of_a_sphere_cap_matches_stereographic_shape() {
+    // Sanity check of the test's own flattening: the flat map of a cap is a disk, so the
+    // boundary lies on a circle around its centroid.
+    let mesh = surfaces::sphere_cap(100.0, PI / 3.0, 12);
+    let flat = conformal_flattening(&mesh);
+    let topo = solver::topology::topology(&mesh).unwrap();
+    let ring: Vec<DVec2> = topo.boundary_loops[0].iter().map(|&v| flat[v]).collect();
+    let centre = ring.iter().copied().sum::<DVec2>() / ring.len() as f64;
+    let radii: Vec<f64> = ring.iter().map(|p| (*p - centre).length()).collect();
+    let (lo, hi) = radii.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &r| {
+        (lo.min(r), hi.max(r))
+    });
+    assert!((hi - lo) / hi < 0.02, "boundary radii from {lo} to {hi}");
+}
+
+#[test]
 fn shallow_dome_meets_every_target() {
     let (mesh, flat) = shallow_dome();
     let design = linkage_design(&mesh, &flat, &params(800), &Monitor::silent()).unwrap();
@@ -85,17 +213,32 @@ fn shallow_dome_meets_every_target() {
 #[test]
 fn sphere_cap_meets_every_target_and_is_deterministic() {
     let (mesh, flat) = sphere_cap_60();
-    let p = DesignParams { lattice_rotation_deg: 10.0, ..params(1200) };
+    let p = DesignParams {
+        lattice_rotation_deg: 10.0,
+        ..params(1200)
+    };
     let a = linkage_design(&mesh, &flat, &p, &Monitor::silent()).unwrap();
     check_quality("sphere cap", &a, 1200);
     let b = linkage_design(&mesh, &flat, &p, &Monitor::silent()).unwrap();
-    assert_eq!(linkage_json_bytes(&a.linkage), linkage_json_bytes(&b.linkage));
+    assert_eq!(
+        linkage_json_bytes(&a.linkage),
+        linkage_json_bytes(&b.linkage)
+    );
 }
 
 #[test]
 fn two_bump_dome_meets_every_target() {
     let (mesh, flat) = two_bump();
-    let design = linkage_design(&mesh, &flat, &DesignParams { pre_open: 0.2, ..params(1000) }, &Monitor::silent()).unwrap();
+    let design = linkage_design(
+        &mesh,
+        &flat,
+        &DesignParams {
+            pre_open: 0.2,
+            ..params(1000)
+        },
+        &Monitor::silent(),
+    )
+    .unwrap();
     check_quality("two-bump dome", &design, 1000);
 }
 
@@ -112,20 +255,38 @@ fn plain_local_global_energy_never_increases() {
     let mut cs = ConstraintSet::new();
     for t in &kagome.triangles {
         let [a, b, c] = t.map(|v| initial[v]);
-        cs.push(Projection::Equilateral { normal: (b - a).cross(c - a) }, 100.0, t);
+        cs.push(
+            Projection::Equilateral {
+                normal: (b - a).cross(c - a),
+            },
+            100.0,
+            t,
+        );
     }
     for v in 0..kagome.n_vertices() {
         cs.push(Projection::ClosestOnSurface, 1.0, &[v]);
     }
     // Perturb the start so there is something to decrease.
-    let mut x: Vec<f64> = initial.iter().enumerate().flat_map(|(i, p)| (*p + DVec3::splat(((i * 7919) % 13) as f64 * 0.05)).to_array()).collect();
+    let mut x: Vec<f64> = initial
+        .iter()
+        .enumerate()
+        .flat_map(|(i, p)| (*p + DVec3::splat(((i * 7919) % 13) as f64 * 0.05)).to_array())
+        .collect();
     let mut solver = ProjectiveSolver::new(3, kagome.n_vertices(), cs, Some(&surface)).unwrap();
-    let opts = SolveOptions { iterations_max: 200, tolerance: 1e-12, anderson_history: 0, stage: Stage::Optimize3d };
+    let opts = SolveOptions {
+        iterations_max: 200,
+        tolerance: 1e-12,
+        anderson_history: 0,
+        stage: Stage::Optimize3d,
+    };
     let report = solver.solve(&mut x, &opts, &Monitor::silent()).unwrap();
     assert!(report.energies.len() > 10);
     let mut previous = report.energy_initial;
     for &e in &report.energies {
-        assert!(e <= previous * (1.0 + 1e-12) + 1e-18, "energy rose from {previous} to {e}");
+        assert!(
+            e <= previous * (1.0 + 1e-12) + 1e-18,
+            "energy rose from {previous} to {e}"
+        );
         previous = e;
     }
     assert!(report.energy_final < 0.01 * report.energy_initial);
@@ -147,7 +308,13 @@ fn anderson_acceleration_needs_fewer_iterations() {
         }
         for t in &kagome.triangles {
             let [a, b, c] = t.map(|v| initial[v]);
-            cs.push(Projection::Equilateral { normal: (b - a).cross(c - a) }, 100.0, t);
+            cs.push(
+                Projection::Equilateral {
+                    normal: (b - a).cross(c - a),
+                },
+                100.0,
+                t,
+            );
         }
         for v in 0..kagome.n_vertices() {
             cs.push(Projection::ClosestOnSurface, 1.0, &[v]);
@@ -157,14 +324,30 @@ fn anderson_acceleration_needs_fewer_iterations() {
     let x0: Vec<f64> = initial.iter().flat_map(|p| p.to_array()).collect();
     let run = |history: usize| {
         let mut x = x0.clone();
-        let opts = SolveOptions { iterations_max: 600, tolerance: 1e-9, anderson_history: history, stage: Stage::Optimize3d };
+        let opts = SolveOptions {
+            iterations_max: 600,
+            tolerance: 1e-9,
+            anderson_history: history,
+            stage: Stage::Optimize3d,
+        };
         build().solve(&mut x, &opts, &Monitor::silent()).unwrap()
     };
     let plain = run(0);
     let accelerated = run(6);
-    println!("plain: {} iterations, energy {}; anderson: {} iterations, energy {}", plain.iterations, plain.energy_final, accelerated.iterations, accelerated.energy_final);
+    println!(
+        "plain: {} iterations, energy {}; anderson: {} iterations, energy {}",
+        plain.iterations, plain.energy_final, accelerated.iterations, accelerated.energy_final
+    );
     // The accelerated solver is never above the plain one's energy when it stops, and the
     // first iteration where it reaches the plain final energy comes well before the plain end.
-    let reach = accelerated.energies.iter().position(|&e| e <= plain.energy_final * (1.0 + 1e-6)).map_or(usize::MAX, |i| i + 1);
-    assert!(reach < plain.iterations / 2, "anderson reached the plain energy at {reach}, plain took {}", plain.iterations);
+    let reach = accelerated
+        .energies
+        .iter()
+        .position(|&e| e <= plain.energy_final * (1.0 + 1e-6))
+        .map_or(usize::MAX, |i| i + 1);
+    assert!(
+        reach < plain.iterations / 2,
+        "anderson reached the plain energy at {reach}, plain took {}",
+        plain.iterations
+    );
 }
