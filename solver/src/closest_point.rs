@@ -9,15 +9,27 @@ use rstar::{AABB, PointDistance, RTree, RTreeObject};
 struct IndexedTriangle {
     corners: [DVec3; 3],
     face: usize,
+    /// Kept because the tree asks for leaf envelopes in every query.
+    envelope: AABB<[f64; 3]>,
+}
+
+impl IndexedTriangle {
+    fn new(corners: [DVec3; 3], face: usize) -> Self {
+        let [a, b, c] = corners;
+        let envelope = AABB::from_corners(a.min(b).min(c).to_array(), a.max(b).max(c).to_array());
+        Self {
+            corners,
+            face,
+            envelope,
+        }
+    }
 }
 
 impl RTreeObject for IndexedTriangle {
     type Envelope = AABB<[f64; 3]>;
 
     fn envelope(&self) -> Self::Envelope {
-        let [a, b, c] = self.corners;
-        let (lo, hi) = (a.min(b).min(c), a.max(b).max(c));
-        AABB::from_corners(lo.to_array(), hi.to_array())
+        self.envelope
     }
 }
 
@@ -39,25 +51,75 @@ pub struct SurfacePoint {
 /// A spatial index over the triangles of a mesh answering exact closest-point queries.
 pub struct SurfaceIndex {
     tree: RTree<IndexedTriangle>,
+    /// Corners of every face (degenerate placeholders for faces that were skipped).
+    corners: Vec<[DVec3; 3]>,
 }
 
 impl SurfaceIndex {
     /// Indexes every face whose corner indices are in range (others cannot be located and are skipped).
     pub fn new(mesh: &TriMesh) -> Self {
         let n = mesh.positions.len();
+        let corners = mesh
+            .faces
+            .iter()
+            .map(|face| {
+                if face.iter().all(|&v| v < n) {
+                    face.map(|v| mesh.positions[v])
+                } else {
+                    [DVec3::splat(f64::INFINITY); 3]
+                }
+            })
+            .collect();
         let triangles = mesh
             .faces
             .iter()
             .enumerate()
             .filter(|(_, face)| face.iter().all(|&v| v < n))
-            .map(|(face, &[a, b, c])| IndexedTriangle {
-                corners: [mesh.positions[a], mesh.positions[b], mesh.positions[c]],
-                face,
+            .map(|(face, &[a, b, c])| {
+                IndexedTriangle::new(
+                    [mesh.positions[a], mesh.positions[b], mesh.positions[c]],
+                    face,
+                )
             })
             .collect();
         Self {
             tree: RTree::bulk_load(triangles),
+            corners,
         }
+    }
+
+    /// The exact closest point, found faster when `hint` is a face near the answer (such as
+    /// the answer for the same vertex one iteration earlier): the distance to the hint bounds
+    /// the search to a small box, and every face meeting that box is checked.
+    pub fn closest_point_near(&self, p: DVec3, hint: usize) -> Option<SurfacePoint> {
+        let Some(&[a, b, c]) = self.corners.get(hint) else {
+            return self.closest_point(p);
+        };
+        let q = closest_point_on_triangle(p, a, b, c);
+        let d = (q - p).length();
+        if !d.is_finite() {
+            return self.closest_point(p);
+        }
+        let r = DVec3::splat(d * (1.0 + 1e-12) + f64::MIN_POSITIVE);
+        let env = AABB::from_corners((p - r).to_array(), (p + r).to_array());
+        let mut best = SurfacePoint {
+            point: q,
+            face: hint,
+        };
+        let mut best_d2 = (q - p).length_squared();
+        for t in self.tree.locate_in_envelope_intersecting(env) {
+            let [a, b, c] = t.corners;
+            let q = closest_point_on_triangle(p, a, b, c);
+            let d2 = (q - p).length_squared();
+            if d2 < best_d2 || (d2 == best_d2 && t.face < best.face) {
+                best = SurfacePoint {
+                    point: q,
+                    face: t.face,
+                };
+                best_d2 = d2;
+            }
+        }
+        Some(best)
     }
 
     /// The exact closest point on the mesh, or `None` for an empty mesh.
@@ -172,6 +234,15 @@ mod tests {
                 let d = index.distance(dir * (1.0 + offset));
                 assert!((d - 0.1).abs() < 2e-3, "distance {d}");
             }
+        }
+        // The hinted search agrees with the plain one from any hint.
+        for hint in [0, 17, mesh.n_faces() - 1, usize::MAX] {
+            let p = DVec3::new(0.1, 0.2, 0.9);
+            let (a, b) = (
+                index.closest_point(p).unwrap(),
+                index.closest_point_near(p, hint).unwrap(),
+            );
+            assert!((a.point - b.point).length() < 1e-14);
         }
         // Brute force agrees with the tree.
         let p = DVec3::new(0.3, -0.2, 1.3);

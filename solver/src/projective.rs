@@ -20,6 +20,7 @@ use faer::{Conj, Mat, Par, Side};
 use glam::{DMat3, DVec2, DVec3};
 use rayon::prelude::*;
 use std::f64::consts::PI;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The feasible set of one constraint.
 #[derive(Clone, Debug, PartialEq)]
@@ -209,6 +210,9 @@ pub struct ProjectiveSolver<'s> {
     solve_scratch: MemBuffer,
     /// Projections of every constraint, `dim` numbers per constraint vertex.
     projected: Vec<f64>,
+    /// Last closest face of every `ClosestOnSurface` constraint (usize::MAX: none yet). Each
+    /// constraint only touches its own slot, and the hint changes the speed, not the answer.
+    surface_hints: Vec<AtomicUsize>,
     rhs: Mat<f64>,
 }
 
@@ -276,6 +280,7 @@ impl<'s> ProjectiveSolver<'s> {
         })?;
         let solve_scratch = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(dim, Par::Seq));
         let projected = vec![0.0; constraints.indices.len() * dim];
+        let n_constraints = constraints.len();
         let mut solver = Self {
             dim,
             n_points,
@@ -286,6 +291,9 @@ impl<'s> ProjectiveSolver<'s> {
             factor: Vec::new(),
             solve_scratch,
             projected,
+            surface_hints: (0..n_constraints)
+                .map(|_| AtomicUsize::new(usize::MAX))
+                .collect(),
             rhs: Mat::zeros(n_points, dim),
         };
         solver.factor_numeric(&a)?;
@@ -353,6 +361,7 @@ impl<'s> ProjectiveSolver<'s> {
         let dim = self.dim;
         let cs = &self.constraints;
         let surface = self.surface;
+        let hints = &self.surface_hints;
         let n = cs.len();
         let mut blocks: Vec<(usize, &mut [f64])> = Vec::with_capacity(n / BLOCK + 1);
         let mut rest: &mut [f64] = &mut self.projected;
@@ -381,6 +390,7 @@ impl<'s> ProjectiveSolver<'s> {
                             x,
                             dim,
                             surface,
+                            &hints[c],
                             slot,
                         );
                 }
@@ -630,6 +640,7 @@ fn project(
     x: &[f64],
     dim: usize,
     surface: Option<&SurfaceIndex>,
+    hint: &AtomicUsize,
     out: &mut [f64],
 ) -> f64 {
     let k = verts.len();
@@ -651,7 +662,8 @@ fn project(
                 }
             }
             _ => surface
-                .and_then(|s| s.closest_point(xv))
+                .and_then(|s| s.closest_point_near(xv, hint.load(Ordering::Relaxed)))
+                .inspect(|s| hint.store(s.face, Ordering::Relaxed))
                 .map_or(xv, |s| s.point),
         };
         write(out, 0, q);
