@@ -77,6 +77,7 @@ mod tests {
         // a scale ratio of exactly 2 between the rim and the pole.
         let mesh = test_obj("hemisphere.obj");
         let v = verdict(&mesh, 1.8);
+        eprintln!("hemisphere.obj: {v:?}");
         assert!((v.ratio - 2.0).abs() < 0.05, "{v:?}");
         assert!(!v.feasible);
         // The pole (the top, where the interior shrinks most) holds the minimum, the rim the maximum.

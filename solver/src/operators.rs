@@ -72,17 +72,21 @@ pub fn cotan_laplacian_block(
 ) -> SparseColMat<usize, f64> {
     let cot = corner_cotangents(mesh);
     let local = |v: usize| local_index.get(v).copied().unwrap_or(NOT_IN_BLOCK);
-    let mut triplets = Vec::with_capacity(12 * mesh.n_faces() + n_local);
+    // The diagonal is summed here so that the triplet sort only sees the off-diagonal entries.
+    let mut diagonal = vec![0.0; n_local];
+    for (k, &d) in diagonal_add.iter().enumerate().take(n_local) {
+        diagonal[k] = d;
+    }
+    let mut triplets = Vec::with_capacity(6 * mesh.n_faces() + n_local);
     for (face, cots) in mesh.faces.iter().zip(&cot) {
         for i in 0..3 {
             let (a, b) = (face[(i + 1) % 3], face[(i + 2) % 3]);
             let w = 0.5 * scale * cots[i];
             let (la, lb) = (local(a), local(b));
-            if la != NOT_IN_BLOCK {
-                triplets.push(Triplet::new(la, la, w));
-            }
-            if lb != NOT_IN_BLOCK {
-                triplets.push(Triplet::new(lb, lb, w));
+            for l in [la, lb] {
+                if let Some(d) = diagonal.get_mut(l) {
+                    *d += w;
+                }
             }
             if la != NOT_IN_BLOCK && lb != NOT_IN_BLOCK {
                 triplets.push(Triplet::new(la, lb, -w));
@@ -90,9 +94,12 @@ pub fn cotan_laplacian_block(
             }
         }
     }
-    for (k, &d) in diagonal_add.iter().enumerate().take(n_local) {
-        triplets.push(Triplet::new(k, k, d));
-    }
+    triplets.extend(
+        diagonal
+            .iter()
+            .enumerate()
+            .map(|(k, &d)| Triplet::new(k, k, d)),
+    );
     // Every index pushed above comes from `local_index` or the diagonal loop, both below
     // `n_local` by the caller's contract, so only allocation failure could make this fail.
     SparseColMat::try_new_from_triplets(n_local, n_local, &triplets)
