@@ -3,6 +3,8 @@
 //! No async, no network, no database: every stage is a plain function with a typed result.
 
 pub mod design;
+pub mod export;
+pub mod kagome_fixture;
 pub mod linkage;
 pub mod mesh;
 pub mod params;

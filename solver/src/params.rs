@@ -268,7 +268,8 @@ impl DesignParams {
     }
 }
 
-fn is_hex_colour(s: &str) -> bool {
+/// Whether `s` is a `#rrggbb` colour.
+pub fn is_hex_colour(s: &str) -> bool {
     s.len() == 7 && s.starts_with('#') && s[1..].chars().all(|c| c.is_ascii_hexdigit())
 }
 

@@ -1,0 +1,82 @@
+//! `pattern.svg`: the cut pattern at 1:1 in millimetres, one group per laser operation.
+//!
+//! Written by hand: the format needed is a handful of fixed elements, and writing it
+//! directly keeps the output byte-identical and free of a dependency.
+
+use super::pattern::{ClosedPath, Pattern, cut_pattern};
+use super::{ExportError, format_mm};
+use crate::linkage::Linkage;
+use crate::params::{FabricationParams, OperationColours};
+use std::fmt::Write;
+
+/// Stroke width of every cut and score path: a hairline, which laser drivers read as "vector cut".
+pub const HAIRLINE_MM: f64 = 0.01;
+
+/// `pattern.svg` of the linkage's rest state: one SVG document holding the single sheet.
+pub fn pattern_svg_bytes(linkage: &Linkage, fab: &FabricationParams) -> Result<Vec<u8>, ExportError> {
+    Ok(svg_of_pattern(&cut_pattern(linkage, fab)?, &fab.colours).into_bytes())
+}
+
+/// The SVG text of an already computed pattern. SVG's y axis points down, so y is flipped
+/// (never mirrored: the pattern reads as in the rest state).
+pub fn svg_of_pattern(pattern: &Pattern, colours: &OperationColours) -> String {
+    let (w, h) = (format_mm(pattern.width_mm), format_mm(pattern.height_mm));
+    let mut out = String::new();
+    let flip = |p: glam::DVec2| (format_mm(p.x), format_mm(pattern.height_mm - p.y));
+    // Writing to a String cannot fail, so the fmt::Results below are discarded deliberately.
+    let _ = writeln!(out, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(out, r#"<svg xmlns="http://www.w3.org/2000/svg" version="1.1" width="{w}mm" height="{h}mm" viewBox="0 0 {w} {h}">"#);
+    let stroke = |id: &str, colour: &str| {
+        format!(r#"<g id="{id}" fill="none" stroke="{colour}" stroke-width="{HAIRLINE_MM}" stroke-linejoin="round">"#)
+    };
+    let write_paths = |out: &mut String, paths: &[ClosedPath]| {
+        for path in paths {
+            let mut d = String::new();
+            let Some(first) = path.vertices.first() else { continue };
+            let (x, y) = flip(first.point);
+            let _ = write!(d, "M {x} {y}");
+            let n = path.vertices.len();
+            for (i, seg) in path.segments().enumerate() {
+                let closing = i + 1 == n;
+                match seg.arc_centre_radius() {
+                    Some((_, r)) => {
+                        let (x, y) = flip(seg.end);
+                        let large = u8::from(seg.sweep().abs() > std::f64::consts::PI);
+                        let sweep = u8::from(seg.bulge > 0.0);
+                        let r = format_mm(r);
+                        let _ = write!(d, " A {r} {r} 0 {large} {sweep} {x} {y}");
+                    }
+                    None if !closing => {
+                        let (x, y) = flip(seg.end);
+                        let _ = write!(d, " L {x} {y}");
+                    }
+                    None => {}
+                }
+            }
+            let _ = writeln!(out, r#"<path d="{d} Z"/>"#);
+        }
+    };
+    let _ = writeln!(out, "{}", stroke("cut", &colours.cut));
+    write_paths(&mut out, &pattern.cut);
+    for hole in &pattern.holes {
+        let (x, y) = flip(hole.centre);
+        let _ = writeln!(out, r#"<circle cx="{x}" cy="{y}" r="{}"/>"#, format_mm(hole.radius_mm));
+    }
+    let _ = writeln!(out, "</g>");
+    let _ = writeln!(out, "{}", stroke("score", &colours.score));
+    write_paths(&mut out, &pattern.score);
+    let _ = writeln!(out, "</g>");
+    let _ = writeln!(
+        out,
+        r#"<g id="engrave" fill="{}" stroke="none" font-family="sans-serif" text-anchor="middle" dominant-baseline="central">"#,
+        colours.engrave
+    );
+    for label in &pattern.engrave {
+        let (x, y) = flip(label.centre);
+        // Labels are decimal numbers, so they need no XML escaping.
+        let _ = writeln!(out, r#"<text x="{x}" y="{y}" font-size="{}">{}</text>"#, format_mm(label.height_mm), label.text);
+    }
+    let _ = writeln!(out, "</g>");
+    let _ = writeln!(out, "</svg>");
+    out
+}
