@@ -88,8 +88,9 @@ fn parse_path(d: &str, height: f64) -> Vec<Seg> {
             "A" => {
                 let (r, _, _, large, sweep, x, y) = (num(&mut i), num(&mut i), num(&mut i), num(&mut i), num(&mut i), num(&mut i), num(&mut i));
                 let b = up(x, y);
-                // y is flipped, so SVG's positive sweep is counter-clockwise here.
-                let ccw = sweep == 1.0;
+                // SVG's sweep-flag 1 turns towards increasing angles in its y-down frame,
+                // which is clockwise once y points up.
+                let ccw = sweep == 0.0;
                 let half = 0.5 * (b - at).length();
                 let mid = 0.5 * (at + b);
                 let left = (b - at).normalize().perp();
@@ -423,9 +424,21 @@ fn dxf_reads_back_with_layers_units_and_the_svg_geometry() {
         assert_eq!(polylines.len(), svg.cut.len());
         for (poly, path) in polylines.iter().zip(&svg.cut) {
             assert_eq!(poly.len(), path.len());
-            for (v, seg) in poly.iter().zip(path) {
+            for (i, (v, seg)) in poly.iter().zip(path).enumerate() {
                 assert!((DVec2::new(v.x, v.y) - seg.a).length() < 1e-3);
                 assert_eq!(v.bulge != 0.0, seg.arc.is_some());
+                if let Some((centre, radius, ccw)) = seg.arc {
+                    // The DXF bulge (tan of a quarter of the signed sweep) gives the same arc.
+                    let next = &poly[(i + 1) % poly.len()];
+                    let (a, b) = (DVec2::new(v.x, v.y), DVec2::new(next.x, next.y));
+                    let sweep = 4.0 * v.bulge.atan();
+                    let chord = (b - a).length();
+                    let r = chord / (2.0 * (0.5 * sweep).sin().abs());
+                    let to_centre = r * (0.5 * sweep).cos() * (b - a).normalize().perp() * sweep.signum();
+                    assert_eq!(ccw, v.bulge > 0.0);
+                    assert!((r - radius).abs() < 1e-3, "radius {r} vs {radius}");
+                    assert!((0.5 * (a + b) + to_centre - centre).length() < TOL_MM, "arc centres differ");
+                }
             }
         }
         assert_eq!(circles.len(), svg.holes.len());
@@ -472,7 +485,7 @@ fn glb_reads_back_with_meshes_colours_and_the_deploy_animation() {
     }
     // Target 0 moves the deployed state onto the flat rest state on the support plane.
     let lowest = l.vertices_deployed.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
-    let (_, Some(first), _) = reader.read_morph_targets().next().unwrap() else { panic!("no positions in target 0") };
+    let (Some(first), _, _) = reader.read_morph_targets().next().unwrap() else { panic!("no positions in target 0") };
     for (d, q) in first.zip(&l.vertices_deployed) {
         assert!((q.z + d[2] as f64 - lowest).abs() < 1e-3);
     }

@@ -42,7 +42,9 @@ pub fn svg_of_pattern(pattern: &Pattern, colours: &OperationColours) -> String {
                     Some((_, r)) => {
                         let (x, y) = flip(seg.end);
                         let large = u8::from(seg.sweep().abs() > std::f64::consts::PI);
-                        let sweep = u8::from(seg.bulge > 0.0);
+                        // Flipping y reverses the turning sense: a counter-clockwise arc
+                        // (positive bulge) runs towards decreasing SVG angles, sweep-flag 0.
+                        let sweep = u8::from(seg.bulge < 0.0);
                         let r = format_mm(r);
                         let _ = write!(d, " A {r} {r} 0 {large} {sweep} {x} {y}");
                     }
