@@ -163,6 +163,33 @@ fn assert_no_duplicate_segments(paths: &[Vec<Seg>]) {
     }
 }
 
+/// No two cut paths cross or touch, and no path crosses itself (arcs as fine polylines).
+fn assert_paths_simple_and_disjoint(paths: &[Vec<Seg>]) {
+    let polylines: Vec<Vec<DVec2>> = paths.iter().map(|p| p.iter().flat_map(|s| s.sample()).collect()).collect();
+    let cross = |a: DVec2, b: DVec2, c: DVec2, d: DVec2| {
+        let o = |p: DVec2, q: DVec2, r: DVec2| (q - p).perp_dot(r - p);
+        o(a, b, c) * o(a, b, d) < 0.0 && o(c, d, a) * o(c, d, b) < 0.0
+    };
+    let edges: Vec<(usize, usize, DVec2, DVec2)> = polylines
+        .iter()
+        .enumerate()
+        .flat_map(|(i, pl)| (0..pl.len()).map(move |j| (i, j, pl[j], pl[(j + 1) % pl.len()])))
+        .collect();
+    for (x, &(pi, pj, a, b)) in edges.iter().enumerate() {
+        let (lo, hi) = (a.min(b), a.max(b));
+        for &(qi, qj, c, d) in &edges[x + 1..] {
+            if c.max(d).cmplt(lo).any() || c.min(d).cmpgt(hi).any() {
+                continue;
+            }
+            let n = polylines[pi].len();
+            let adjacent = pi == qi && (pj + 1 == qj || (qj + 1) % n == pj);
+            if !adjacent {
+                assert!(!cross(a, b, c, d), "paths {pi} and {qi} cross near {a}");
+            }
+        }
+    }
+}
+
 fn point_in_polygon(p: DVec2, poly: &[DVec2]) -> bool {
     let mut inside = false;
     for i in 0..poly.len() {
@@ -200,8 +227,15 @@ fn ring_svg_paths_are_the_rest_triangles_offset_by_the_kerf() {
     assert!(svg.width <= fab.sheet_size_mm[0] && svg.height <= fab.sheet_size_mm[1]);
     assert_eq!(svg.cut.len(), l.triangles.len());
     let k = 0.5 * fab.kerf_mm;
-    let on_sheet = |v: usize| l.vertices_rest[v] + pattern.offset_mm;
-    for (tri, path) in l.triangles.iter().zip(&svg.cut) {
+    // Every part is its rest triangle moved as a whole (a translation, no rotation).
+    let centre = l.triangles.iter().map(|t| t.map(|v| l.vertices_rest[v])).fold(DVec2::ZERO, |s, c| s + (c[0] + c[1] + c[2]) / 3.0) / l.triangles.len() as f64;
+    for (t, shift) in pattern.part_shift_mm.iter().enumerate() {
+        let c = l.triangles[t].map(|v| l.vertices_rest[v]);
+        let towards = (c[0] + c[1] + c[2]) / 3.0 - centre;
+        assert!(shift.perp_dot(towards).abs() < 1e-9 * (1.0 + towards.length()) && shift.dot(towards) >= 0.0, "triangle {t} moves radially");
+    }
+    for (t, (tri, path)) in l.triangles.iter().zip(&svg.cut).enumerate() {
+        let on_sheet = |v: usize| l.vertices_rest[v] + pattern.part_shift_mm[t] + pattern.offset_mm;
         // Three straight edges on the edge lines pushed out by k, three corner arcs of radius k.
         let arcs: Vec<_> = path.iter().filter_map(|s| s.arc).collect();
         assert_eq!(arcs.len(), 3);
@@ -222,16 +256,18 @@ fn ring_svg_paths_are_the_rest_triangles_offset_by_the_kerf() {
         }
     }
     assert_no_duplicate_segments(&svg.cut);
+    assert_paths_simple_and_disjoint(&svg.cut);
     // One hole per hinge corner, inside its triangle with the material margin.
     let hinges = hinge_count(&l).iter().filter(|&&c| c == 2).count();
     assert_eq!(svg.holes.len(), 2 * hinges);
     for &(_, r) in &svg.holes {
         assert!((r - (0.5 * fab.hole_diameter_mm - k)).abs() < 1e-3);
     }
+    let part_corner = |t: usize, e: usize| l.vertices_rest[l.triangles[t][e % 3]] + pattern.part_shift_mm[t] + pattern.offset_mm;
     for &(c, _) in &svg.holes {
-        let inside = l.triangles.iter().any(|tri| {
+        let inside = (0..l.triangles.len()).any(|t| {
             (0..3).all(|e| {
-                let (a, b) = (on_sheet(tri[e]), on_sheet(tri[(e + 1) % 3]));
+                let (a, b) = (part_corner(t, e), part_corner(t, e + 1));
                 (b - a).normalize().perp_dot(c - a) >= 0.5 * fab.hole_diameter_mm + fab.hinge_width_mm - TOL_MM
             })
         });
@@ -241,8 +277,7 @@ fn ring_svg_paths_are_the_rest_triangles_offset_by_the_kerf() {
     assert_eq!(svg.labels.len(), l.triangles.len());
     for (t, (text, at)) in svg.labels.iter().enumerate() {
         assert_eq!(text, &t.to_string());
-        let tri = l.triangles[t];
-        let centre = (on_sheet(tri[0]) + on_sheet(tri[1]) + on_sheet(tri[2])) / 3.0;
+        let centre = (part_corner(t, 0) + part_corner(t, 1) + part_corner(t, 2)) / 3.0;
         assert!((*at - centre).length() < TOL_MM);
     }
 }
@@ -256,6 +291,7 @@ fn bridge_svg_keeps_a_bridge_at_every_hinge_and_cuts_only_gaps() {
     assert_eq!(svg.cut.len(), l.openings.len() + 1, "one path per opening plus the outline");
     assert!(svg.holes.is_empty());
     assert_no_duplicate_segments(&svg.cut);
+    assert_paths_simple_and_disjoint(&svg.cut);
     let (k, r) = (0.5 * fab.kerf_mm, 0.5 * fab.hinge_width_mm);
     let on_sheet: Vec<DVec2> = l.vertices_rest.iter().map(|&p| p + pattern.offset_mm).collect();
     let count = hinge_count(&l);
@@ -352,9 +388,11 @@ fn closed_rest_state_has_no_gap_for_bridges_but_rings_work() {
     let fab_bridge = FabricationParams { kerf_mm: 0.2, ..fab(JointStyle::Bridge) };
     let svg = parse_svg(&pattern_svg_bytes(&nearly, &fab_bridge).unwrap());
     assert_no_duplicate_segments(&svg.cut);
+    assert_paths_simple_and_disjoint(&svg.cut);
     let svg = parse_svg(&pattern_svg_bytes(&l, &fab(JointStyle::Ring)).unwrap());
     assert_eq!(svg.cut.len(), l.triangles.len());
     assert_no_duplicate_segments(&svg.cut);
+    assert_paths_simple_and_disjoint(&svg.cut);
 }
 
 #[test]

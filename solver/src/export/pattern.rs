@@ -75,6 +75,9 @@ pub struct Pattern {
     pub engrave: Vec<Label>,
     /// Separate pieces of material: 1 sheet piece for bridge joints (per outline), one per triangle for rings.
     pub parts: usize,
+    /// Per triangle, how far it was moved from its rest position before `offset_mm` (ring
+    /// joints spread the separate triangles apart so their cuts never meet; zero for bridges).
+    pub part_shift_mm: Vec<DVec2>,
 }
 
 /// One straight or circular segment of a path, for length, area and extent computations.
@@ -442,6 +445,77 @@ fn label_height(corners: [DVec2; 3], digits: usize) -> f64 {
     1.4 * inradius / (1.0 + (0.6 * digits as f64).powi(2)).sqrt()
 }
 
+/// Smallest distance between two disjoint triangles, or 0 when they overlap or touch.
+fn triangle_clearance(a: [DVec2; 3], b: [DVec2; 3]) -> f64 {
+    let inside = |p: DVec2, t: [DVec2; 3]| (0..3).all(|k| (t[(k + 1) % 3] - t[k]).perp_dot(p - t[k]) > 0.0);
+    let crosses = |p: DVec2, q: DVec2, r: DVec2, s: DVec2| {
+        let o = |a: DVec2, b: DVec2, c: DVec2| (b - a).perp_dot(c - a);
+        o(p, q, r) * o(p, q, s) <= 0.0 && o(r, s, p) * o(r, s, q) <= 0.0
+    };
+    if a.iter().any(|&p| inside(p, b)) || b.iter().any(|&p| inside(p, a)) {
+        return 0.0;
+    }
+    let mut best = f64::INFINITY;
+    for i in 0..3 {
+        for j in 0..3 {
+            let (p, q, r, t) = (a[i], a[(i + 1) % 3], b[j], b[(j + 1) % 3]);
+            if crosses(p, q, r, t) {
+                return 0.0;
+            }
+            let to_segment = |x: DVec2, u: DVec2, v: DVec2| {
+                let h = ((x - u).dot(v - u) / (v - u).length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+                (x - u - h * (v - u)).length()
+            };
+            best = best.min(to_segment(p, r, t)).min(to_segment(r, p, q));
+        }
+    }
+    best
+}
+
+/// Ring joints cut every triangle separately, so neighbours that touch in the rest state
+/// (at hinges, or along whole edges when closed) must be moved apart: every triangle moves
+/// away from the pattern centre in proportion to its distance, which keeps the assembly
+/// order readable. The spread grows until every pair of triangles is `clearance_mm` apart.
+fn ring_part_shifts(linkage: &Linkage, clearance_mm: f64) -> Result<Vec<DVec2>, ExportError> {
+    let rest = &linkage.vertices_rest;
+    let corners: Vec<[DVec2; 3]> = linkage.triangles.iter().map(|t| t.map(|v| rest[v])).collect();
+    let centroids: Vec<DVec2> = corners.iter().map(|c| (c[0] + c[1] + c[2]) / 3.0).collect();
+    let centre = centroids.iter().fold(DVec2::ZERO, |s, &c| s + c) / centroids.len().max(1) as f64;
+    let inradius_min = corners
+        .iter()
+        .map(|[a, b, c]| (*b - *a).perp_dot(*c - *a).abs() / ((*b - *a).length() + (*c - *b).length() + (*a - *c).length()))
+        .fold(f64::INFINITY, f64::min);
+    // Neighbouring centroids are at least two inradii apart, so this spread opens every gap
+    // by about the clearance; the check below doubles it where that is not enough.
+    let mut spread = clearance_mm / (2.0 * inradius_min).max(f64::MIN_POSITIVE);
+    for _ in 0..8 {
+        let shifts: Vec<DVec2> = centroids.iter().map(|&c| spread * (c - centre)).collect();
+        let moved: Vec<[DVec2; 3]> = corners.iter().zip(&shifts).map(|(c, &d)| c.map(|p| p + d)).collect();
+        let boxes: Vec<rstar::primitives::GeomWithData<rstar::primitives::Rectangle<[f64; 2]>, usize>> = moved
+            .iter()
+            .enumerate()
+            .map(|(t, c)| {
+                let lo = c[0].min(c[1]).min(c[2]);
+                let hi = c[0].max(c[1]).max(c[2]);
+                rstar::primitives::GeomWithData::new(rstar::primitives::Rectangle::from_corners(lo.to_array(), hi.to_array()), t)
+            })
+            .collect();
+        let tree = rstar::RTree::bulk_load(boxes);
+        let separated = moved.iter().enumerate().all(|(t, c)| {
+            let lo = c[0].min(c[1]).min(c[2]) - DVec2::splat(clearance_mm);
+            let hi = c[0].max(c[1]).max(c[2]) + DVec2::splat(clearance_mm);
+            tree.locate_in_envelope_intersecting(rstar::AABB::from_corners(lo.to_array(), hi.to_array()))
+                .filter(|other| other.data > t)
+                .all(|other| triangle_clearance(*c, moved[other.data]) >= clearance_mm)
+        });
+        if separated {
+            return Ok(shifts);
+        }
+        spread *= 2.0;
+    }
+    Err(malformed("its rest triangles overlap, so they cannot be laid out as separate parts".into()))
+}
+
 /// The cut pattern of `linkage`'s rest state with the joint style, kerf and sheet of `fab`.
 pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern, ExportError> {
     let of_vertex = vertex_triangles(linkage)?;
@@ -469,6 +543,12 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
     let mut cut = Vec::new();
     let mut holes = Vec::new();
     let parts;
+    let part_shift_mm = match fab.joint {
+        JointStyle::Bridge => vec![DVec2::ZERO; linkage.triangles.len()],
+        // Each part's kerf band plus a web of material as wide as a hinge between parts.
+        JointStyle::Ring => ring_part_shifts(linkage, fab.kerf_mm + fab.hinge_width_mm)?,
+    };
+    let shifted: Vec<[DVec2; 3]> = linkage.triangles.iter().zip(&part_shift_mm).map(|(t, &d)| t.map(|v| rest[v] + d)).collect();
     match fab.joint {
         JointStyle::Bridge => {
             for (kind, edges) in bridge_gap_cycles(linkage, &of_vertex)? {
@@ -482,10 +562,11 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
                 return Err(ExportError::HoleSmallerThanKerf { hole_diameter_mm: fab.hole_diameter_mm, kerf_mm: fab.kerf_mm });
             }
             for (t, tri) in linkage.triangles.iter().enumerate() {
-                let edges: Vec<GapEdge> = (0..3).map(|k| GapEdge { tri: t, from: tri[k], to: tri[(k + 1) % 3] }).collect();
-                cut.push(gap_cycle_path(GapKind::Triangle(t), &edges, rest, kerf_half, 0.0)?);
+                // The part on its own: corners 0, 1, 2 of a local vertex list.
+                let edges: Vec<GapEdge> = (0..3).map(|k| GapEdge { tri: t, from: k, to: (k + 1) % 3 }).collect();
+                cut.push(gap_cycle_path(GapKind::Triangle(t), &edges, &shifted[t], kerf_half, 0.0)?);
                 let is_hinge = tri.map(|v| of_vertex[v].len() == 2);
-                for centre in ring_holes(t, tri.map(|v| rest[v]), is_hinge, hole_radius, fab.hinge_width_mm)? {
+                for centre in ring_holes(t, shifted[t], is_hinge, hole_radius, fab.hinge_width_mm)? {
                     // The hole is removed material, so its path lies half a kerf inside it.
                     holes.push(Circle { centre, radius_mm: hole_radius - kerf_half });
                 }
@@ -495,8 +576,7 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
     }
     let mut engrave = Vec::new();
     if fab.engrave_labels {
-        for (t, tri) in linkage.triangles.iter().enumerate() {
-            let corners = tri.map(|v| rest[v]);
+        for (t, &corners) in shifted.iter().enumerate() {
             let text = t.to_string();
             let height_mm = label_height(corners, text.len());
             engrave.push(Label { text, centre: (corners[0] + corners[1] + corners[2]) / 3.0, height_mm });
@@ -533,5 +613,6 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
         score: Vec::new(),
         engrave: engrave.into_iter().map(|l| Label { centre: l.centre + offset_mm, ..l }).collect(),
         parts,
+        part_shift_mm,
     })
 }
