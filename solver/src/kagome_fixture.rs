@@ -18,12 +18,19 @@ use std::collections::BTreeMap;
 ///
 /// Openings are listed for every interior lattice vertex; anchors are the free corners on
 /// the boundary; there are no seams.
-pub fn regular_kagome(rings: usize, side_mm: f64, rest_angle_rad: f64, deployed: impl Fn(DVec2) -> DVec3) -> Linkage {
+pub fn regular_kagome(
+    rings: usize,
+    side_mm: f64,
+    rest_angle_rad: f64,
+    deployed: impl Fn(DVec2) -> DVec3,
+) -> Linkage {
     let rings = rings.max(1) as i64;
     let spacing = 2.0 * side_mm;
     let angle = rest_angle_rad.clamp(0.0, std::f64::consts::FRAC_PI_3);
     let inside = |i: i64, j: i64| i.abs() <= rings && j.abs() <= rings && (i + j).abs() <= rings;
-    let lattice_point = |i: i64, j: i64| spacing * DVec2::new(i as f64 + 0.5 * j as f64, 0.5 * 3f64.sqrt() * j as f64);
+    let lattice_point = |i: i64, j: i64| {
+        spacing * DVec2::new(i as f64 + 0.5 * j as f64, 0.5 * 3f64.sqrt() * j as f64)
+    };
 
     // Lattice faces as counter-clockwise corner triples, with a flag for up faces.
     let mut faces: Vec<([(i64, i64); 3], bool)> = Vec::new();
@@ -73,7 +80,11 @@ pub fn regular_kagome(rings: usize, side_mm: f64, rest_angle_rad: f64, deployed:
             rest_count[v] += 1;
         }
     }
-    let vertices_rest: Vec<DVec2> = rest_sum.iter().zip(&rest_count).map(|(&p, &n)| p / n.max(1) as f64).collect();
+    let vertices_rest: Vec<DVec2> = rest_sum
+        .iter()
+        .zip(&rest_count)
+        .map(|(&p, &n)| p / n.max(1) as f64)
+        .collect();
 
     // One opening per interior lattice vertex: the midpoints of its six edges by angle.
     let mut openings = Vec::new();
@@ -92,7 +103,9 @@ pub fn regular_kagome(rings: usize, side_mm: f64, rest_angle_rad: f64, deployed:
                 })
                 .collect();
             // A vertex with all six neighbours in the patch is interior (all six faces exist).
-            if let Some(cycle) = cycle.filter(|_| around.iter().all(|&(di, dj)| inside(i + di, j + dj))) {
+            if let Some(cycle) =
+                cycle.filter(|_| around.iter().all(|&(di, dj)| inside(i + di, j + dj)))
+            {
                 openings.push(cycle);
             }
         }
@@ -120,7 +133,13 @@ pub fn regular_kagome(rings: usize, side_mm: f64, rest_angle_rad: f64, deployed:
 /// z axis, shifted so the patch centre sits at height `radius_mm`; points outside the
 /// sphere's shadow stay at z = 0.
 pub fn sphere_lift(radius_mm: f64) -> impl Fn(DVec2) -> DVec3 {
-    move |p: DVec2| DVec3::new(p.x, p.y, (radius_mm * radius_mm - p.length_squared()).max(0.0).sqrt())
+    move |p: DVec2| {
+        DVec3::new(
+            p.x,
+            p.y,
+            (radius_mm * radius_mm - p.length_squared()).max(0.0).sqrt(),
+        )
+    }
 }
 
 #[cfg(test)]
@@ -173,7 +192,10 @@ mod tests {
         for p in &l.vertices_rest {
             let j = p.y / (0.5 * 3f64.sqrt() * side);
             let i = p.x / side - 0.5 * j;
-            assert!((j - j.round()).abs() < 1e-9 && (i - i.round()).abs() < 1e-9, "{p}");
+            assert!(
+                (j - j.round()).abs() < 1e-9 && (i - i.round()).abs() < 1e-9,
+                "{p}"
+            );
         }
     }
 }

@@ -1,7 +1,10 @@
 //! Fabrication artifacts parsed back and compared with the linkage geometry they came from.
 
 use glam::{DVec2, DVec3};
-use solver::export::{ExportError, GapKind, cut_pattern, deployed_glb_bytes, fabrication_summary, pattern_dxf_bytes, pattern_svg_bytes};
+use solver::export::{
+    ExportError, GapKind, cut_pattern, deployed_glb_bytes, fabrication_summary, pattern_dxf_bytes,
+    pattern_svg_bytes,
+};
 use solver::kagome_fixture::{regular_kagome, sphere_lift};
 use solver::linkage::Linkage;
 use solver::params::{FabricationParams, JointStyle};
@@ -15,7 +18,10 @@ fn partly_open() -> Linkage {
 }
 
 fn fab(joint: JointStyle) -> FabricationParams {
-    FabricationParams { joint, ..Default::default() }
+    FabricationParams {
+        joint,
+        ..Default::default()
+    }
 }
 
 /// One segment of a parsed SVG path in y-up sheet coordinates; arcs carry centre and radius.
@@ -29,7 +35,9 @@ struct Seg {
 impl Seg {
     fn sample(&self) -> Vec<DVec2> {
         match self.arc {
-            None => (0..8).map(|i| self.a.lerp(self.b, i as f64 / 8.0)).collect(),
+            None => (0..8)
+                .map(|i| self.a.lerp(self.b, i as f64 / 8.0))
+                .collect(),
             Some((c, r, ccw)) => {
                 let (t0, mut t1) = ((self.a - c).to_angle(), (self.b - c).to_angle());
                 if ccw && t1 < t0 {
@@ -38,7 +46,9 @@ impl Seg {
                 if !ccw && t1 > t0 {
                     t1 -= TAU;
                 }
-                (0..16).map(|i| c + r * DVec2::from_angle(t0 + (t1 - t0) * i as f64 / 16.0)).collect()
+                (0..16)
+                    .map(|i| c + r * DVec2::from_angle(t0 + (t1 - t0) * i as f64 / 16.0))
+                    .collect()
             }
         }
     }
@@ -82,11 +92,23 @@ fn parse_path(d: &str, height: f64) -> Vec<Seg> {
             "L" => {
                 let (x, y) = (num(&mut i), num(&mut i));
                 let b = up(x, y);
-                segs.push(Seg { a: at, b, arc: None });
+                segs.push(Seg {
+                    a: at,
+                    b,
+                    arc: None,
+                });
                 at = b;
             }
             "A" => {
-                let (r, _, _, large, sweep, x, y) = (num(&mut i), num(&mut i), num(&mut i), num(&mut i), num(&mut i), num(&mut i), num(&mut i));
+                let (r, _, _, large, sweep, x, y) = (
+                    num(&mut i),
+                    num(&mut i),
+                    num(&mut i),
+                    num(&mut i),
+                    num(&mut i),
+                    num(&mut i),
+                    num(&mut i),
+                );
                 let b = up(x, y);
                 // SVG's sweep-flag 1 turns towards increasing angles in its y-down frame,
                 // which is clockwise once y points up.
@@ -95,13 +117,25 @@ fn parse_path(d: &str, height: f64) -> Vec<Seg> {
                 let mid = 0.5 * (at + b);
                 let left = (b - at).normalize().perp();
                 let h = (r * r - half * half).max(0.0).sqrt();
-                let centre = if ccw != (large == 1.0) { mid + left * h } else { mid - left * h };
-                segs.push(Seg { a: at, b, arc: Some((centre, r, ccw)) });
+                let centre = if ccw != (large == 1.0) {
+                    mid + left * h
+                } else {
+                    mid - left * h
+                };
+                segs.push(Seg {
+                    a: at,
+                    b,
+                    arc: Some((centre, r, ccw)),
+                });
                 at = b;
             }
             "Z" => {
                 if (at - start).length() > 1e-9 {
-                    segs.push(Seg { a: at, b: start, arc: None });
+                    segs.push(Seg {
+                        a: at,
+                        b: start,
+                        arc: None,
+                    });
                 }
                 closed = true;
                 at = start;
@@ -119,11 +153,26 @@ fn parse_svg(bytes: &[u8]) -> Svg {
     let doc = roxmltree::Document::parse(text).unwrap();
     let root = doc.root_element();
     assert_eq!(root.tag_name().name(), "svg");
-    let (width, height) = (mm(root.attribute("width").unwrap()), mm(root.attribute("height").unwrap()));
-    assert!(root.attribute("width").unwrap().ends_with("mm") && root.attribute("height").unwrap().ends_with("mm"));
-    let view: Vec<f64> = root.attribute("viewBox").unwrap().split_whitespace().map(|s| s.parse().unwrap()).collect();
+    let (width, height) = (
+        mm(root.attribute("width").unwrap()),
+        mm(root.attribute("height").unwrap()),
+    );
+    assert!(
+        root.attribute("width").unwrap().ends_with("mm")
+            && root.attribute("height").unwrap().ends_with("mm")
+    );
+    let view: Vec<f64> = root
+        .attribute("viewBox")
+        .unwrap()
+        .split_whitespace()
+        .map(|s| s.parse().unwrap())
+        .collect();
     assert_eq!(view, vec![0.0, 0.0, width, height]);
-    let group = |id: &str| root.children().find(|n| n.attribute("id") == Some(id)).unwrap_or_else(|| panic!("no group {id}"));
+    let group = |id: &str| {
+        root.children()
+            .find(|n| n.attribute("id") == Some(id))
+            .unwrap_or_else(|| panic!("no group {id}"))
+    };
     let (cut_g, score_g, engrave_g) = (group("cut"), group("score"), group("engrave"));
     for (g, colour) in [(cut_g, "#ff0000"), (score_g, "#0000ff")] {
         assert_eq!(g.attribute("fill"), Some("none"));
@@ -131,7 +180,11 @@ fn parse_svg(bytes: &[u8]) -> Svg {
         assert!(g.attribute("stroke-width").unwrap().parse::<f64>().unwrap() <= 0.01);
     }
     assert_eq!(engrave_g.attribute("fill"), Some("#000000"));
-    let cut = cut_g.children().filter(|n| n.has_tag_name("path")).map(|n| parse_path(n.attribute("d").unwrap(), height)).collect();
+    let cut = cut_g
+        .children()
+        .filter(|n| n.has_tag_name("path"))
+        .map(|n| parse_path(n.attribute("d").unwrap(), height))
+        .collect();
     let holes = cut_g
         .children()
         .filter(|n| n.has_tag_name("circle"))
@@ -145,10 +198,20 @@ fn parse_svg(bytes: &[u8]) -> Svg {
         .filter(|n| n.has_tag_name("text"))
         .map(|n| {
             let f = |a: &str| n.attribute(a).unwrap().parse::<f64>().unwrap();
-            (n.text().unwrap().to_string(), DVec2::new(f("x"), height - f("y")))
+            (
+                n.text().unwrap().to_string(),
+                DVec2::new(f("x"), height - f("y")),
+            )
         })
         .collect();
-    Svg { width, height, cut, holes, score_group: true, labels }
+    Svg {
+        width,
+        height,
+        cut,
+        holes,
+        score_group: true,
+        labels,
+    }
 }
 
 /// No segment appears twice (in either direction) anywhere on the cut layer.
@@ -159,13 +222,21 @@ fn assert_no_duplicate_segments(paths: &[Vec<Seg>]) {
         let (a, b) = (key(seg.a), key(seg.b));
         assert_ne!(a, b, "zero-length segment at {:?}", seg.a);
         let k = if a < b { (a, b) } else { (b, a) };
-        assert!(seen.insert(k), "duplicate segment {:?} - {:?}", seg.a, seg.b);
+        assert!(
+            seen.insert(k),
+            "duplicate segment {:?} - {:?}",
+            seg.a,
+            seg.b
+        );
     }
 }
 
 /// No two cut paths cross or touch, and no path crosses itself (arcs as fine polylines).
 fn assert_paths_simple_and_disjoint(paths: &[Vec<Seg>]) {
-    let polylines: Vec<Vec<DVec2>> = paths.iter().map(|p| p.iter().flat_map(|s| s.sample()).collect()).collect();
+    let polylines: Vec<Vec<DVec2>> = paths
+        .iter()
+        .map(|p| p.iter().flat_map(|s| s.sample()).collect())
+        .collect();
     let cross = |a: DVec2, b: DVec2, c: DVec2, d: DVec2| {
         let o = |p: DVec2, q: DVec2, r: DVec2| (q - p).perp_dot(r - p);
         o(a, b, c) * o(a, b, d) < 0.0 && o(c, d, a) * o(c, d, b) < 0.0
@@ -223,16 +294,28 @@ fn ring_svg_paths_are_the_rest_triangles_offset_by_the_kerf() {
     let pattern = cut_pattern(&l, &fab).unwrap();
     let svg = parse_svg(&pattern_svg_bytes(&l, &fab).unwrap());
     assert!(svg.score_group);
-    assert!((svg.width - pattern.width_mm).abs() < 1e-3 && (svg.height - pattern.height_mm).abs() < 1e-3);
+    assert!(
+        (svg.width - pattern.width_mm).abs() < 1e-3
+            && (svg.height - pattern.height_mm).abs() < 1e-3
+    );
     assert!(svg.width <= fab.sheet_size_mm[0] && svg.height <= fab.sheet_size_mm[1]);
     assert_eq!(svg.cut.len(), l.triangles.len());
     let k = 0.5 * fab.kerf_mm;
     // Every part is its rest triangle moved as a whole (a translation, no rotation).
-    let centre = l.triangles.iter().map(|t| t.map(|v| l.vertices_rest[v])).fold(DVec2::ZERO, |s, c| s + (c[0] + c[1] + c[2]) / 3.0) / l.triangles.len() as f64;
+    let centre = l
+        .triangles
+        .iter()
+        .map(|t| t.map(|v| l.vertices_rest[v]))
+        .fold(DVec2::ZERO, |s, c| s + (c[0] + c[1] + c[2]) / 3.0)
+        / l.triangles.len() as f64;
     for (t, shift) in pattern.part_shift_mm.iter().enumerate() {
         let c = l.triangles[t].map(|v| l.vertices_rest[v]);
         let towards = (c[0] + c[1] + c[2]) / 3.0 - centre;
-        assert!(shift.perp_dot(towards).abs() < 1e-9 * (1.0 + towards.length()) && shift.dot(towards) >= 0.0, "triangle {t} moves radially");
+        assert!(
+            shift.perp_dot(towards).abs() < 1e-9 * (1.0 + towards.length())
+                && shift.dot(towards) >= 0.0,
+            "triangle {t} moves radially"
+        );
     }
     for (t, (tri, path)) in l.triangles.iter().zip(&svg.cut).enumerate() {
         let on_sheet = |v: usize| l.vertices_rest[v] + pattern.part_shift_mm[t] + pattern.offset_mm;
@@ -243,13 +326,17 @@ fn ring_svg_paths_are_the_rest_triangles_offset_by_the_kerf() {
             assert!(ccw);
             assert!((r - k).abs() < 1e-3, "arc radius {r}");
             // Corner k+1 of the triangle comes after edge k.
-            assert!((centre - on_sheet(tri[(k_corner + 1) % 3])).length() < TOL_MM, "{centre} vs corner");
+            assert!(
+                (centre - on_sheet(tri[(k_corner + 1) % 3])).length() < TOL_MM,
+                "{centre} vs corner"
+            );
         }
         for seg in path.iter().filter(|s| s.arc.is_none()) {
             let nearest = (0..3)
                 .map(|e| {
                     let (a, b) = (on_sheet(tri[e]), on_sheet(tri[(e + 1) % 3]));
-                    (distance_to_segment(seg.a, a, b) - k).abs() + (distance_to_segment(seg.b, a, b) - k).abs()
+                    (distance_to_segment(seg.a, a, b) - k).abs()
+                        + (distance_to_segment(seg.b, a, b) - k).abs()
                 })
                 .fold(f64::INFINITY, f64::min);
             assert!(nearest < TOL_MM);
@@ -263,12 +350,15 @@ fn ring_svg_paths_are_the_rest_triangles_offset_by_the_kerf() {
     for &(_, r) in &svg.holes {
         assert!((r - (0.5 * fab.hole_diameter_mm - k)).abs() < 1e-3);
     }
-    let part_corner = |t: usize, e: usize| l.vertices_rest[l.triangles[t][e % 3]] + pattern.part_shift_mm[t] + pattern.offset_mm;
+    let part_corner = |t: usize, e: usize| {
+        l.vertices_rest[l.triangles[t][e % 3]] + pattern.part_shift_mm[t] + pattern.offset_mm
+    };
     for &(c, _) in &svg.holes {
         let inside = (0..l.triangles.len()).any(|t| {
             (0..3).all(|e| {
                 let (a, b) = (part_corner(t, e), part_corner(t, e + 1));
-                (b - a).normalize().perp_dot(c - a) >= 0.5 * fab.hole_diameter_mm + fab.hinge_width_mm - TOL_MM
+                (b - a).normalize().perp_dot(c - a)
+                    >= 0.5 * fab.hole_diameter_mm + fab.hinge_width_mm - TOL_MM
             })
         });
         assert!(inside, "hole at {c} is not inside a triangle with margin");
@@ -288,28 +378,53 @@ fn bridge_svg_keeps_a_bridge_at_every_hinge_and_cuts_only_gaps() {
     let fab = fab(JointStyle::Bridge);
     let pattern = cut_pattern(&l, &fab).unwrap();
     let svg = parse_svg(&pattern_svg_bytes(&l, &fab).unwrap());
-    assert_eq!(svg.cut.len(), l.openings.len() + 1, "one path per opening plus the outline");
+    assert_eq!(
+        svg.cut.len(),
+        l.openings.len() + 1,
+        "one path per opening plus the outline"
+    );
     assert!(svg.holes.is_empty());
     assert_no_duplicate_segments(&svg.cut);
     assert_paths_simple_and_disjoint(&svg.cut);
     let (k, r) = (0.5 * fab.kerf_mm, 0.5 * fab.hinge_width_mm);
-    let on_sheet: Vec<DVec2> = l.vertices_rest.iter().map(|&p| p + pattern.offset_mm).collect();
+    let on_sheet: Vec<DVec2> = l
+        .vertices_rest
+        .iter()
+        .map(|&p| p + pattern.offset_mm)
+        .collect();
     let count = hinge_count(&l);
     let samples: Vec<DVec2> = svg.cut.iter().flatten().flat_map(|s| s.sample()).collect();
     // Bridges: nothing is cut within the kept disc around any hinge.
     for (v, &c) in count.iter().enumerate() {
         if c == 2 {
-            let nearest = samples.iter().map(|p| (*p - on_sheet[v]).length()).fold(f64::INFINITY, f64::min);
-            assert!(nearest >= r + k - TOL_MM, "hinge {v}: cut passes {nearest} mm from it");
+            let nearest = samples
+                .iter()
+                .map(|p| (*p - on_sheet[v]).length())
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                nearest >= r + k - TOL_MM,
+                "hinge {v}: cut passes {nearest} mm from it"
+            );
         }
     }
     // Kerf: every cut point is at least k outside every triangle, and straight cuts run at k from a triangle edge.
     for tri in &l.triangles {
         let corners = tri.map(|v| on_sheet[v]);
         for p in &samples {
-            let inside_by = (0..3).map(|e| (corners[(e + 1) % 3] - corners[e]).normalize().perp_dot(*p - corners[e])).fold(f64::INFINITY, f64::min);
-            let distance = (0..3).map(|e| distance_to_segment(*p, corners[e], corners[(e + 1) % 3])).fold(f64::INFINITY, f64::min);
-            assert!(inside_by < 0.0 && distance >= k - TOL_MM, "cut point {p} is {distance} mm from a triangle");
+            let inside_by = (0..3)
+                .map(|e| {
+                    (corners[(e + 1) % 3] - corners[e])
+                        .normalize()
+                        .perp_dot(*p - corners[e])
+                })
+                .fold(f64::INFINITY, f64::min);
+            let distance = (0..3)
+                .map(|e| distance_to_segment(*p, corners[e], corners[(e + 1) % 3]))
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                inside_by < 0.0 && distance >= k - TOL_MM,
+                "cut point {p} is {distance} mm from a triangle"
+            );
         }
     }
     for seg in svg.cut.iter().flatten().filter(|s| s.arc.is_none()) {
@@ -317,32 +432,59 @@ fn bridge_svg_keeps_a_bridge_at_every_hinge_and_cuts_only_gaps() {
             .triangles
             .iter()
             .flat_map(|tri| (0..3).map(move |e| (tri[e], tri[(e + 1) % 3])))
-            .map(|(a, b)| (distance_to_segment(seg.a, on_sheet[a], on_sheet[b]) - k).abs() + (distance_to_segment(seg.b, on_sheet[a], on_sheet[b]) - k).abs())
+            .map(|(a, b)| {
+                (distance_to_segment(seg.a, on_sheet[a], on_sheet[b]) - k).abs()
+                    + (distance_to_segment(seg.b, on_sheet[a], on_sheet[b]) - k).abs()
+            })
             .fold(f64::INFINITY, f64::min);
-        assert!(nearest < TOL_MM, "segment {:?} is not along a triangle edge", seg);
+        assert!(
+            nearest < TOL_MM,
+            "segment {:?} is not along a triangle edge",
+            seg
+        );
     }
     // Arcs are hinge discs (radius r + k) or free corners (radius k), centred on rest vertices.
     for &(centre, radius, _) in svg.cut.iter().flatten().filter_map(|s| s.arc.as_ref()) {
-        let v = (0..l.n_vertices()).min_by(|&a, &b| (on_sheet[a] - centre).length().total_cmp(&(on_sheet[b] - centre).length())).unwrap();
+        let v = (0..l.n_vertices())
+            .min_by(|&a, &b| {
+                (on_sheet[a] - centre)
+                    .length()
+                    .total_cmp(&(on_sheet[b] - centre).length())
+            })
+            .unwrap();
         assert!((on_sheet[v] - centre).length() < TOL_MM);
         let expected = if count[v] == 2 { r + k } else { k };
-        assert!((radius - expected).abs() < 1e-3, "arc at vertex {v} has radius {radius}");
+        assert!(
+            (radius - expected).abs() < 1e-3,
+            "arc at vertex {v} has radius {radius}"
+        );
     }
     // Every opening's path lies inside its rest opening polygon; the outline encloses every vertex.
     for (path, opening) in svg.cut.iter().zip(&l.openings) {
         let polygon: Vec<DVec2> = opening.iter().map(|&v| on_sheet[v]).collect();
         assert!(path.iter().all(|s| point_in_polygon(s.a, &polygon)));
     }
-    let outline: Vec<DVec2> = svg.cut.last().unwrap().iter().flat_map(|s| s.sample()).collect();
+    let outline: Vec<DVec2> = svg
+        .cut
+        .last()
+        .unwrap()
+        .iter()
+        .flat_map(|s| s.sample())
+        .collect();
     assert!(on_sheet.iter().all(|&p| point_in_polygon(p, &outline)));
     assert_eq!(svg.labels.len(), l.triangles.len());
 }
 
 fn triangle_area_and_perimeter(l: &Linkage) -> (f64, f64) {
-    l.triangles.iter().fold((0.0, 0.0), |(area, perimeter), tri| {
-        let [a, b, c] = tri.map(|v| l.vertices_rest[v]);
-        (area + 0.5 * (b - a).perp_dot(c - a), perimeter + (b - a).length() + (c - b).length() + (a - c).length())
-    })
+    l.triangles
+        .iter()
+        .fold((0.0, 0.0), |(area, perimeter), tri| {
+            let [a, b, c] = tri.map(|v| l.vertices_rest[v]);
+            (
+                area + 0.5 * (b - a).perp_dot(c - a),
+                perimeter + (b - a).length() + (c - b).length() + (a - c).length(),
+            )
+        })
 }
 
 #[test]
@@ -356,8 +498,16 @@ fn ring_summary_is_the_minkowski_sum_of_triangles_and_kerf() {
     let hole_r = 0.5 * fab.hole_diameter_mm - k;
     assert_eq!(s.sheets, 1);
     assert_eq!(s.parts, l.triangles.len());
-    approx::assert_relative_eq!(s.cut_length_mm, perimeter + n * TAU * k + holes * TAU * hole_r, max_relative = 1e-9);
-    approx::assert_relative_eq!(s.material_area_mm2, area + perimeter * k + n * PI * k * k - holes * PI * hole_r * hole_r, max_relative = 1e-9);
+    approx::assert_relative_eq!(
+        s.cut_length_mm,
+        perimeter + n * TAU * k + holes * TAU * hole_r,
+        max_relative = 1e-9
+    );
+    approx::assert_relative_eq!(
+        s.material_area_mm2,
+        area + perimeter * k + n * PI * k * k - holes * PI * hole_r * hole_r,
+        max_relative = 1e-9
+    );
 }
 
 #[test]
@@ -369,23 +519,35 @@ fn bridge_summary_is_bounded_by_the_triangles_and_bridges() {
     let hinges = hinge_count(&l).iter().filter(|&&c| c == 2).count() as f64;
     let (k, r) = (0.5 * fab.kerf_mm, 0.5 * fab.hinge_width_mm);
     assert_eq!((s.sheets, s.parts), (1, 1));
-    assert!(s.material_area_mm2 > area, "{} <= {area}", s.material_area_mm2);
+    assert!(
+        s.material_area_mm2 > area,
+        "{} <= {area}",
+        s.material_area_mm2
+    );
     assert!(s.material_area_mm2 < area + perimeter * k + hinges * PI * (r + k).powi(2));
     // Every triangle edge is cut once, minus the bridge ends.
-    assert!(s.cut_length_mm < perimeter + hinges * TAU * (r + k) && s.cut_length_mm > 0.5 * perimeter);
+    assert!(
+        s.cut_length_mm < perimeter + hinges * TAU * (r + k) && s.cut_length_mm > 0.5 * perimeter
+    );
 }
 
 #[test]
 fn closed_rest_state_has_no_gap_for_bridges_but_rings_work() {
     let l = regular_kagome(3, SIDE_MM, FRAC_PI_3, sphere_lift(400.0));
     match cut_pattern(&l, &fab(JointStyle::Bridge)) {
-        Err(ExportError::GapTooNarrow { gap: GapKind::Opening(_), .. }) => {}
+        Err(ExportError::GapTooNarrow {
+            gap: GapKind::Opening(_),
+            ..
+        }) => {}
         other => panic!("expected a narrow gap error, got {other:?}"),
     }
     // Nearly closed: the gaps exist but are narrower than the kerf near the hinges; the
     // offset edges meet before the hinge discs and the material there is the bridge.
     let nearly = regular_kagome(3, SIDE_MM, 58f64.to_radians(), sphere_lift(400.0));
-    let fab_bridge = FabricationParams { kerf_mm: 0.2, ..fab(JointStyle::Bridge) };
+    let fab_bridge = FabricationParams {
+        kerf_mm: 0.2,
+        ..fab(JointStyle::Bridge)
+    };
     let svg = parse_svg(&pattern_svg_bytes(&nearly, &fab_bridge).unwrap());
     assert_no_duplicate_segments(&svg.cut);
     assert_paths_simple_and_disjoint(&svg.cut);
@@ -398,10 +560,20 @@ fn closed_rest_state_has_no_gap_for_bridges_but_rings_work() {
 #[test]
 fn errors_name_the_problem() {
     let l = partly_open();
-    let small = FabricationParams { sheet_size_mm: [100.0, 600.0], ..fab(JointStyle::Bridge) };
+    let small = FabricationParams {
+        sheet_size_mm: [100.0, 600.0],
+        ..fab(JointStyle::Bridge)
+    };
     match cut_pattern(&l, &small) {
         Err(e @ ExportError::PatternTooLarge { .. }) => {
-            let ExportError::PatternTooLarge { width_mm, sheet_width_mm, .. } = e else { unreachable!() };
+            let ExportError::PatternTooLarge {
+                width_mm,
+                sheet_width_mm,
+                ..
+            } = e
+            else {
+                unreachable!()
+            };
             assert!(width_mm > sheet_width_mm);
             assert!(e.to_string().contains("100 x 600 mm"), "{e}");
         }
@@ -409,17 +581,39 @@ fn errors_name_the_problem() {
     }
     let tiny = regular_kagome(2, 3.0, 0.5, sphere_lift(100.0));
     match cut_pattern(&tiny, &fab(JointStyle::Ring)) {
-        Err(ExportError::TriangleTooSmallForHoles { side_mm, required_side_mm, .. }) => assert!(side_mm < required_side_mm),
+        Err(ExportError::TriangleTooSmallForHoles {
+            side_mm,
+            required_side_mm,
+            ..
+        }) => assert!(side_mm < required_side_mm),
         other => panic!("expected a too-small error, got {other:?}"),
     }
     let mut flipped = l.clone();
     flipped.triangles[4].swap(0, 1);
-    assert!(matches!(cut_pattern(&flipped, &fab(JointStyle::Bridge)), Err(ExportError::MalformedLinkage { .. })));
+    assert!(matches!(
+        cut_pattern(&flipped, &fab(JointStyle::Bridge)),
+        Err(ExportError::MalformedLinkage { .. })
+    ));
     let mut bad_index = l.clone();
     bad_index.openings[0][2] = 10_000;
-    assert!(matches!(cut_pattern(&bad_index, &fab(JointStyle::Bridge)), Err(ExportError::MalformedLinkage { .. })));
-    let bad_colour = FabricationParams { colours: solver::params::OperationColours { cut: "\"red".into(), ..Default::default() }, ..fab(JointStyle::Ring) };
-    assert!(matches!(pattern_svg_bytes(&l, &bad_colour), Err(ExportError::InvalidParameter { field: "fabrication.colours.cut", .. })));
+    assert!(matches!(
+        cut_pattern(&bad_index, &fab(JointStyle::Bridge)),
+        Err(ExportError::MalformedLinkage { .. })
+    ));
+    let bad_colour = FabricationParams {
+        colours: solver::params::OperationColours {
+            cut: "\"red".into(),
+            ..Default::default()
+        },
+        ..fab(JointStyle::Ring)
+    };
+    assert!(matches!(
+        pattern_svg_bytes(&l, &bad_colour),
+        Err(ExportError::InvalidParameter {
+            field: "fabrication.colours.cut",
+            ..
+        })
+    ));
 }
 
 #[test]
@@ -432,7 +626,10 @@ fn dxf_reads_back_with_layers_units_and_the_svg_geometry() {
         let text = String::from_utf8(bytes.clone()).unwrap();
         assert!(text.contains("AC1015"), "R2000 file expected");
         let drawing = dxf::Drawing::load(&mut bytes.as_slice()).unwrap();
-        assert_eq!(drawing.header.default_drawing_units, dxf::enums::Units::Millimeters);
+        assert_eq!(
+            drawing.header.default_drawing_units,
+            dxf::enums::Units::Millimeters
+        );
         let mut layers: Vec<&str> = drawing.layers().map(|la| la.name.as_str()).collect();
         layers.sort();
         for name in ["CUT", "ENGRAVE", "SCORE"] {
@@ -454,7 +651,10 @@ fn dxf_reads_back_with_layers_units_and_the_svg_geometry() {
                 }
                 dxf::entities::EntityType::Text(t) => {
                     assert_eq!(e.common.layer, "ENGRAVE");
-                    texts.push((t.value.clone(), DVec2::new(t.second_alignment_point.x, t.second_alignment_point.y)));
+                    texts.push((
+                        t.value.clone(),
+                        DVec2::new(t.second_alignment_point.x, t.second_alignment_point.y),
+                    ));
                 }
                 other => panic!("unexpected entity {other:?}"),
             }
@@ -472,10 +672,14 @@ fn dxf_reads_back_with_layers_units_and_the_svg_geometry() {
                     let sweep = 4.0 * v.bulge.atan();
                     let chord = (b - a).length();
                     let r = chord / (2.0 * (0.5 * sweep).sin().abs());
-                    let to_centre = r * (0.5 * sweep).cos() * (b - a).normalize().perp() * sweep.signum();
+                    let to_centre =
+                        r * (0.5 * sweep).cos() * (b - a).normalize().perp() * sweep.signum();
                     assert_eq!(ccw, v.bulge > 0.0);
                     assert!((r - radius).abs() < 1e-3, "radius {r} vs {radius}");
-                    assert!((0.5 * (a + b) + to_centre - centre).length() < TOL_MM, "arc centres differ");
+                    assert!(
+                        (0.5 * (a + b) + to_centre - centre).length() < TOL_MM,
+                        "arc centres differ"
+                    );
                 }
             }
         }
@@ -496,9 +700,20 @@ fn glb_inputs() -> (Linkage, solver::mesh::TriMesh, Vec<f64>, Vec<Vec<DVec3>>) {
     let radius = 400.0;
     let l = partly_open();
     let target = solver::surfaces::sphere_cap(radius, 0.3, 8);
-    let distances: Vec<f64> = l.vertices_deployed.iter().map(|p| (p.length() - radius).abs()).collect();
+    let distances: Vec<f64> = l
+        .vertices_deployed
+        .iter()
+        .map(|p| (p.length() - radius).abs())
+        .collect();
     // Frames of a fake simulation: the deployed state squashed towards the support plane.
-    let frames = (1..5).map(|i| l.vertices_deployed.iter().map(|p| DVec3::new(p.x, p.y, p.z * (0.2 * i as f64))).collect()).collect();
+    let frames = (1..5)
+        .map(|i| {
+            l.vertices_deployed
+                .iter()
+                .map(|p| DVec3::new(p.x, p.y, p.z * (0.2 * i as f64)))
+                .collect()
+        })
+        .collect();
     (l, target, distances, frames)
 }
 
@@ -509,11 +724,23 @@ fn glb_reads_back_with_meshes_colours_and_the_deploy_animation() {
     assert_eq!(bytes.len() % 4, 0);
     let (doc, buffers, _) = gltf::import_slice(&bytes).unwrap();
     assert_eq!(doc.meshes().count(), 3);
-    let linkage_mesh = doc.meshes().find(|m| m.name() == Some("linkage_deployed")).unwrap();
+    let linkage_mesh = doc
+        .meshes()
+        .find(|m| m.name() == Some("linkage_deployed"))
+        .unwrap();
     let prim = linkage_mesh.primitives().next().unwrap();
-    assert_eq!(prim.get(&gltf::Semantic::Positions).unwrap().count(), l.n_vertices());
-    assert_eq!(prim.get(&gltf::Semantic::Colors(0)).unwrap().count(), l.n_vertices());
-    assert_eq!(prim.get(&gltf::Semantic::Normals).unwrap().count(), l.n_vertices());
+    assert_eq!(
+        prim.get(&gltf::Semantic::Positions).unwrap().count(),
+        l.n_vertices()
+    );
+    assert_eq!(
+        prim.get(&gltf::Semantic::Colors(0)).unwrap().count(),
+        l.n_vertices()
+    );
+    assert_eq!(
+        prim.get(&gltf::Semantic::Normals).unwrap().count(),
+        l.n_vertices()
+    );
     assert_eq!(prim.indices().unwrap().count(), 3 * l.triangles.len());
     assert_eq!(prim.morph_targets().count(), frames.len() + 1);
     assert!(doc.materials().all(|m| m.double_sided()));
@@ -522,22 +749,52 @@ fn glb_reads_back_with_meshes_colours_and_the_deploy_animation() {
         assert!((DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - *q).length() < 1e-3);
     }
     // Target 0 moves the deployed state onto the flat rest state on the support plane.
-    let lowest = l.vertices_deployed.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
-    let (Some(first), _, _) = reader.read_morph_targets().next().unwrap() else { panic!("no positions in target 0") };
+    let lowest = l
+        .vertices_deployed
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::INFINITY, f64::min);
+    let (Some(first), _, _) = reader.read_morph_targets().next().unwrap() else {
+        panic!("no positions in target 0")
+    };
     for (d, q) in first.zip(&l.vertices_deployed) {
         assert!((q.z + d[2] as f64 - lowest).abs() < 1e-3);
     }
-    let target_mesh = doc.meshes().find(|m| m.name() == Some("target_surface")).unwrap();
-    assert_eq!(target_mesh.primitives().next().unwrap().get(&gltf::Semantic::Positions).unwrap().count(), target.n_vertices());
+    let target_mesh = doc
+        .meshes()
+        .find(|m| m.name() == Some("target_surface"))
+        .unwrap();
+    assert_eq!(
+        target_mesh
+            .primitives()
+            .next()
+            .unwrap()
+            .get(&gltf::Semantic::Positions)
+            .unwrap()
+            .count(),
+        target.n_vertices()
+    );
     let animation = doc.animations().next().unwrap();
     assert_eq!(animation.name(), Some("deploy"));
     let channel = animation.channels().next().unwrap();
-    assert_eq!(channel.target().property(), gltf::animation::Property::MorphTargetWeights);
+    assert_eq!(
+        channel.target().property(),
+        gltf::animation::Property::MorphTargetWeights
+    );
     assert_eq!(channel.sampler().input().count(), frames.len() + 2);
     // Deterministic output.
-    assert_eq!(bytes, deployed_glb_bytes(&l, &target, &distances, &frames).unwrap());
+    assert_eq!(
+        bytes,
+        deployed_glb_bytes(&l, &target, &distances, &frames).unwrap()
+    );
     let short = &distances[1..];
-    assert!(matches!(deployed_glb_bytes(&l, &target, short, &frames), Err(ExportError::LengthMismatch { what: "distances_mm", .. })));
+    assert!(matches!(
+        deployed_glb_bytes(&l, &target, short, &frames),
+        Err(ExportError::LengthMismatch {
+            what: "distances_mm",
+            ..
+        })
+    ));
 }
 
 #[test]
@@ -547,20 +804,39 @@ fn glb_passes_the_khronos_validator() {
     let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let script = repo.join("tools/gltf-validator/validate.mjs");
     let package = repo.join("tools/gltf-validator/node_modules/gltf-validator");
-    let node_ok = std::process::Command::new("node").arg("--version").output().is_ok_and(|o| o.status.success());
+    let node_ok = std::process::Command::new("node")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
     if !node_ok || !package.exists() {
-        let why = format!("node available: {node_ok}; {} exists: {}", package.display(), package.exists());
+        let why = format!(
+            "node available: {node_ok}; {} exists: {}",
+            package.display(),
+            package.exists()
+        );
         if std::env::var_os("CI").is_some() {
-            panic!("the glTF validator must run in CI ({why}); run `npm ci --prefix tools/gltf-validator`");
+            panic!(
+                "the glTF validator must run in CI ({why}); run `npm ci --prefix tools/gltf-validator`"
+            );
         }
-        eprintln!("skipping the Khronos validator ({why}); run `npm ci --prefix tools/gltf-validator` to enable it");
+        eprintln!(
+            "skipping the Khronos validator ({why}); run `npm ci --prefix tools/gltf-validator` to enable it"
+        );
         return;
     }
     let file = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("deployed.glb");
     std::fs::write(&file, &bytes).unwrap();
-    let out = std::process::Command::new("node").arg(&script).arg(&file).output().unwrap();
+    let out = std::process::Command::new("node")
+        .arg(&script)
+        .arg(&file)
+        .output()
+        .unwrap();
     let report = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "validator found errors:\n{report}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "validator found errors:\n{report}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let json: serde_json::Value = serde_json::from_str(&report).unwrap();
     assert_eq!(json["issues"]["numErrors"], 0);
 }
@@ -568,7 +844,11 @@ fn glb_passes_the_khronos_validator() {
 #[test]
 fn outputs_are_byte_identical_and_written_for_inspection() {
     let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"));
-    for (name, joint, angle) in [("bridge", JointStyle::Bridge, 30.0f64), ("ring", JointStyle::Ring, 30.0), ("ring_closed", JointStyle::Ring, 60.0)] {
+    for (name, joint, angle) in [
+        ("bridge", JointStyle::Bridge, 30.0f64),
+        ("ring", JointStyle::Ring, 30.0),
+        ("ring_closed", JointStyle::Ring, 60.0),
+    ] {
         let l = regular_kagome(3, SIDE_MM, angle.to_radians(), sphere_lift(400.0));
         let fab = fab(joint);
         let svg = pattern_svg_bytes(&l, &fab).unwrap();

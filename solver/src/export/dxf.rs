@@ -20,7 +20,11 @@ pub const LAYER_ENGRAVE: &str = "ENGRAVE";
 /// The nearest of the seven basic AutoCAD colour indices to a `#rrggbb` colour; DXF layers
 /// carry an index colour, and laser software maps layers by name or by these basic colours.
 fn aci_of_hex(hex: &str) -> u8 {
-    let channel = |i: usize| hex.get(i..i + 2).and_then(|s| u8::from_str_radix(s, 16).ok()).unwrap_or(0) as i32;
+    let channel = |i: usize| {
+        hex.get(i..i + 2)
+            .and_then(|s| u8::from_str_radix(s, 16).ok())
+            .unwrap_or(0) as i32
+    };
     let (r, g, b) = (channel(1), channel(3), channel(5));
     let basic: [(u8, [i32; 3]); 7] = [
         (1, [255, 0, 0]),
@@ -32,7 +36,10 @@ fn aci_of_hex(hex: &str) -> u8 {
         // Index 7 is drawn black on white paper and white on a dark screen.
         (7, [0, 0, 0]),
     ];
-    basic.iter().min_by_key(|(_, c)| (c[0] - r).pow(2) + (c[1] - g).pow(2) + (c[2] - b).pow(2)).map_or(7, |(i, _)| *i)
+    basic
+        .iter()
+        .min_by_key(|(_, c)| (c[0] - r).pow(2) + (c[1] - g).pow(2) + (c[2] - b).pow(2))
+        .map_or(7, |(i, _)| *i)
 }
 
 fn polyline_entity(path: &ClosedPath, layer: &str) -> Entity {
@@ -41,7 +48,12 @@ fn polyline_entity(path: &ClosedPath, layer: &str) -> Entity {
     poly.vertices = path
         .vertices
         .iter()
-        .map(|v| LwPolylineVertex { x: v.point.x, y: v.point.y, bulge: v.bulge, ..Default::default() })
+        .map(|v| LwPolylineVertex {
+            x: v.point.x,
+            y: v.point.y,
+            bulge: v.bulge,
+            ..Default::default()
+        })
         .collect();
     let mut entity = Entity::new(EntityType::LwPolyline(poly));
     entity.common.layer = layer.into();
@@ -49,7 +61,10 @@ fn polyline_entity(path: &ClosedPath, layer: &str) -> Entity {
 }
 
 /// `pattern.dxf` of the linkage's rest state: the same geometry as `pattern.svg`.
-pub fn pattern_dxf_bytes(linkage: &Linkage, fab: &FabricationParams) -> Result<Vec<u8>, ExportError> {
+pub fn pattern_dxf_bytes(
+    linkage: &Linkage,
+    fab: &FabricationParams,
+) -> Result<Vec<u8>, ExportError> {
     dxf_of_pattern(&cut_pattern(linkage, fab)?, fab)
 }
 
@@ -60,8 +75,13 @@ pub fn dxf_of_pattern(pattern: &Pattern, fab: &FabricationParams) -> Result<Vec<
     drawing.header.default_drawing_units = Units::Millimeters;
     // The crate stamps the current time and random GUIDs by default; fixed values keep the
     // file byte-identical for identical input.
-    let fixed = chrono::NaiveDate::from_ymd_opt(2000, 1, 1).and_then(|d| d.and_hms_opt(0, 0, 0)).unwrap_or_default();
-    let local = fixed.and_local_timezone(chrono::Local).earliest().unwrap_or_else(|| fixed.and_utc().with_timezone(&chrono::Local));
+    let fixed = chrono::NaiveDate::from_ymd_opt(2000, 1, 1)
+        .and_then(|d| d.and_hms_opt(0, 0, 0))
+        .unwrap_or_default();
+    let local = fixed
+        .and_local_timezone(chrono::Local)
+        .earliest()
+        .unwrap_or_else(|| fixed.and_utc().with_timezone(&chrono::Local));
     drawing.header.creation_date = local;
     drawing.header.update_date = local;
     drawing.header.creation_date_universal = fixed.and_utc();
@@ -71,14 +91,26 @@ pub fn dxf_of_pattern(pattern: &Pattern, fab: &FabricationParams) -> Result<Vec<
     drawing.header.minimum_drawing_extents = Point::new(0.0, 0.0, 0.0);
     drawing.header.maximum_drawing_extents = Point::new(pattern.width_mm, pattern.height_mm, 0.0);
 
-    for (name, colour) in [(LAYER_CUT, &fab.colours.cut), (LAYER_SCORE, &fab.colours.score), (LAYER_ENGRAVE, &fab.colours.engrave)] {
-        drawing.add_layer(Layer { name: name.into(), color: Color::from_index(aci_of_hex(colour)), ..Default::default() });
+    for (name, colour) in [
+        (LAYER_CUT, &fab.colours.cut),
+        (LAYER_SCORE, &fab.colours.score),
+        (LAYER_ENGRAVE, &fab.colours.engrave),
+    ] {
+        drawing.add_layer(Layer {
+            name: name.into(),
+            color: Color::from_index(aci_of_hex(colour)),
+            ..Default::default()
+        });
     }
     for path in &pattern.cut {
         drawing.add_entity(polyline_entity(path, LAYER_CUT));
     }
     for hole in &pattern.holes {
-        let circle = Circle { center: Point::new(hole.centre.x, hole.centre.y, 0.0), radius: hole.radius_mm, ..Default::default() };
+        let circle = Circle {
+            center: Point::new(hole.centre.x, hole.centre.y, 0.0),
+            radius: hole.radius_mm,
+            ..Default::default()
+        };
         let mut entity = Entity::new(EntityType::Circle(circle));
         entity.common.layer = LAYER_CUT.into();
         drawing.add_entity(entity);
@@ -102,6 +134,8 @@ pub fn dxf_of_pattern(pattern: &Pattern, fab: &FabricationParams) -> Result<Vec<
         drawing.add_entity(entity);
     }
     let mut bytes = Vec::new();
-    drawing.save(&mut bytes).map_err(|e| ExportError::Dxf { reason: e.to_string() })?;
+    drawing.save(&mut bytes).map_err(|e| ExportError::Dxf {
+        reason: e.to_string(),
+    })?;
     Ok(bytes)
 }

@@ -20,8 +20,17 @@ pub const DEPLOY_DURATION_S: f32 = 4.0;
 
 /// Colour ramp for the distance field: 0 is blue, `1` (the largest distance) red.
 fn ramp_colour(t: f64) -> [f32; 4] {
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 1.0 };
-    let stops = [[0.1, 0.2, 0.9], [0.1, 0.8, 0.3], [0.95, 0.85, 0.1], [0.9, 0.1, 0.1]];
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let stops = [
+        [0.1, 0.2, 0.9],
+        [0.1, 0.8, 0.3],
+        [0.95, 0.85, 0.1],
+        [0.9, 0.1, 0.1],
+    ];
     let x = t * (stops.len() - 1) as f64;
     let i = (x.floor() as usize).min(stops.len() - 2);
     let f = x - i as f64;
@@ -38,7 +47,9 @@ fn vertex_normals(positions: &[DVec3], faces: &[[usize; 3]]) -> Vec<[f32; 3]> {
             sum[v] += n;
         }
     }
-    sum.iter().map(|n| n.try_normalize().unwrap_or(DVec3::Z).as_vec3().to_array()).collect()
+    sum.iter()
+        .map(|n| n.try_normalize().unwrap_or(DVec3::Z).as_vec3().to_array())
+        .collect()
 }
 
 fn f32_triples(points: &[DVec3]) -> Vec<[f32; 3]> {
@@ -52,7 +63,11 @@ struct Builder {
 }
 
 impl Builder {
-    fn view(&mut self, bytes: &[u8], target: Option<json::buffer::Target>) -> json::Index<json::buffer::View> {
+    fn view(
+        &mut self,
+        bytes: &[u8],
+        target: Option<json::buffer::Target>,
+    ) -> json::Index<json::buffer::View> {
         // Every component here is 4 bytes wide, so 4-byte alignment satisfies the spec.
         while self.bin.len() % 4 != 0 {
             self.bin.push(0);
@@ -114,12 +129,27 @@ impl Builder {
             }
             (lo.to_vec(), hi.to_vec())
         });
-        let bytes: Vec<u8> = data.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
-        self.accessor(&bytes, data.len(), json::accessor::ComponentType::F32, json::accessor::Type::Vec3, Some(json::buffer::Target::ArrayBuffer), bounds)
+        let bytes: Vec<u8> = data
+            .iter()
+            .flatten()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        self.accessor(
+            &bytes,
+            data.len(),
+            json::accessor::ComponentType::F32,
+            json::accessor::Type::Vec3,
+            Some(json::buffer::Target::ArrayBuffer),
+            bounds,
+        )
     }
 
     fn indices(&mut self, faces: &[[usize; 3]]) -> json::Index<json::Accessor> {
-        let bytes: Vec<u8> = faces.iter().flatten().flat_map(|&v| (v as u32).to_le_bytes()).collect();
+        let bytes: Vec<u8> = faces
+            .iter()
+            .flatten()
+            .flat_map(|&v| (v as u32).to_le_bytes())
+            .collect();
         self.accessor(
             &bytes,
             3 * faces.len(),
@@ -131,8 +161,13 @@ impl Builder {
     }
 
     fn material(&mut self, name: &str, colour: [f32; 4]) -> json::Index<json::Material> {
-        let mut material = json::Material { name: Some(name.into()), double_sided: true, ..Default::default() };
-        material.pbr_metallic_roughness.base_color_factor = json::material::PbrBaseColorFactor(colour);
+        let mut material = json::Material {
+            name: Some(name.into()),
+            double_sided: true,
+            ..Default::default()
+        };
+        material.pbr_metallic_roughness.base_color_factor =
+            json::material::PbrBaseColorFactor(colour);
         material.pbr_metallic_roughness.metallic_factor = json::material::StrengthFactor(0.0);
         material.pbr_metallic_roughness.roughness_factor = json::material::StrengthFactor(0.8);
         if colour[3] < 1.0 {
@@ -152,10 +187,20 @@ impl Builder {
         morph_positions: &[Vec<[f32; 3]>],
     ) -> json::Index<json::Node> {
         let mut attributes = std::collections::BTreeMap::new();
-        attributes.insert(Valid(json::mesh::Semantic::Positions), self.vec3(&f32_triples(positions), true));
-        attributes.insert(Valid(json::mesh::Semantic::Normals), self.vec3(&vertex_normals(positions, faces), false));
+        attributes.insert(
+            Valid(json::mesh::Semantic::Positions),
+            self.vec3(&f32_triples(positions), true),
+        );
+        attributes.insert(
+            Valid(json::mesh::Semantic::Normals),
+            self.vec3(&vertex_normals(positions, faces), false),
+        );
         if let Some(colours) = colours {
-            let bytes: Vec<u8> = colours.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+            let bytes: Vec<u8> = colours
+                .iter()
+                .flatten()
+                .flat_map(|x| x.to_le_bytes())
+                .collect();
             let accessor = self.accessor(
                 &bytes,
                 colours.len(),
@@ -169,7 +214,11 @@ impl Builder {
         let indices = self.indices(faces);
         let targets: Vec<json::mesh::MorphTarget> = morph_positions
             .iter()
-            .map(|d| json::mesh::MorphTarget { positions: Some(self.vec3(d, true)), normals: None, tangents: None })
+            .map(|d| json::mesh::MorphTarget {
+                positions: Some(self.vec3(d, true)),
+                normals: None,
+                tangents: None,
+            })
             .collect();
         let weights = (!targets.is_empty()).then(|| vec![0.0; targets.len()]);
         let mesh = self.root.push(json::Mesh {
@@ -187,12 +236,20 @@ impl Builder {
             }],
             weights,
         });
-        self.root.push(json::Node { mesh: Some(mesh), name: Some(name.into()), ..Default::default() })
+        self.root.push(json::Node {
+            mesh: Some(mesh),
+            name: Some(name.into()),
+            ..Default::default()
+        })
     }
 }
 
 fn check_finite(points: &[DVec3], what: &'static str) -> Result<(), ExportError> {
-    if points.iter().all(|p| p.is_finite()) { Ok(()) } else { Err(ExportError::NonFinite { what }) }
+    if points.iter().all(|p| p.is_finite()) {
+        Ok(())
+    } else {
+        Err(ExportError::NonFinite { what })
+    }
 }
 
 /// `deployed.glb` of a linkage: the deployed linkage with COLOR_0 from `distances_mm` (one
@@ -200,46 +257,101 @@ fn check_finite(points: &[DVec3], what: &'static str) -> Result<(), ExportError>
 /// them on the support plane (the plane z = lowest deployed z), and an animation `deploy`
 /// from the rest state through `frames` (intermediate positions of a deployment simulation,
 /// each one position per linkage vertex; may be empty) to the deployed state.
-pub fn deployed_glb_bytes(linkage: &Linkage, target: &TriMesh, distances_mm: &[f64], frames: &[Vec<DVec3>]) -> Result<Vec<u8>, ExportError> {
+pub fn deployed_glb_bytes(
+    linkage: &Linkage,
+    target: &TriMesh,
+    distances_mm: &[f64],
+    frames: &[Vec<DVec3>],
+) -> Result<Vec<u8>, ExportError> {
     let n = linkage.n_vertices();
     let deployed = &linkage.vertices_deployed;
-    for (what, got) in [("vertices_rest", linkage.vertices_rest.len()), ("distances_mm", distances_mm.len())] {
+    for (what, got) in [
+        ("vertices_rest", linkage.vertices_rest.len()),
+        ("distances_mm", distances_mm.len()),
+    ] {
         if got != n {
-            return Err(ExportError::LengthMismatch { what, got, expected: n });
+            return Err(ExportError::LengthMismatch {
+                what,
+                got,
+                expected: n,
+            });
         }
     }
     if let Some(frame) = frames.iter().find(|f| f.len() != n) {
-        return Err(ExportError::LengthMismatch { what: "a simulation frame", got: frame.len(), expected: n });
+        return Err(ExportError::LengthMismatch {
+            what: "a simulation frame",
+            got: frame.len(),
+            expected: n,
+        });
     }
     if n == 0 || linkage.triangles.is_empty() {
-        return Err(ExportError::MalformedLinkage { reason: "it has no triangles".into() });
+        return Err(ExportError::MalformedLinkage {
+            reason: "it has no triangles".into(),
+        });
     }
-    if let Some(t) = linkage.triangles.iter().position(|tri| tri.iter().any(|&v| v >= n)) {
-        return Err(ExportError::MalformedLinkage { reason: format!("triangle {t} refers to a vertex beyond the {n} vertices") });
+    if let Some(t) = linkage
+        .triangles
+        .iter()
+        .position(|tri| tri.iter().any(|&v| v >= n))
+    {
+        return Err(ExportError::MalformedLinkage {
+            reason: format!("triangle {t} refers to a vertex beyond the {n} vertices"),
+        });
     }
-    if let Some(f) = target.faces.iter().position(|face| face.iter().any(|&v| v >= target.n_vertices())) {
-        return Err(ExportError::MalformedLinkage { reason: format!("target surface face {f} refers to a vertex beyond its {} vertices", target.n_vertices()) });
+    if let Some(f) = target
+        .faces
+        .iter()
+        .position(|face| face.iter().any(|&v| v >= target.n_vertices()))
+    {
+        return Err(ExportError::MalformedLinkage {
+            reason: format!(
+                "target surface face {f} refers to a vertex beyond its {} vertices",
+                target.n_vertices()
+            ),
+        });
     }
     check_finite(deployed, "vertices_deployed")?;
     check_finite(&target.positions, "the target surface")?;
     for frame in frames {
         check_finite(frame, "a simulation frame")?;
     }
-    if linkage.vertices_rest.iter().any(|p| !p.is_finite()) || distances_mm.iter().any(|d| !d.is_finite()) {
-        return Err(ExportError::NonFinite { what: "vertices_rest or distances_mm" });
+    if linkage.vertices_rest.iter().any(|p| !p.is_finite())
+        || distances_mm.iter().any(|d| !d.is_finite())
+    {
+        return Err(ExportError::NonFinite {
+            what: "vertices_rest or distances_mm",
+        });
     }
 
     // The rest state on the support plane, centred under the deployed state for the
     // animation and shifted sideways for the static copy.
-    let (lo, hi) = deployed.iter().fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(lo, hi), &p| (lo.min(p), hi.max(p)));
-    let (rest_lo, rest_hi) =
-        linkage.vertices_rest.iter().fold((DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+    let (lo, hi) = deployed.iter().fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), &p| (lo.min(p), hi.max(p)),
+    );
+    let (rest_lo, rest_hi) = linkage.vertices_rest.iter().fold(
+        (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+        |(lo, hi), &p| (lo.min(p), hi.max(p)),
+    );
     let centre = 0.5 * (lo + hi);
     let rest_centre = 0.5 * (rest_lo + rest_hi);
-    let rest_under: Vec<DVec3> =
-        linkage.vertices_rest.iter().map(|&p| DVec3::new(p.x - rest_centre.x + centre.x, p.y - rest_centre.y + centre.y, lo.z)).collect();
+    let rest_under: Vec<DVec3> = linkage
+        .vertices_rest
+        .iter()
+        .map(|&p| {
+            DVec3::new(
+                p.x - rest_centre.x + centre.x,
+                p.y - rest_centre.y + centre.y,
+                lo.z,
+            )
+        })
+        .collect();
     let gap = 0.1 * (hi - lo).length().max((rest_hi - rest_lo).length());
-    let beside = DVec3::new(0.5 * (hi.x - lo.x) + 0.5 * (rest_hi.x - rest_lo.x) + gap, 0.0, 0.0);
+    let beside = DVec3::new(
+        0.5 * (hi.x - lo.x) + 0.5 * (rest_hi.x - rest_lo.x) + gap,
+        0.0,
+        0.0,
+    );
     let rest_beside: Vec<DVec3> = rest_under.iter().map(|&p| p + beside).collect();
 
     // Keyframes rest, frames (subsampled), deployed; all but the last are morph targets
@@ -248,31 +360,75 @@ pub fn deployed_glb_bytes(linkage: &Linkage, target: &TriMesh, distances_mm: &[f
     let picked: Vec<&Vec<DVec3>> = if frames.len() <= inner_max {
         frames.iter().collect()
     } else {
-        (0..inner_max).filter_map(|i| frames.get((i * (frames.len() - 1)) / (inner_max - 1).max(1))).collect()
+        (0..inner_max)
+            .filter_map(|i| frames.get((i * (frames.len() - 1)) / (inner_max - 1).max(1)))
+            .collect()
     };
-    let keyframes: Vec<&[DVec3]> = std::iter::once(rest_under.as_slice()).chain(picked.iter().map(|f| f.as_slice())).collect();
+    let keyframes: Vec<&[DVec3]> = std::iter::once(rest_under.as_slice())
+        .chain(picked.iter().map(|f| f.as_slice()))
+        .collect();
     let morph: Vec<Vec<[f32; 3]>> = keyframes
         .iter()
-        .map(|frame| frame.iter().zip(deployed).map(|(p, d)| (p.as_vec3() - d.as_vec3()).to_array()).collect())
+        .map(|frame| {
+            frame
+                .iter()
+                .zip(deployed)
+                .map(|(p, d)| (p.as_vec3() - d.as_vec3()).to_array())
+                .collect()
+        })
         .collect();
 
     let distance_max = distances_mm.iter().fold(0.0f64, |m, &d| m.max(d.abs()));
-    let colours: Vec<[f32; 4]> = distances_mm.iter().map(|d| ramp_colour(d.abs() / distance_max.max(1e-12))).collect();
+    let colours: Vec<[f32; 4]> = distances_mm
+        .iter()
+        .map(|d| ramp_colour(d.abs() / distance_max.max(1e-12)))
+        .collect();
 
-    let mut b = Builder { root: json::Root::default(), bin: Vec::new() };
-    b.root.asset = json::Asset { generator: Some("auxetic solver".into()), ..Default::default() };
+    let mut b = Builder {
+        root: json::Root::default(),
+        bin: Vec::new(),
+    };
+    b.root.asset = json::Asset {
+        generator: Some("auxetic solver".into()),
+        ..Default::default()
+    };
     let linkage_material = b.material("linkage", [1.0, 1.0, 1.0, 1.0]);
     let target_material = b.material("target_surface", [0.6, 0.6, 0.65, 0.35]);
     let rest_material = b.material("rest_state", [0.85, 0.75, 0.55, 1.0]);
-    let deployed_node = b.mesh("linkage_deployed", deployed, &linkage.triangles, Some(&colours), linkage_material, &morph);
-    let target_node = b.mesh("target_surface", &target.positions, &target.faces, None, target_material, &[]);
-    let rest_node = b.mesh("linkage_rest", &rest_beside, &linkage.triangles, None, rest_material, &[]);
+    let deployed_node = b.mesh(
+        "linkage_deployed",
+        deployed,
+        &linkage.triangles,
+        Some(&colours),
+        linkage_material,
+        &morph,
+    );
+    let target_node = b.mesh(
+        "target_surface",
+        &target.positions,
+        &target.faces,
+        None,
+        target_material,
+        &[],
+    );
+    let rest_node = b.mesh(
+        "linkage_rest",
+        &rest_beside,
+        &linkage.triangles,
+        None,
+        rest_material,
+        &[],
+    );
 
     // Animation: keyframe j shows target j alone; the last keyframe (deployed) has all weights 0.
     let n_targets = morph.len();
     let n_keys = n_targets + 1;
-    let times: Vec<f32> = (0..n_keys).map(|j| DEPLOY_DURATION_S * j as f32 / (n_keys - 1) as f32).collect();
-    let weights: Vec<f32> = (0..n_keys).flat_map(|j| (0..n_targets).map(move |t| if t == j { 1.0 } else { 0.0 })).collect();
+    let times: Vec<f32> = (0..n_keys)
+        .map(|j| DEPLOY_DURATION_S * j as f32 / (n_keys - 1) as f32)
+        .collect();
+    let weights: Vec<f32> = (0..n_keys)
+        .flat_map(|j| (0..n_targets).map(move |t| if t == j { 1.0 } else { 0.0 }))
+        .collect();
     let time_bytes: Vec<u8> = times.iter().flat_map(|t| t.to_le_bytes()).collect();
     let weight_bytes: Vec<u8> = weights.iter().flat_map(|w| w.to_le_bytes()).collect();
     let input = b.accessor(
@@ -283,7 +439,14 @@ pub fn deployed_glb_bytes(linkage: &Linkage, target: &TriMesh, distances_mm: &[f
         None,
         Some((vec![0.0], vec![DEPLOY_DURATION_S])),
     );
-    let output = b.accessor(&weight_bytes, weights.len(), json::accessor::ComponentType::F32, json::accessor::Type::Scalar, None, None);
+    let output = b.accessor(
+        &weight_bytes,
+        weights.len(),
+        json::accessor::ComponentType::F32,
+        json::accessor::Type::Scalar,
+        None,
+        None,
+    );
     b.root.push(json::Animation {
         extensions: None,
         extras: Default::default(),
@@ -314,18 +477,37 @@ pub fn deployed_glb_bytes(linkage: &Linkage, target: &TriMesh, distances_mm: &[f
         scale: Some([0.001; 3]),
         ..Default::default()
     });
-    let scene = b.root.push(json::Scene { extensions: None, extras: Default::default(), name: Some("design".into()), nodes: vec![root_node] });
+    let scene = b.root.push(json::Scene {
+        extensions: None,
+        extras: Default::default(),
+        name: Some("design".into()),
+        nodes: vec![root_node],
+    });
     b.root.scene = Some(scene);
     while b.bin.len() % 4 != 0 {
         b.bin.push(0);
     }
-    b.root.push(json::Buffer { byte_length: USize64::from(b.bin.len()), name: None, uri: None, extensions: None, extras: Default::default() });
+    b.root.push(json::Buffer {
+        byte_length: USize64::from(b.bin.len()),
+        name: None,
+        uri: None,
+        extensions: None,
+        extras: Default::default(),
+    });
 
-    let json_bytes = b.root.to_vec().map_err(|e| ExportError::Glb { reason: e.to_string() })?;
+    let json_bytes = b.root.to_vec().map_err(|e| ExportError::Glb {
+        reason: e.to_string(),
+    })?;
     let glb = gltf::binary::Glb {
-        header: gltf::binary::Header { magic: *b"glTF", version: 2, length: 0 },
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length: 0,
+        },
         json: std::borrow::Cow::Owned(json_bytes),
         bin: Some(std::borrow::Cow::Owned(b.bin)),
     };
-    glb.to_vec().map_err(|e| ExportError::Glb { reason: e.to_string() })
+    glb.to_vec().map_err(|e| ExportError::Glb {
+        reason: e.to_string(),
+    })
 }

@@ -25,22 +25,43 @@ pub enum ExportError {
          open the rest state further (raise `pre_open`), reduce `fabrication.hinge_width_mm` or `fabrication.kerf_mm`, \
          or use `fabrication.joint` = \"ring\""
     )]
-    GapTooNarrow { gap: GapKind, vertex: usize, kerf_mm: f64 },
+    GapTooNarrow {
+        gap: GapKind,
+        vertex: usize,
+        kerf_mm: f64,
+    },
     #[error(
         "triangle {triangle} is too small for its ring holes: its shortest side is {side_mm:.3} mm, but holes of \
          {hole_diameter_mm} mm with {material_mm} mm of material around them need sides of about {required_side_mm:.3} mm; \
          use fewer triangles (`triangles_target`) or a smaller `fabrication.hole_diameter_mm`"
     )]
-    TriangleTooSmallForHoles { triangle: usize, side_mm: f64, hole_diameter_mm: f64, material_mm: f64, required_side_mm: f64 },
-    #[error("`fabrication.hole_diameter_mm` ({hole_diameter_mm} mm) must be larger than `fabrication.kerf_mm` ({kerf_mm} mm)")]
+    TriangleTooSmallForHoles {
+        triangle: usize,
+        side_mm: f64,
+        hole_diameter_mm: f64,
+        material_mm: f64,
+        required_side_mm: f64,
+    },
+    #[error(
+        "`fabrication.hole_diameter_mm` ({hole_diameter_mm} mm) must be larger than `fabrication.kerf_mm` ({kerf_mm} mm)"
+    )]
     HoleSmallerThanKerf { hole_diameter_mm: f64, kerf_mm: f64 },
     #[error(
         "the pattern needs {width_mm:.1} x {height_mm:.1} mm (margins included) but the sheet is {sheet_width_mm} x \
          {sheet_height_mm} mm: enlarge `fabrication.sheet_size_mm` or scale the design down (`scale`)"
     )]
-    PatternTooLarge { width_mm: f64, height_mm: f64, sheet_width_mm: f64, sheet_height_mm: f64 },
+    PatternTooLarge {
+        width_mm: f64,
+        height_mm: f64,
+        sheet_width_mm: f64,
+        sheet_height_mm: f64,
+    },
     #[error("{what} has {got} entries but the linkage has {expected} vertices")]
-    LengthMismatch { what: &'static str, got: usize, expected: usize },
+    LengthMismatch {
+        what: &'static str,
+        got: usize,
+        expected: usize,
+    },
     #[error("{what} contains a non-finite number")]
     NonFinite { what: &'static str },
     #[error("the DXF writer failed: {reason}")]
@@ -65,7 +86,10 @@ pub struct FabricationSummary {
 }
 
 /// The fabrication figures of the pattern `cut_pattern(linkage, fab)` produces.
-pub fn fabrication_summary(linkage: &Linkage, fab: &FabricationParams) -> Result<FabricationSummary, ExportError> {
+pub fn fabrication_summary(
+    linkage: &Linkage,
+    fab: &FabricationParams,
+) -> Result<FabricationSummary, ExportError> {
     Ok(summary_of(&cut_pattern(linkage, fab)?))
 }
 

@@ -132,7 +132,9 @@ impl Segment {
                 let sweep = self.sweep();
                 let n = ((sweep.abs() / TAU) * per_turn as f64).ceil().max(1.0) as usize;
                 let a0 = (self.start - centre).to_angle();
-                (0..n).map(|i| centre + r * DVec2::from_angle(a0 + sweep * i as f64 / n as f64)).collect()
+                (0..n)
+                    .map(|i| centre + r * DVec2::from_angle(a0 + sweep * i as f64 / n as f64))
+                    .collect()
             }
             None => vec![self.start],
         }
@@ -144,7 +146,11 @@ impl ClosedPath {
         let n = self.vertices.len();
         (0..n).map(move |i| {
             let (a, b) = (self.vertices[i], self.vertices[(i + 1) % n]);
-            Segment { start: a.point, end: b.point, bulge: a.bulge }
+            Segment {
+                start: a.point,
+                end: b.point,
+                bulge: a.bulge,
+            }
         })
     }
 
@@ -158,19 +164,34 @@ impl ClosedPath {
     }
 
     fn translated(&self, by: DVec2) -> ClosedPath {
-        ClosedPath { vertices: self.vertices.iter().map(|v| PathVertex { point: v.point + by, bulge: v.bulge }).collect() }
+        ClosedPath {
+            vertices: self
+                .vertices
+                .iter()
+                .map(|v| PathVertex {
+                    point: v.point + by,
+                    bulge: v.bulge,
+                })
+                .collect(),
+        }
     }
 }
 
 impl Pattern {
     /// Total length the cutter travels on the cut layer, arcs and holes included.
     pub fn cut_length_mm(&self) -> f64 {
-        self.cut.iter().map(ClosedPath::length).sum::<f64>() + self.holes.iter().map(|h| TAU * h.radius_mm).sum::<f64>()
+        self.cut.iter().map(ClosedPath::length).sum::<f64>()
+            + self.holes.iter().map(|h| TAU * h.radius_mm).sum::<f64>()
     }
 
     /// Area of the material that remains as parts: outer paths count positive, openings and holes negative.
     pub fn material_area_mm2(&self) -> f64 {
-        self.cut.iter().map(ClosedPath::signed_area).sum::<f64>() - self.holes.iter().map(|h| PI * h.radius_mm * h.radius_mm).sum::<f64>()
+        self.cut.iter().map(ClosedPath::signed_area).sum::<f64>()
+            - self
+                .holes
+                .iter()
+                .map(|h| PI * h.radius_mm * h.radius_mm)
+                .sum::<f64>()
     }
 }
 
@@ -210,7 +231,9 @@ fn malformed(reason: String) -> ExportError {
 fn vertex_triangles(linkage: &Linkage) -> Result<Vec<Vec<usize>>, ExportError> {
     let n = linkage.vertices_rest.len();
     if let Some(v) = linkage.vertices_rest.iter().position(|p| !p.is_finite()) {
-        return Err(malformed(format!("rest vertex {v} has a non-finite coordinate")));
+        return Err(malformed(format!(
+            "rest vertex {v} has a non-finite coordinate"
+        )));
     }
     if linkage.triangles.is_empty() {
         return Err(malformed("it has no triangles".into()));
@@ -218,7 +241,9 @@ fn vertex_triangles(linkage: &Linkage) -> Result<Vec<Vec<usize>>, ExportError> {
     let mut of_vertex = vec![Vec::new(); n];
     for (t, tri) in linkage.triangles.iter().enumerate() {
         if let Some(&v) = tri.iter().find(|&&v| v >= n) {
-            return Err(malformed(format!("triangle {t} refers to vertex {v}, but there are {n} rest vertices")));
+            return Err(malformed(format!(
+                "triangle {t} refers to vertex {v}, but there are {n} rest vertices"
+            )));
         }
         if tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] {
             return Err(malformed(format!("triangle {t} repeats a vertex")));
@@ -227,26 +252,42 @@ fn vertex_triangles(linkage: &Linkage) -> Result<Vec<Vec<usize>>, ExportError> {
         let area2 = (b - a).perp_dot(c - a);
         let scale = (b - a).length_squared().max((c - a).length_squared());
         if area2.partial_cmp(&(1e-12 * scale)) != Some(std::cmp::Ordering::Greater) {
-            return Err(malformed(format!("rest triangle {t} is not counter-clockwise or is degenerate (signed area {})", 0.5 * area2)));
+            return Err(malformed(format!(
+                "rest triangle {t} is not counter-clockwise or is degenerate (signed area {})",
+                0.5 * area2
+            )));
         }
         for &v in tri {
             of_vertex[v].push(t);
         }
     }
     if let Some(v) = of_vertex.iter().position(|ts| ts.len() > 2) {
-        return Err(malformed(format!("vertex {v} belongs to {} triangles; a hinge joins exactly two", of_vertex[v].len())));
+        return Err(malformed(format!(
+            "vertex {v} belongs to {} triangles; a hinge joins exactly two",
+            of_vertex[v].len()
+        )));
     }
     Ok(of_vertex)
 }
 
 /// The gap cycles of the bridge style: every listed opening, oriented so its edges run
 /// counter-clockwise in their triangles, then every chain of the remaining (outer) edges.
-fn bridge_gap_cycles(linkage: &Linkage, of_vertex: &[Vec<usize>]) -> Result<Vec<(GapKind, Vec<GapEdge>)>, ExportError> {
+fn bridge_gap_cycles(
+    linkage: &Linkage,
+    of_vertex: &[Vec<usize>],
+) -> Result<Vec<(GapKind, Vec<GapEdge>)>, ExportError> {
     let mut edge_triangle: BTreeMap<(usize, usize), usize> = BTreeMap::new();
     for (t, tri) in linkage.triangles.iter().enumerate() {
         for k in 0..3 {
-            if edge_triangle.insert((tri[k], tri[(k + 1) % 3]), t).is_some() {
-                return Err(malformed(format!("the edge {}-{} appears twice with the same direction", tri[k], tri[(k + 1) % 3])));
+            if edge_triangle
+                .insert((tri[k], tri[(k + 1) % 3]), t)
+                .is_some()
+            {
+                return Err(malformed(format!(
+                    "the edge {}-{} appears twice with the same direction",
+                    tri[k],
+                    tri[(k + 1) % 3]
+                )));
             }
         }
     }
@@ -255,18 +296,28 @@ fn bridge_gap_cycles(linkage: &Linkage, of_vertex: &[Vec<usize>]) -> Result<Vec<
     for (o, opening) in linkage.openings.iter().enumerate() {
         let n = opening.len();
         if n < 3 {
-            return Err(malformed(format!("opening {o} has {n} vertices; an opening needs at least 3")));
+            return Err(malformed(format!(
+                "opening {o} has {n} vertices; an opening needs at least 3"
+            )));
         }
         let forward = edge_triangle.contains_key(&(opening[0], opening[1]));
-        let cycle: Vec<usize> = if forward { opening.clone() } else { opening.iter().rev().copied().collect() };
+        let cycle: Vec<usize> = if forward {
+            opening.clone()
+        } else {
+            opening.iter().rev().copied().collect()
+        };
         let mut edges = Vec::with_capacity(n);
         for i in 0..n {
             let (from, to) = (cycle[i], cycle[(i + 1) % n]);
             let Some(&tri) = edge_triangle.get(&(from, to)) else {
-                return Err(malformed(format!("opening {o}: vertices {from} and {to} are not an edge of one triangle")));
+                return Err(malformed(format!(
+                    "opening {o}: vertices {from} and {to} are not an edge of one triangle"
+                )));
             };
             if let Some(other) = used.insert((from, to), o) {
-                return Err(malformed(format!("the triangle edge {from}-{to} borders both opening {other} and opening {o}")));
+                return Err(malformed(format!(
+                    "the triangle edge {from}-{to} borders both opening {other} and opening {o}"
+                )));
             }
             edges.push(GapEdge { tri, from, to });
         }
@@ -277,10 +328,18 @@ fn bridge_gap_cycles(linkage: &Linkage, of_vertex: &[Vec<usize>]) -> Result<Vec<
     // continues along the edge leaving v in the other triangle at v (a hinge) or in the same
     // triangle (a free corner).
     let next_edge = |e: GapEdge| -> Option<GapEdge> {
-        let tri = of_vertex[e.to].iter().copied().find(|&t| t != e.tri).unwrap_or(e.tri);
+        let tri = of_vertex[e.to]
+            .iter()
+            .copied()
+            .find(|&t| t != e.tri)
+            .unwrap_or(e.tri);
         let corners = linkage.triangles[tri];
         let k = corners.iter().position(|&v| v == e.to)?;
-        Some(GapEdge { tri, from: e.to, to: corners[(k + 1) % 3] })
+        Some(GapEdge {
+            tri,
+            from: e.to,
+            to: corners[(k + 1) % 3],
+        })
     };
     let mut visited: BTreeMap<(usize, usize), ()> = BTreeMap::new();
     for (&(from, to), &tri) in &edge_triangle {
@@ -293,12 +352,17 @@ fn bridge_gap_cycles(linkage: &Linkage, of_vertex: &[Vec<usize>]) -> Result<Vec<
         let mut e = start;
         loop {
             let Some(next) = next_edge(e) else {
-                return Err(malformed(format!("vertex {} is not a corner of its triangle", e.to)));
+                return Err(malformed(format!(
+                    "vertex {} is not a corner of its triangle",
+                    e.to
+                )));
             };
             if next == start {
                 break;
             }
-            if used.contains_key(&(next.from, next.to)) || visited.insert((next.from, next.to), ()).is_some() {
+            if used.contains_key(&(next.from, next.to))
+                || visited.insert((next.from, next.to), ()).is_some()
+            {
                 return Err(malformed(format!(
                     "the outer boundary runs into edge {}-{}, which already bounds an opening; the openings do not match the triangles",
                     next.from, next.to
@@ -328,7 +392,13 @@ struct Junction {
 }
 
 /// The kerf-compensated cut path of one gap cycle.
-fn gap_cycle_path(kind: GapKind, edges: &[GapEdge], rest: &[DVec2], kerf_half: f64, bridge_radius: f64) -> Result<ClosedPath, ExportError> {
+fn gap_cycle_path(
+    kind: GapKind,
+    edges: &[GapEdge],
+    rest: &[DVec2],
+    kerf_half: f64,
+    bridge_radius: f64,
+) -> Result<ClosedPath, ExportError> {
     let n = edges.len();
     let dir = |e: &GapEdge| (rest[e.to] - rest[e.from]).normalize_or_zero();
     let len = |e: &GapEdge| (rest[e.to] - rest[e.from]).length();
@@ -343,31 +413,61 @@ fn gap_cycle_path(kind: GapKind, edges: &[GapEdge], rest: &[DVec2], kerf_half: f
             // A free corner: go round it at exactly half the kerf.
             let sweep = ccw_angle(n_in, n_out);
             let vertices = if kerf_half > 0.0 {
-                vec![PathVertex { point: v + kerf_half * n_in, bulge: (sweep / 4.0).tan() }, PathVertex { point: v + kerf_half * n_out, bulge: 0.0 }]
+                vec![
+                    PathVertex {
+                        point: v + kerf_half * n_in,
+                        bulge: (sweep / 4.0).tan(),
+                    },
+                    PathVertex {
+                        point: v + kerf_half * n_out,
+                        bulge: 0.0,
+                    },
+                ]
             } else {
-                vec![PathVertex { point: v, bulge: 0.0 }]
+                vec![PathVertex {
+                    point: v,
+                    bulge: 0.0,
+                }]
             };
-            Junction { back_on_incoming: 0.0, forward_on_outgoing: 0.0, vertices }
+            Junction {
+                back_on_incoming: 0.0,
+                forward_on_outgoing: 0.0,
+                vertices,
+            }
         } else {
             // A hinge: keep a disc of radius `bridge_radius` around it; the kerf-offset path
             // touches the offset circle of radius bridge_radius + kerf_half.
             let gap = ccw_angle(-d_in, d_out);
             if gap < GAP_ANGLE_MIN_RAD {
                 // The two triangles touch along their edges: there is nothing to cut out here.
-                return Err(ExportError::GapTooNarrow { gap: kind, vertex: e_in.to, kerf_mm: 2.0 * kerf_half });
+                return Err(ExportError::GapTooNarrow {
+                    gap: kind,
+                    vertex: e_in.to,
+                    kerf_mm: 2.0 * kerf_half,
+                });
             }
             let r = bridge_radius + kerf_half;
             let along_circle = (r * r - kerf_half * kerf_half).max(0.0).sqrt();
             let half = 0.5 * gap;
-            let along_miter = if half >= 0.5 * PI { f64::NEG_INFINITY } else { kerf_half / half.tan() };
+            let along_miter = if half >= 0.5 * PI {
+                f64::NEG_INFINITY
+            } else {
+                kerf_half / half.tan()
+            };
             if along_miter <= along_circle {
                 let sweep = gap - 2.0 * (kerf_half / r).asin();
                 Junction {
                     back_on_incoming: along_circle,
                     forward_on_outgoing: along_circle,
                     vertices: vec![
-                        PathVertex { point: v - along_circle * d_in + kerf_half * n_in, bulge: (sweep / 4.0).tan() },
-                        PathVertex { point: v + along_circle * d_out + kerf_half * n_out, bulge: 0.0 },
+                        PathVertex {
+                            point: v - along_circle * d_in + kerf_half * n_in,
+                            bulge: (sweep / 4.0).tan(),
+                        },
+                        PathVertex {
+                            point: v + along_circle * d_out + kerf_half * n_out,
+                            bulge: 0.0,
+                        },
                     ],
                 }
             } else {
@@ -375,13 +475,20 @@ fn gap_cycle_path(kind: GapKind, edges: &[GapEdge], rest: &[DVec2], kerf_half: f
                 // out, and the material up to there is the bridge.
                 let miter_distance = kerf_half / half.sin();
                 if !miter_distance.is_finite() || !along_miter.is_finite() {
-                    return Err(ExportError::GapTooNarrow { gap: kind, vertex: e_in.to, kerf_mm: 2.0 * kerf_half });
+                    return Err(ExportError::GapTooNarrow {
+                        gap: kind,
+                        vertex: e_in.to,
+                        kerf_mm: 2.0 * kerf_half,
+                    });
                 }
                 let bisector = DVec2::from_angle(half).rotate(-d_in);
                 Junction {
                     back_on_incoming: along_miter,
                     forward_on_outgoing: along_miter,
-                    vertices: vec![PathVertex { point: v + miter_distance * bisector, bulge: 0.0 }],
+                    vertices: vec![PathVertex {
+                        point: v + miter_distance * bisector,
+                        bulge: 0.0,
+                    }],
                 }
             }
         };
@@ -393,27 +500,50 @@ fn gap_cycle_path(kind: GapKind, edges: &[GapEdge], rest: &[DVec2], kerf_half: f
         let before = &junctions[(i + n - 1) % n];
         let after = &junctions[i];
         if before.forward_on_outgoing + after.back_on_incoming > len(&edges[i]) - LENGTH_EPS_MM {
-            return Err(ExportError::GapTooNarrow { gap: kind, vertex: edges[i].from, kerf_mm: 2.0 * kerf_half });
+            return Err(ExportError::GapTooNarrow {
+                gap: kind,
+                vertex: edges[i].from,
+                kerf_mm: 2.0 * kerf_half,
+            });
         }
     }
-    Ok(ClosedPath { vertices: junctions.into_iter().flat_map(|j| j.vertices).collect() })
+    Ok(ClosedPath {
+        vertices: junctions.into_iter().flat_map(|j| j.vertices).collect(),
+    })
 }
 
 /// Holes of the ring style in triangle `t`: one per hinge corner, on the corner's bisector
 /// and far enough in that `material_mm` of material surrounds each hole on every side.
-fn ring_holes(t: usize, corners: [DVec2; 3], is_hinge: [bool; 3], hole_radius: f64, material_mm: f64) -> Result<Vec<DVec2>, ExportError> {
+fn ring_holes(
+    t: usize,
+    corners: [DVec2; 3],
+    is_hinge: [bool; 3],
+    hole_radius: f64,
+    material_mm: f64,
+) -> Result<Vec<DVec2>, ExportError> {
     let clearance = hole_radius + material_mm;
-    let shortest = (0..3).map(|k| (corners[(k + 1) % 3] - corners[k]).length()).fold(f64::INFINITY, f64::min);
+    let shortest = (0..3)
+        .map(|k| (corners[(k + 1) % 3] - corners[k]).length())
+        .fold(f64::INFINITY, f64::min);
     // An equilateral triangle needs this side for three holes (pairwise and edge clearance).
     let required_side_mm = 2.0 * 3f64.sqrt() * clearance + 2.0 * hole_radius + material_mm;
-    let too_small = || ExportError::TriangleTooSmallForHoles { triangle: t, side_mm: shortest, hole_diameter_mm: 2.0 * hole_radius, material_mm, required_side_mm };
+    let too_small = || ExportError::TriangleTooSmallForHoles {
+        triangle: t,
+        side_mm: shortest,
+        hole_diameter_mm: 2.0 * hole_radius,
+        material_mm,
+        required_side_mm,
+    };
     let mut centres = Vec::new();
     for k in 0..3 {
         if !is_hinge[k] {
             continue;
         }
         let a = corners[k];
-        let (to_b, to_c) = ((corners[(k + 1) % 3] - a).normalize_or_zero(), (corners[(k + 2) % 3] - a).normalize_or_zero());
+        let (to_b, to_c) = (
+            (corners[(k + 1) % 3] - a).normalize_or_zero(),
+            (corners[(k + 2) % 3] - a).normalize_or_zero(),
+        );
         let bisector = (to_b + to_c).normalize_or_zero();
         let half_angle = 0.5 * to_b.angle_to(to_c).abs();
         if bisector == DVec2::ZERO || half_angle <= 0.0 {
@@ -429,7 +559,10 @@ fn ring_holes(t: usize, corners: [DVec2; 3], is_hinge: [bool; 3], hole_radius: f
                 return Err(too_small());
             }
         }
-        if centres[..i].iter().any(|&o| (o - c).length() < 2.0 * hole_radius + material_mm - 1e-9) {
+        if centres[..i]
+            .iter()
+            .any(|&o| (o - c).length() < 2.0 * hole_radius + material_mm - 1e-9)
+        {
             return Err(too_small());
         }
     }
@@ -447,7 +580,8 @@ fn label_height(corners: [DVec2; 3], digits: usize) -> f64 {
 
 /// Smallest distance between two disjoint triangles, or 0 when they overlap or touch.
 fn triangle_clearance(a: [DVec2; 3], b: [DVec2; 3]) -> f64 {
-    let inside = |p: DVec2, t: [DVec2; 3]| (0..3).all(|k| (t[(k + 1) % 3] - t[k]).perp_dot(p - t[k]) > 0.0);
+    let inside =
+        |p: DVec2, t: [DVec2; 3]| (0..3).all(|k| (t[(k + 1) % 3] - t[k]).perp_dot(p - t[k]) > 0.0);
     let crosses = |p: DVec2, q: DVec2, r: DVec2, s: DVec2| {
         let o = |a: DVec2, b: DVec2, c: DVec2| (b - a).perp_dot(c - a);
         o(p, q, r) * o(p, q, s) <= 0.0 && o(r, s, p) * o(r, s, q) <= 0.0
@@ -463,7 +597,8 @@ fn triangle_clearance(a: [DVec2; 3], b: [DVec2; 3]) -> f64 {
                 return 0.0;
             }
             let to_segment = |x: DVec2, u: DVec2, v: DVec2| {
-                let h = ((x - u).dot(v - u) / (v - u).length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+                let h = ((x - u).dot(v - u) / (v - u).length_squared().max(f64::MIN_POSITIVE))
+                    .clamp(0.0, 1.0);
                 (x - u - h * (v - u)).length()
             };
             best = best.min(to_segment(p, r, t)).min(to_segment(r, p, q));
@@ -478,42 +613,63 @@ fn triangle_clearance(a: [DVec2; 3], b: [DVec2; 3]) -> f64 {
 /// order readable. The spread grows until every pair of triangles is `clearance_mm` apart.
 fn ring_part_shifts(linkage: &Linkage, clearance_mm: f64) -> Result<Vec<DVec2>, ExportError> {
     let rest = &linkage.vertices_rest;
-    let corners: Vec<[DVec2; 3]> = linkage.triangles.iter().map(|t| t.map(|v| rest[v])).collect();
+    let corners: Vec<[DVec2; 3]> = linkage
+        .triangles
+        .iter()
+        .map(|t| t.map(|v| rest[v]))
+        .collect();
     let centroids: Vec<DVec2> = corners.iter().map(|c| (c[0] + c[1] + c[2]) / 3.0).collect();
     let centre = centroids.iter().fold(DVec2::ZERO, |s, &c| s + c) / centroids.len().max(1) as f64;
     let inradius_min = corners
         .iter()
-        .map(|[a, b, c]| (*b - *a).perp_dot(*c - *a).abs() / ((*b - *a).length() + (*c - *b).length() + (*a - *c).length()))
+        .map(|[a, b, c]| {
+            (*b - *a).perp_dot(*c - *a).abs()
+                / ((*b - *a).length() + (*c - *b).length() + (*a - *c).length())
+        })
         .fold(f64::INFINITY, f64::min);
     // Neighbouring centroids are at least two inradii apart, so this spread opens every gap
     // by about the clearance; the check below doubles it where that is not enough.
     let mut spread = clearance_mm / (2.0 * inradius_min).max(f64::MIN_POSITIVE);
     for _ in 0..8 {
         let shifts: Vec<DVec2> = centroids.iter().map(|&c| spread * (c - centre)).collect();
-        let moved: Vec<[DVec2; 3]> = corners.iter().zip(&shifts).map(|(c, &d)| c.map(|p| p + d)).collect();
-        let boxes: Vec<rstar::primitives::GeomWithData<rstar::primitives::Rectangle<[f64; 2]>, usize>> = moved
+        let moved: Vec<[DVec2; 3]> = corners
+            .iter()
+            .zip(&shifts)
+            .map(|(c, &d)| c.map(|p| p + d))
+            .collect();
+        let boxes: Vec<
+            rstar::primitives::GeomWithData<rstar::primitives::Rectangle<[f64; 2]>, usize>,
+        > = moved
             .iter()
             .enumerate()
             .map(|(t, c)| {
                 let lo = c[0].min(c[1]).min(c[2]);
                 let hi = c[0].max(c[1]).max(c[2]);
-                rstar::primitives::GeomWithData::new(rstar::primitives::Rectangle::from_corners(lo.to_array(), hi.to_array()), t)
+                rstar::primitives::GeomWithData::new(
+                    rstar::primitives::Rectangle::from_corners(lo.to_array(), hi.to_array()),
+                    t,
+                )
             })
             .collect();
         let tree = rstar::RTree::bulk_load(boxes);
         let separated = moved.iter().enumerate().all(|(t, c)| {
             let lo = c[0].min(c[1]).min(c[2]) - DVec2::splat(clearance_mm);
             let hi = c[0].max(c[1]).max(c[2]) + DVec2::splat(clearance_mm);
-            tree.locate_in_envelope_intersecting(rstar::AABB::from_corners(lo.to_array(), hi.to_array()))
-                .filter(|other| other.data > t)
-                .all(|other| triangle_clearance(*c, moved[other.data]) >= clearance_mm)
+            tree.locate_in_envelope_intersecting(rstar::AABB::from_corners(
+                lo.to_array(),
+                hi.to_array(),
+            ))
+            .filter(|other| other.data > t)
+            .all(|other| triangle_clearance(*c, moved[other.data]) >= clearance_mm)
         });
         if separated {
             return Ok(shifts);
         }
         spread *= 2.0;
     }
-    Err(malformed("its rest triangles overlap, so they cannot be laid out as separate parts".into()))
+    Err(malformed(
+        "its rest triangles overlap, so they cannot be laid out as separate parts".into(),
+    ))
 }
 
 /// The cut pattern of `linkage`'s rest state with the joint style, kerf and sheet of `fab`.
@@ -522,7 +678,10 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
     let rest = &linkage.vertices_rest;
     let kerf_half = 0.5 * fab.kerf_mm;
     if !(fab.kerf_mm.is_finite() && fab.kerf_mm >= 0.0) {
-        return Err(ExportError::InvalidParameter { field: "fabrication.kerf_mm", reason: format!("must be a non-negative number, got {}", fab.kerf_mm) });
+        return Err(ExportError::InvalidParameter {
+            field: "fabrication.kerf_mm",
+            reason: format!("must be a non-negative number, got {}", fab.kerf_mm),
+        });
     }
     if !(fab.hinge_width_mm.is_finite() && fab.hinge_width_mm > 0.0) {
         return Err(ExportError::InvalidParameter {
@@ -537,7 +696,10 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
     ] {
         // The colours go verbatim into SVG attributes and are parsed for the DXF layers.
         if !is_hex_colour(colour) {
-            return Err(ExportError::InvalidParameter { field, reason: format!("must be a colour like #ff0000, got {colour:?}") });
+            return Err(ExportError::InvalidParameter {
+                field,
+                reason: format!("must be a colour like #ff0000, got {colour:?}"),
+            });
         }
     }
     let mut cut = Vec::new();
@@ -548,27 +710,57 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
         // Each part's kerf band plus a web of material as wide as a hinge between parts.
         JointStyle::Ring => ring_part_shifts(linkage, fab.kerf_mm + fab.hinge_width_mm)?,
     };
-    let shifted: Vec<[DVec2; 3]> = linkage.triangles.iter().zip(&part_shift_mm).map(|(t, &d)| t.map(|v| rest[v] + d)).collect();
+    let shifted: Vec<[DVec2; 3]> = linkage
+        .triangles
+        .iter()
+        .zip(&part_shift_mm)
+        .map(|(t, &d)| t.map(|v| rest[v] + d))
+        .collect();
     match fab.joint {
         JointStyle::Bridge => {
             for (kind, edges) in bridge_gap_cycles(linkage, &of_vertex)? {
-                cut.push(gap_cycle_path(kind, &edges, rest, kerf_half, 0.5 * fab.hinge_width_mm)?);
+                cut.push(gap_cycle_path(
+                    kind,
+                    &edges,
+                    rest,
+                    kerf_half,
+                    0.5 * fab.hinge_width_mm,
+                )?);
             }
             parts = cut.iter().filter(|p| p.signed_area() > 0.0).count();
         }
         JointStyle::Ring => {
             let hole_radius = 0.5 * fab.hole_diameter_mm;
             if !(hole_radius.is_finite() && hole_radius > kerf_half) {
-                return Err(ExportError::HoleSmallerThanKerf { hole_diameter_mm: fab.hole_diameter_mm, kerf_mm: fab.kerf_mm });
+                return Err(ExportError::HoleSmallerThanKerf {
+                    hole_diameter_mm: fab.hole_diameter_mm,
+                    kerf_mm: fab.kerf_mm,
+                });
             }
             for (t, tri) in linkage.triangles.iter().enumerate() {
                 // The part on its own: corners 0, 1, 2 of a local vertex list.
-                let edges: Vec<GapEdge> = (0..3).map(|k| GapEdge { tri: t, from: k, to: (k + 1) % 3 }).collect();
-                cut.push(gap_cycle_path(GapKind::Triangle(t), &edges, &shifted[t], kerf_half, 0.0)?);
+                let edges: Vec<GapEdge> = (0..3)
+                    .map(|k| GapEdge {
+                        tri: t,
+                        from: k,
+                        to: (k + 1) % 3,
+                    })
+                    .collect();
+                cut.push(gap_cycle_path(
+                    GapKind::Triangle(t),
+                    &edges,
+                    &shifted[t],
+                    kerf_half,
+                    0.0,
+                )?);
                 let is_hinge = tri.map(|v| of_vertex[v].len() == 2);
-                for centre in ring_holes(t, shifted[t], is_hinge, hole_radius, fab.hinge_width_mm)? {
+                for centre in ring_holes(t, shifted[t], is_hinge, hole_radius, fab.hinge_width_mm)?
+                {
                     // The hole is removed material, so its path lies half a kerf inside it.
-                    holes.push(Circle { centre, radius_mm: hole_radius - kerf_half });
+                    holes.push(Circle {
+                        centre,
+                        radius_mm: hole_radius - kerf_half,
+                    });
                 }
             }
             parts = linkage.triangles.len();
@@ -579,7 +771,11 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
         for (t, &corners) in shifted.iter().enumerate() {
             let text = t.to_string();
             let height_mm = label_height(corners, text.len());
-            engrave.push(Label { text, centre: (corners[0] + corners[1] + corners[2]) / 3.0, height_mm });
+            engrave.push(Label {
+                text,
+                centre: (corners[0] + corners[1] + corners[2]) / 3.0,
+                height_mm,
+            });
         }
     }
 
@@ -602,16 +798,33 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
     let size = hi - lo + DVec2::splat(2.0 * SHEET_MARGIN_MM);
     let [sheet_w, sheet_h] = fab.sheet_size_mm;
     if !(size.x <= sheet_w && size.y <= sheet_h) {
-        return Err(ExportError::PatternTooLarge { width_mm: size.x, height_mm: size.y, sheet_width_mm: sheet_w, sheet_height_mm: sheet_h });
+        return Err(ExportError::PatternTooLarge {
+            width_mm: size.x,
+            height_mm: size.y,
+            sheet_width_mm: sheet_w,
+            sheet_height_mm: sheet_h,
+        });
     }
     Ok(Pattern {
         width_mm: size.x,
         height_mm: size.y,
         offset_mm,
         cut: cut.iter().map(|p| p.translated(offset_mm)).collect(),
-        holes: holes.into_iter().map(|h| Circle { centre: h.centre + offset_mm, ..h }).collect(),
+        holes: holes
+            .into_iter()
+            .map(|h| Circle {
+                centre: h.centre + offset_mm,
+                ..h
+            })
+            .collect(),
         score: Vec::new(),
-        engrave: engrave.into_iter().map(|l| Label { centre: l.centre + offset_mm, ..l }).collect(),
+        engrave: engrave
+            .into_iter()
+            .map(|l| Label {
+                centre: l.centre + offset_mm,
+                ..l
+            })
+            .collect(),
         parts,
         part_shift_mm,
     })

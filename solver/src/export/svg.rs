@@ -13,7 +13,10 @@ use std::fmt::Write;
 pub const HAIRLINE_MM: f64 = 0.01;
 
 /// `pattern.svg` of the linkage's rest state: one SVG document holding the single sheet.
-pub fn pattern_svg_bytes(linkage: &Linkage, fab: &FabricationParams) -> Result<Vec<u8>, ExportError> {
+pub fn pattern_svg_bytes(
+    linkage: &Linkage,
+    fab: &FabricationParams,
+) -> Result<Vec<u8>, ExportError> {
     Ok(svg_of_pattern(&cut_pattern(linkage, fab)?, &fab.colours).into_bytes())
 }
 
@@ -25,14 +28,21 @@ pub fn svg_of_pattern(pattern: &Pattern, colours: &OperationColours) -> String {
     let flip = |p: glam::DVec2| (format_mm(p.x), format_mm(pattern.height_mm - p.y));
     // Writing to a String cannot fail, so the fmt::Results below are discarded deliberately.
     let _ = writeln!(out, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
-    let _ = writeln!(out, r#"<svg xmlns="http://www.w3.org/2000/svg" version="1.1" width="{w}mm" height="{h}mm" viewBox="0 0 {w} {h}">"#);
+    let _ = writeln!(
+        out,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" version="1.1" width="{w}mm" height="{h}mm" viewBox="0 0 {w} {h}">"#
+    );
     let stroke = |id: &str, colour: &str| {
-        format!(r#"<g id="{id}" fill="none" stroke="{colour}" stroke-width="{HAIRLINE_MM}" stroke-linejoin="round">"#)
+        format!(
+            r#"<g id="{id}" fill="none" stroke="{colour}" stroke-width="{HAIRLINE_MM}" stroke-linejoin="round">"#
+        )
     };
     let write_paths = |out: &mut String, paths: &[ClosedPath]| {
         for path in paths {
             let mut d = String::new();
-            let Some(first) = path.vertices.first() else { continue };
+            let Some(first) = path.vertices.first() else {
+                continue;
+            };
             let (x, y) = flip(first.point);
             let _ = write!(d, "M {x} {y}");
             let n = path.vertices.len();
@@ -62,7 +72,11 @@ pub fn svg_of_pattern(pattern: &Pattern, colours: &OperationColours) -> String {
     write_paths(&mut out, &pattern.cut);
     for hole in &pattern.holes {
         let (x, y) = flip(hole.centre);
-        let _ = writeln!(out, r#"<circle cx="{x}" cy="{y}" r="{}"/>"#, format_mm(hole.radius_mm));
+        let _ = writeln!(
+            out,
+            r#"<circle cx="{x}" cy="{y}" r="{}"/>"#,
+            format_mm(hole.radius_mm)
+        );
     }
     let _ = writeln!(out, "</g>");
     let _ = writeln!(out, "{}", stroke("score", &colours.score));
@@ -76,7 +90,12 @@ pub fn svg_of_pattern(pattern: &Pattern, colours: &OperationColours) -> String {
     for label in &pattern.engrave {
         let (x, y) = flip(label.centre);
         // Labels are decimal numbers, so they need no XML escaping.
-        let _ = writeln!(out, r#"<text x="{x}" y="{y}" font-size="{}">{}</text>"#, format_mm(label.height_mm), label.text);
+        let _ = writeln!(
+            out,
+            r#"<text x="{x}" y="{y}" font-size="{}">{}</text>"#,
+            format_mm(label.height_mm),
+            label.text
+        );
     }
     let _ = writeln!(out, "</g>");
     let _ = writeln!(out, "</svg>");
