@@ -859,3 +859,30 @@ fn outputs_are_byte_identical_and_written_for_inspection() {
         std::fs::write(dir.join(format!("pattern_{name}.dxf")), &dxf).unwrap();
     }
 }
+
+#[test]
+fn long_simulations_are_subsampled_to_the_keyframe_limit() {
+    let (l, target, distances, _) = glb_inputs();
+    let frames: Vec<Vec<DVec3>> = (0..100)
+        .map(|i| {
+            l.vertices_deployed
+                .iter()
+                .map(|p| DVec3::new(p.x, p.y, p.z * i as f64 / 100.0))
+                .collect()
+        })
+        .collect();
+    let bytes = deployed_glb_bytes(&l, &target, &distances, &frames).unwrap();
+    let gltf = gltf::Gltf::from_slice(&bytes).unwrap();
+    let mesh = gltf
+        .meshes()
+        .find(|m| m.name() == Some("linkage_deployed"))
+        .unwrap();
+    let targets = mesh.primitives().next().unwrap().morph_targets().count();
+    assert_eq!(targets, solver::export::glb::KEYFRAMES_MAX - 1);
+    let sampler = gltf.animations().next().unwrap().samplers().next().unwrap();
+    assert_eq!(sampler.input().count(), solver::export::glb::KEYFRAMES_MAX);
+    assert_eq!(
+        sampler.output().count(),
+        solver::export::glb::KEYFRAMES_MAX * targets
+    );
+}
