@@ -11,6 +11,9 @@ use crate::params::Deployment;
 use glam::{DVec2, DVec3};
 use std::collections::BTreeMap;
 
+/// Axial coordinates (i, j) of a point of the triangular lattice.
+type LatticePoint = (i64, i64);
+
 /// A regular Kagome linkage of triangle side `side_mm` on the hexagonal lattice patch of
 /// `rings` rings (6 rings^2 triangles), in the rest state turned by `rest_angle_rad`
 /// (clamped to [0, 60 degrees]). The deployed state is the fully open state (every opening
@@ -33,7 +36,7 @@ pub fn regular_kagome(
     };
 
     // Lattice faces as counter-clockwise corner triples, with a flag for up faces.
-    let mut faces: Vec<([(i64, i64); 3], bool)> = Vec::new();
+    let mut faces: Vec<([LatticePoint; 3], bool)> = Vec::new();
     for j in -rings..=rings {
         for i in -rings..=rings {
             let up = [(i, j), (i + 1, j), (i, j + 1)];
@@ -48,7 +51,7 @@ pub fn regular_kagome(
     }
 
     // One linkage vertex per lattice edge, numbered in order of first appearance.
-    let mut edge_vertex: BTreeMap<((i64, i64), (i64, i64)), usize> = BTreeMap::new();
+    let mut edge_vertex: BTreeMap<(LatticePoint, LatticePoint), usize> = BTreeMap::new();
     let mut midpoints: Vec<DVec2> = Vec::new();
     let mut triangles = Vec::with_capacity(faces.len());
     for (corners, _) in &faces {

@@ -69,7 +69,7 @@ impl Builder {
         target: Option<json::buffer::Target>,
     ) -> json::Index<json::buffer::View> {
         // Every component here is 4 bytes wide, so 4-byte alignment satisfies the spec.
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let offset = self.bin.len();
@@ -484,7 +484,7 @@ pub fn deployed_glb_bytes(
         nodes: vec![root_node],
     });
     b.root.scene = Some(scene);
-    while b.bin.len() % 4 != 0 {
+    while !b.bin.len().is_multiple_of(4) {
         b.bin.push(0);
     }
     b.root.push(json::Buffer {

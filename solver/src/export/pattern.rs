@@ -20,7 +20,7 @@ use super::ExportError;
 use crate::linkage::Linkage;
 use crate::params::{FabricationParams, JointStyle, is_hex_colour};
 use glam::DVec2;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::f64::consts::{PI, TAU};
 
 /// Free space left around the pattern on its sheet.
@@ -341,14 +341,14 @@ fn bridge_gap_cycles(
             to: corners[(k + 1) % 3],
         })
     };
-    let mut visited: BTreeMap<(usize, usize), ()> = BTreeMap::new();
+    let mut visited: BTreeSet<(usize, usize)> = BTreeSet::new();
     for (&(from, to), &tri) in &edge_triangle {
-        if used.contains_key(&(from, to)) || visited.contains_key(&(from, to)) {
+        if used.contains_key(&(from, to)) || visited.contains(&(from, to)) {
             continue;
         }
         let start = GapEdge { tri, from, to };
         let mut chain = vec![start];
-        visited.insert((from, to), ());
+        visited.insert((from, to));
         let mut e = start;
         loop {
             let Some(next) = next_edge(e) else {
@@ -360,9 +360,7 @@ fn bridge_gap_cycles(
             if next == start {
                 break;
             }
-            if used.contains_key(&(next.from, next.to))
-                || visited.insert((next.from, next.to), ()).is_some()
-            {
+            if used.contains_key(&(next.from, next.to)) || !visited.insert((next.from, next.to)) {
                 return Err(malformed(format!(
                     "the outer boundary runs into edge {}-{}, which already bounds an opening; the openings do not match the triangles",
                     next.from, next.to
@@ -704,7 +702,6 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
     }
     let mut cut = Vec::new();
     let mut holes = Vec::new();
-    let parts;
     let part_shift_mm = match fab.joint {
         JointStyle::Bridge => vec![DVec2::ZERO; linkage.triangles.len()],
         // Each part's kerf band plus a web of material as wide as a hinge between parts.
@@ -716,7 +713,7 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
         .zip(&part_shift_mm)
         .map(|(t, &d)| t.map(|v| rest[v] + d))
         .collect();
-    match fab.joint {
+    let parts = match fab.joint {
         JointStyle::Bridge => {
             for (kind, edges) in bridge_gap_cycles(linkage, &of_vertex)? {
                 cut.push(gap_cycle_path(
@@ -727,7 +724,7 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
                     0.5 * fab.hinge_width_mm,
                 )?);
             }
-            parts = cut.iter().filter(|p| p.signed_area() > 0.0).count();
+            cut.iter().filter(|p| p.signed_area() > 0.0).count()
         }
         JointStyle::Ring => {
             let hole_radius = 0.5 * fab.hole_diameter_mm;
@@ -763,9 +760,9 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
                     });
                 }
             }
-            parts = linkage.triangles.len();
+            linkage.triangles.len()
         }
-    }
+    };
     let mut engrave = Vec::new();
     if fab.engrave_labels {
         for (t, &corners) in shifted.iter().enumerate() {
