@@ -5,10 +5,12 @@
 pub mod analyze;
 pub mod closest_point;
 pub mod design;
+pub mod export;
 pub mod feasibility;
 pub mod flatten;
 pub mod io;
 pub mod kagome;
+pub mod kagome_fixture;
 pub mod lattice;
 pub mod lift;
 pub mod linkage;
