@@ -1,9 +1,17 @@
 //! The whole pipeline as one function: input bytes and parameters in, artifacts and report out.
 
 use crate::analyze::{AnalysisError, AnalysisResult, analysis};
+use crate::closest_point::SurfaceIndex;
+use crate::export::dxf::dxf_of_pattern;
+use crate::export::svg::svg_of_pattern;
+use crate::export::{ExportError, FabricationSummary, cut_pattern, deployed_glb_bytes, summary_of};
 use crate::io::obj_bytes;
 use crate::params::{DesignParams, ParamError};
+use crate::linkage::linkage_json_bytes;
+use crate::linkage_design::{LinkageDesign, LinkageError, linkage_design};
+use crate::progress::Stage;
 use glam::DVec3;
+use std::time::Instant;
 use crate::progress::{Cancelled, Monitor};
 use crate::validate::{InputError, ValidMesh, ValidationLimits, valid_mesh_from_bytes};
 
@@ -30,6 +38,10 @@ pub enum DesignError {
     Input(#[from] InputError),
     #[error(transparent)]
     Analysis(#[from] AnalysisError),
+    #[error(transparent)]
+    Linkage(#[from] LinkageError),
+    #[error("fabrication output: {0}")]
+    Export(#[from] ExportError),
     /// The surface cannot be realised by the linkage; the analysis says why and where.
     #[error("{}", .0.summary)]
     Infeasible(Box<Analysis>),
@@ -45,6 +57,9 @@ impl DesignError {
             DesignError::Input(e) => e.code(),
             DesignError::Analysis(e) => e.code(),
             DesignError::Infeasible(_) => "infeasible_surface",
+            DesignError::Linkage(LinkageError::Cancelled(_)) => "cancelled",
+            DesignError::Linkage(_) => "linkage_failed",
+            DesignError::Export(_) => "fabrication_failed",
             DesignError::Cancelled(_) => "cancelled",
         }
     }
@@ -100,7 +115,7 @@ fn analysis_of_input(
     for p in &mut valid.mesh.positions {
         *p *= mm_per_unit;
     }
-    monitor.report(crate::progress::Stage::Validate, 1.0, None, None);
+    monitor.report(Stage::Validate, 1.0, None, None);
     let result = analysis(&valid.mesh, &valid.topology, params, monitor)?;
     Ok((result, valid.warnings))
 }
@@ -176,11 +191,92 @@ fn analysis_summary(result: &AnalysisResult, input_warnings: &[String]) -> Strin
     out
 }
 
-/// Runs every stage that exists on the mesh in `input` (format detected from `file_name`
-/// and the bytes) and returns the artifacts.
+/// Runs the whole pipeline on the mesh in `input` (format from `file_name`'s extension, else
+/// the content) and returns the artifacts. An infeasible surface is `DesignError::Infeasible`
+/// carrying the analysis, so callers can still hand out `analysis.json`.
 pub fn design(input: &[u8], file_name: Option<&str>, params: &DesignParams, monitor: &Monitor) -> Result<Design, DesignError> {
-    params.validate()?;
+    let (analysis, input_warnings) = analysis_of_input(input, file_name, params, monitor)?;
+    if !analysis.feasible {
+        return Err(DesignError::Infeasible(Box::new(analysis_outcome(&analysis, input_warnings))));
+    }
+    let linkage = linkage_design(&analysis.mesh, &analysis.flattening.positions, params, monitor)?;
+
+    let clock = Instant::now();
+    monitor.report(Stage::Export, 0.0, None, None);
+    let target_obj = obj_bytes(&analysis.mesh.positions, &analysis.mesh.faces);
+    let linkage_json = linkage_json_bytes(&linkage.linkage);
     monitor.check()?;
-    let _ = (input, file_name);
-    Ok(Design { artifacts: Vec::new() })
+    let pattern = cut_pattern(&linkage.linkage, &params.fabrication)?;
+    let pattern_svg = svg_of_pattern(&pattern, &params.fabrication.colours).into_bytes();
+    let pattern_dxf = dxf_of_pattern(&pattern, &params.fabrication)?;
+    monitor.report(Stage::Export, 0.5, None, None);
+    let surface = SurfaceIndex::new(&analysis.mesh);
+    let distances_mm: Vec<f64> = linkage.linkage.vertices_deployed.iter().map(|&p| surface.distance(p)).collect();
+    // No simulation frames yet: the animation runs straight from rest to deployed.
+    let deployed_glb = deployed_glb_bytes(&linkage.linkage, &analysis.mesh, &distances_mm, &[])?;
+    let export_s = clock.elapsed().as_secs_f64();
+    let report = design_report(&analysis, &linkage, &summary_of(&pattern), &input_warnings, export_s);
+    let mut report_bytes = serde_json::to_vec_pretty(&report).unwrap_or_default();
+    report_bytes.push(b'\n');
+    monitor.report(Stage::Export, 1.0, None, None);
+    Ok(Design {
+        artifacts: vec![
+            Artifact { name: "linkage.json", media_type: "application/json", bytes: linkage_json },
+            Artifact { name: "pattern.svg", media_type: "image/svg+xml", bytes: pattern_svg },
+            Artifact { name: "pattern.dxf", media_type: "application/dxf", bytes: pattern_dxf },
+            Artifact { name: "deployed.glb", media_type: "model/gltf-binary", bytes: deployed_glb },
+            Artifact { name: "target.obj", media_type: "model/obj", bytes: target_obj },
+            Artifact { name: "report.json", media_type: "application/json", bytes: report_bytes },
+        ],
+    })
+}
+
+/// `report.json`: the fixed top-level keys of DESIGN.md section 3, then every figure.
+/// Timings are the only part that differs between two identical runs.
+fn design_report(
+    analysis: &AnalysisResult,
+    linkage: &LinkageDesign,
+    fabrication: &FabricationSummary,
+    input_warnings: &[String],
+    export_s: f64,
+) -> serde_json::Value {
+    let part_one = analysis.to_json();
+    let mut warnings: Vec<String> = input_warnings.to_vec();
+    warnings.extend(analysis.warnings.iter().cloned());
+    let q = &linkage.quality;
+    if !q.converged_3d {
+        warnings.push(format!("the deployed-state optimisation stopped at its iteration cap ({} iterations)", q.iterations_3d));
+    }
+    if !q.converged_2d {
+        warnings.push(format!("the rest-state optimisation stopped at its iteration cap ({} iterations)", q.iterations_2d));
+    }
+    let t = &analysis.timings;
+    let lt = &linkage.timings;
+    serde_json::json!({
+        "feasible": analysis.feasible,
+        "scale_ratio": analysis.scale.ratio,
+        "triangles": linkage.linkage.triangles.len(),
+        "timings_s": {
+            "orient": t.orient_s,
+            "curvature": t.curvature_s,
+            "repair": t.repair_s,
+            "flatten": t.flatten_s + t.scale_s,
+            "lattice": lt.lattice_s + lt.lift_s,
+            "optimize_3d": lt.optimize_3d_s,
+            "optimize_2d": lt.optimize_2d_s,
+            "simulate": 0.0,
+            "export": export_s,
+        },
+        "quality": q.to_json(),
+        // The deployment simulation is not part of the pipeline yet; `run` says so explicitly.
+        "simulation": { "run": false },
+        "fabrication": fabrication,
+        "input": part_one["input"],
+        "orientation": part_one["orientation"],
+        "curvature": part_one["curvature"],
+        "repair": part_one["repair"],
+        "scale": part_one["scale"],
+        "flattening": part_one["flattening"],
+        "warnings": warnings,
+    })
 }
