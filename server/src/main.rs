@@ -1,2 +1,135 @@
-//! The `auxetic` binary.
-fn main() {}
+//! The `auxetic` binary: the design service (`serve`, `worker`, `migrate`, `keys`, `tenants`) and
+//! the local pipeline (`analyze`, `design`).
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+use server::app::{ApiArgs, StoreArgs, WorkerArgs};
+use server::local::ParamFlags;
+
+#[derive(Parser)]
+#[command(name = "auxetic", version, about = "Design programmable auxetic surfaces")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the HTTP API with in-process workers (`--workers 0` for API only).
+    Serve {
+        #[command(flatten)]
+        store: StoreArgs,
+        #[command(flatten)]
+        api: ApiArgs,
+        #[command(flatten)]
+        worker: WorkerArgs,
+    },
+    /// Run workers only.
+    Worker {
+        #[command(flatten)]
+        store: StoreArgs,
+        #[command(flatten)]
+        worker: WorkerArgs,
+    },
+    /// Apply database migrations and exit.
+    Migrate {
+        #[command(flatten)]
+        store: StoreArgs,
+    },
+    /// API keys.
+    Keys {
+        #[command(subcommand)]
+        command: KeysCommand,
+    },
+    /// Tenant settings.
+    Tenants {
+        #[command(subcommand)]
+        command: TenantsCommand,
+    },
+    /// Check feasibility: validation, repair, scale ratio, verdict (exit 0 feasible, 1 infeasible, 2 bad input).
+    Analyze {
+        input: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        params: ParamFlags,
+        #[arg(long, env = "AUXETIC_FACES_MAX", default_value_t = 2_000_000)]
+        faces_max: usize,
+    },
+    /// Run the whole pipeline locally and write the artifacts.
+    Design {
+        input: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        params: ParamFlags,
+        #[arg(long, env = "AUXETIC_FACES_MAX", default_value_t = 2_000_000)]
+        faces_max: usize,
+    },
+}
+
+#[derive(Subcommand)]
+enum KeysCommand {
+    /// Create an API key for a tenant (created if new); prints the key alone on stdout.
+    Create {
+        #[arg(long)]
+        tenant: String,
+        #[command(flatten)]
+        store: StoreArgs,
+    },
+}
+
+#[derive(Subcommand)]
+enum TenantsCommand {
+    /// Set (or with no --url clear) the tenant's webhook URL; prints the tenant's `whsec_` signing secret on stdout.
+    Webhook {
+        #[arg(long)]
+        tenant: String,
+        #[arg(long)]
+        url: Option<String>,
+        #[command(flatten)]
+        store: StoreArgs,
+    },
+}
+
+fn init_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    // Logs go to stderr: stdout carries command output (keys, JSON lines).
+    if std::io::stderr().is_terminal() {
+        tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    } else {
+        tracing_subscriber::fmt().json().with_current_span(true).with_span_list(false).with_env_filter(filter).with_writer(std::io::stderr).init();
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    init_tracing();
+    let result: anyhow::Result<i32> = match cli.command {
+        Command::Analyze { input, out, params, faces_max } => server::local::analyze(&input, out.as_deref(), &params, faces_max).map(|e| e.code()),
+        Command::Design { input, out, params, faces_max } => server::local::design(&input, &out, &params, faces_max).map(|e| e.code()),
+        command => tokio::runtime::Builder::new_multi_thread().enable_all().build().map_err(anyhow::Error::from).and_then(|rt| {
+            rt.block_on(async move {
+                match command {
+                    Command::Serve { store, api, worker } => server::app::serve(store, api, worker).await,
+                    Command::Worker { store, worker } => server::app::work(store, worker).await,
+                    Command::Migrate { store } => server::app::migrate(store).await,
+                    Command::Keys { command: KeysCommand::Create { tenant, store } } => server::app::create_key(store, &tenant).await,
+                    Command::Tenants { command: TenantsCommand::Webhook { tenant, url, store } } => server::app::set_webhook(store, &tenant, url.as_deref()).await,
+                    Command::Analyze { .. } | Command::Design { .. } => Ok(()),
+                }
+            })
+            .map(|()| 0)
+        }),
+    };
+    match result {
+        Ok(code) => std::process::ExitCode::from(code as u8),
+        Err(e) => {
+            eprintln!("auxetic: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,174 @@
+//! Design parameters as sent over the wire: every field optional, defaults documented.
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// How the linkage is pushed to maximal expansion.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Deployment {
+    Inflation,
+    Gravity,
+}
+
+/// Which side of the input surface is the outward (inflated) side.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Orientation {
+    /// The side with positive total mean curvature.
+    Auto,
+    /// The face orientation as given in the file.
+    AsGiven,
+    /// The opposite of the file's face orientation.
+    Flipped,
+}
+
+/// Length unit of the input coordinates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+pub enum InputUnits {
+    #[serde(rename = "mm")]
+    Millimetres,
+    #[serde(rename = "cm")]
+    Centimetres,
+    #[serde(rename = "m")]
+    Metres,
+    #[serde(rename = "in")]
+    Inches,
+}
+
+/// How the rigid triangles are joined in the fabricated sheet.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum JointStyle {
+    /// One sheet; openings cut out, material bridges at the hinges.
+    Bridge,
+    /// Separate triangles with holes for rings or pins.
+    Ring,
+}
+
+/// Feasibility repair (mean-curvature flow where H <= 0).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RepairParams {
+    #[schema(default = true)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub enabled: Option<bool>,
+    /// Lower bound on mean curvature after repair, relative to 1 / bbox diagonal; 0 to 10.
+    #[schema(default = 0.05, minimum = 0.0, maximum = 10.0)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epsilon: Option<f64>,
+    #[schema(default = 200, minimum = 1, maximum = 100000)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iterations_max: Option<u64>,
+}
+
+/// Iteration caps, tolerance and weights of the optimisation stages.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SolverParams {
+    #[schema(default = 600, minimum = 1, maximum = 100000)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iterations_max_3d: Option<u64>,
+    #[schema(default = 600, minimum = 1, maximum = 100000)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iterations_max_2d: Option<u64>,
+    #[schema(default = 4000, minimum = 1, maximum = 100000)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iterations_max_simulation: Option<u64>,
+    /// Stop when the relative change of positions per iteration falls below this; 0 < t < 1.
+    #[schema(default = 1e-7)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
+    #[schema(default = 100.0)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weight_expand: Option<f64>,
+    #[schema(default = 100.0)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weight_equilateral: Option<f64>,
+    #[schema(default = 1.0)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weight_surface: Option<f64>,
+}
+
+/// Stroke colour per fabrication operation, as `#rrggbb`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct OperationColours {
+    #[schema(default = "#ff0000")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cut: Option<String>,
+    #[schema(default = "#0000ff")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub score: Option<String>,
+    #[schema(default = "#000000")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub engrave: Option<String>,
+}
+
+/// Fabrication output settings.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FabricationParams {
+    #[schema(default = "bridge")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint: Option<JointStyle>,
+    #[schema(default = 1.0, minimum = 0.01, maximum = 100.0)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hinge_width_mm: Option<f64>,
+    #[schema(default = 0.1, minimum = 0.0, maximum = 10.0)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kerf_mm: Option<f64>,
+    #[schema(default = 1.5, minimum = 0.01, maximum = 100.0)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hole_diameter_mm: Option<f64>,
+    /// Usable sheet size as [width, height], each 1 to 100000.
+    #[schema(default = json!([1000.0, 600.0]))]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sheet_size_mm: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub colours: Option<OperationColours>,
+    #[schema(default = true)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub engrave_labels: Option<bool>,
+}
+
+/// Everything that shapes one design run. Every field is optional; omitted fields take the
+/// documented default. Unknown fields and out-of-range values are rejected naming the field.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DesignParams {
+    #[schema(default = "inflation")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deployment: Option<Deployment>,
+    #[schema(default = "auto")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation: Option<Orientation>,
+    /// Number of rigid linkage triangles wanted (resolution).
+    #[schema(default = 2000, minimum = 8, maximum = 1000000)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub triangles_target: Option<u64>,
+    #[schema(default = 0.0, minimum = -360.0, maximum = 360.0)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lattice_rotation_deg: Option<f64>,
+    #[schema(default = "mm")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_units: Option<InputUnits>,
+    /// Extra factor applied after the unit conversion; positive.
+    #[schema(default = 1.0)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f64>,
+    /// Largest admissible exp(max u - min u); greater than 1 and less than 2.
+    #[schema(default = 1.8)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale_ratio_max: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub repair: Option<RepairParams>,
+    /// 0: as closed as the largest triangles allow; 1: as open as the smallest allow.
+    #[schema(default = 0.5, minimum = 0.0, maximum = 1.0)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pre_open: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver: Option<SolverParams>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fabrication: Option<FabricationParams>,
+}

@@ -1,0 +1,189 @@
+//! The one conversion from wire parameters (`api::DesignParams`) to solver parameters.
+
+use solver::params as sp;
+
+/// A parameter the wire form cannot express for the solver (or that the solver rejects).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("parameter `{field}` {reason}")]
+pub struct ParamError {
+    pub field: String,
+    pub reason: String,
+}
+
+impl From<sp::ParamError> for ParamError {
+    fn from(e: sp::ParamError) -> Self {
+        ParamError { field: e.field.to_string(), reason: e.reason }
+    }
+}
+
+fn count(value: u64, field: &str) -> Result<usize, ParamError> {
+    usize::try_from(value).map_err(|_| ParamError { field: field.into(), reason: format!("is too large: {value}") })
+}
+
+/// Solver parameters: the defaults with every field the wire form sets, then validated.
+/// `faces_max` is the server's mesh limit, not a client setting.
+pub fn solver_params(wire: &api::DesignParams, faces_max: usize) -> Result<sp::DesignParams, ParamError> {
+    let mut p = sp::DesignParams { faces_max, ..sp::DesignParams::default() };
+    if let Some(d) = wire.deployment {
+        p.deployment = match d {
+            api::Deployment::Inflation => sp::Deployment::Inflation,
+            api::Deployment::Gravity => sp::Deployment::Gravity,
+        };
+    }
+    if let Some(o) = wire.orientation {
+        p.orientation = match o {
+            api::Orientation::Auto => sp::OrientationChoice::Auto,
+            api::Orientation::AsGiven => sp::OrientationChoice::AsGiven,
+            api::Orientation::Flipped => sp::OrientationChoice::Flipped,
+        };
+    }
+    if let Some(n) = wire.triangles_target {
+        p.triangles_target = count(n, "triangles_target")?;
+    }
+    if let Some(v) = wire.lattice_rotation_deg {
+        p.lattice_rotation_deg = v;
+    }
+    if let Some(u) = wire.input_units {
+        p.input_units = match u {
+            api::InputUnits::Millimetres => sp::InputUnits::Millimetres,
+            api::InputUnits::Centimetres => sp::InputUnits::Centimetres,
+            api::InputUnits::Metres => sp::InputUnits::Metres,
+            api::InputUnits::Inches => sp::InputUnits::Inches,
+        };
+    }
+    if let Some(v) = wire.scale {
+        p.scale = v;
+    }
+    if let Some(v) = wire.scale_ratio_max {
+        p.scale_ratio_max = v;
+    }
+    if let Some(r) = &wire.repair {
+        if let Some(v) = r.enabled {
+            p.repair.enabled = v;
+        }
+        if let Some(v) = r.epsilon {
+            p.repair.epsilon = v;
+        }
+        if let Some(v) = r.iterations_max {
+            p.repair.iterations_max = count(v, "repair.iterations_max")?;
+        }
+    }
+    if let Some(v) = wire.pre_open {
+        p.pre_open = v;
+    }
+    if let Some(s) = &wire.solver {
+        if let Some(v) = s.iterations_max_3d {
+            p.solver.iterations_max_3d = count(v, "solver.iterations_max_3d")?;
+        }
+        if let Some(v) = s.iterations_max_2d {
+            p.solver.iterations_max_2d = count(v, "solver.iterations_max_2d")?;
+        }
+        if let Some(v) = s.iterations_max_simulation {
+            p.solver.iterations_max_simulation = count(v, "solver.iterations_max_simulation")?;
+        }
+        if let Some(v) = s.tolerance {
+            p.solver.tolerance = v;
+        }
+        if let Some(v) = s.weight_expand {
+            p.solver.weight_expand = v;
+        }
+        if let Some(v) = s.weight_equilateral {
+            p.solver.weight_equilateral = v;
+        }
+        if let Some(v) = s.weight_surface {
+            p.solver.weight_surface = v;
+        }
+    }
+    if let Some(f) = &wire.fabrication {
+        if let Some(j) = f.joint {
+            p.fabrication.joint = match j {
+                api::JointStyle::Bridge => sp::JointStyle::Bridge,
+                api::JointStyle::Ring => sp::JointStyle::Ring,
+            };
+        }
+        if let Some(v) = f.hinge_width_mm {
+            p.fabrication.hinge_width_mm = v;
+        }
+        if let Some(v) = f.kerf_mm {
+            p.fabrication.kerf_mm = v;
+        }
+        if let Some(v) = f.hole_diameter_mm {
+            p.fabrication.hole_diameter_mm = v;
+        }
+        if let Some(v) = f.sheet_size_mm {
+            p.fabrication.sheet_size_mm = v;
+        }
+        if let Some(c) = &f.colours {
+            if let Some(v) = &c.cut {
+                p.fabrication.colours.cut = v.clone();
+            }
+            if let Some(v) = &c.score {
+                p.fabrication.colours.score = v.clone();
+            }
+            if let Some(v) = &c.engrave {
+                p.fabrication.colours.engrave = v.clone();
+            }
+        }
+        if let Some(v) = f.engrave_labels {
+            p.fabrication.engrave_labels = v;
+        }
+    }
+    p.validate()?;
+    Ok(p)
+}
+
+/// Parses a JSON parameter document strictly: unknown fields and wrong types name the field.
+pub fn parse_wire_params(json: &[u8]) -> Result<api::DesignParams, ParamError> {
+    let mut de = serde_json::Deserializer::from_slice(json);
+    serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let message = inner.to_string();
+        // serde names an unknown field in its message; put it in the path too.
+        let field = match (message.strip_prefix("unknown field `").and_then(|m| m.split('`').next()), path.as_str()) {
+            (Some(name), ".") => name.to_string(),
+            (Some(name), prefix) => format!("{prefix}.{name}"),
+            (None, ".") => "params".to_string(),
+            (None, prefix) => prefix.to_string(),
+        };
+        ParamError { field, reason: message }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_wire_params_give_solver_defaults() {
+        let p = solver_params(&api::DesignParams::default(), sp::DesignParams::default().faces_max).unwrap();
+        assert_eq!(p, sp::DesignParams::default());
+    }
+
+    #[test]
+    fn every_set_field_reaches_the_solver() {
+        let wire = parse_wire_params(br##"{"deployment":"gravity","triangles_target":300,"pre_open":0.25,
+            "repair":{"enabled":false},"solver":{"tolerance":0.001},
+            "fabrication":{"joint":"ring","sheet_size_mm":[300,200],"colours":{"cut":"#00ff00"}}}"##)
+        .unwrap();
+        let p = solver_params(&wire, 10).unwrap();
+        assert_eq!(p.deployment, sp::Deployment::Gravity);
+        assert_eq!(p.triangles_target, 300);
+        assert_eq!(p.pre_open, 0.25);
+        assert!(!p.repair.enabled);
+        assert_eq!(p.solver.tolerance, 0.001);
+        assert_eq!(p.fabrication.joint, sp::JointStyle::Ring);
+        assert_eq!(p.fabrication.sheet_size_mm, [300.0, 200.0]);
+        assert_eq!(p.fabrication.colours.cut, "#00ff00");
+        assert_eq!(p.faces_max, 10);
+    }
+
+    #[test]
+    fn unknown_and_out_of_range_fields_are_named() {
+        assert_eq!(parse_wire_params(br#"{"triangle_target":3}"#).unwrap_err().field, "triangle_target");
+        assert_eq!(parse_wire_params(br#"{"repair":{"epsilonn":3}}"#).unwrap_err().field, "repair.epsilonn");
+        assert_eq!(parse_wire_params(br#"{"pre_open":"half"}"#).unwrap_err().field, "pre_open");
+        let wire = parse_wire_params(br#"{"scale_ratio_max":2.5}"#).unwrap();
+        assert_eq!(solver_params(&wire, 10).unwrap_err().field, "scale_ratio_max");
+    }
+}

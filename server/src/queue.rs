@@ -1,0 +1,319 @@
+//! The durable job queue: claim with a lease, heartbeat, fenced progress and completion, retries,
+//! cancellation and release.
+//!
+//! Our own small module rather than a library: riverqueue, the candidate named in the design, is a
+//! Go library (with Go and Python clients) and has no Rust implementation, and no Rust crate we
+//! found offers leases, attempt fencing and SKIP LOCKED claims on both SQLite and PostgreSQL.
+//!
+//! Fencing: a claim increments `attempt`; every write a worker makes afterwards names the attempt
+//! it holds and only touches the row while `status = 'running' AND attempt = $n`. Once the lease
+//! expired and another worker claimed the job, the attempt number moved on and the stale worker's
+//! writes (progress, completion, artifact rows) change nothing.
+
+use anyhow::Context;
+use sqlx::Row;
+
+use crate::db::{Backend, Db, now_ms};
+use crate::store::{self, ArtifactRow, JOB_COLUMNS, JobRow, append_event_in, begin_write};
+
+/// The right to work on one attempt of one job until `expires_at`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Lease {
+    pub job_id: String,
+    pub tenant_id: String,
+    pub attempt: i64,
+    pub worker_id: String,
+}
+
+/// A claimed job and the lease that fences its writes.
+#[derive(Clone, Debug)]
+pub struct Claim {
+    pub job: JobRow,
+    pub lease: Lease,
+}
+
+/// What a heartbeat learned.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Heartbeat {
+    /// The lease is renewed; `cancel_requested` tells the worker to stop the solver.
+    Held { cancel_requested: bool },
+    /// The attempt no longer holds the job: stop and write nothing.
+    Lost,
+}
+
+/// How an attempt ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    /// Publish these artifact rows (already uploaded under the attempt's keys).
+    Succeeded { artifacts: Vec<ArtifactRow> },
+    /// A terminal failure (bad input, infeasible surface): never retried.
+    Failed { code: String, message: String, report: Option<String> },
+    /// The run stopped because cancellation was requested.
+    Cancelled,
+    /// A transient failure: queued again after `delay_ms` unless the attempts are used up.
+    Retry { code: String, message: String, delay_ms: i64 },
+    /// The worker is shutting down: hand the job back without counting the attempt.
+    Release,
+}
+
+/// Retry delay after `attempt` failed: exponential from `base_ms`, capped at ten minutes.
+pub fn backoff_ms(attempt: i64, base_ms: i64) -> i64 {
+    let exponent = attempt.clamp(1, 20) - 1;
+    base_ms.saturating_mul(1i64 << exponent).min(600_000)
+}
+
+/// Claims the next runnable job (queued and due, or running with an expired lease and attempts
+/// left) for `worker_id`, starting a new attempt with a lease of `lease_ms`.
+pub async fn claim_next_job(db: &Db, worker_id: &str, lease_ms: i64) -> anyhow::Result<Option<Claim>> {
+    let now = now_ms();
+    let pick = "SELECT id FROM jobs WHERE (status = 'queued' AND run_after <= $3) \
+                OR (status = 'running' AND lease_expires_at < $3 AND attempt < attempts_max AND cancel_requested = 0) \
+                ORDER BY run_after, id LIMIT 1";
+    let lock = match db.backend {
+        Backend::Postgres => " FOR UPDATE SKIP LOCKED",
+        Backend::Sqlite => "",
+    };
+    let sql = format!(
+        "UPDATE jobs SET status = 'running', attempt = attempt + 1, lease_owner = $1, lease_expires_at = $2, \
+         started_at = COALESCE(started_at, $3), updated_at = $3 WHERE id = ({pick}{lock}) RETURNING {JOB_COLUMNS}"
+    );
+    let mut tx = begin_write(db).await?;
+    let row = sqlx::query(sqlx::AssertSqlSafe(sql))
+        .bind(worker_id)
+        .bind(now + lease_ms)
+        .bind(now)
+        .fetch_optional(&mut *tx)
+        .await?;
+    let Some(row) = row else {
+        tx.commit().await?;
+        return Ok(None);
+    };
+    let job = JobRow::from_row(&row)?;
+    let data = serde_json::to_string(&api::StatusEvent { status: api::JobStatus::Running, attempt: job.attempt as u32, error: None })?;
+    append_event_in(&mut tx, db.backend, &job.id, job.attempt, "status", &data).await?;
+    tx.commit().await?;
+    let lease = Lease { job_id: job.id.clone(), tenant_id: job.tenant_id.clone(), attempt: job.attempt, worker_id: worker_id.to_string() };
+    Ok(Some(Claim { job, lease }))
+}
+
+/// Renews the lease by `lease_ms` from now and reads the cancellation flag.
+pub async fn heartbeat(db: &Db, lease: &Lease, lease_ms: i64) -> anyhow::Result<Heartbeat> {
+    let now = now_ms();
+    let row = sqlx::query(
+        "UPDATE jobs SET lease_expires_at = $1 WHERE id = $2 AND attempt = $3 AND status = 'running' RETURNING cancel_requested",
+    )
+    .bind(now + lease_ms)
+    .bind(&lease.job_id)
+    .bind(lease.attempt)
+    .fetch_optional(&db.pool)
+    .await?;
+    Ok(match row {
+        Some(r) => Heartbeat::Held { cancel_requested: r.try_get::<i64, _>("cancel_requested")? != 0 },
+        None => Heartbeat::Lost,
+    })
+}
+
+/// Appends a progress event for the attempt and stores it as the job's current progress; answers
+/// `None` (and writes nothing) when the attempt is stale.
+pub async fn append_progress(db: &Db, lease: &Lease, progress: &api::Progress) -> anyhow::Result<Option<i64>> {
+    let data = serde_json::to_string(progress)?;
+    let mut tx = begin_write(db).await?;
+    let row = sqlx::query(
+        "UPDATE jobs SET event_seq = event_seq + 1, progress = $1, updated_at = $2 WHERE id = $3 AND attempt = $4 AND status = 'running' RETURNING event_seq",
+    )
+    .bind(&data)
+    .bind(now_ms())
+    .bind(&lease.job_id)
+    .bind(lease.attempt)
+    .fetch_optional(&mut *tx)
+    .await?;
+    let Some(row) = row else {
+        tx.rollback().await?;
+        return Ok(None);
+    };
+    let seq: i64 = row.try_get("event_seq")?;
+    sqlx::query("INSERT INTO job_events (job_id, seq, attempt, kind, data, created_at) VALUES ($1, $2, $3, 'progress', $4, $5)")
+        .bind(&lease.job_id)
+        .bind(seq)
+        .bind(lease.attempt)
+        .bind(&data)
+        .bind(now_ms())
+        .execute(&mut *tx)
+        .await?;
+    store::notify_in(&mut tx, db.backend, &lease.job_id).await?;
+    tx.commit().await?;
+    Ok(Some(seq))
+}
+
+/// Ends the attempt with `outcome` in one fenced transaction (status, artifact rows, status event,
+/// webhook outbox entry). Answers false, writing nothing, when the attempt is stale.
+pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> anyhow::Result<bool> {
+    let now = now_ms();
+    let mut tx = begin_write(db).await?;
+    let row = sqlx::query("SELECT attempt, attempts_max FROM jobs WHERE id = $1 AND attempt = $2 AND status = 'running'")
+        .bind(&lease.job_id)
+        .bind(lease.attempt)
+        .fetch_optional(&mut *tx)
+        .await?;
+    let Some(row) = row else {
+        tx.rollback().await?;
+        return Ok(false);
+    };
+    let attempts_max: i64 = row.try_get("attempts_max")?;
+    let (status, error) = match outcome {
+        Outcome::Succeeded { .. } => (api::JobStatus::Succeeded, None),
+        Outcome::Failed { code, message, report } => (api::JobStatus::Failed, Some((code.clone(), message.clone(), report.clone()))),
+        Outcome::Cancelled => (api::JobStatus::Cancelled, Some(("cancelled".to_string(), "the job was cancelled".to_string(), None))),
+        Outcome::Retry { code, message, .. } if lease.attempt >= attempts_max => (
+            api::JobStatus::Failed,
+            Some((code.clone(), format!("{message} (gave up after {} attempts)", lease.attempt), None)),
+        ),
+        Outcome::Retry { code, message, .. } => (api::JobStatus::Queued, Some((code.clone(), message.clone(), None))),
+        Outcome::Release => (api::JobStatus::Queued, None),
+    };
+    let run_after = match outcome {
+        Outcome::Retry { delay_ms, .. } => now + delay_ms,
+        _ => now,
+    };
+    let extra_attempt = i64::from(matches!(outcome, Outcome::Release));
+    let (code, message, report) = match &error {
+        Some((c, m, r)) => (Some(c.clone()), Some(m.clone()), r.clone()),
+        None => (None, None, None),
+    };
+    let finished_at = status.is_terminal().then_some(now);
+    let updated = sqlx::query(
+        "UPDATE jobs SET status = $1, lease_owner = NULL, lease_expires_at = NULL, run_after = $2, updated_at = $3, finished_at = $4, \
+         error_code = $5, error_message = $6, error_report = $7, attempts_max = attempts_max + $8 \
+         WHERE id = $9 AND attempt = $10 AND status = 'running'",
+    )
+    .bind(status.name())
+    .bind(run_after)
+    .bind(now)
+    .bind(finished_at)
+    .bind(&code)
+    .bind(&message)
+    .bind(&report)
+    .bind(extra_attempt)
+    .bind(&lease.job_id)
+    .bind(lease.attempt)
+    .execute(&mut *tx)
+    .await?
+    .rows_affected();
+    if updated != 1 {
+        tx.rollback().await?;
+        return Ok(false);
+    }
+    if let Outcome::Succeeded { artifacts } = outcome {
+        sqlx::query("DELETE FROM artifacts WHERE job_id = $1").bind(&lease.job_id).execute(&mut *tx).await?;
+        for a in artifacts {
+            sqlx::query(
+                "INSERT INTO artifacts (job_id, name, attempt, media_type, size_bytes, sha256, storage_key) VALUES ($1, $2, $3, $4, $5, $6, $7)",
+            )
+            .bind(&lease.job_id)
+            .bind(&a.name)
+            .bind(lease.attempt)
+            .bind(&a.media_type)
+            .bind(a.size_bytes)
+            .bind(&a.sha256)
+            .bind(&a.storage_key)
+            .execute(&mut *tx)
+            .await?;
+        }
+    }
+    let job_error = code.as_ref().map(|c| api::JobError {
+        code: c.clone(),
+        message: message.clone().unwrap_or_default(),
+        report: report.as_deref().and_then(|r| serde_json::from_str(r).ok()),
+    });
+    let data = serde_json::to_string(&api::StatusEvent { status, attempt: lease.attempt as u32, error: job_error })?;
+    append_event_in(&mut tx, db.backend, &lease.job_id, lease.attempt, "status", &data).await?;
+    if status.is_terminal() {
+        crate::webhooks::enqueue_in(&mut tx, &lease.tenant_id, &lease.job_id).await?;
+    }
+    tx.commit().await?;
+    Ok(true)
+}
+
+/// What the API's cancel request did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CancelResult {
+    NotFound,
+    /// A queued job is now cancelled.
+    Cancelled,
+    /// A running job is flagged; its worker stops the solver at its next heartbeat.
+    Requested,
+    /// Already terminal: nothing to do.
+    AlreadyTerminal,
+}
+
+/// Cancels a queued job at once, or flags a running one for its worker.
+pub async fn cancel_job(db: &Db, tenant_id: &str, job_id: &str) -> anyhow::Result<CancelResult> {
+    let now = now_ms();
+    let mut tx = begin_write(db).await?;
+    let row = sqlx::query("SELECT status, attempt FROM jobs WHERE id = $1 AND tenant_id = $2").bind(job_id).bind(tenant_id).fetch_optional(&mut *tx).await?;
+    let Some(row) = row else { return Ok(CancelResult::NotFound) };
+    let status: String = row.try_get("status")?;
+    let attempt: i64 = row.try_get("attempt")?;
+    let result = match status.as_str() {
+        "queued" => {
+            sqlx::query(
+                "UPDATE jobs SET status = 'cancelled', cancel_requested = 1, finished_at = $1, updated_at = $1, \
+                 error_code = 'cancelled', error_message = 'the job was cancelled' WHERE id = $2 AND status = 'queued'",
+            )
+            .bind(now)
+            .bind(job_id)
+            .execute(&mut *tx)
+            .await?;
+            let data = serde_json::to_string(&api::StatusEvent {
+                status: api::JobStatus::Cancelled,
+                attempt: attempt as u32,
+                error: Some(api::JobError { code: "cancelled".into(), message: "the job was cancelled".into(), report: None }),
+            })?;
+            append_event_in(&mut tx, db.backend, job_id, attempt, "status", &data).await?;
+            crate::webhooks::enqueue_in(&mut tx, tenant_id, job_id).await?;
+            CancelResult::Cancelled
+        }
+        "running" => {
+            sqlx::query("UPDATE jobs SET cancel_requested = 1, updated_at = $1 WHERE id = $2").bind(now).bind(job_id).execute(&mut *tx).await?;
+            CancelResult::Requested
+        }
+        _ => CancelResult::AlreadyTerminal,
+    };
+    tx.commit().await?;
+    Ok(result)
+}
+
+/// Ends running jobs whose lease expired and that must not run again: attempts used up (failed)
+/// or cancellation requested (cancelled). Answers how many it ended.
+pub async fn reap_expired_jobs(db: &Db) -> anyhow::Result<usize> {
+    let now = now_ms();
+    let rows = sqlx::query(
+        "SELECT id, tenant_id, attempt, cancel_requested FROM jobs WHERE status = 'running' AND lease_expires_at < $1 \
+         AND (attempt >= attempts_max OR cancel_requested = 1) LIMIT 100",
+    )
+    .bind(now)
+    .fetch_all(&db.pool)
+    .await?;
+    let mut reaped = 0;
+    for row in rows {
+        let lease = Lease {
+            job_id: row.try_get("id")?,
+            tenant_id: row.try_get("tenant_id")?,
+            attempt: row.try_get("attempt")?,
+            worker_id: String::new(),
+        };
+        let outcome = if row.try_get::<i64, _>("cancel_requested")? != 0 {
+            Outcome::Cancelled
+        } else {
+            Outcome::Failed {
+                code: "worker_lost".into(),
+                message: format!("the worker running attempt {} stopped answering and no attempts are left", lease.attempt),
+                report: None,
+            }
+        };
+        if finish_attempt(db, &lease, &outcome).await.context("reaping an expired job")? {
+            reaped += 1;
+        }
+    }
+    Ok(reaped)
+}

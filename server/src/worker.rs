@@ -1,0 +1,306 @@
+//! Workers: claim a job, run the solver on a blocking thread, stream its progress, keep the lease,
+//! publish artifacts and finish the attempt, all fenced by the attempt number.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use bytes::Bytes;
+use sha2::{Digest, Sha256};
+use tokio::sync::{mpsc, watch};
+use tracing::Instrument;
+
+use crate::db::Db;
+use crate::hub::{Hub, Wake};
+use crate::metrics::Metrics;
+use crate::queue::{self, Claim, Heartbeat, Outcome};
+use crate::storage::{self, Storage};
+use crate::store::ArtifactRow;
+
+/// Worker settings.
+#[derive(Clone, Debug)]
+pub struct WorkerConfig {
+    /// Number of jobs this process runs at once.
+    pub concurrency: usize,
+    pub lease_ms: i64,
+    /// How often idle workers look for due jobs when no wake-up arrives.
+    pub poll_ms: u64,
+    /// First retry delay; doubles with every attempt.
+    pub retry_base_ms: i64,
+    /// How long running jobs may go on after shutdown starts before they are released.
+    pub shutdown_grace: Duration,
+    /// Shortest interval between two progress events of one job (stage changes always pass).
+    pub progress_interval_ms: u64,
+    pub faces_max: usize,
+    /// Test only: sleep this long in each of ten steps before the pipeline and at every stage
+    /// change, so that tests can kill or cancel a job while it runs.
+    pub test_stage_delay_ms: u64,
+}
+
+/// Everything a worker needs.
+#[derive(Clone)]
+pub struct WorkerContext {
+    pub db: Db,
+    pub storage: Storage,
+    pub hub: Hub,
+    pub metrics: Arc<Metrics>,
+    pub config: WorkerConfig,
+    /// Prefix of the worker ids of this process (host and process id).
+    pub process_id: String,
+}
+
+/// Runs `config.concurrency` worker loops until `shutdown` becomes true; then running jobs get
+/// the grace period and are released after it.
+pub async fn run_workers(ctx: WorkerContext, shutdown: watch::Receiver<bool>) {
+    let mut handles = Vec::new();
+    for n in 0..ctx.config.concurrency.max(1) {
+        let ctx = ctx.clone();
+        let shutdown = shutdown.clone();
+        let worker_id = format!("{}-{n}", ctx.process_id);
+        handles.push(tokio::spawn(async move { worker_loop(ctx, worker_id, shutdown).await }));
+    }
+    for h in handles {
+        let _ = h.await;
+    }
+}
+
+async fn worker_loop(ctx: WorkerContext, worker_id: String, mut shutdown: watch::Receiver<bool>) {
+    let mut wakes = ctx.hub.subscribe();
+    let mut last_reap = Instant::now() - Duration::from_secs(3600);
+    loop {
+        if *shutdown.borrow() {
+            return;
+        }
+        if last_reap.elapsed() > Duration::from_millis(ctx.config.lease_ms.max(1000) as u64) {
+            last_reap = Instant::now();
+            if let Err(e) = queue::reap_expired_jobs(&ctx.db).await {
+                tracing::warn!(error = format!("{e:#}"), "reaping expired jobs failed");
+            }
+        }
+        match queue::claim_next_job(&ctx.db, &worker_id, ctx.config.lease_ms).await {
+            Ok(Some(claim)) => {
+                ctx.hub.wake(Wake::Job(claim.job.id.clone()));
+                let span = tracing::info_span!("job", job_id = %claim.job.id, attempt = claim.lease.attempt, worker = %worker_id);
+                run_attempt(&ctx, claim, shutdown.clone()).instrument(span).await;
+                continue;
+            }
+            Ok(None) => {}
+            Err(e) => tracing::warn!(error = format!("{e:#}"), "claiming a job failed"),
+        }
+        let poll = tokio::time::sleep(Duration::from_millis(ctx.config.poll_ms));
+        tokio::select! {
+            _ = poll => {}
+            _ = shutdown.changed() => {}
+            wake = wakes.recv() => {
+                if matches!(wake, Err(tokio::sync::broadcast::error::RecvError::Closed)) {
+                    return;
+                }
+            }
+        }
+    }
+}
+
+/// Runs one attempt to its end; every write it makes is fenced by `claim.lease`.
+async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Receiver<bool>) {
+    ctx.metrics.attempts_started.fetch_add(1, Ordering::Relaxed);
+    tracing::info!("attempt started");
+    let Claim { job, lease } = claim;
+    let outcome = match prepare(ctx, &job).await {
+        Ok(prepared) => prepared,
+        Err(outcome) => {
+            finish(ctx, &lease, outcome).await;
+            return;
+        }
+    };
+    let (mesh, params) = outcome;
+
+    let cancel = Arc::new(AtomicBool::new(false));
+    let (progress_tx, mut progress_rx) = mpsc::unbounded_channel::<api::Progress>();
+    let file_name = job.mesh_file_name.clone();
+    let interval = Duration::from_millis(ctx.config.progress_interval_ms);
+    let delay = Duration::from_millis(ctx.config.test_stage_delay_ms);
+    let solver_cancel = cancel.clone();
+    let mut solver = tokio::task::spawn_blocking(move || {
+        let last: Mutex<Option<(solver::progress::Stage, Instant)>> = Mutex::new(None);
+        let callback = |p: &solver::progress::Progress| {
+            let Ok(mut last) = last.lock() else { return };
+            let stage_changed = last.is_none_or(|(stage, _)| stage != p.stage);
+            let due = last.is_none_or(|(_, at)| at.elapsed() >= interval);
+            if stage_changed && !delay.is_zero() {
+                std::thread::sleep(delay);
+            }
+            if stage_changed || due {
+                *last = Some((p.stage, Instant::now()));
+                let _ = progress_tx.send(api::Progress {
+                    stage: p.stage.name().to_string(),
+                    fraction: p.fraction,
+                    iteration: p.iteration.map(|i| i as u64),
+                    residual: p.residual.filter(|r| r.is_finite()),
+                });
+            }
+        };
+        let monitor = solver::progress::Monitor::new(&callback, &solver_cancel);
+        if !delay.is_zero() {
+            for step in 0..10 {
+                monitor.check()?;
+                std::thread::sleep(delay);
+                monitor.report(solver::progress::Stage::Read, step as f64 / 10.0, Some(step), None);
+            }
+        }
+        solver::design::design(&mesh, file_name.as_deref(), &params, &monitor)
+    });
+
+    // Progress forwarding runs beside the heartbeat so a slow database never stalls the solver.
+    let lost = Arc::new(AtomicBool::new(false));
+    let forwarder = {
+        let db = ctx.db.clone();
+        let lease = lease.clone();
+        let lost = lost.clone();
+        let cancel = cancel.clone();
+        let hub = ctx.hub.clone();
+        let metrics = ctx.metrics.clone();
+        tokio::spawn(async move {
+            while let Some(p) = progress_rx.recv().await {
+                match queue::append_progress(&db, &lease, &p).await {
+                    Ok(Some(_)) => {
+                        metrics.progress_events.fetch_add(1, Ordering::Relaxed);
+                        hub.wake(Wake::Job(lease.job_id.clone()));
+                    }
+                    Ok(None) => {
+                        lost.store(true, Ordering::Relaxed);
+                        cancel.store(true, Ordering::Relaxed);
+                    }
+                    Err(e) => tracing::warn!(error = format!("{e:#}"), "writing progress failed"),
+                }
+            }
+        })
+    };
+
+    let heartbeat_every = Duration::from_millis((ctx.config.lease_ms / 3).max(50) as u64);
+    let mut ticker = tokio::time::interval(heartbeat_every);
+    ticker.tick().await;
+    let mut release_at: Option<tokio::time::Instant> = None;
+    let mut released = false;
+    let result = loop {
+        let release_sleep = async {
+            match release_at {
+                Some(at) => tokio::time::sleep_until(at).await,
+                None => std::future::pending().await,
+            }
+        };
+        tokio::select! {
+            result = &mut solver => break result,
+            _ = ticker.tick() => match queue::heartbeat(&ctx.db, &lease, ctx.config.lease_ms).await {
+                Ok(Heartbeat::Held { cancel_requested }) => {
+                    if cancel_requested && !cancel.swap(true, Ordering::Relaxed) {
+                        tracing::info!("cancellation requested; stopping the solver");
+                    }
+                }
+                Ok(Heartbeat::Lost) => {
+                    tracing::warn!("lease lost to another worker; abandoning the attempt");
+                    lost.store(true, Ordering::Relaxed);
+                    cancel.store(true, Ordering::Relaxed);
+                }
+                Err(e) => tracing::warn!(error = format!("{e:#}"), "heartbeat failed"),
+            },
+            changed = shutdown.changed(), if release_at.is_none() => {
+                if changed.is_err() || *shutdown.borrow() {
+                    tracing::info!(grace_s = ctx.config.shutdown_grace.as_secs_f64(), "shutting down; letting the job finish");
+                    release_at = Some(tokio::time::Instant::now() + ctx.config.shutdown_grace);
+                }
+            }
+            _ = release_sleep => {
+                tracing::info!("grace period over; releasing the job to another worker");
+                released = true;
+                cancel.store(true, Ordering::Relaxed);
+                release_at = Some(tokio::time::Instant::now() + Duration::from_secs(3600));
+            }
+        }
+    };
+    let _ = forwarder.await;
+    if lost.load(Ordering::Relaxed) {
+        ctx.metrics.attempts_lost.fetch_add(1, Ordering::Relaxed);
+        return;
+    }
+    let outcome = match result {
+        Ok(Ok(design)) => match publish(ctx, &lease, design.artifacts).await {
+            Ok(artifacts) => Outcome::Succeeded { artifacts },
+            Err(e) => Outcome::Retry { code: "storage_error".into(), message: format!("{e:#}"), delay_ms: retry_delay(ctx, &lease) },
+        },
+        Ok(Err(solver::design::DesignError::Cancelled(_))) if released => Outcome::Release,
+        Ok(Err(solver::design::DesignError::Cancelled(_))) => Outcome::Cancelled,
+        Ok(Err(e)) => Outcome::Failed { code: e.code().to_string(), message: e.to_string(), report: None },
+        Err(join) => {
+            tracing::error!(error = %join, "the solver panicked");
+            Outcome::Retry { code: "internal_error".into(), message: "the solver failed unexpectedly".into(), delay_ms: retry_delay(ctx, &lease) }
+        }
+    };
+    finish(ctx, &lease, outcome).await;
+}
+
+fn retry_delay(ctx: &WorkerContext, lease: &queue::Lease) -> i64 {
+    queue::backoff_ms(lease.attempt, ctx.config.retry_base_ms)
+}
+
+/// Loads the mesh and converts the parameters; an `Err` is the outcome to finish with.
+async fn prepare(ctx: &WorkerContext, job: &crate::store::JobRow) -> Result<(Bytes, solver::params::DesignParams), Outcome> {
+    let wire: api::DesignParams = serde_json::from_str(&job.params)
+        .map_err(|e| Outcome::Failed { code: "invalid_parameters".into(), message: e.to_string(), report: None })?;
+    let params = crate::params::solver_params(&wire, ctx.config.faces_max)
+        .map_err(|e| Outcome::Failed { code: "invalid_parameters".into(), message: e.to_string(), report: None })?;
+    let mesh = ctx.storage.get(&job.mesh_key).await.map_err(|e| Outcome::Retry {
+        code: "storage_error".into(),
+        message: format!("{e:#}"),
+        delay_ms: queue::backoff_ms(job.attempt, ctx.config.retry_base_ms),
+    })?;
+    Ok((mesh, params))
+}
+
+/// Uploads the artifacts under the attempt's own keys and answers their rows; nothing is visible
+/// until `finish_attempt` publishes the rows.
+async fn publish(ctx: &WorkerContext, lease: &queue::Lease, artifacts: Vec<solver::design::Artifact>) -> anyhow::Result<Vec<ArtifactRow>> {
+    let mut rows = Vec::with_capacity(artifacts.len());
+    for a in artifacts {
+        let key = storage::artifact_key(&lease.tenant_id, &lease.job_id, lease.attempt, a.name);
+        let sha256 = hex::encode(Sha256::digest(&a.bytes));
+        let size_bytes = a.bytes.len() as i64;
+        ctx.storage.put(&key, Bytes::from(a.bytes)).await?;
+        rows.push(ArtifactRow { name: a.name.to_string(), attempt: lease.attempt, media_type: a.media_type.to_string(), size_bytes, sha256, storage_key: key });
+    }
+    Ok(rows)
+}
+
+async fn finish(ctx: &WorkerContext, lease: &queue::Lease, outcome: Outcome) {
+    let counter = match &outcome {
+        Outcome::Succeeded { .. } => &ctx.metrics.attempts_succeeded,
+        Outcome::Failed { .. } => &ctx.metrics.attempts_failed,
+        Outcome::Cancelled => &ctx.metrics.attempts_cancelled,
+        Outcome::Retry { .. } | Outcome::Release => &ctx.metrics.attempts_retried,
+    };
+    match queue::finish_attempt(&ctx.db, lease, &outcome).await {
+        Ok(true) => {
+            counter.fetch_add(1, Ordering::Relaxed);
+            tracing::info!(outcome = outcome_name(&outcome), "attempt finished");
+            ctx.hub.wake(Wake::Job(lease.job_id.clone()));
+            if matches!(outcome, Outcome::Retry { .. } | Outcome::Release) {
+                ctx.hub.wake(Wake::Queued);
+            }
+        }
+        Ok(false) => {
+            ctx.metrics.attempts_lost.fetch_add(1, Ordering::Relaxed);
+            tracing::warn!("the attempt was stale at completion; its results are discarded");
+        }
+        // The lease runs out and another worker re-runs the job: nothing is lost.
+        Err(e) => tracing::error!(error = format!("{e:#}"), "finishing the attempt failed"),
+    }
+}
+
+fn outcome_name(outcome: &Outcome) -> &'static str {
+    match outcome {
+        Outcome::Succeeded { .. } => "succeeded",
+        Outcome::Failed { .. } => "failed",
+        Outcome::Cancelled => "cancelled",
+        Outcome::Retry { .. } => "retry",
+        Outcome::Release => "released",
+    }
+}
