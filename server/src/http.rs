@@ -81,7 +81,7 @@ impl utoipa::Modify for BearerAuth {
 /// The router with every route, limit and error conversion.
 pub fn router(state: AppState) -> Router {
     let body_limit = state.limits.body_bytes_max;
-    let metrics = state.metrics.clone();
+    let counters = state.metrics.clone();
     Router::new()
         .route("/v1/jobs", post(create_job).get(list_jobs))
         .route("/v1/jobs/{id}", get(get_job).delete(delete_job))
@@ -95,15 +95,15 @@ pub fn router(state: AppState) -> Router {
         .fallback(fallback)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(body_limit))
+        .layer(tower_http::limit::RequestBodyLimitLayer::new(body_limit.saturating_add(64 * 1024)))
         .layer(axum::middleware::map_response(move |r: Response| {
-            let metrics = metrics.clone();
+            let counters = counters.clone();
             async move {
                 let r = problem_for_plain_errors(r);
-                metrics.count_status(r.status().as_u16());
+                counters.count_status(r.status().as_u16());
                 r
             }
         }))
-        .layer(tower_http::limit::RequestBodyLimitLayer::new(body_limit.saturating_add(64 * 1024)))
         .layer(
             tower_http::trace::TraceLayer::new_for_http().make_span_with(|req: &axum::http::Request<_>| {
                 let request_id = req.headers().get("x-request-id").and_then(|v| v.to_str().ok()).unwrap_or("").to_string();

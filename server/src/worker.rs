@@ -66,13 +66,13 @@ pub async fn run_workers(ctx: WorkerContext, shutdown: watch::Receiver<bool>) {
 
 async fn worker_loop(ctx: WorkerContext, worker_id: String, mut shutdown: watch::Receiver<bool>) {
     let mut wakes = ctx.hub.subscribe();
-    let mut last_reap = Instant::now() - Duration::from_secs(3600);
+    let mut last_reap: Option<Instant> = None;
     loop {
         if *shutdown.borrow() {
             return;
         }
-        if last_reap.elapsed() > Duration::from_millis(ctx.config.lease_ms.max(1000) as u64) {
-            last_reap = Instant::now();
+        if last_reap.is_none_or(|at| at.elapsed() > Duration::from_millis(ctx.config.lease_ms.max(1000) as u64)) {
+            last_reap = Some(Instant::now());
             if let Err(e) = queue::reap_expired_jobs(&ctx.db).await {
                 tracing::warn!(error = format!("{e:#}"), "reaping expired jobs failed");
             }
@@ -182,8 +182,9 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
     let mut release_at: Option<tokio::time::Instant> = None;
     let mut released = false;
     let result = loop {
-        let release_sleep = async {
-            match release_at {
+        let release_deadline = release_at;
+        let release_sleep = async move {
+            match release_deadline {
                 Some(at) => tokio::time::sleep_until(at).await,
                 None => std::future::pending().await,
             }
