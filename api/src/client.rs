@@ -5,7 +5,10 @@ use futures::{Stream, StreamExt};
 use reqwest::StatusCode;
 use uuid::Uuid;
 
-use crate::{DesignParams, Job, JobEvent, JobPage, JobStatus, PROBLEM_MEDIA_TYPE, Problem, Progress, StatusEvent};
+use crate::{
+    DesignParams, Job, JobEvent, JobPage, JobStatus, PROBLEM_MEDIA_TYPE, Problem, Progress,
+    StatusEvent,
+};
 
 /// What can go wrong talking to the service.
 #[derive(Debug, thiserror::Error)]
@@ -59,7 +62,11 @@ impl Client {
     /// `base_url` like `http://127.0.0.1:8080` (no trailing `/v1`); `api_key` is sent as a bearer token.
     pub fn new(base_url: impl Into<String>, api_key: Option<String>) -> Self {
         let base_url = base_url.into().trim_end_matches('/').to_string();
-        Self { http: reqwest::Client::new(), base_url, api_key }
+        Self {
+            http: reqwest::Client::new(),
+            base_url,
+            api_key,
+        }
     }
 
     pub fn base_url(&self) -> &str {
@@ -67,7 +74,9 @@ impl Client {
     }
 
     fn request(&self, method: reqwest::Method, path: &str) -> reqwest::RequestBuilder {
-        let builder = self.http.request(method, format!("{}{}", self.base_url, path));
+        let builder = self
+            .http
+            .request(method, format!("{}{}", self.base_url, path));
         match &self.api_key {
             Some(key) => builder.bearer_auth(key),
             None => builder,
@@ -82,15 +91,21 @@ impl Client {
         params: Option<&DesignParams>,
         options: &SubmitOptions,
     ) -> Result<Job, ClientError> {
-        let mut form = reqwest::multipart::Form::new().part("mesh", reqwest::multipart::Part::bytes(mesh).file_name(file_name.to_string()));
+        let mut form = reqwest::multipart::Form::new().part(
+            "mesh",
+            reqwest::multipart::Part::bytes(mesh).file_name(file_name.to_string()),
+        );
         if let Some(params) = params {
-            let part = reqwest::multipart::Part::bytes(serde_json::to_vec(params)?).mime_str("application/json")?;
+            let part = reqwest::multipart::Part::bytes(serde_json::to_vec(params)?)
+                .mime_str("application/json")?;
             form = form.part("params", part);
         }
         if let Some(url) = &options.webhook_url {
             form = form.text("webhook_url", url.clone());
         }
-        let mut builder = self.request(reqwest::Method::POST, "/v1/jobs").multipart(form);
+        let mut builder = self
+            .request(reqwest::Method::POST, "/v1/jobs")
+            .multipart(form);
         if let Some(key) = &options.idempotency_key {
             builder = builder.header("Idempotency-Key", key);
         }
@@ -98,10 +113,20 @@ impl Client {
     }
 
     pub async fn job(&self, id: Uuid) -> Result<Job, ClientError> {
-        json_of(self.request(reqwest::Method::GET, &format!("/v1/jobs/{id}")).send().await?).await
+        json_of(
+            self.request(reqwest::Method::GET, &format!("/v1/jobs/{id}"))
+                .send()
+                .await?,
+        )
+        .await
     }
 
-    pub async fn list_jobs(&self, status: Option<JobStatus>, page_size: Option<u32>, page_token: Option<&str>) -> Result<JobPage, ClientError> {
+    pub async fn list_jobs(
+        &self,
+        status: Option<JobStatus>,
+        page_size: Option<u32>,
+        page_token: Option<&str>,
+    ) -> Result<JobPage, ClientError> {
         let mut query: Vec<(&str, String)> = Vec::new();
         if let Some(s) = status {
             query.push(("status", s.name().to_string()));
@@ -112,32 +137,72 @@ impl Client {
         if let Some(t) = page_token {
             query.push(("page_token", t.to_string()));
         }
-        json_of(self.request(reqwest::Method::GET, "/v1/jobs").query(&query).send().await?).await
+        json_of(
+            self.request(reqwest::Method::GET, "/v1/jobs")
+                .query(&query)
+                .send()
+                .await?,
+        )
+        .await
     }
 
     pub async fn cancel(&self, id: Uuid) -> Result<Job, ClientError> {
-        json_of(self.request(reqwest::Method::POST, &format!("/v1/jobs/{id}/cancel")).send().await?).await
+        json_of(
+            self.request(reqwest::Method::POST, &format!("/v1/jobs/{id}/cancel"))
+                .send()
+                .await?,
+        )
+        .await
     }
 
     pub async fn delete(&self, id: Uuid) -> Result<(), ClientError> {
-        let response = self.request(reqwest::Method::DELETE, &format!("/v1/jobs/{id}")).send().await?;
-        if response.status().is_success() { Ok(()) } else { Err(error_of(response).await) }
+        let response = self
+            .request(reqwest::Method::DELETE, &format!("/v1/jobs/{id}"))
+            .send()
+            .await?;
+        if response.status().is_success() {
+            Ok(())
+        } else {
+            Err(error_of(response).await)
+        }
     }
 
     pub async fn artifact(&self, id: Uuid, name: &str) -> Result<Download, ClientError> {
-        let response = self.request(reqwest::Method::GET, &format!("/v1/jobs/{id}/artifacts/{name}")).send().await?;
+        let response = self
+            .request(
+                reqwest::Method::GET,
+                &format!("/v1/jobs/{id}/artifacts/{name}"),
+            )
+            .send()
+            .await?;
         if !response.status().is_success() {
             return Err(error_of(response).await);
         }
-        let header = |name: &str| response.headers().get(name).and_then(|v| v.to_str().ok()).map(str::to_string);
+        let header = |name: &str| {
+            response
+                .headers()
+                .get(name)
+                .and_then(|v| v.to_str().ok())
+                .map(str::to_string)
+        };
         let media_type = header("content-type").unwrap_or_default();
         let etag = header("etag");
-        Ok(Download { bytes: response.bytes().await?, media_type, etag })
+        Ok(Download {
+            bytes: response.bytes().await?,
+            media_type,
+            etag,
+        })
     }
 
     /// The job's server-sent events after `last_event_id`, decoded; ends after `done`.
-    pub async fn events(&self, id: Uuid, last_event_id: Option<u64>) -> Result<impl Stream<Item = Result<JobEvent, ClientError>> + use<>, ClientError> {
-        let mut builder = self.request(reqwest::Method::GET, &format!("/v1/jobs/{id}/events")).header("accept", "text/event-stream");
+    pub async fn events(
+        &self,
+        id: Uuid,
+        last_event_id: Option<u64>,
+    ) -> Result<impl Stream<Item = Result<JobEvent, ClientError>> + use<>, ClientError> {
+        let mut builder = self
+            .request(reqwest::Method::GET, &format!("/v1/jobs/{id}/events"))
+            .header("accept", "text/event-stream");
         if let Some(last) = last_event_id {
             builder = builder.header("Last-Event-ID", last.to_string());
         }
@@ -161,7 +226,9 @@ impl Client {
     }
 }
 
-async fn json_of<T: serde::de::DeserializeOwned>(response: reqwest::Response) -> Result<T, ClientError> {
+async fn json_of<T: serde::de::DeserializeOwned>(
+    response: reqwest::Response,
+) -> Result<T, ClientError> {
     if !response.status().is_success() {
         return Err(error_of(response).await);
     }
@@ -183,7 +250,10 @@ async fn error_of(response: reqwest::Response) -> ClientError {
     if is_problem && let Ok(problem) = serde_json::from_slice::<Problem>(&body) {
         return ClientError::Problem(Box::new(problem));
     }
-    ClientError::Unexpected { status: status.as_u16(), body: String::from_utf8_lossy(&body).into_owned() }
+    ClientError::Unexpected {
+        status: status.as_u16(),
+        body: String::from_utf8_lossy(&body).into_owned(),
+    }
 }
 
 /// One raw server-sent event.
@@ -195,67 +265,86 @@ struct RawEvent {
 }
 
 fn decode_event(raw: RawEvent) -> Result<Option<JobEvent>, ClientError> {
-    let seq = raw.id.as_deref().and_then(|s| s.parse::<u64>().ok()).unwrap_or(0);
+    let seq = raw
+        .id
+        .as_deref()
+        .and_then(|s| s.parse::<u64>().ok())
+        .unwrap_or(0);
     Ok(match raw.event.as_deref() {
-        Some("status") => Some(JobEvent::Status { seq, data: serde_json::from_str::<StatusEvent>(&raw.data)? }),
-        Some("progress") => Some(JobEvent::Progress { seq, data: serde_json::from_str::<Progress>(&raw.data)? }),
-        Some("done") => Some(JobEvent::Done(Box::new(serde_json::from_str::<Job>(&raw.data)?))),
+        Some("status") => Some(JobEvent::Status {
+            seq,
+            data: serde_json::from_str::<StatusEvent>(&raw.data)?,
+        }),
+        Some("progress") => Some(JobEvent::Progress {
+            seq,
+            data: serde_json::from_str::<Progress>(&raw.data)?,
+        }),
+        Some("done") => Some(JobEvent::Done(Box::new(serde_json::from_str::<Job>(
+            &raw.data,
+        )?))),
         _ => None,
     })
 }
 
 /// Decodes a text/event-stream byte stream (the WHATWG event-stream format) into job events.
-fn sse_events(bytes: impl Stream<Item = reqwest::Result<Bytes>> + Unpin) -> impl Stream<Item = Result<JobEvent, ClientError>> {
-    futures::stream::unfold((bytes, Vec::<u8>::new(), RawEvent::default(), false), |(mut bytes, mut buffer, mut current, finished)| async move {
-        if finished {
-            return None;
-        }
-        loop {
-            if let Some(pos) = buffer.iter().position(|&b| b == b'\n') {
-                let line: Vec<u8> = buffer.drain(..=pos).collect();
-                let line = String::from_utf8_lossy(&line);
-                let line = line.trim_end_matches(['\n', '\r']);
-                if line.is_empty() {
-                    let raw = std::mem::take(&mut current);
-                    if raw.event.is_none() && raw.data.is_empty() {
+fn sse_events(
+    bytes: impl Stream<Item = reqwest::Result<Bytes>> + Unpin,
+) -> impl Stream<Item = Result<JobEvent, ClientError>> {
+    futures::stream::unfold(
+        (bytes, Vec::<u8>::new(), RawEvent::default(), false),
+        |(mut bytes, mut buffer, mut current, finished)| async move {
+            if finished {
+                return None;
+            }
+            loop {
+                if let Some(pos) = buffer.iter().position(|&b| b == b'\n') {
+                    let line: Vec<u8> = buffer.drain(..=pos).collect();
+                    let line = String::from_utf8_lossy(&line);
+                    let line = line.trim_end_matches(['\n', '\r']);
+                    if line.is_empty() {
+                        let raw = std::mem::take(&mut current);
+                        if raw.event.is_none() && raw.data.is_empty() {
+                            continue;
+                        }
+                        match decode_event(raw) {
+                            Ok(Some(event)) => {
+                                let done = matches!(event, JobEvent::Done(_));
+                                return Some((Ok(event), (bytes, buffer, current, done)));
+                            }
+                            Ok(None) => continue,
+                            Err(e) => return Some((Err(e), (bytes, buffer, current, true))),
+                        }
+                    }
+                    if line.starts_with(':') {
                         continue;
                     }
-                    match decode_event(raw) {
-                        Ok(Some(event)) => {
-                            let done = matches!(event, JobEvent::Done(_));
-                            return Some((Ok(event), (bytes, buffer, current, done)));
+                    let (field, value) = match line.split_once(':') {
+                        Some((f, v)) => (f, v.strip_prefix(' ').unwrap_or(v)),
+                        None => (line, ""),
+                    };
+                    match field {
+                        "id" => current.id = Some(value.to_string()),
+                        "event" => current.event = Some(value.to_string()),
+                        "data" => {
+                            if !current.data.is_empty() {
+                                current.data.push('\n');
+                            }
+                            current.data.push_str(value);
                         }
-                        Ok(None) => continue,
-                        Err(e) => return Some((Err(e), (bytes, buffer, current, true))),
+                        _ => {}
                     }
-                }
-                if line.starts_with(':') {
                     continue;
                 }
-                let (field, value) = match line.split_once(':') {
-                    Some((f, v)) => (f, v.strip_prefix(' ').unwrap_or(v)),
-                    None => (line, ""),
-                };
-                match field {
-                    "id" => current.id = Some(value.to_string()),
-                    "event" => current.event = Some(value.to_string()),
-                    "data" => {
-                        if !current.data.is_empty() {
-                            current.data.push('\n');
-                        }
-                        current.data.push_str(value);
+                match bytes.next().await {
+                    Some(Ok(chunk)) => buffer.extend_from_slice(&chunk),
+                    Some(Err(e)) => {
+                        return Some((Err(ClientError::Http(e)), (bytes, buffer, current, true)));
                     }
-                    _ => {}
+                    None => return None,
                 }
-                continue;
             }
-            match bytes.next().await {
-                Some(Ok(chunk)) => buffer.extend_from_slice(&chunk),
-                Some(Err(e)) => return Some((Err(ClientError::Http(e)), (bytes, buffer, current, true))),
-                None => return None,
-            }
-        }
-    })
+        },
+    )
 }
 
 /// Whether an error is the given HTTP status (convenience for callers and tests).

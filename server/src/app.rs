@@ -87,16 +87,25 @@ pub struct WorkerArgs {
     pub webhook_poll_ms: u64,
     /// TEST ONLY: slows every job down (ten sleeps of this length before the pipeline and one at
     /// every stage change) so tests can cancel or kill a running job. Never set in production.
-    #[arg(long, env = "AUXETIC_TEST_STAGE_DELAY_MS", default_value_t = 0, hide = true)]
+    #[arg(
+        long,
+        env = "AUXETIC_TEST_STAGE_DELAY_MS",
+        default_value_t = 0,
+        hide = true
+    )]
     pub test_stage_delay_ms: u64,
 }
 
 /// Opens the database (migrating it) and the object store.
 pub async fn open_stores(args: &StoreArgs) -> anyhow::Result<(Db, Storage)> {
-    std::fs::create_dir_all(&args.data_dir).with_context(|| format!("cannot create the data dir {}", args.data_dir.display()))?;
+    std::fs::create_dir_all(&args.data_dir)
+        .with_context(|| format!("cannot create the data dir {}", args.data_dir.display()))?;
     let url = match &args.database_url {
         Some(url) => url.clone(),
-        None => format!("sqlite://{}?mode=rwc", args.data_dir.join("auxetic.db").display()),
+        None => format!(
+            "sqlite://{}?mode=rwc",
+            args.data_dir.join("auxetic.db").display()
+        ),
     };
     let db = Db::connect(&url).await?;
     db.migrate().await?;
@@ -131,12 +140,21 @@ fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
     options.write(true).create(true).truncate(true);
     #[cfg(unix)]
     options.mode(0o600);
-    let mut file = options.open(path).with_context(|| format!("cannot write {}", path.display()))?;
+    let mut file = options
+        .open(path)
+        .with_context(|| format!("cannot write {}", path.display()))?;
     writeln!(file, "{text}")?;
     Ok(())
 }
 
-fn worker_context(db: &Db, storage: &Storage, hub: &Hub, metrics: &Arc<Metrics>, args: &WorkerArgs, faces_max: usize) -> WorkerContext {
+fn worker_context(
+    db: &Db,
+    storage: &Storage,
+    hub: &Hub,
+    metrics: &Arc<Metrics>,
+    args: &WorkerArgs,
+    faces_max: usize,
+) -> WorkerContext {
     let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "host".into());
     WorkerContext {
         db: db.clone(),
@@ -153,7 +171,11 @@ fn worker_context(db: &Db, storage: &Storage, hub: &Hub, metrics: &Arc<Metrics>,
             faces_max,
             test_stage_delay_ms: args.test_stage_delay_ms,
         },
-        process_id: format!("{host}-{}-{}", std::process::id(), &uuid::Uuid::now_v7().simple().to_string()[24..]),
+        process_id: format!(
+            "{host}-{}-{}",
+            std::process::id(),
+            &uuid::Uuid::now_v7().simple().to_string()[24..]
+        ),
     }
 }
 
@@ -186,14 +208,20 @@ fn shutdown_signal() -> watch::Receiver<bool> {
 }
 
 /// `auxetic serve`: the API and, unless `workers` is 0, in-process workers.
-pub async fn serve(store_args: StoreArgs, api_args: ApiArgs, worker_args: WorkerArgs) -> anyhow::Result<()> {
+pub async fn serve(
+    store_args: StoreArgs,
+    api_args: ApiArgs,
+    worker_args: WorkerArgs,
+) -> anyhow::Result<()> {
     let (db, storage) = open_stores(&store_args).await?;
     bootstrap_tenant(&db, &storage, &store_args.data_dir).await?;
     let hub = Hub::new();
     hub.spawn_listener(&db);
     let metrics = Arc::new(Metrics::default());
     let shutdown = shutdown_signal();
-    let listener = tokio::net::TcpListener::bind(&api_args.listen).await.with_context(|| format!("cannot listen on {}", api_args.listen))?;
+    let listener = tokio::net::TcpListener::bind(&api_args.listen)
+        .await
+        .with_context(|| format!("cannot listen on {}", api_args.listen))?;
     let local = listener.local_addr()?;
     tracing::info!(address = %local, "listening");
     // A machine-readable line for scripts and tests that ask for port 0.
@@ -214,9 +242,24 @@ pub async fn serve(store_args: StoreArgs, api_args: ApiArgs, worker_args: Worker
         },
         shutdown: shutdown.clone(),
     };
-    let webhooks = tokio::spawn(crate::webhooks::run_delivery_loop(db.clone(), Duration::from_millis(worker_args.webhook_poll_ms), shutdown.clone()));
-    let workers = (worker_args.workers > 0)
-        .then(|| tokio::spawn(crate::worker::run_workers(worker_context(&db, &storage, &hub, &metrics, &worker_args, store_args.faces_max), shutdown.clone())));
+    let webhooks = tokio::spawn(crate::webhooks::run_delivery_loop(
+        db.clone(),
+        Duration::from_millis(worker_args.webhook_poll_ms),
+        shutdown.clone(),
+    ));
+    let workers = (worker_args.workers > 0).then(|| {
+        tokio::spawn(crate::worker::run_workers(
+            worker_context(
+                &db,
+                &storage,
+                &hub,
+                &metrics,
+                &worker_args,
+                store_args.faces_max,
+            ),
+            shutdown.clone(),
+        ))
+    });
     let mut http_shutdown = shutdown.clone();
     axum::serve(listener, crate::http::router(state))
         .with_graceful_shutdown(async move {
@@ -238,9 +281,24 @@ pub async fn work(store_args: StoreArgs, worker_args: WorkerArgs) -> anyhow::Res
     hub.spawn_listener(&db);
     let metrics = Arc::new(Metrics::default());
     let shutdown = shutdown_signal();
-    let webhooks = tokio::spawn(crate::webhooks::run_delivery_loop(db.clone(), Duration::from_millis(worker_args.webhook_poll_ms), shutdown.clone()));
+    let webhooks = tokio::spawn(crate::webhooks::run_delivery_loop(
+        db.clone(),
+        Duration::from_millis(worker_args.webhook_poll_ms),
+        shutdown.clone(),
+    ));
     tracing::info!(workers = worker_args.workers, "worker started");
-    crate::worker::run_workers(worker_context(&db, &storage, &hub, &metrics, &worker_args, store_args.faces_max), shutdown).await;
+    crate::worker::run_workers(
+        worker_context(
+            &db,
+            &storage,
+            &hub,
+            &metrics,
+            &worker_args,
+            store_args.faces_max,
+        ),
+        shutdown,
+    )
+    .await;
     let _ = webhooks.await;
     tracing::info!("stopped");
     Ok(())
@@ -262,7 +320,11 @@ pub async fn create_key(store_args: StoreArgs, tenant: &str) -> anyhow::Result<(
 }
 
 /// `auxetic tenants webhook --tenant NAME [--url URL]`: prints the tenant's signing secret.
-pub async fn set_webhook(store_args: StoreArgs, tenant: &str, url: Option<&str>) -> anyhow::Result<()> {
+pub async fn set_webhook(
+    store_args: StoreArgs,
+    tenant: &str,
+    url: Option<&str>,
+) -> anyhow::Result<()> {
     let (db, _) = open_stores(&store_args).await?;
     let t = store::ensure_tenant(&db, tenant).await?;
     store::set_tenant_webhook(&db, &t.id, url).await?;

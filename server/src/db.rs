@@ -56,8 +56,15 @@ impl Db {
             }),
             Backend::Postgres => options.max_connections(16),
         };
-        let pool = options.connect(url).await.with_context(|| format!("cannot open the database {}", redact(url)))?;
-        Ok(Db { pool, backend, url: url.to_string() })
+        let pool = options
+            .connect(url)
+            .await
+            .with_context(|| format!("cannot open the database {}", redact(url)))?;
+        Ok(Db {
+            pool,
+            backend,
+            url: url.to_string(),
+        })
     }
 
     /// Applies every migration not yet applied (append-only, same versions on both backends).
@@ -66,7 +73,10 @@ impl Db {
             Backend::Sqlite => &SQLITE_MIGRATOR,
             Backend::Postgres => &POSTGRES_MIGRATOR,
         };
-        migrator.run(&self.pool).await.context("database migration failed")?;
+        migrator
+            .run(&self.pool)
+            .await
+            .context("database migration failed")?;
         Ok(())
     }
 
@@ -96,6 +106,8 @@ pub fn now_ms() -> i64 {
 
 /// RFC 3339 text of a unix-millisecond timestamp.
 pub fn rfc3339(ms: i64) -> String {
-    let t = time::OffsetDateTime::from_unix_timestamp_nanos(ms as i128 * 1_000_000).unwrap_or(time::OffsetDateTime::UNIX_EPOCH);
-    t.format(&time::format_description::well_known::Rfc3339).unwrap_or_default()
+    let t = time::OffsetDateTime::from_unix_timestamp_nanos(ms as i128 * 1_000_000)
+        .unwrap_or(time::OffsetDateTime::UNIX_EPOCH);
+    t.format(&time::format_description::well_known::Rfc3339)
+        .unwrap_or_default()
 }

@@ -10,22 +10,49 @@ use axum::response::{IntoResponse, Response};
 pub enum ApiError {
     /// A client error with its status, stable code, message and optionally the offending field.
     #[error("{code}: {detail}")]
-    Client { status: StatusCode, code: &'static str, detail: String, field: Option<String>, retry_after_s: Option<u64> },
+    Client {
+        status: StatusCode,
+        code: &'static str,
+        detail: String,
+        field: Option<String>,
+        retry_after_s: Option<u64>,
+    },
     #[error("internal error: {0:#}")]
     Internal(#[from] anyhow::Error),
 }
 
 impl ApiError {
     pub fn new(status: StatusCode, code: &'static str, detail: impl Into<String>) -> Self {
-        ApiError::Client { status, code, detail: detail.into(), field: None, retry_after_s: None }
+        ApiError::Client {
+            status,
+            code,
+            detail: detail.into(),
+            field: None,
+            retry_after_s: None,
+        }
     }
 
-    pub fn field(status: StatusCode, code: &'static str, field: impl Into<String>, detail: impl Into<String>) -> Self {
-        ApiError::Client { status, code, detail: detail.into(), field: Some(field.into()), retry_after_s: None }
+    pub fn field(
+        status: StatusCode,
+        code: &'static str,
+        field: impl Into<String>,
+        detail: impl Into<String>,
+    ) -> Self {
+        ApiError::Client {
+            status,
+            code,
+            detail: detail.into(),
+            field: Some(field.into()),
+            retry_after_s: None,
+        }
     }
 
     pub fn not_found(what: &str) -> Self {
-        ApiError::new(StatusCode::NOT_FOUND, "not_found", format!("{what} not found"))
+        ApiError::new(
+            StatusCode::NOT_FOUND,
+            "not_found",
+            format!("{what} not found"),
+        )
     }
 
     pub fn with_retry_after(mut self, seconds: u64) -> Self {
@@ -54,7 +81,12 @@ fn title_of(status: StatusCode) -> String {
 }
 
 /// A problem document for `status` with a stable `code`.
-pub fn problem(status: StatusCode, code: &str, detail: Option<String>, field: Option<String>) -> Problem {
+pub fn problem(
+    status: StatusCode,
+    code: &str,
+    detail: Option<String>,
+    field: Option<String>,
+) -> Problem {
     Problem {
         type_uri: format!("urn:auxetic:problem:{code}"),
         title: title_of(status),
@@ -71,14 +103,23 @@ pub fn problem_response(problem: &Problem) -> Response {
     let status = StatusCode::from_u16(problem.status).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR);
     let body = serde_json::to_vec(problem).unwrap_or_else(|_| b"{}".to_vec());
     let mut response = (status, body).into_response();
-    response.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_MEDIA_TYPE));
+    response.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(PROBLEM_MEDIA_TYPE),
+    );
     response
 }
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         match self {
-            ApiError::Client { status, code, detail, field, retry_after_s } => {
+            ApiError::Client {
+                status,
+                code,
+                detail,
+                field,
+                retry_after_s,
+            } => {
                 let mut response = problem_response(&problem(status, code, Some(detail), field));
                 if let Some(s) = retry_after_s
                     && let Ok(v) = HeaderValue::from_str(&s.to_string())

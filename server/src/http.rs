@@ -74,7 +74,10 @@ impl utoipa::Modify for BearerAuth {
     fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
         use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
         let components = openapi.components.get_or_insert_with(Default::default);
-        components.add_security_scheme("bearer", SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()));
+        components.add_security_scheme(
+            "bearer",
+            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+        );
     }
 }
 
@@ -122,12 +125,20 @@ fn problem_for_plain_errors(response: Response) -> Response {
     if !(status.is_client_error() || status.is_server_error()) {
         return response;
     }
-    let is_problem = response.headers().get(header::CONTENT_TYPE).is_some_and(|v| v.as_bytes().starts_with(api::PROBLEM_MEDIA_TYPE.as_bytes()));
+    let is_problem = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(api::PROBLEM_MEDIA_TYPE.as_bytes()));
     if is_problem {
         return response;
     }
     let (parts, _body) = response.into_parts();
-    let mut converted = problem_response(&problem(status, code_of_status(status), status.canonical_reason().map(str::to_string), None));
+    let mut converted = problem_response(&problem(
+        status,
+        code_of_status(status),
+        status.canonical_reason().map(str::to_string),
+        None,
+    ));
     for (name, value) in parts.headers.iter() {
         if name != header::CONTENT_TYPE && name != header::CONTENT_LENGTH {
             converted.headers_mut().insert(name.clone(), value.clone());
@@ -137,11 +148,19 @@ fn problem_for_plain_errors(response: Response) -> Response {
 }
 
 async fn fallback() -> ApiError {
-    ApiError::new(StatusCode::NOT_FOUND, "not_found", "no such endpoint; see /openapi.json")
+    ApiError::new(
+        StatusCode::NOT_FOUND,
+        "not_found",
+        "no such endpoint; see /openapi.json",
+    )
 }
 
 async fn method_not_allowed() -> ApiError {
-    ApiError::new(StatusCode::METHOD_NOT_ALLOWED, "method_not_allowed", "this endpoint does not accept that method; see /openapi.json")
+    ApiError::new(
+        StatusCode::METHOD_NOT_ALLOWED,
+        "method_not_allowed",
+        "this endpoint does not accept that method; see /openapi.json",
+    )
 }
 
 /// The authenticated tenant of a request.
@@ -150,18 +169,34 @@ pub struct Auth(pub Tenant);
 impl FromRequestParts<AppState> for Auth {
     type Rejection = Response;
 
-    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
+    async fn from_request_parts(
+        parts: &mut Parts,
+        state: &AppState,
+    ) -> Result<Self, Self::Rejection> {
         let unauthorized = |detail: &str| {
-            let mut r = ApiError::new(StatusCode::UNAUTHORIZED, "unauthorized", detail).into_response();
-            r.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+            let mut r =
+                ApiError::new(StatusCode::UNAUTHORIZED, "unauthorized", detail).into_response();
+            r.headers_mut()
+                .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
             r
         };
         let Some(value) = parts.headers.get(header::AUTHORIZATION) else {
-            return Err(unauthorized("send the API key as `Authorization: Bearer <key>`"));
+            return Err(unauthorized(
+                "send the API key as `Authorization: Bearer <key>`",
+            ));
         };
-        let key = value.to_str().ok().and_then(|v| v.strip_prefix("Bearer ").or_else(|| v.strip_prefix("bearer "))).map(str::trim);
+        let key = value
+            .to_str()
+            .ok()
+            .and_then(|v| {
+                v.strip_prefix("Bearer ")
+                    .or_else(|| v.strip_prefix("bearer "))
+            })
+            .map(str::trim);
         let Some(key) = key.filter(|k| !k.is_empty()) else {
-            return Err(unauthorized("the Authorization header must be `Bearer <key>`"));
+            return Err(unauthorized(
+                "the Authorization header must be `Bearer <key>`",
+            ));
         };
         match store::tenant_by_key(&state.db, key).await {
             Ok(Some(tenant)) => Ok(Auth(tenant)),
@@ -172,7 +207,8 @@ impl FromRequestParts<AppState> for Auth {
 }
 
 fn job_location(id: &str) -> HeaderValue {
-    HeaderValue::from_str(&format!("/v1/jobs/{id}")).unwrap_or_else(|_| HeaderValue::from_static("/v1/jobs"))
+    HeaderValue::from_str(&format!("/v1/jobs/{id}"))
+        .unwrap_or_else(|_| HeaderValue::from_static("/v1/jobs"))
 }
 
 /// The multipart form of a submission, for the OpenAPI document.
@@ -196,11 +232,23 @@ struct Submission {
     webhook_url: Option<String>,
 }
 
-async fn read_submission(multipart: Result<Multipart, MultipartRejection>, limits: &Limits) -> Result<Submission, ApiError> {
+async fn read_submission(
+    multipart: Result<Multipart, MultipartRejection>,
+    limits: &Limits,
+) -> Result<Submission, ApiError> {
     let mut multipart = multipart.map_err(|e| {
-        ApiError::new(StatusCode::UNSUPPORTED_MEDIA_TYPE, "multipart_expected", format!("send multipart/form-data with a `mesh` file part: {e}"))
+        ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "multipart_expected",
+            format!("send multipart/form-data with a `mesh` file part: {e}"),
+        )
     })?;
-    let mut submission = Submission { mesh: Bytes::new(), file_name: None, params_json: None, webhook_url: None };
+    let mut submission = Submission {
+        mesh: Bytes::new(),
+        file_name: None,
+        params_json: None,
+        webhook_url: None,
+    };
     let mut has_mesh = false;
     loop {
         let field = match multipart.next_field().await {
@@ -218,29 +266,49 @@ async fn read_submission(multipart: Result<Multipart, MultipartRejection>, limit
                         StatusCode::PAYLOAD_TOO_LARGE,
                         "mesh_too_large",
                         "mesh",
-                        format!("the mesh has {} bytes; the limit is {}", bytes.len(), limits.mesh_bytes_max),
+                        format!(
+                            "the mesh has {} bytes; the limit is {}",
+                            bytes.len(),
+                            limits.mesh_bytes_max
+                        ),
                     ));
                 }
                 submission.mesh = bytes;
                 has_mesh = true;
             }
-            "params" => submission.params_json = Some(field.bytes().await.map_err(multipart_error)?),
-            "webhook_url" => submission.webhook_url = Some(field.text().await.map_err(multipart_error)?),
+            "params" => {
+                submission.params_json = Some(field.bytes().await.map_err(multipart_error)?)
+            }
+            "webhook_url" => {
+                submission.webhook_url = Some(field.text().await.map_err(multipart_error)?)
+            }
             other => {
                 return Err(ApiError::field(
                     StatusCode::UNPROCESSABLE_ENTITY,
                     "unknown_part",
                     other,
-                    format!("unknown multipart part {other:?}; the parts are `mesh` (file), `params` (JSON) and `webhook_url`"),
+                    format!(
+                        "unknown multipart part {other:?}; the parts are `mesh` (file), `params` (JSON) and `webhook_url`"
+                    ),
                 ));
             }
         }
     }
     if !has_mesh {
-        return Err(ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "missing_mesh", "mesh", "the `mesh` file part is missing"));
+        return Err(ApiError::field(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "missing_mesh",
+            "mesh",
+            "the `mesh` file part is missing",
+        ));
     }
     if submission.mesh.is_empty() {
-        return Err(ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "empty_mesh", "mesh", "the `mesh` file part is empty"));
+        return Err(ApiError::field(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "empty_mesh",
+            "mesh",
+            "the `mesh` file part is empty",
+        ));
     }
     Ok(submission)
 }
@@ -248,14 +316,27 @@ async fn read_submission(multipart: Result<Multipart, MultipartRejection>, limit
 fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
     let status = e.status();
     if status == StatusCode::PAYLOAD_TOO_LARGE {
-        ApiError::new(status, "payload_too_large", format!("the request body is too large: {}", e.body_text()))
+        ApiError::new(
+            status,
+            "payload_too_large",
+            format!("the request body is too large: {}", e.body_text()),
+        )
     } else {
-        ApiError::new(StatusCode::BAD_REQUEST, "invalid_multipart", format!("the multipart body is malformed: {}", e.body_text()))
+        ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "invalid_multipart",
+            format!("the multipart body is malformed: {}", e.body_text()),
+        )
     }
 }
 
 fn invalid_params(e: crate::params::ParamError) -> ApiError {
-    ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "invalid_parameters", e.field.clone(), e.to_string())
+    ApiError::field(
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "invalid_parameters",
+        e.field.clone(),
+        e.to_string(),
+    )
 }
 
 /// Submit a design job.
@@ -279,20 +360,43 @@ fn invalid_params(e: crate::params::ParamError) -> ApiError {
         (status = 429, description = "Too many active jobs for the tenant", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
-async fn create_job(State(state): State<AppState>, Auth(tenant): Auth, headers: HeaderMap, multipart: Result<Multipart, MultipartRejection>) -> Result<Response, ApiError> {
+async fn create_job(
+    State(state): State<AppState>,
+    Auth(tenant): Auth,
+    headers: HeaderMap,
+    multipart: Result<Multipart, MultipartRejection>,
+) -> Result<Response, ApiError> {
     let result = create_job_inner(&state, &tenant, &headers, multipart).await;
     if result.is_err() {
-        state.metrics.jobs_rejected.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        state
+            .metrics
+            .jobs_rejected
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     }
     result
 }
 
-async fn create_job_inner(state: &AppState, tenant: &Tenant, headers: &HeaderMap, multipart: Result<Multipart, MultipartRejection>) -> Result<Response, ApiError> {
+async fn create_job_inner(
+    state: &AppState,
+    tenant: &Tenant,
+    headers: &HeaderMap,
+    multipart: Result<Multipart, MultipartRejection>,
+) -> Result<Response, ApiError> {
     let idempotency_key = match headers.get("idempotency-key") {
         Some(v) => {
-            let key = v.to_str().ok().map(str::trim).filter(|k| !k.is_empty() && k.len() <= 255).ok_or_else(|| {
-                ApiError::field(StatusCode::BAD_REQUEST, "invalid_idempotency_key", "Idempotency-Key", "the Idempotency-Key must be 1 to 255 visible characters")
-            })?;
+            let key = v
+                .to_str()
+                .ok()
+                .map(str::trim)
+                .filter(|k| !k.is_empty() && k.len() <= 255)
+                .ok_or_else(|| {
+                    ApiError::field(
+                        StatusCode::BAD_REQUEST,
+                        "invalid_idempotency_key",
+                        "Idempotency-Key",
+                        "the Idempotency-Key must be 1 to 255 visible characters",
+                    )
+                })?;
             Some(key.to_string())
         }
         None => None,
@@ -309,14 +413,24 @@ async fn create_job_inner(state: &AppState, tenant: &Tenant, headers: &HeaderMap
             StatusCode::UNPROCESSABLE_ENTITY,
             "resolution_too_high",
             "triangles_target",
-            format!("triangles_target is {n}; this server accepts at most {}", state.limits.triangles_max),
+            format!(
+                "triangles_target is {n}; this server accepts at most {}",
+                state.limits.triangles_max
+            ),
         ));
     }
-    let params = crate::params::solver_params(&wire, state.limits.faces_max).map_err(invalid_params)?;
+    let params =
+        crate::params::solver_params(&wire, state.limits.faces_max).map_err(invalid_params)?;
     if let Some(url) = &submission.webhook_url {
-        let ok = url::Url::parse(url).is_ok_and(|u| matches!(u.scheme(), "http" | "https") && u.host().is_some());
+        let ok = url::Url::parse(url)
+            .is_ok_and(|u| matches!(u.scheme(), "http" | "https") && u.host().is_some());
         if !ok {
-            return Err(ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "invalid_webhook_url", "webhook_url", "webhook_url must be an http or https URL"));
+            return Err(ApiError::field(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_webhook_url",
+                "webhook_url",
+                "webhook_url must be an http or https URL",
+            ));
         }
     }
     let params_json = serde_json::to_string(&wire).map_err(|e| ApiError::Internal(e.into()))?;
@@ -324,7 +438,12 @@ async fn create_job_inner(state: &AppState, tenant: &Tenant, headers: &HeaderMap
 
     if let Some(key) = &idempotency_key {
         let mut h = Sha256::new();
-        for part in [mesh_sha256.as_bytes(), params_json.as_bytes(), submission.webhook_url.as_deref().unwrap_or("").as_bytes(), submission.file_name.as_deref().unwrap_or("").as_bytes()] {
+        for part in [
+            mesh_sha256.as_bytes(),
+            params_json.as_bytes(),
+            submission.webhook_url.as_deref().unwrap_or("").as_bytes(),
+            submission.file_name.as_deref().unwrap_or("").as_bytes(),
+        ] {
             h.update((part.len() as u64).to_le_bytes());
             h.update(part);
         }
@@ -332,11 +451,16 @@ async fn create_job_inner(state: &AppState, tenant: &Tenant, headers: &HeaderMap
         match store::claim_idempotency_key(&state.db, &tenant.id, key, &request_sha256).await? {
             IdempotencyClaim::Reserved => {}
             IdempotencyClaim::Existing(job_id) => {
-                let row = store::job_by_id(&state.db, &tenant.id, &job_id).await?.ok_or_else(|| ApiError::not_found("job"))?;
+                let row = store::job_by_id(&state.db, &tenant.id, &job_id)
+                    .await?
+                    .ok_or_else(|| ApiError::not_found("job"))?;
                 let artifacts = store::artifacts_of(&state.db, &job_id).await?;
-                let mut r = (StatusCode::ACCEPTED, Json(job_view(&row, &artifacts))).into_response();
-                r.headers_mut().insert(header::LOCATION, job_location(&job_id));
-                r.headers_mut().insert("idempotent-replayed", HeaderValue::from_static("true"));
+                let mut r =
+                    (StatusCode::ACCEPTED, Json(job_view(&row, &artifacts))).into_response();
+                r.headers_mut()
+                    .insert(header::LOCATION, job_location(&job_id));
+                r.headers_mut()
+                    .insert("idempotent-replayed", HeaderValue::from_static("true"));
                 return Ok(r);
             }
             IdempotencyClaim::Mismatch => {
@@ -348,12 +472,25 @@ async fn create_job_inner(state: &AppState, tenant: &Tenant, headers: &HeaderMap
                 ));
             }
             IdempotencyClaim::InFlight => {
-                return Err(ApiError::new(StatusCode::CONFLICT, "idempotency_key_in_flight", "a request with this Idempotency-Key is still being processed; retry shortly")
-                    .with_retry_after(1));
+                return Err(ApiError::new(
+                    StatusCode::CONFLICT,
+                    "idempotency_key_in_flight",
+                    "a request with this Idempotency-Key is still being processed; retry shortly",
+                )
+                .with_retry_after(1));
             }
         }
     }
-    let result = accept_job(state, tenant, submission, params, params_json, mesh_sha256, idempotency_key.as_deref()).await;
+    let result = accept_job(
+        state,
+        tenant,
+        submission,
+        params,
+        params_json,
+        mesh_sha256,
+        idempotency_key.as_deref(),
+    )
+    .await;
     if result.is_err()
         && let Some(key) = &idempotency_key
     {
@@ -371,7 +508,9 @@ async fn accept_job(
     mesh_sha256: String,
     idempotency_key: Option<&str>,
 ) -> Result<Response, ApiError> {
-    let active_max = tenant.running_max.unwrap_or(state.limits.tenant_active_jobs_max);
+    let active_max = tenant
+        .running_max
+        .unwrap_or(state.limits.tenant_active_jobs_max);
     let active = store::active_job_count(&state.db, &tenant.id).await?;
     if active >= active_max {
         return Err(ApiError::new(
@@ -383,19 +522,30 @@ async fn accept_job(
     }
     let mesh = submission.mesh.clone();
     let file_name = submission.file_name.clone();
-    let summary = tokio::task::spawn_blocking(move || solver::design::check_input(&mesh, file_name.as_deref(), &params))
-        .await
-        .map_err(|e| ApiError::Internal(anyhow::anyhow!("input check panicked: {e}")))?
-        .map_err(|e| {
-            let field = match &e {
-                solver::design::DesignError::Params(p) => Some(p.field.to_string()),
-                _ => Some("mesh".to_string()),
-            };
-            ApiError::Client { status: StatusCode::UNPROCESSABLE_ENTITY, code: e.code(), detail: e.to_string(), field, retry_after_s: None }
-        })?;
+    let summary = tokio::task::spawn_blocking(move || {
+        solver::design::check_input(&mesh, file_name.as_deref(), &params)
+    })
+    .await
+    .map_err(|e| ApiError::Internal(anyhow::anyhow!("input check panicked: {e}")))?
+    .map_err(|e| {
+        let field = match &e {
+            solver::design::DesignError::Params(p) => Some(p.field.to_string()),
+            _ => Some("mesh".to_string()),
+        };
+        ApiError::Client {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            code: e.code(),
+            detail: e.to_string(),
+            field,
+            retry_after_s: None,
+        }
+    })?;
     let job_id = uuid::Uuid::now_v7().to_string();
     let mesh_key = storage::mesh_key(&tenant.id, &job_id);
-    state.storage.put(&mesh_key, submission.mesh.clone()).await?;
+    state
+        .storage
+        .put(&mesh_key, submission.mesh.clone())
+        .await?;
     let new = NewJob {
         id: job_id.clone(),
         tenant_id: tenant.id.clone(),
@@ -410,12 +560,16 @@ async fn accept_job(
         attempts_max: state.limits.attempts_max,
     };
     let row = store::insert_job(&state.db, &new, idempotency_key).await?;
-    state.metrics.jobs_submitted.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    state
+        .metrics
+        .jobs_submitted
+        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     state.hub.wake(Wake::Queued);
     state.hub.wake(Wake::Job(job_id.clone()));
     tracing::info!(job_id = %job_id, tenant = %tenant.name, "job queued");
     let mut r = (StatusCode::ACCEPTED, Json(job_view(&row, &[]))).into_response();
-    r.headers_mut().insert(header::LOCATION, job_location(&job_id));
+    r.headers_mut()
+        .insert(header::LOCATION, job_location(&job_id));
     Ok(r)
 }
 
@@ -424,15 +578,22 @@ async fn load_job(state: &AppState, tenant: &Tenant, id: &str) -> Result<store::
     if uuid::Uuid::parse_str(id).is_err() {
         return Err(ApiError::not_found("job"));
     }
-    store::job_by_id(&state.db, &tenant.id, id).await?.ok_or_else(|| ApiError::not_found("job"))
+    store::job_by_id(&state.db, &tenant.id, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("job"))
 }
 
-async fn job_response(state: &AppState, row: &store::JobRow, status: StatusCode) -> Result<Response, ApiError> {
+async fn job_response(
+    state: &AppState,
+    row: &store::JobRow,
+    status: StatusCode,
+) -> Result<Response, ApiError> {
     let artifacts = store::artifacts_of(&state.db, &row.id).await?;
     let view = job_view(row, &artifacts);
     let mut r = (status, Json(&view)).into_response();
     if !view.status.is_terminal() {
-        r.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from_static("2"));
+        r.headers_mut()
+            .insert(header::RETRY_AFTER, HeaderValue::from_static("2"));
     }
     Ok(r)
 }
@@ -447,7 +608,11 @@ async fn job_response(state: &AppState, row: &store::JobRow, status: StatusCode)
         (status = 404, description = "No such job for this tenant", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
-async fn get_job(State(state): State<AppState>, Auth(tenant): Auth, Path(id): Path<String>) -> Result<Response, ApiError> {
+async fn get_job(
+    State(state): State<AppState>,
+    Auth(tenant): Auth,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     let row = load_job(&state, &tenant, &id).await?;
     job_response(&state, &row, StatusCode::OK).await
 }
@@ -464,11 +629,17 @@ struct ListQuery {
 }
 
 fn page_token_of(row: &store::JobRow) -> String {
-    base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(format!("{}:{}", row.created_at, row.id))
+    base64::engine::general_purpose::URL_SAFE_NO_PAD
+        .encode(format!("{}:{}", row.created_at, row.id))
 }
 
 fn cursor_of(token: &str) -> Option<(i64, String)> {
-    let text = String::from_utf8(base64::engine::general_purpose::URL_SAFE_NO_PAD.decode(token).ok()?).ok()?;
+    let text = String::from_utf8(
+        base64::engine::general_purpose::URL_SAFE_NO_PAD
+            .decode(token)
+            .ok()?,
+    )
+    .ok()?;
     let (ms, id) = text.split_once(':')?;
     uuid::Uuid::parse_str(id).ok()?;
     Some((ms.parse().ok()?, id.to_string()))
@@ -490,26 +661,53 @@ async fn list_jobs(
     Auth(tenant): Auth,
     query: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Response, ApiError> {
-    let Query(query) = query.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
+    let Query(query) = query
+        .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
     let status = match query.status.as_deref() {
         None => None,
         Some(s) => Some(api::JobStatus::from_name(s).ok_or_else(|| {
-            ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "invalid_query", "status", "status must be one of queued, running, succeeded, failed, cancelled")
+            ApiError::field(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_query",
+                "status",
+                "status must be one of queued, running, succeeded, failed, cancelled",
+            )
         })?),
     };
     let page_size = match query.page_size.as_deref() {
         None => 20,
-        Some(s) => s.parse::<i64>().ok().filter(|n| (1..=100).contains(n)).ok_or_else(|| {
-            ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "invalid_query", "page_size", "page_size must be an integer from 1 to 100")
-        })?,
+        Some(s) => s
+            .parse::<i64>()
+            .ok()
+            .filter(|n| (1..=100).contains(n))
+            .ok_or_else(|| {
+                ApiError::field(
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                    "invalid_query",
+                    "page_size",
+                    "page_size must be an integer from 1 to 100",
+                )
+            })?,
     };
     let cursor = match query.page_token.as_deref() {
         None => None,
         Some(t) => Some(cursor_of(t).ok_or_else(|| {
-            ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "invalid_query", "page_token", "page_token is not a token this server issued")
+            ApiError::field(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_query",
+                "page_token",
+                "page_token is not a token this server issued",
+            )
         })?),
     };
-    let mut rows = store::list_jobs(&state.db, &tenant.id, status.map(|s| s.name()), cursor, page_size + 1).await?;
+    let mut rows = store::list_jobs(
+        &state.db,
+        &tenant.id,
+        status.map(|s| s.name()),
+        cursor,
+        page_size + 1,
+    )
+    .await?;
     let next_page_token = if rows.len() as i64 > page_size {
         rows.truncate(page_size as usize);
         rows.last().map(page_token_of)
@@ -521,7 +719,11 @@ async fn list_jobs(
         let artifacts = store::artifacts_of(&state.db, &row.id).await?;
         jobs.push(job_view(row, &artifacts));
     }
-    Ok(Json(api::JobPage { jobs, next_page_token }).into_response())
+    Ok(Json(api::JobPage {
+        jobs,
+        next_page_token,
+    })
+    .into_response())
 }
 
 /// Server-sent events of a job: `status`, `progress` and a final `done`.
@@ -542,19 +744,45 @@ async fn list_jobs(
         (status = 404, description = "No such job for this tenant", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
-async fn job_events(State(state): State<AppState>, Auth(tenant): Auth, Path(id): Path<String>, headers: HeaderMap) -> Result<Response, ApiError> {
+async fn job_events(
+    State(state): State<AppState>,
+    Auth(tenant): Auth,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
     let row = load_job(&state, &tenant, &id).await?;
     let last_seq = match headers.get("last-event-id") {
         None => 0,
-        Some(v) => v.to_str().ok().and_then(|s| s.trim().parse::<i64>().ok()).filter(|n| *n >= 0).ok_or_else(|| {
-            ApiError::field(StatusCode::BAD_REQUEST, "invalid_last_event_id", "Last-Event-ID", "Last-Event-ID must be a sequence number this stream sent")
-        })?,
+        Some(v) => v
+            .to_str()
+            .ok()
+            .and_then(|s| s.trim().parse::<i64>().ok())
+            .filter(|n| *n >= 0)
+            .ok_or_else(|| {
+                ApiError::field(
+                    StatusCode::BAD_REQUEST,
+                    "invalid_last_event_id",
+                    "Last-Event-ID",
+                    "Last-Event-ID must be a sequence number this stream sent",
+                )
+            })?,
     };
     let stream = event_stream(state, tenant, row.id, last_seq);
-    Ok(Sse::new(stream).keep_alive(KeepAlive::new().interval(Duration::from_secs(15)).text("keep-alive")).into_response())
+    Ok(Sse::new(stream)
+        .keep_alive(
+            KeepAlive::new()
+                .interval(Duration::from_secs(15))
+                .text("keep-alive"),
+        )
+        .into_response())
 }
 
-fn event_stream(state: AppState, tenant: Tenant, job_id: String, mut last_seq: i64) -> impl Stream<Item = Result<Event, Infallible>> {
+fn event_stream(
+    state: AppState,
+    tenant: Tenant,
+    job_id: String,
+    mut last_seq: i64,
+) -> impl Stream<Item = Result<Event, Infallible>> {
     async_stream::stream! {
         let mut wakes = state.hub.subscribe();
         let mut shutdown = state.shutdown.clone();
@@ -620,15 +848,28 @@ fn event_stream(state: AppState, tenant: Tenant, job_id: String, mut last_seq: i
         (status = 404, description = "No such job or artifact for this tenant", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
-async fn get_artifact(State(state): State<AppState>, Auth(tenant): Auth, Path((id, name)): Path<(String, String)>, headers: HeaderMap) -> Result<Response, ApiError> {
+async fn get_artifact(
+    State(state): State<AppState>,
+    Auth(tenant): Auth,
+    Path((id, name)): Path<(String, String)>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
     let row = load_job(&state, &tenant, &id).await?;
     let artifacts = store::artifacts_of(&state.db, &row.id).await?;
-    let artifact = artifacts.into_iter().find(|a| a.name == name).ok_or_else(|| ApiError::not_found("artifact"))?;
+    let artifact = artifacts
+        .into_iter()
+        .find(|a| a.name == name)
+        .ok_or_else(|| ApiError::not_found("artifact"))?;
     let etag = format!("\"{}\"", artifact.sha256);
     let matches = headers
         .get(header::IF_NONE_MATCH)
         .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| v.split(',').any(|t| { let t = t.trim(); t == "*" || t.trim_start_matches("W/") == etag }));
+        .is_some_and(|v| {
+            v.split(',').any(|t| {
+                let t = t.trim();
+                t == "*" || t.trim_start_matches("W/") == etag
+            })
+        });
     let etag_value = HeaderValue::from_str(&etag).map_err(|e| ApiError::Internal(e.into()))?;
     if matches {
         let mut r = StatusCode::NOT_MODIFIED.into_response();
@@ -637,11 +878,18 @@ async fn get_artifact(State(state): State<AppState>, Auth(tenant): Auth, Path((i
     }
     let bytes = state.storage.get(&artifact.storage_key).await?;
     let mut r = bytes.into_response();
-    let media = HeaderValue::from_str(&artifact.media_type).unwrap_or(HeaderValue::from_static("application/octet-stream"));
+    let media = HeaderValue::from_str(&artifact.media_type)
+        .unwrap_or(HeaderValue::from_static("application/octet-stream"));
     r.headers_mut().insert(header::CONTENT_TYPE, media);
     r.headers_mut().insert(header::ETAG, etag_value);
-    r.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("private, max-age=0, must-revalidate"));
-    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{}\"", artifact.name.replace('"', ""))) {
+    r.headers_mut().insert(
+        header::CACHE_CONTROL,
+        HeaderValue::from_static("private, max-age=0, must-revalidate"),
+    );
+    if let Ok(v) = HeaderValue::from_str(&format!(
+        "attachment; filename=\"{}\"",
+        artifact.name.replace('"', "")
+    )) {
         r.headers_mut().insert(header::CONTENT_DISPOSITION, v);
     }
     Ok(r)
@@ -659,16 +907,28 @@ async fn get_artifact(State(state): State<AppState>, Auth(tenant): Auth, Path((i
         (status = 409, description = "The job already succeeded or failed", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
-async fn cancel_job(State(state): State<AppState>, Auth(tenant): Auth, Path(id): Path<String>) -> Result<Response, ApiError> {
+async fn cancel_job(
+    State(state): State<AppState>,
+    Auth(tenant): Auth,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     load_job(&state, &tenant, &id).await?;
     let result = queue::cancel_job(&state.db, &tenant.id, &id).await?;
     state.hub.wake(Wake::Job(id.clone()));
     let row = load_job(&state, &tenant, &id).await?;
     match result {
         CancelResult::NotFound => Err(ApiError::not_found("job")),
-        CancelResult::Cancelled | CancelResult::Requested => job_response(&state, &row, StatusCode::ACCEPTED).await,
-        CancelResult::AlreadyTerminal if row.status == "cancelled" => job_response(&state, &row, StatusCode::OK).await,
-        CancelResult::AlreadyTerminal => Err(ApiError::new(StatusCode::CONFLICT, "job_finished", format!("the job already {}", row.status))),
+        CancelResult::Cancelled | CancelResult::Requested => {
+            job_response(&state, &row, StatusCode::ACCEPTED).await
+        }
+        CancelResult::AlreadyTerminal if row.status == "cancelled" => {
+            job_response(&state, &row, StatusCode::OK).await
+        }
+        CancelResult::AlreadyTerminal => Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "job_finished",
+            format!("the job already {}", row.status),
+        )),
     }
 }
 
@@ -683,10 +943,18 @@ async fn cancel_job(State(state): State<AppState>, Auth(tenant): Auth, Path(id):
         (status = 409, description = "The job is running; cancel it first", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
-async fn delete_job(State(state): State<AppState>, Auth(tenant): Auth, Path(id): Path<String>) -> Result<Response, ApiError> {
+async fn delete_job(
+    State(state): State<AppState>,
+    Auth(tenant): Auth,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     load_job(&state, &tenant, &id).await?;
     let Some(keys) = store::delete_job(&state.db, &tenant.id, &id).await? else {
-        return Err(ApiError::new(StatusCode::CONFLICT, "job_running", "the job is running; cancel it first"));
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "job_running",
+            "the job is running; cancel it first",
+        ));
     };
     for key in keys {
         if let Err(e) = state.storage.delete(&key).await {
@@ -702,20 +970,28 @@ async fn openapi_json() -> Response {
     // Health, metrics and the document itself are open; every /v1 endpoint needs the key.
     for (path, item) in doc.paths.paths.iter_mut() {
         if !path.starts_with("/v1/") {
-            for op in [&mut item.get, &mut item.post, &mut item.delete].into_iter().flatten() {
-                op.security = Some(vec![utoipa::openapi::security::SecurityRequirement::default()]);
+            for op in [&mut item.get, &mut item.post, &mut item.delete]
+                .into_iter()
+                .flatten()
+            {
+                op.security = Some(vec![
+                    utoipa::openapi::security::SecurityRequirement::default(),
+                ]);
             }
         }
     }
     let mut r = Json(doc).into_response();
-    r.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
     r
 }
 
 /// Liveness: the process serves HTTP.
 #[utoipa::path(get, path = "/livez", tag = "health", responses((status = 200, description = "Alive", body = api::Health)))]
 async fn livez() -> Json<api::Health> {
-    Json(api::Health { status: "ok".into() })
+    Json(api::Health {
+        status: "ok".into(),
+    })
 }
 
 /// Readiness: the database and the object store answer.
@@ -726,11 +1002,25 @@ async fn livez() -> Json<api::Health> {
 async fn readyz(State(state): State<AppState>) -> Result<Json<api::Health>, ApiError> {
     let unavailable = |what: &str, e: anyhow::Error| {
         tracing::warn!(error = format!("{e:#}"), "{what} not ready");
-        ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "not_ready", format!("the {what} does not answer"))
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "not_ready",
+            format!("the {what} does not answer"),
+        )
     };
-    state.db.ping().await.map_err(|e| unavailable("database", e))?;
-    state.storage.ping().await.map_err(|e| unavailable("object store", e))?;
-    Ok(Json(api::Health { status: "ready".into() }))
+    state
+        .db
+        .ping()
+        .await
+        .map_err(|e| unavailable("database", e))?;
+    state
+        .storage
+        .ping()
+        .await
+        .map_err(|e| unavailable("object store", e))?;
+    Ok(Json(api::Health {
+        status: "ready".into(),
+    }))
 }
 
 /// Prometheus metrics in the text exposition format.
@@ -741,6 +1031,9 @@ async fn readyz(State(state): State<AppState>) -> Result<Json<api::Health>, ApiE
 async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
     let counts = store::job_counts(&state.db).await?;
     let mut r = state.metrics.render(&counts).into_response();
-    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"));
+    r.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
+    );
     Ok(r)
 }

@@ -30,7 +30,9 @@ impl Default for Hub {
 
 impl Hub {
     pub fn new() -> Hub {
-        Hub { sender: broadcast::channel(1024).0 }
+        Hub {
+            sender: broadcast::channel(1024).0,
+        }
     }
 
     pub fn subscribe(&self) -> broadcast::Receiver<Wake> {
@@ -54,12 +56,17 @@ impl Hub {
             loop {
                 match sqlx::postgres::PgListener::connect(&url).await {
                     Ok(mut listener) => {
-                        if let Err(e) = listener.listen_all(["auxetic_events", "auxetic_jobs"]).await {
+                        if let Err(e) = listener
+                            .listen_all(["auxetic_events", "auxetic_jobs"])
+                            .await
+                        {
                             tracing::warn!(error = %e, "LISTEN failed");
                         } else {
                             loop {
                                 match listener.recv().await {
-                                    Ok(n) if n.channel() == "auxetic_jobs" => hub.wake(Wake::Queued),
+                                    Ok(n) if n.channel() == "auxetic_jobs" => {
+                                        hub.wake(Wake::Queued)
+                                    }
                                     Ok(n) => hub.wake(Wake::Job(n.payload().to_string())),
                                     Err(e) => {
                                         tracing::warn!(error = %e, "LISTEN connection lost");

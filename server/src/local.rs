@@ -55,17 +55,24 @@ impl Exit {
 fn wire_params(flags: &ParamFlags) -> anyhow::Result<api::DesignParams> {
     let mut wire = match &flags.params {
         Some(path) => {
-            let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+            let bytes =
+                std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
             crate::params::parse_wire_params(&bytes)?
         }
         None => api::DesignParams::default(),
     };
     let quoted = |s: &str| serde_json::Value::String(s.to_string());
     if let Some(d) = &flags.deployment {
-        wire.deployment = Some(serde_json::from_value(quoted(d)).with_context(|| format!("--deployment must be inflation or gravity, got {d:?}"))?);
+        wire.deployment =
+            Some(serde_json::from_value(quoted(d)).with_context(|| {
+                format!("--deployment must be inflation or gravity, got {d:?}")
+            })?);
     }
     if let Some(u) = &flags.input_units {
-        wire.input_units = Some(serde_json::from_value(quoted(u)).with_context(|| format!("--input-units must be mm, cm, m or in, got {u:?}"))?);
+        wire.input_units = Some(
+            serde_json::from_value(quoted(u))
+                .with_context(|| format!("--input-units must be mm, cm, m or in, got {u:?}"))?,
+        );
     }
     wire.triangles_target = flags.triangles_target.or(wire.triangles_target);
     wire.lattice_rotation_deg = flags.lattice_rotation_deg.or(wire.lattice_rotation_deg);
@@ -78,13 +85,18 @@ fn wire_params(flags: &ParamFlags) -> anyhow::Result<api::DesignParams> {
 fn with_progress<T>(json: bool, f: impl FnOnce(&solver::progress::Monitor) -> T) -> T {
     let bar = (!json && std::io::stderr().is_terminal()).then(|| {
         let bar = indicatif::ProgressBar::new(1000);
-        bar.set_style(indicatif::ProgressStyle::with_template("{spinner} {msg:>12} [{bar:40}] {percent:>3}%").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {msg:>12} [{bar:40}] {percent:>3}%")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
         bar
     });
     let last_stage = Mutex::new(None);
     let callback = |p: &solver::progress::Progress| {
         if json {
-            let Ok(mut last) = last_stage.lock() else { return };
+            let Ok(mut last) = last_stage.lock() else {
+                return;
+            };
             // One line per stage change and per iteration report keeps the output bounded.
             if *last != Some(p.stage) || p.iteration.is_some_and(|i| i % 50 == 0) {
                 *last = Some(p.stage);
@@ -109,14 +121,18 @@ fn write_artifacts(dir: &Path, artifacts: &[solver::design::Artifact]) -> anyhow
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     for a in artifacts {
         let path = dir.join(a.name);
-        std::fs::write(&path, &a.bytes).with_context(|| format!("cannot write {}", path.display()))?;
+        std::fs::write(&path, &a.bytes)
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }
 
 fn report_error(json: bool, e: &solver::design::DesignError) {
     if json {
-        println!("{}", serde_json::json!({"type": "error", "code": e.code(), "message": e.to_string()}));
+        println!(
+            "{}",
+            serde_json::json!({"type": "error", "code": e.code(), "message": e.to_string()})
+        );
     } else {
         eprintln!("auxetic: {} ({})", e, e.code());
     }
@@ -124,11 +140,19 @@ fn report_error(json: bool, e: &solver::design::DesignError) {
 
 fn read_input(input: &Path) -> anyhow::Result<(Vec<u8>, Option<String>)> {
     let bytes = std::fs::read(input).with_context(|| format!("cannot read {}", input.display()))?;
-    Ok((bytes, input.file_name().map(|n| n.to_string_lossy().into_owned())))
+    Ok((
+        bytes,
+        input.file_name().map(|n| n.to_string_lossy().into_owned()),
+    ))
 }
 
 /// `auxetic analyze INPUT [--out DIR] [--json]`.
-pub fn analyze(input: &Path, out: Option<&Path>, flags: &ParamFlags, faces_max: usize) -> anyhow::Result<Exit> {
+pub fn analyze(
+    input: &Path,
+    out: Option<&Path>,
+    flags: &ParamFlags,
+    faces_max: usize,
+) -> anyhow::Result<Exit> {
     let (bytes, name) = read_input(input)?;
     let params = match crate::params::solver_params(&wire_params(flags)?, faces_max) {
         Ok(p) => p,
@@ -137,19 +161,39 @@ pub fn analyze(input: &Path, out: Option<&Path>, flags: &ParamFlags, faces_max: 
             return Ok(Exit::BadInput);
         }
     };
-    let result = with_progress(flags.json, |m| solver::design::analyze(&bytes, name.as_deref(), &params, m));
+    let result = with_progress(flags.json, |m| {
+        solver::design::analyze(&bytes, name.as_deref(), &params, m)
+    });
     match result {
         Ok(analysis) => {
             if let Some(dir) = out {
                 write_artifacts(dir, &analysis.artifacts)?;
             }
             if flags.json {
-                println!("{}", serde_json::json!({"type": "result", "feasible": analysis.feasible, "summary": analysis.summary}));
+                println!(
+                    "{}",
+                    serde_json::json!({"type": "result", "feasible": analysis.feasible, "summary": analysis.summary})
+                );
             } else {
-                println!("{}", if analysis.summary.is_empty() { if analysis.feasible { "feasible" } else { "infeasible" } } else { &analysis.summary });
+                println!(
+                    "{}",
+                    if analysis.summary.is_empty() {
+                        if analysis.feasible {
+                            "feasible"
+                        } else {
+                            "infeasible"
+                        }
+                    } else {
+                        &analysis.summary
+                    }
+                );
             }
             std::io::stdout().flush()?;
-            Ok(if analysis.feasible { Exit::Ok } else { Exit::Infeasible })
+            Ok(if analysis.feasible {
+                Exit::Ok
+            } else {
+                Exit::Infeasible
+            })
         }
         Err(e) => {
             report_error(flags.json, &e);
@@ -159,7 +203,12 @@ pub fn analyze(input: &Path, out: Option<&Path>, flags: &ParamFlags, faces_max: 
 }
 
 /// `auxetic design INPUT --out DIR [--params FILE] [flags]`.
-pub fn design(input: &Path, out: &Path, flags: &ParamFlags, faces_max: usize) -> anyhow::Result<Exit> {
+pub fn design(
+    input: &Path,
+    out: &Path,
+    flags: &ParamFlags,
+    faces_max: usize,
+) -> anyhow::Result<Exit> {
     let (bytes, name) = read_input(input)?;
     let params = match crate::params::solver_params(&wire_params(flags)?, faces_max) {
         Ok(p) => p,
@@ -168,15 +217,25 @@ pub fn design(input: &Path, out: &Path, flags: &ParamFlags, faces_max: usize) ->
             return Ok(Exit::BadInput);
         }
     };
-    let result = with_progress(flags.json, |m| solver::design::design(&bytes, name.as_deref(), &params, m));
+    let result = with_progress(flags.json, |m| {
+        solver::design::design(&bytes, name.as_deref(), &params, m)
+    });
     match result {
         Ok(design) => {
             write_artifacts(out, &design.artifacts)?;
             let names: Vec<&str> = design.artifacts.iter().map(|a| a.name).collect();
             if flags.json {
-                println!("{}", serde_json::json!({"type": "result", "out": out.display().to_string(), "artifacts": names}));
+                println!(
+                    "{}",
+                    serde_json::json!({"type": "result", "out": out.display().to_string(), "artifacts": names})
+                );
             } else {
-                eprintln!("auxetic: wrote {} artifacts to {}: {}", names.len(), out.display(), names.join(", "));
+                eprintln!(
+                    "auxetic: wrote {} artifacts to {}: {}",
+                    names.len(),
+                    out.display(),
+                    names.join(", ")
+                );
             }
             Ok(Exit::Ok)
         }

@@ -9,7 +9,11 @@ use server::app::{ApiArgs, StoreArgs, WorkerArgs};
 use server::local::ParamFlags;
 
 #[derive(Parser)]
-#[command(name = "auxetic", version, about = "Design programmable auxetic surfaces")]
+#[command(
+    name = "auxetic",
+    version,
+    about = "Design programmable auxetic surfaces"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -99,9 +103,18 @@ fn init_tracing() {
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
     // Logs go to stderr: stdout carries command output (keys, JSON lines).
     if std::io::stderr().is_terminal() {
-        tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+        tracing_subscriber::fmt()
+            .with_env_filter(filter)
+            .with_writer(std::io::stderr)
+            .init();
     } else {
-        tracing_subscriber::fmt().json().with_current_span(true).with_span_list(false).with_env_filter(filter).with_writer(std::io::stderr).init();
+        tracing_subscriber::fmt()
+            .json()
+            .with_current_span(true)
+            .with_span_list(false)
+            .with_env_filter(filter)
+            .with_writer(std::io::stderr)
+            .init();
     }
 }
 
@@ -109,21 +122,41 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     init_tracing();
     let result: anyhow::Result<i32> = match cli.command {
-        Command::Analyze { input, out, params, faces_max } => server::local::analyze(&input, out.as_deref(), &params, faces_max).map(|e| e.code()),
-        Command::Design { input, out, params, faces_max } => server::local::design(&input, &out, &params, faces_max).map(|e| e.code()),
-        command => tokio::runtime::Builder::new_multi_thread().enable_all().build().map_err(anyhow::Error::from).and_then(|rt| {
-            rt.block_on(async move {
-                match command {
-                    Command::Serve { store, api, worker } => server::app::serve(store, api, worker).await,
-                    Command::Worker { store, worker } => server::app::work(store, worker).await,
-                    Command::Migrate { store } => server::app::migrate(store).await,
-                    Command::Keys { command: KeysCommand::Create { tenant, store } } => server::app::create_key(store, &tenant).await,
-                    Command::Tenants { command: TenantsCommand::Webhook { tenant, url, store } } => server::app::set_webhook(store, &tenant, url.as_deref()).await,
-                    Command::Analyze { .. } | Command::Design { .. } => Ok(()),
-                }
-            })
-            .map(|()| 0)
-        }),
+        Command::Analyze {
+            input,
+            out,
+            params,
+            faces_max,
+        } => server::local::analyze(&input, out.as_deref(), &params, faces_max).map(|e| e.code()),
+        Command::Design {
+            input,
+            out,
+            params,
+            faces_max,
+        } => server::local::design(&input, &out, &params, faces_max).map(|e| e.code()),
+        command => tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+            .map_err(anyhow::Error::from)
+            .and_then(|rt| {
+                rt.block_on(async move {
+                    match command {
+                        Command::Serve { store, api, worker } => {
+                            server::app::serve(store, api, worker).await
+                        }
+                        Command::Worker { store, worker } => server::app::work(store, worker).await,
+                        Command::Migrate { store } => server::app::migrate(store).await,
+                        Command::Keys {
+                            command: KeysCommand::Create { tenant, store },
+                        } => server::app::create_key(store, &tenant).await,
+                        Command::Tenants {
+                            command: TenantsCommand::Webhook { tenant, url, store },
+                        } => server::app::set_webhook(store, &tenant, url.as_deref()).await,
+                        Command::Analyze { .. } | Command::Design { .. } => Ok(()),
+                    }
+                })
+                .map(|()| 0)
+            }),
     };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),

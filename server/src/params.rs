@@ -12,18 +12,30 @@ pub struct ParamError {
 
 impl From<sp::ParamError> for ParamError {
     fn from(e: sp::ParamError) -> Self {
-        ParamError { field: e.field.to_string(), reason: e.reason }
+        ParamError {
+            field: e.field.to_string(),
+            reason: e.reason,
+        }
     }
 }
 
 fn count(value: u64, field: &str) -> Result<usize, ParamError> {
-    usize::try_from(value).map_err(|_| ParamError { field: field.into(), reason: format!("is too large: {value}") })
+    usize::try_from(value).map_err(|_| ParamError {
+        field: field.into(),
+        reason: format!("is too large: {value}"),
+    })
 }
 
 /// Solver parameters: the defaults with every field the wire form sets, then validated.
 /// `faces_max` is the server's mesh limit, not a client setting.
-pub fn solver_params(wire: &api::DesignParams, faces_max: usize) -> Result<sp::DesignParams, ParamError> {
-    let mut p = sp::DesignParams { faces_max, ..sp::DesignParams::default() };
+pub fn solver_params(
+    wire: &api::DesignParams,
+    faces_max: usize,
+) -> Result<sp::DesignParams, ParamError> {
+    let mut p = sp::DesignParams {
+        faces_max,
+        ..sp::DesignParams::default()
+    };
     if let Some(d) = wire.deployment {
         p.deployment = match d {
             api::Deployment::Inflation => sp::Deployment::Inflation,
@@ -140,13 +152,21 @@ pub fn parse_wire_params(json: &[u8]) -> Result<api::DesignParams, ParamError> {
         let inner = e.into_inner();
         let message = inner.to_string();
         // serde names an unknown field in its message; put it in the path too.
-        let field = match (message.strip_prefix("unknown field `").and_then(|m| m.split('`').next()), path.as_str()) {
+        let field = match (
+            message
+                .strip_prefix("unknown field `")
+                .and_then(|m| m.split('`').next()),
+            path.as_str(),
+        ) {
             (Some(name), ".") => name.to_string(),
             (Some(name), prefix) => format!("{prefix}.{name}"),
             (None, ".") => "params".to_string(),
             (None, prefix) => prefix.to_string(),
         };
-        ParamError { field, reason: message }
+        ParamError {
+            field,
+            reason: message,
+        }
     })
 }
 
@@ -156,7 +176,11 @@ mod tests {
 
     #[test]
     fn empty_wire_params_give_solver_defaults() {
-        let p = solver_params(&api::DesignParams::default(), sp::DesignParams::default().faces_max).unwrap();
+        let p = solver_params(
+            &api::DesignParams::default(),
+            sp::DesignParams::default().faces_max,
+        )
+        .unwrap();
         assert_eq!(p, sp::DesignParams::default());
     }
 
@@ -180,10 +204,28 @@ mod tests {
 
     #[test]
     fn unknown_and_out_of_range_fields_are_named() {
-        assert_eq!(parse_wire_params(br#"{"triangle_target":3}"#).unwrap_err().field, "triangle_target");
-        assert_eq!(parse_wire_params(br#"{"repair":{"epsilonn":3}}"#).unwrap_err().field, "repair.epsilonn");
-        assert_eq!(parse_wire_params(br#"{"pre_open":"half"}"#).unwrap_err().field, "pre_open");
+        assert_eq!(
+            parse_wire_params(br#"{"triangle_target":3}"#)
+                .unwrap_err()
+                .field,
+            "triangle_target"
+        );
+        assert_eq!(
+            parse_wire_params(br#"{"repair":{"epsilonn":3}}"#)
+                .unwrap_err()
+                .field,
+            "repair.epsilonn"
+        );
+        assert_eq!(
+            parse_wire_params(br#"{"pre_open":"half"}"#)
+                .unwrap_err()
+                .field,
+            "pre_open"
+        );
         let wire = parse_wire_params(br#"{"scale_ratio_max":2.5}"#).unwrap();
-        assert_eq!(solver_params(&wire, 10).unwrap_err().field, "scale_ratio_max");
+        assert_eq!(
+            solver_params(&wire, 10).unwrap_err().field,
+            "scale_ratio_max"
+        );
     }
 }

@@ -47,11 +47,19 @@ pub enum Outcome {
     /// Publish these artifact rows (already uploaded under the attempt's keys).
     Succeeded { artifacts: Vec<ArtifactRow> },
     /// A terminal failure (bad input, infeasible surface): never retried.
-    Failed { code: String, message: String, report: Option<String> },
+    Failed {
+        code: String,
+        message: String,
+        report: Option<String>,
+    },
     /// The run stopped because cancellation was requested.
     Cancelled,
     /// A transient failure: queued again after `delay_ms` unless the attempts are used up.
-    Retry { code: String, message: String, delay_ms: i64 },
+    Retry {
+        code: String,
+        message: String,
+        delay_ms: i64,
+    },
     /// The worker is shutting down: hand the job back without counting the attempt.
     Release,
 }
@@ -64,7 +72,11 @@ pub fn backoff_ms(attempt: i64, base_ms: i64) -> i64 {
 
 /// Claims the next runnable job (queued and due, or running with an expired lease and attempts
 /// left) for `worker_id`, starting a new attempt with a lease of `lease_ms`.
-pub async fn claim_next_job(db: &Db, worker_id: &str, lease_ms: i64) -> anyhow::Result<Option<Claim>> {
+pub async fn claim_next_job(
+    db: &Db,
+    worker_id: &str,
+    lease_ms: i64,
+) -> anyhow::Result<Option<Claim>> {
     let now = now_ms();
     let pick = "SELECT id FROM jobs WHERE (status = 'queued' AND run_after <= $3) \
                 OR (status = 'running' AND lease_expires_at < $3 AND attempt < attempts_max AND cancel_requested = 0) \
@@ -89,10 +101,19 @@ pub async fn claim_next_job(db: &Db, worker_id: &str, lease_ms: i64) -> anyhow::
         return Ok(None);
     };
     let job = JobRow::from_row(&row)?;
-    let data = serde_json::to_string(&api::StatusEvent { status: api::JobStatus::Running, attempt: job.attempt as u32, error: None })?;
+    let data = serde_json::to_string(&api::StatusEvent {
+        status: api::JobStatus::Running,
+        attempt: job.attempt as u32,
+        error: None,
+    })?;
     append_event_in(&mut tx, db.backend, &job.id, job.attempt, "status", &data).await?;
     tx.commit().await?;
-    let lease = Lease { job_id: job.id.clone(), tenant_id: job.tenant_id.clone(), attempt: job.attempt, worker_id: worker_id.to_string() };
+    let lease = Lease {
+        job_id: job.id.clone(),
+        tenant_id: job.tenant_id.clone(),
+        attempt: job.attempt,
+        worker_id: worker_id.to_string(),
+    };
     Ok(Some(Claim { job, lease }))
 }
 
@@ -108,14 +129,20 @@ pub async fn heartbeat(db: &Db, lease: &Lease, lease_ms: i64) -> anyhow::Result<
     .fetch_optional(&db.pool)
     .await?;
     Ok(match row {
-        Some(r) => Heartbeat::Held { cancel_requested: r.try_get::<i64, _>("cancel_requested")? != 0 },
+        Some(r) => Heartbeat::Held {
+            cancel_requested: r.try_get::<i64, _>("cancel_requested")? != 0,
+        },
         None => Heartbeat::Lost,
     })
 }
 
 /// Appends a progress event for the attempt and stores it as the job's current progress; answers
 /// `None` (and writes nothing) when the attempt is stale.
-pub async fn append_progress(db: &Db, lease: &Lease, progress: &api::Progress) -> anyhow::Result<Option<i64>> {
+pub async fn append_progress(
+    db: &Db,
+    lease: &Lease,
+    progress: &api::Progress,
+) -> anyhow::Result<Option<i64>> {
     let data = serde_json::to_string(progress)?;
     let mut tx = begin_write(db).await?;
     let row = sqlx::query(
@@ -162,13 +189,34 @@ pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> anyhow
     let attempts_max: i64 = row.try_get("attempts_max")?;
     let (status, error) = match outcome {
         Outcome::Succeeded { .. } => (api::JobStatus::Succeeded, None),
-        Outcome::Failed { code, message, report } => (api::JobStatus::Failed, Some((code.clone(), message.clone(), report.clone()))),
-        Outcome::Cancelled => (api::JobStatus::Cancelled, Some(("cancelled".to_string(), "the job was cancelled".to_string(), None))),
+        Outcome::Failed {
+            code,
+            message,
+            report,
+        } => (
+            api::JobStatus::Failed,
+            Some((code.clone(), message.clone(), report.clone())),
+        ),
+        Outcome::Cancelled => (
+            api::JobStatus::Cancelled,
+            Some((
+                "cancelled".to_string(),
+                "the job was cancelled".to_string(),
+                None,
+            )),
+        ),
         Outcome::Retry { code, message, .. } if lease.attempt >= attempts_max => (
             api::JobStatus::Failed,
-            Some((code.clone(), format!("{message} (gave up after {} attempts)", lease.attempt), None)),
+            Some((
+                code.clone(),
+                format!("{message} (gave up after {} attempts)", lease.attempt),
+                None,
+            )),
         ),
-        Outcome::Retry { code, message, .. } => (api::JobStatus::Queued, Some((code.clone(), message.clone(), None))),
+        Outcome::Retry { code, message, .. } => (
+            api::JobStatus::Queued,
+            Some((code.clone(), message.clone(), None)),
+        ),
         Outcome::Release => (api::JobStatus::Queued, None),
     };
     let run_after = match outcome {
@@ -204,7 +252,10 @@ pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> anyhow
         return Ok(false);
     }
     if let Outcome::Succeeded { artifacts } = outcome {
-        sqlx::query("DELETE FROM artifacts WHERE job_id = $1").bind(&lease.job_id).execute(&mut *tx).await?;
+        sqlx::query("DELETE FROM artifacts WHERE job_id = $1")
+            .bind(&lease.job_id)
+            .execute(&mut *tx)
+            .await?;
         for a in artifacts {
             sqlx::query(
                 "INSERT INTO artifacts (job_id, name, attempt, media_type, size_bytes, sha256, storage_key) VALUES ($1, $2, $3, $4, $5, $6, $7)",
@@ -225,8 +276,20 @@ pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> anyhow
         message: message.clone().unwrap_or_default(),
         report: report.as_deref().and_then(|r| serde_json::from_str(r).ok()),
     });
-    let data = serde_json::to_string(&api::StatusEvent { status, attempt: lease.attempt as u32, error: job_error })?;
-    append_event_in(&mut tx, db.backend, &lease.job_id, lease.attempt, "status", &data).await?;
+    let data = serde_json::to_string(&api::StatusEvent {
+        status,
+        attempt: lease.attempt as u32,
+        error: job_error,
+    })?;
+    append_event_in(
+        &mut tx,
+        db.backend,
+        &lease.job_id,
+        lease.attempt,
+        "status",
+        &data,
+    )
+    .await?;
     if status.is_terminal() {
         crate::webhooks::enqueue_in(&mut tx, &lease.tenant_id, &lease.job_id).await?;
     }
@@ -250,8 +313,14 @@ pub enum CancelResult {
 pub async fn cancel_job(db: &Db, tenant_id: &str, job_id: &str) -> anyhow::Result<CancelResult> {
     let now = now_ms();
     let mut tx = begin_write(db).await?;
-    let row = sqlx::query("SELECT status, attempt FROM jobs WHERE id = $1 AND tenant_id = $2").bind(job_id).bind(tenant_id).fetch_optional(&mut *tx).await?;
-    let Some(row) = row else { return Ok(CancelResult::NotFound) };
+    let row = sqlx::query("SELECT status, attempt FROM jobs WHERE id = $1 AND tenant_id = $2")
+        .bind(job_id)
+        .bind(tenant_id)
+        .fetch_optional(&mut *tx)
+        .await?;
+    let Some(row) = row else {
+        return Ok(CancelResult::NotFound);
+    };
     let status: String = row.try_get("status")?;
     let attempt: i64 = row.try_get("attempt")?;
     let result = match status.as_str() {
@@ -267,14 +336,22 @@ pub async fn cancel_job(db: &Db, tenant_id: &str, job_id: &str) -> anyhow::Resul
             let data = serde_json::to_string(&api::StatusEvent {
                 status: api::JobStatus::Cancelled,
                 attempt: attempt as u32,
-                error: Some(api::JobError { code: "cancelled".into(), message: "the job was cancelled".into(), report: None }),
+                error: Some(api::JobError {
+                    code: "cancelled".into(),
+                    message: "the job was cancelled".into(),
+                    report: None,
+                }),
             })?;
             append_event_in(&mut tx, db.backend, job_id, attempt, "status", &data).await?;
             crate::webhooks::enqueue_in(&mut tx, tenant_id, job_id).await?;
             CancelResult::Cancelled
         }
         "running" => {
-            sqlx::query("UPDATE jobs SET cancel_requested = 1, updated_at = $1 WHERE id = $2").bind(now).bind(job_id).execute(&mut *tx).await?;
+            sqlx::query("UPDATE jobs SET cancel_requested = 1, updated_at = $1 WHERE id = $2")
+                .bind(now)
+                .bind(job_id)
+                .execute(&mut *tx)
+                .await?;
             CancelResult::Requested
         }
         _ => CancelResult::AlreadyTerminal,
@@ -307,11 +384,17 @@ pub async fn reap_expired_jobs(db: &Db) -> anyhow::Result<usize> {
         } else {
             Outcome::Failed {
                 code: "worker_lost".into(),
-                message: format!("the worker running attempt {} stopped answering and no attempts are left", lease.attempt),
+                message: format!(
+                    "the worker running attempt {} stopped answering and no attempts are left",
+                    lease.attempt
+                ),
                 report: None,
             }
         };
-        if finish_attempt(db, &lease, &outcome).await.context("reaping an expired job")? {
+        if finish_attempt(db, &lease, &outcome)
+            .await
+            .context("reaping an expired job")?
+        {
             reaped += 1;
         }
     }

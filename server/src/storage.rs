@@ -25,18 +25,34 @@ impl Storage {
     pub fn open(artifacts_url: Option<&str>, data_dir: &Path) -> anyhow::Result<Storage> {
         match artifacts_url {
             Some(url) if url.starts_with("s3://") => {
-                let parsed = url::Url::parse(url).with_context(|| format!("bad artifacts URL {url:?}"))?;
-                let bucket = parsed.host_str().context("the artifacts URL names no bucket")?.to_string();
-                let s3 = object_store::aws::AmazonS3Builder::from_env().with_bucket_name(bucket).build().context("cannot configure S3")?;
+                let parsed =
+                    url::Url::parse(url).with_context(|| format!("bad artifacts URL {url:?}"))?;
+                let bucket = parsed
+                    .host_str()
+                    .context("the artifacts URL names no bucket")?
+                    .to_string();
+                let s3 = object_store::aws::AmazonS3Builder::from_env()
+                    .with_bucket_name(bucket)
+                    .build()
+                    .context("cannot configure S3")?;
                 let prefix = parsed.path().trim_matches('/').to_string();
-                let store: Arc<dyn ObjectStore> = if prefix.is_empty() { Arc::new(s3) } else { Arc::new(PrefixStore::new(s3, prefix)) };
-                Ok(Storage { store, is_local: false })
+                let store: Arc<dyn ObjectStore> = if prefix.is_empty() {
+                    Arc::new(s3)
+                } else {
+                    Arc::new(PrefixStore::new(s3, prefix))
+                };
+                Ok(Storage {
+                    store,
+                    is_local: false,
+                })
             }
             Some(url) if url.starts_with("file://") || !url.contains("://") => {
                 let dir = url.strip_prefix("file://").unwrap_or(url);
                 Self::local(Path::new(dir))
             }
-            Some(url) => anyhow::bail!("unsupported artifacts URL {url:?}: use s3://bucket/prefix or a directory"),
+            Some(url) => anyhow::bail!(
+                "unsupported artifacts URL {url:?}: use s3://bucket/prefix or a directory"
+            ),
             None => Self::local(&data_dir.join("objects")),
         }
     }
@@ -44,16 +60,26 @@ impl Storage {
     fn local(dir: &Path) -> anyhow::Result<Storage> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let fs = object_store::local::LocalFileSystem::new_with_prefix(dir)?;
-        Ok(Storage { store: Arc::new(fs), is_local: true })
+        Ok(Storage {
+            store: Arc::new(fs),
+            is_local: true,
+        })
     }
 
     pub async fn put(&self, key: &str, bytes: Bytes) -> anyhow::Result<()> {
-        self.store.put(&ObjectPath::from(key), PutPayload::from(bytes)).await.with_context(|| format!("cannot store {key}"))?;
+        self.store
+            .put(&ObjectPath::from(key), PutPayload::from(bytes))
+            .await
+            .with_context(|| format!("cannot store {key}"))?;
         Ok(())
     }
 
     pub async fn get(&self, key: &str) -> anyhow::Result<Bytes> {
-        let result = self.store.get(&ObjectPath::from(key)).await.with_context(|| format!("cannot read {key}"))?;
+        let result = self
+            .store
+            .get(&ObjectPath::from(key))
+            .await
+            .with_context(|| format!("cannot read {key}"))?;
         Ok(result.bytes().await?)
     }
 

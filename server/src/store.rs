@@ -184,14 +184,19 @@ fn tenant_of(row: &AnyRow) -> Result<Tenant, sqlx::Error> {
 }
 
 pub async fn tenant_count(db: &Db) -> anyhow::Result<i64> {
-    let row = sqlx::query("SELECT COUNT(*) AS n FROM tenants").fetch_one(&db.pool).await?;
+    let row = sqlx::query("SELECT COUNT(*) AS n FROM tenants")
+        .fetch_one(&db.pool)
+        .await?;
     Ok(row.try_get("n")?)
 }
 
 /// The tenant named `name`, created when missing.
 pub async fn ensure_tenant(db: &Db, name: &str) -> anyhow::Result<Tenant> {
     let id = uuid::Uuid::now_v7().to_string();
-    let secret = format!("whsec_{}", base64::engine::general_purpose::STANDARD.encode(rand::random::<[u8; 24]>()));
+    let secret = format!(
+        "whsec_{}",
+        base64::engine::general_purpose::STANDARD.encode(rand::random::<[u8; 24]>())
+    );
     sqlx::query("INSERT INTO tenants (id, name, webhook_secret, created_at) VALUES ($1, $2, $3, $4) ON CONFLICT (name) DO NOTHING")
         .bind(&id)
         .bind(name)
@@ -199,16 +204,22 @@ pub async fn ensure_tenant(db: &Db, name: &str) -> anyhow::Result<Tenant> {
         .bind(now_ms())
         .execute(&db.pool)
         .await?;
-    let row = sqlx::query("SELECT id, name, webhook_url, webhook_secret, running_max FROM tenants WHERE name = $1")
-        .bind(name)
-        .fetch_one(&db.pool)
-        .await?;
+    let row = sqlx::query(
+        "SELECT id, name, webhook_url, webhook_secret, running_max FROM tenants WHERE name = $1",
+    )
+    .bind(name)
+    .fetch_one(&db.pool)
+    .await?;
     Ok(tenant_of(&row)?)
 }
 
 /// Sets a tenant's webhook URL (terminal job states are posted there unless the job names its own).
 pub async fn set_tenant_webhook(db: &Db, tenant_id: &str, url: Option<&str>) -> anyhow::Result<()> {
-    sqlx::query("UPDATE tenants SET webhook_url = $1 WHERE id = $2").bind(url).bind(tenant_id).execute(&db.pool).await?;
+    sqlx::query("UPDATE tenants SET webhook_url = $1 WHERE id = $2")
+        .bind(url)
+        .bind(tenant_id)
+        .execute(&db.pool)
+        .await?;
     Ok(())
 }
 
@@ -233,11 +244,19 @@ pub async fn tenant_by_key(db: &Db, key: &str) -> anyhow::Result<Option<Tenant>>
     .bind(key_hash(key))
     .fetch_optional(&db.pool)
     .await?;
-    row.as_ref().map(tenant_of).transpose().context("bad tenant row")
+    row.as_ref()
+        .map(tenant_of)
+        .transpose()
+        .context("bad tenant row")
 }
 
 /// Reserves `key` for a request whose body hashes to `request_sha256`.
-pub async fn claim_idempotency_key(db: &Db, tenant_id: &str, key: &str, request_sha256: &str) -> anyhow::Result<IdempotencyClaim> {
+pub async fn claim_idempotency_key(
+    db: &Db,
+    tenant_id: &str,
+    key: &str,
+    request_sha256: &str,
+) -> anyhow::Result<IdempotencyClaim> {
     let inserted = sqlx::query(
         "INSERT INTO idempotency_keys (tenant_id, key, request_sha256, created_at) VALUES ($1, $2, $3, $4) ON CONFLICT (tenant_id, key) DO NOTHING",
     )
@@ -251,11 +270,13 @@ pub async fn claim_idempotency_key(db: &Db, tenant_id: &str, key: &str, request_
     if inserted == 1 {
         return Ok(IdempotencyClaim::Reserved);
     }
-    let row = sqlx::query("SELECT request_sha256, job_id FROM idempotency_keys WHERE tenant_id = $1 AND key = $2")
-        .bind(tenant_id)
-        .bind(key)
-        .fetch_one(&db.pool)
-        .await?;
+    let row = sqlx::query(
+        "SELECT request_sha256, job_id FROM idempotency_keys WHERE tenant_id = $1 AND key = $2",
+    )
+    .bind(tenant_id)
+    .bind(key)
+    .fetch_one(&db.pool)
+    .await?;
     let stored: String = row.try_get("request_sha256")?;
     let job_id: Option<String> = row.try_get("job_id")?;
     Ok(match (stored == request_sha256, job_id) {
@@ -267,21 +288,31 @@ pub async fn claim_idempotency_key(db: &Db, tenant_id: &str, key: &str, request_
 
 /// Frees a reserved key whose request was rejected, so the client can retry with a fixed body.
 pub async fn release_idempotency_key(db: &Db, tenant_id: &str, key: &str) -> anyhow::Result<()> {
-    sqlx::query("DELETE FROM idempotency_keys WHERE tenant_id = $1 AND key = $2 AND job_id IS NULL")
-        .bind(tenant_id)
-        .bind(key)
-        .execute(&db.pool)
-        .await?;
+    sqlx::query(
+        "DELETE FROM idempotency_keys WHERE tenant_id = $1 AND key = $2 AND job_id IS NULL",
+    )
+    .bind(tenant_id)
+    .bind(key)
+    .execute(&db.pool)
+    .await?;
     Ok(())
 }
 
 /// Appends an event inside `tx` without fencing (callers fence by the status update they just
 /// made in the same transaction) and answers its sequence number.
-pub async fn append_event_in(tx: &mut Transaction<'static, Any>, backend: Backend, job_id: &str, attempt: i64, kind: &str, data: &str) -> Result<i64, sqlx::Error> {
-    let row = sqlx::query("UPDATE jobs SET event_seq = event_seq + 1 WHERE id = $1 RETURNING event_seq")
-        .bind(job_id)
-        .fetch_one(&mut **tx)
-        .await?;
+pub async fn append_event_in(
+    tx: &mut Transaction<'static, Any>,
+    backend: Backend,
+    job_id: &str,
+    attempt: i64,
+    kind: &str,
+    data: &str,
+) -> Result<i64, sqlx::Error> {
+    let row =
+        sqlx::query("UPDATE jobs SET event_seq = event_seq + 1 WHERE id = $1 RETURNING event_seq")
+            .bind(job_id)
+            .fetch_one(&mut **tx)
+            .await?;
     let seq: i64 = row.try_get("event_seq")?;
     sqlx::query("INSERT INTO job_events (job_id, seq, attempt, kind, data, created_at) VALUES ($1, $2, $3, $4, $5, $6)")
         .bind(job_id)
@@ -298,15 +329,26 @@ pub async fn append_event_in(tx: &mut Transaction<'static, Any>, backend: Backen
 
 /// On PostgreSQL, a NOTIFY (delivered at commit) that tells other processes the job's log grew.
 /// It is only a hint: readers always read the table after their last seen id.
-pub async fn notify_in(tx: &mut Transaction<'static, Any>, backend: Backend, job_id: &str) -> Result<(), sqlx::Error> {
+pub async fn notify_in(
+    tx: &mut Transaction<'static, Any>,
+    backend: Backend,
+    job_id: &str,
+) -> Result<(), sqlx::Error> {
     if backend == Backend::Postgres {
-        sqlx::query("SELECT 1 AS n FROM pg_notify('auxetic_events', $1)").bind(job_id).execute(&mut **tx).await?;
+        sqlx::query("SELECT 1 AS n FROM pg_notify('auxetic_events', $1)")
+            .bind(job_id)
+            .execute(&mut **tx)
+            .await?;
     }
     Ok(())
 }
 
 /// Inserts a queued job (and binds the idempotency key to it) in one transaction.
-pub async fn insert_job(db: &Db, job: &NewJob, idempotency_key: Option<&str>) -> anyhow::Result<JobRow> {
+pub async fn insert_job(
+    db: &Db,
+    job: &NewJob,
+    idempotency_key: Option<&str>,
+) -> anyhow::Result<JobRow> {
     let now = now_ms();
     let mut tx = begin_write(db).await?;
     sqlx::query(
@@ -328,7 +370,11 @@ pub async fn insert_job(db: &Db, job: &NewJob, idempotency_key: Option<&str>) ->
     .bind(now)
     .execute(&mut *tx)
     .await?;
-    let data = serde_json::to_string(&api::StatusEvent { status: api::JobStatus::Queued, attempt: 0, error: None })?;
+    let data = serde_json::to_string(&api::StatusEvent {
+        status: api::JobStatus::Queued,
+        attempt: 0,
+        error: None,
+    })?;
     append_event_in(&mut tx, db.backend, &job.id, 0, "status", &data).await?;
     if let Some(key) = idempotency_key {
         sqlx::query("UPDATE idempotency_keys SET job_id = $1 WHERE tenant_id = $2 AND key = $3")
@@ -339,20 +385,35 @@ pub async fn insert_job(db: &Db, job: &NewJob, idempotency_key: Option<&str>) ->
             .await?;
     }
     if db.backend == Backend::Postgres {
-        sqlx::query("SELECT 1 AS n FROM pg_notify('auxetic_jobs', $1)").bind(&job.id).execute(&mut *tx).await?;
+        sqlx::query("SELECT 1 AS n FROM pg_notify('auxetic_jobs', $1)")
+            .bind(&job.id)
+            .execute(&mut *tx)
+            .await?;
     }
     tx.commit().await?;
-    job_by_id(db, &job.tenant_id, &job.id).await?.context("inserted job vanished")
+    job_by_id(db, &job.tenant_id, &job.id)
+        .await?
+        .context("inserted job vanished")
 }
 
 pub async fn job_by_id(db: &Db, tenant_id: &str, id: &str) -> anyhow::Result<Option<JobRow>> {
     let sql = format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = $1 AND tenant_id = $2");
-    let row = sqlx::query(sqlx::AssertSqlSafe(sql)).bind(id).bind(tenant_id).fetch_optional(&db.pool).await?;
+    let row = sqlx::query(sqlx::AssertSqlSafe(sql))
+        .bind(id)
+        .bind(tenant_id)
+        .fetch_optional(&db.pool)
+        .await?;
     Ok(row.as_ref().map(JobRow::from_row).transpose()?)
 }
 
 /// A page of the tenant's jobs, newest first, strictly after the cursor `(created_at, id)`.
-pub async fn list_jobs(db: &Db, tenant_id: &str, status: Option<&str>, after: Option<(i64, String)>, limit: i64) -> anyhow::Result<Vec<JobRow>> {
+pub async fn list_jobs(
+    db: &Db,
+    tenant_id: &str,
+    status: Option<&str>,
+    after: Option<(i64, String)>,
+    limit: i64,
+) -> anyhow::Result<Vec<JobRow>> {
     let (cursor_ms, cursor_id) = after.unwrap_or((i64::MAX, String::new()));
     let has_cursor = cursor_ms != i64::MAX;
     let sql = format!(
@@ -368,7 +429,10 @@ pub async fn list_jobs(db: &Db, tenant_id: &str, status: Option<&str>, after: Op
         .bind(limit)
         .fetch_all(&db.pool)
         .await?;
-    Ok(rows.iter().map(JobRow::from_row).collect::<Result<_, _>>()?)
+    Ok(rows
+        .iter()
+        .map(JobRow::from_row)
+        .collect::<Result<_, _>>()?)
 }
 
 pub async fn artifacts_of(db: &Db, job_id: &str) -> anyhow::Result<Vec<ArtifactRow>> {
@@ -376,11 +440,19 @@ pub async fn artifacts_of(db: &Db, job_id: &str) -> anyhow::Result<Vec<ArtifactR
         .bind(job_id)
         .fetch_all(&db.pool)
         .await?;
-    Ok(rows.iter().map(ArtifactRow::from_row).collect::<Result<_, _>>()?)
+    Ok(rows
+        .iter()
+        .map(ArtifactRow::from_row)
+        .collect::<Result<_, _>>()?)
 }
 
 /// The events of a job after `after_seq`, oldest first.
-pub async fn events_after(db: &Db, job_id: &str, after_seq: i64, limit: i64) -> anyhow::Result<Vec<EventRow>> {
+pub async fn events_after(
+    db: &Db,
+    job_id: &str,
+    after_seq: i64,
+    limit: i64,
+) -> anyhow::Result<Vec<EventRow>> {
     let rows = sqlx::query("SELECT seq, attempt, kind, data FROM job_events WHERE job_id = $1 AND seq > $2 ORDER BY seq LIMIT $3")
         .bind(job_id)
         .bind(after_seq)
@@ -388,44 +460,80 @@ pub async fn events_after(db: &Db, job_id: &str, after_seq: i64, limit: i64) -> 
         .fetch_all(&db.pool)
         .await?;
     rows.iter()
-        .map(|r| Ok(EventRow { seq: r.try_get("seq")?, attempt: r.try_get("attempt")?, kind: r.try_get("kind")?, data: r.try_get("data")? }))
+        .map(|r| {
+            Ok(EventRow {
+                seq: r.try_get("seq")?,
+                attempt: r.try_get("attempt")?,
+                kind: r.try_get("kind")?,
+                data: r.try_get("data")?,
+            })
+        })
         .collect()
 }
 
 /// How many of the tenant's jobs are running now (for the per-tenant limit).
 pub async fn active_job_count(db: &Db, tenant_id: &str) -> anyhow::Result<i64> {
-    let row = sqlx::query("SELECT COUNT(*) AS n FROM jobs WHERE tenant_id = $1 AND status IN ('queued', 'running')")
-        .bind(tenant_id)
-        .fetch_one(&db.pool)
-        .await?;
+    let row = sqlx::query(
+        "SELECT COUNT(*) AS n FROM jobs WHERE tenant_id = $1 AND status IN ('queued', 'running')",
+    )
+    .bind(tenant_id)
+    .fetch_one(&db.pool)
+    .await?;
     Ok(row.try_get("n")?)
 }
 
 /// Jobs per status over all tenants (for `/metrics`).
 pub async fn job_counts(db: &Db) -> anyhow::Result<Vec<(String, i64)>> {
-    let rows = sqlx::query("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status ORDER BY status").fetch_all(&db.pool).await?;
-    rows.iter().map(|r| Ok((r.try_get("status")?, r.try_get("n")?))).collect()
+    let rows =
+        sqlx::query("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status ORDER BY status")
+            .fetch_all(&db.pool)
+            .await?;
+    rows.iter()
+        .map(|r| Ok((r.try_get("status")?, r.try_get("n")?)))
+        .collect()
 }
 
 /// Removes a terminal or queued job with its events and artifact rows; answers the storage keys
 /// to delete (mesh and artifacts), or `None` when the job is running (it must be cancelled first).
 pub async fn delete_job(db: &Db, tenant_id: &str, id: &str) -> anyhow::Result<Option<Vec<String>>> {
     let mut tx = begin_write(db).await?;
-    let row = sqlx::query("SELECT status, mesh_key FROM jobs WHERE id = $1 AND tenant_id = $2").bind(id).bind(tenant_id).fetch_optional(&mut *tx).await?;
-    let Some(row) = row else { return Ok(Some(Vec::new())) };
+    let row = sqlx::query("SELECT status, mesh_key FROM jobs WHERE id = $1 AND tenant_id = $2")
+        .bind(id)
+        .bind(tenant_id)
+        .fetch_optional(&mut *tx)
+        .await?;
+    let Some(row) = row else {
+        return Ok(Some(Vec::new()));
+    };
     let status: String = row.try_get("status")?;
     if status == "running" {
         return Ok(None);
     }
     let mut keys = vec![row.try_get::<String, _>("mesh_key")?];
-    let artifact_rows = sqlx::query("SELECT storage_key FROM artifacts WHERE job_id = $1").bind(id).fetch_all(&mut *tx).await?;
+    let artifact_rows = sqlx::query("SELECT storage_key FROM artifacts WHERE job_id = $1")
+        .bind(id)
+        .fetch_all(&mut *tx)
+        .await?;
     for r in &artifact_rows {
         keys.push(r.try_get("storage_key")?);
     }
-    sqlx::query("DELETE FROM artifacts WHERE job_id = $1").bind(id).execute(&mut *tx).await?;
-    sqlx::query("DELETE FROM job_events WHERE job_id = $1").bind(id).execute(&mut *tx).await?;
-    sqlx::query("DELETE FROM idempotency_keys WHERE job_id = $1").bind(id).execute(&mut *tx).await?;
-    sqlx::query("DELETE FROM jobs WHERE id = $1 AND tenant_id = $2").bind(id).bind(tenant_id).execute(&mut *tx).await?;
+    sqlx::query("DELETE FROM artifacts WHERE job_id = $1")
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query("DELETE FROM job_events WHERE job_id = $1")
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query("DELETE FROM idempotency_keys WHERE job_id = $1")
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query("DELETE FROM jobs WHERE id = $1 AND tenant_id = $2")
+        .bind(id)
+        .bind(tenant_id)
+        .execute(&mut *tx)
+        .await?;
     tx.commit().await?;
     Ok(Some(keys))
 }

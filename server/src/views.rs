@@ -9,7 +9,10 @@ pub fn job_view(row: &JobRow, artifacts: &[ArtifactRow]) -> api::Job {
     let error = row.error_code.as_ref().map(|code| api::JobError {
         code: code.clone(),
         message: row.error_message.clone().unwrap_or_default(),
-        report: row.error_report.as_deref().and_then(|r| serde_json::from_str(r).ok()),
+        report: row
+            .error_report
+            .as_deref()
+            .and_then(|r| serde_json::from_str(r).ok()),
     });
     api::Job {
         id: row.id.parse().unwrap_or_default(),
@@ -20,7 +23,10 @@ pub fn job_view(row: &JobRow, artifacts: &[ArtifactRow]) -> api::Job {
         finished_at: row.finished_at.map(rfc3339),
         attempt: row.attempt.clamp(0, u32::MAX as i64) as u32,
         cancel_requested: row.cancel_requested,
-        progress: row.progress.as_deref().and_then(|p| serde_json::from_str(p).ok()),
+        progress: row
+            .progress
+            .as_deref()
+            .and_then(|p| serde_json::from_str(p).ok()),
         params: serde_json::from_str(&row.params).unwrap_or_default(),
         mesh: api::MeshInfo {
             file_name: row.mesh_file_name.clone(),
@@ -44,6 +50,10 @@ pub fn job_view(row: &JobRow, artifacts: &[ArtifactRow]) -> api::Job {
         } else {
             Vec::new()
         },
-        error: if status == api::JobStatus::Queued || status == api::JobStatus::Running { None } else { error },
+        error: if status == api::JobStatus::Queued || status == api::JobStatus::Running {
+            None
+        } else {
+            error
+        },
     }
 }

@@ -21,15 +21,29 @@ pub const DELIVERY_ATTEMPTS_MAX: i64 = 12;
 /// Writes the outbox row for a job that just reached a terminal state, when the job or its
 /// tenant names a webhook URL. Runs inside the terminal transaction so the notification exists
 /// exactly when the state change does.
-pub async fn enqueue_in(tx: &mut Transaction<'static, Any>, tenant_id: &str, job_id: &str) -> anyhow::Result<()> {
+pub async fn enqueue_in(
+    tx: &mut Transaction<'static, Any>,
+    tenant_id: &str,
+    job_id: &str,
+) -> anyhow::Result<()> {
     let sql = format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = $1 AND tenant_id = $2");
-    let Some(row) = sqlx::query(sqlx::AssertSqlSafe(sql)).bind(job_id).bind(tenant_id).fetch_optional(&mut **tx).await? else {
+    let Some(row) = sqlx::query(sqlx::AssertSqlSafe(sql))
+        .bind(job_id)
+        .bind(tenant_id)
+        .fetch_optional(&mut **tx)
+        .await?
+    else {
         return Ok(());
     };
     let job = JobRow::from_row(&row)?;
-    let tenant_url: Option<String> =
-        sqlx::query("SELECT webhook_url FROM tenants WHERE id = $1").bind(tenant_id).fetch_one(&mut **tx).await?.try_get("webhook_url")?;
-    let Some(url) = job.webhook_url.clone().or(tenant_url) else { return Ok(()) };
+    let tenant_url: Option<String> = sqlx::query("SELECT webhook_url FROM tenants WHERE id = $1")
+        .bind(tenant_id)
+        .fetch_one(&mut **tx)
+        .await?
+        .try_get("webhook_url")?;
+    let Some(url) = job.webhook_url.clone().or(tenant_url) else {
+        return Ok(());
+    };
     let artifact_rows = sqlx::query("SELECT name, attempt, media_type, size_bytes, sha256, storage_key FROM artifacts WHERE job_id = $1 ORDER BY name")
         .bind(job_id)
         .fetch_all(&mut **tx)
@@ -74,12 +88,22 @@ pub fn signature(secret: &str, id: &str, timestamp_s: i64, body: &str) -> anyhow
         .context("webhook secret is not base64")?;
     let mut mac = <Hmac<Sha256> as KeyInit>::new_from_slice(&key).context("bad webhook key")?;
     mac.update(format!("{id}.{timestamp_s}.{body}").as_bytes());
-    Ok(format!("v1,{}", base64::engine::general_purpose::STANDARD.encode(mac.finalize().into_bytes())))
+    Ok(format!(
+        "v1,{}",
+        base64::engine::general_purpose::STANDARD.encode(mac.finalize().into_bytes())
+    ))
 }
 
 /// Delivers due outbox rows until `shutdown` fires; never blocks a worker (it is its own task).
-pub async fn run_delivery_loop(db: Db, poll: Duration, mut shutdown: tokio::sync::watch::Receiver<bool>) {
-    let http = reqwest::Client::builder().timeout(Duration::from_secs(10)).build().unwrap_or_default();
+pub async fn run_delivery_loop(
+    db: Db,
+    poll: Duration,
+    mut shutdown: tokio::sync::watch::Receiver<bool>,
+) {
+    let http = reqwest::Client::builder()
+        .timeout(Duration::from_secs(10))
+        .build()
+        .unwrap_or_default();
     loop {
         if let Err(e) = deliver_due(&db, &http).await {
             tracing::warn!(error = format!("{e:#}"), "webhook delivery pass failed");
@@ -128,11 +152,18 @@ pub async fn deliver_due(db: &Db, http: &reqwest::Client) -> anyhow::Result<usiz
                 .header("content-type", "application/json")
                 .header("webhook-id", &id)
                 .header("webhook-timestamp", timestamp_s.to_string())
-                .header("webhook-signature", signature(&secret, &id, timestamp_s, &body)?)
+                .header(
+                    "webhook-signature",
+                    signature(&secret, &id, timestamp_s, &body)?,
+                )
                 .body(body.clone())
                 .send()
                 .await?;
-            anyhow::ensure!(response.status().is_success(), "receiver answered {}", response.status());
+            anyhow::ensure!(
+                response.status().is_success(),
+                "receiver answered {}",
+                response.status()
+            );
             Ok(())
         }
         .await;

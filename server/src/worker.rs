@@ -57,7 +57,9 @@ pub async fn run_workers(ctx: WorkerContext, shutdown: watch::Receiver<bool>) {
         let ctx = ctx.clone();
         let shutdown = shutdown.clone();
         let worker_id = format!("{}-{n}", ctx.process_id);
-        handles.push(tokio::spawn(async move { worker_loop(ctx, worker_id, shutdown).await }));
+        handles.push(tokio::spawn(async move {
+            worker_loop(ctx, worker_id, shutdown).await
+        }));
     }
     for h in handles {
         let _ = h.await;
@@ -71,7 +73,9 @@ async fn worker_loop(ctx: WorkerContext, worker_id: String, mut shutdown: watch:
         if *shutdown.borrow() {
             return;
         }
-        if last_reap.is_none_or(|at| at.elapsed() > Duration::from_millis(ctx.config.lease_ms.max(1000) as u64)) {
+        if last_reap.is_none_or(|at| {
+            at.elapsed() > Duration::from_millis(ctx.config.lease_ms.max(1000) as u64)
+        }) {
             last_reap = Some(Instant::now());
             if let Err(e) = queue::reap_expired_jobs(&ctx.db).await {
                 tracing::warn!(error = format!("{e:#}"), "reaping expired jobs failed");
@@ -81,7 +85,9 @@ async fn worker_loop(ctx: WorkerContext, worker_id: String, mut shutdown: watch:
             Ok(Some(claim)) => {
                 ctx.hub.wake(Wake::Job(claim.job.id.clone()));
                 let span = tracing::info_span!("job", job_id = %claim.job.id, attempt = claim.lease.attempt, worker = %worker_id);
-                run_attempt(&ctx, claim, shutdown.clone()).instrument(span).await;
+                run_attempt(&ctx, claim, shutdown.clone())
+                    .instrument(span)
+                    .await;
                 continue;
             }
             Ok(None) => {}
@@ -144,7 +150,12 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
             for step in 0..10 {
                 monitor.check()?;
                 std::thread::sleep(delay);
-                monitor.report(solver::progress::Stage::Read, step as f64 / 10.0, Some(step), None);
+                monitor.report(
+                    solver::progress::Stage::Read,
+                    step as f64 / 10.0,
+                    Some(step),
+                    None,
+                );
             }
         }
         solver::design::design(&mesh, file_name.as_deref(), &params, &monitor)
@@ -226,14 +237,26 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
     let outcome = match result {
         Ok(Ok(design)) => match publish(ctx, &lease, design.artifacts).await {
             Ok(artifacts) => Outcome::Succeeded { artifacts },
-            Err(e) => Outcome::Retry { code: "storage_error".into(), message: format!("{e:#}"), delay_ms: retry_delay(ctx, &lease) },
+            Err(e) => Outcome::Retry {
+                code: "storage_error".into(),
+                message: format!("{e:#}"),
+                delay_ms: retry_delay(ctx, &lease),
+            },
         },
         Ok(Err(solver::design::DesignError::Cancelled(_))) if released => Outcome::Release,
         Ok(Err(solver::design::DesignError::Cancelled(_))) => Outcome::Cancelled,
-        Ok(Err(e)) => Outcome::Failed { code: e.code().to_string(), message: e.to_string(), report: None },
+        Ok(Err(e)) => Outcome::Failed {
+            code: e.code().to_string(),
+            message: e.to_string(),
+            report: None,
+        },
         Err(join) => {
             tracing::error!(error = %join, "the solver panicked");
-            Outcome::Retry { code: "internal_error".into(), message: "the solver failed unexpectedly".into(), delay_ms: retry_delay(ctx, &lease) }
+            Outcome::Retry {
+                code: "internal_error".into(),
+                message: "the solver failed unexpectedly".into(),
+                delay_ms: retry_delay(ctx, &lease),
+            }
         }
     };
     finish(ctx, &lease, outcome).await;
@@ -244,29 +267,55 @@ fn retry_delay(ctx: &WorkerContext, lease: &queue::Lease) -> i64 {
 }
 
 /// Loads the mesh and converts the parameters; an `Err` is the outcome to finish with.
-async fn prepare(ctx: &WorkerContext, job: &crate::store::JobRow) -> Result<(Bytes, solver::params::DesignParams), Outcome> {
-    let wire: api::DesignParams = serde_json::from_str(&job.params)
-        .map_err(|e| Outcome::Failed { code: "invalid_parameters".into(), message: e.to_string(), report: None })?;
-    let params = crate::params::solver_params(&wire, ctx.config.faces_max)
-        .map_err(|e| Outcome::Failed { code: "invalid_parameters".into(), message: e.to_string(), report: None })?;
-    let mesh = ctx.storage.get(&job.mesh_key).await.map_err(|e| Outcome::Retry {
-        code: "storage_error".into(),
-        message: format!("{e:#}"),
-        delay_ms: queue::backoff_ms(job.attempt, ctx.config.retry_base_ms),
-    })?;
+async fn prepare(
+    ctx: &WorkerContext,
+    job: &crate::store::JobRow,
+) -> Result<(Bytes, solver::params::DesignParams), Outcome> {
+    let wire: api::DesignParams =
+        serde_json::from_str(&job.params).map_err(|e| Outcome::Failed {
+            code: "invalid_parameters".into(),
+            message: e.to_string(),
+            report: None,
+        })?;
+    let params =
+        crate::params::solver_params(&wire, ctx.config.faces_max).map_err(|e| Outcome::Failed {
+            code: "invalid_parameters".into(),
+            message: e.to_string(),
+            report: None,
+        })?;
+    let mesh = ctx
+        .storage
+        .get(&job.mesh_key)
+        .await
+        .map_err(|e| Outcome::Retry {
+            code: "storage_error".into(),
+            message: format!("{e:#}"),
+            delay_ms: queue::backoff_ms(job.attempt, ctx.config.retry_base_ms),
+        })?;
     Ok((mesh, params))
 }
 
 /// Uploads the artifacts under the attempt's own keys and answers their rows; nothing is visible
 /// until `finish_attempt` publishes the rows.
-async fn publish(ctx: &WorkerContext, lease: &queue::Lease, artifacts: Vec<solver::design::Artifact>) -> anyhow::Result<Vec<ArtifactRow>> {
+async fn publish(
+    ctx: &WorkerContext,
+    lease: &queue::Lease,
+    artifacts: Vec<solver::design::Artifact>,
+) -> anyhow::Result<Vec<ArtifactRow>> {
     let mut rows = Vec::with_capacity(artifacts.len());
     for a in artifacts {
         let key = storage::artifact_key(&lease.tenant_id, &lease.job_id, lease.attempt, a.name);
         let sha256 = hex::encode(Sha256::digest(&a.bytes));
         let size_bytes = a.bytes.len() as i64;
         ctx.storage.put(&key, Bytes::from(a.bytes)).await?;
-        rows.push(ArtifactRow { name: a.name.to_string(), attempt: lease.attempt, media_type: a.media_type.to_string(), size_bytes, sha256, storage_key: key });
+        rows.push(ArtifactRow {
+            name: a.name.to_string(),
+            attempt: lease.attempt,
+            media_type: a.media_type.to_string(),
+            size_bytes,
+            sha256,
+            storage_key: key,
+        });
     }
     Ok(rows)
 }

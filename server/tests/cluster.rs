@@ -12,7 +12,10 @@ use futures::StreamExt;
 use sha2::{Digest, Sha256};
 
 fn small_params() -> DesignParams {
-    DesignParams { triangles_target: Some(200), ..DesignParams::default() }
+    DesignParams {
+        triangles_target: Some(200),
+        ..DesignParams::default()
+    }
 }
 
 /// An API-only server and `workers` worker processes on one data dir (and database URL).
@@ -40,22 +43,48 @@ fn cluster(database_url: Option<&str>, workers: usize, env: &[(&str, String)]) -
     let client = api::Client::new(base_url, Some(api.initial_key()));
     let mut worker_args: Vec<&str> = vec!["worker"];
     worker_args.extend(store_args.iter().map(String::as_str));
-    let workers = (0..workers).map(|_| Process::start(&worker_args, &all_env)).collect();
-    Cluster { api, workers, client, _dir: dir }
+    let workers = (0..workers)
+        .map(|_| Process::start(&worker_args, &all_env))
+        .collect();
+    Cluster {
+        api,
+        workers,
+        client,
+        _dir: dir,
+    }
 }
 
 /// Waits (bounded) until `f` holds; process logs arrive on reader threads.
 async fn eventually(what: &str, mut f: impl FnMut() -> bool) {
     let start = Instant::now();
     while !f() {
-        assert!(start.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "timed out waiting for {what}"
+        );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
 }
 
 async fn killed_worker_job_is_finished_by_another(database_url: Option<&str>) {
-    let mut c = cluster(database_url, 2, &[("AUXETIC_TEST_STAGE_DELAY_MS", "300".into()), ("AUXETIC_LEASE_MS", "1200".into())]);
-    let job = c.client.submit(dome_obj(), "dome.obj", Some(&small_params()), &SubmitOptions::default()).await.unwrap();
+    let mut c = cluster(
+        database_url,
+        2,
+        &[
+            ("AUXETIC_TEST_STAGE_DELAY_MS", "300".into()),
+            ("AUXETIC_LEASE_MS", "1200".into()),
+        ],
+    );
+    let job = c
+        .client
+        .submit(
+            dome_obj(),
+            "dome.obj",
+            Some(&small_params()),
+            &SubmitOptions::default(),
+        )
+        .await
+        .unwrap();
     let mut stream = std::pin::pin!(c.client.events(job.id, None).await.unwrap());
     while let Some(e) = stream.next().await {
         if let JobEvent::Progress { .. } = e.unwrap() {
@@ -65,7 +94,11 @@ async fn killed_worker_job_is_finished_by_another(database_url: Option<&str>) {
     let id = job.id.to_string();
     let mut holder = None;
     eventually("the worker holding the job", || {
-        holder = c.workers.iter().position(|w| w.attempts_started().iter().any(|(j, a)| *j == id && *a == 1));
+        holder = c.workers.iter().position(|w| {
+            w.attempts_started()
+                .iter()
+                .any(|(j, a)| *j == id && *a == 1)
+        });
         holder.is_some()
     })
     .await;
@@ -74,7 +107,12 @@ async fn killed_worker_job_is_finished_by_another(database_url: Option<&str>) {
 
     let mut statuses = Vec::new();
     let done = loop {
-        match tokio::time::timeout(Duration::from_secs(120), stream.next()).await.expect("stalled").expect("stream ended") .unwrap() {
+        match tokio::time::timeout(Duration::from_secs(120), stream.next())
+            .await
+            .expect("stalled")
+            .expect("stream ended")
+            .unwrap()
+        {
             JobEvent::Status { data, .. } => statuses.push((data.status, data.attempt)),
             JobEvent::Progress { .. } => {}
             JobEvent::Done(job) => break *job,
@@ -82,21 +120,44 @@ async fn killed_worker_job_is_finished_by_another(database_url: Option<&str>) {
     };
     assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
     assert_eq!(done.attempt, 2, "the second attempt finished the job");
-    assert_eq!(statuses, vec![(JobStatus::Running, 2), (JobStatus::Succeeded, 2)]);
+    assert_eq!(
+        statuses,
+        vec![(JobStatus::Running, 2), (JobStatus::Succeeded, 2)]
+    );
     let survivor = &c.workers[1 - holder];
     assert!(survivor.attempts_started().contains(&(id.clone(), 2)));
     for a in &done.artifacts {
         let d = c.client.artifact(job.id, &a.name).await.unwrap();
-        assert_eq!(hex::encode(Sha256::digest(&d.bytes)), a.sha256, "the listed artifacts are the ones served");
+        assert_eq!(
+            hex::encode(Sha256::digest(&d.bytes)),
+            a.sha256,
+            "the listed artifacts are the ones served"
+        );
     }
     let _ = &c.api;
 }
 
 async fn two_workers_never_run_the_same_attempt(database_url: Option<&str>) {
-    let c = cluster(database_url, 2, &[("AUXETIC_TEST_STAGE_DELAY_MS", "20".into())]);
+    let c = cluster(
+        database_url,
+        2,
+        &[("AUXETIC_TEST_STAGE_DELAY_MS", "20".into())],
+    );
     let mut ids = BTreeSet::new();
     for _ in 0..8 {
-        ids.insert(c.client.submit(dome_obj(), "dome.obj", Some(&small_params()), &SubmitOptions::default()).await.unwrap().id.to_string());
+        ids.insert(
+            c.client
+                .submit(
+                    dome_obj(),
+                    "dome.obj",
+                    Some(&small_params()),
+                    &SubmitOptions::default(),
+                )
+                .await
+                .unwrap()
+                .id
+                .to_string(),
+        );
     }
     for id in &ids {
         let done = c.client.wait(id.parse().unwrap()).await.unwrap();
@@ -105,13 +166,27 @@ async fn two_workers_never_run_the_same_attempt(database_url: Option<&str>) {
     }
     let mut started = Vec::new();
     eventually("both workers' logs", || {
-        started = c.workers.iter().flat_map(|w| w.attempts_started()).collect();
+        started = c
+            .workers
+            .iter()
+            .flat_map(|w| w.attempts_started())
+            .collect();
         started.len() >= ids.len()
     })
     .await;
     let unique: BTreeSet<_> = started.iter().cloned().collect();
-    assert_eq!(unique.len(), started.len(), "an attempt ran twice: {started:?}");
-    assert_eq!(started.iter().map(|(j, _)| j.clone()).collect::<BTreeSet<_>>(), ids);
+    assert_eq!(
+        unique.len(),
+        started.len(),
+        "an attempt ran twice: {started:?}"
+    );
+    assert_eq!(
+        started
+            .iter()
+            .map(|(j, _)| j.clone())
+            .collect::<BTreeSet<_>>(),
+        ids
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -143,7 +218,10 @@ fn s3_endpoint() -> Option<String> {
     match std::env::var("AUXETIC_TEST_S3_ENDPOINT") {
         Ok(url) if !url.is_empty() => Some(url),
         _ => {
-            assert!(std::env::var_os("CI").is_none(), "AUXETIC_TEST_S3_ENDPOINT must be set in CI (for example http://127.0.0.1:5000)");
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "AUXETIC_TEST_S3_ENDPOINT must be set in CI (for example http://127.0.0.1:5000)"
+            );
             eprintln!("AUXETIC_TEST_S3_ENDPOINT is unset: skipping the S3 test outside CI");
             None
         }
@@ -152,12 +230,22 @@ fn s3_endpoint() -> Option<String> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn artifacts_on_s3_compatible_storage() {
-    let Some(endpoint) = s3_endpoint() else { return };
+    let Some(endpoint) = s3_endpoint() else {
+        return;
+    };
     let bucket = format!("auxetic-test-{}", uuid::Uuid::now_v7().simple());
     let http = reqwest::Client::new();
     // moto accepts unsigned requests: create the bucket directly.
-    let created = http.put(format!("{endpoint}/{bucket}")).send().await.unwrap();
-    assert!(created.status().is_success(), "cannot create bucket: {}", created.status());
+    let created = http
+        .put(format!("{endpoint}/{bucket}"))
+        .send()
+        .await
+        .unwrap();
+    assert!(
+        created.status().is_success(),
+        "cannot create bucket: {}",
+        created.status()
+    );
     let dir = tempfile::tempdir().unwrap();
     let mut env = fast_env();
     env.extend([
@@ -169,20 +257,57 @@ async fn artifacts_on_s3_compatible_storage() {
         ("AWS_VIRTUAL_HOSTED_STYLE_REQUEST", "false".into()),
     ]);
     let artifacts_url = format!("s3://{bucket}/service");
-    let server = Process::start(&["serve", "--listen", "127.0.0.1:0", "--data-dir", dir.path().to_str().unwrap(), "--artifacts-url", &artifacts_url], &env);
+    let server = Process::start(
+        &[
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--data-dir",
+            dir.path().to_str().unwrap(),
+            "--artifacts-url",
+            &artifacts_url,
+        ],
+        &env,
+    );
     let client = api::Client::new(server.base_url(), Some(server.initial_key()));
-    assert!(!dir.path().join("initial-api-key").exists(), "the key file is written only with local storage");
-    let job = client.submit(dome_obj(), "dome.obj", Some(&small_params()), &SubmitOptions::default()).await.unwrap();
+    assert!(
+        !dir.path().join("initial-api-key").exists(),
+        "the key file is written only with local storage"
+    );
+    let job = client
+        .submit(
+            dome_obj(),
+            "dome.obj",
+            Some(&small_params()),
+            &SubmitOptions::default(),
+        )
+        .await
+        .unwrap();
     let done = client.wait(job.id).await.unwrap();
     assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
     for a in &done.artifacts {
         let d = client.artifact(job.id, &a.name).await.unwrap();
         assert_eq!(hex::encode(Sha256::digest(&d.bytes)), a.sha256);
     }
-    let listing = http.get(format!("{endpoint}/{bucket}?list-type=2&prefix=service/tenants/")).send().await.unwrap().text().await.unwrap();
-    assert!(listing.contains(&format!("/jobs/{}/input/mesh", job.id)), "the mesh is stored under the tenant and job: {listing}");
+    let listing = http
+        .get(format!(
+            "{endpoint}/{bucket}?list-type=2&prefix=service/tenants/"
+        ))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        listing.contains(&format!("/jobs/{}/input/mesh", job.id)),
+        "the mesh is stored under the tenant and job: {listing}"
+    );
     for a in &done.artifacts {
-        assert!(listing.contains(&format!("/jobs/{}/attempts/{}/{}", job.id, done.attempt, a.name)));
+        assert!(listing.contains(&format!(
+            "/jobs/{}/attempts/{}/{}",
+            job.id, done.attempt, a.name
+        )));
     }
 }
 
@@ -200,7 +325,11 @@ async fn webhooks_are_signed_and_retried() {
                 let mut all = sink.lock().unwrap();
                 all.push((headers, body));
                 // Fail the first delivery to exercise the retry.
-                if all.len() == 1 { StatusCode::SERVICE_UNAVAILABLE } else { StatusCode::NO_CONTENT }
+                if all.len() == 1 {
+                    StatusCode::SERVICE_UNAVAILABLE
+                } else {
+                    StatusCode::NO_CONTENT
+                }
             }
         }),
     );
@@ -210,18 +339,42 @@ async fn webhooks_are_signed_and_retried() {
 
     let server = common::Server::start(&[], &[]);
     let secret_out = std::process::Command::new(env!("CARGO_BIN_EXE_auxetic"))
-        .args(["tenants", "webhook", "--tenant", "default", "--data-dir", server.data_dir.to_str().unwrap()])
+        .args([
+            "tenants",
+            "webhook",
+            "--tenant",
+            "default",
+            "--data-dir",
+            server.data_dir.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
-    let secret = String::from_utf8(secret_out.stdout).unwrap().trim().to_string();
+    let secret = String::from_utf8(secret_out.stdout)
+        .unwrap()
+        .trim()
+        .to_string();
     assert!(secret.starts_with("whsec_"));
-    let options = SubmitOptions { idempotency_key: None, webhook_url: Some(hook_url) };
-    let job = server.client.submit(dome_obj(), "dome.obj", Some(&small_params()), &options).await.unwrap();
+    let options = SubmitOptions {
+        idempotency_key: None,
+        webhook_url: Some(hook_url),
+    };
+    let job = server
+        .client
+        .submit(dome_obj(), "dome.obj", Some(&small_params()), &options)
+        .await
+        .unwrap();
     server.client.wait(job.id).await.unwrap();
-    eventually("two webhook deliveries", || received.lock().unwrap().len() >= 2).await;
+    eventually("two webhook deliveries", || {
+        received.lock().unwrap().len() >= 2
+    })
+    .await;
     let all = received.lock().unwrap().clone();
     let header = |h: &HeaderMap, n: &str| h.get(n).unwrap().to_str().unwrap().to_string();
-    assert_eq!(header(&all[0].0, "webhook-id"), header(&all[1].0, "webhook-id"), "a retry keeps the message id");
+    assert_eq!(
+        header(&all[0].0, "webhook-id"),
+        header(&all[1].0, "webhook-id"),
+        "a retry keeps the message id"
+    );
     for (headers, body) in &all {
         let id = header(headers, "webhook-id");
         let timestamp: i64 = header(headers, "webhook-timestamp").parse().unwrap();

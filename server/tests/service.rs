@@ -13,7 +13,10 @@ use futures::StreamExt;
 use sha2::{Digest, Sha256};
 
 fn small_params() -> DesignParams {
-    DesignParams { triangles_target: Some(200), ..DesignParams::default() }
+    DesignParams {
+        triangles_target: Some(200),
+        ..DesignParams::default()
+    }
 }
 
 fn problem(e: ClientError) -> api::Problem {
@@ -24,10 +27,17 @@ fn problem(e: ClientError) -> api::Problem {
 }
 
 /// Collects every event of a job until `done`.
-async fn all_events(client: &api::Client, id: uuid::Uuid, after: Option<u64>) -> (Vec<JobEvent>, api::Job) {
+async fn all_events(
+    client: &api::Client,
+    id: uuid::Uuid,
+    after: Option<u64>,
+) -> (Vec<JobEvent>, api::Job) {
     let mut stream = std::pin::pin!(client.events(id, after).await.unwrap());
     let mut events = Vec::new();
-    while let Some(e) = tokio::time::timeout(Duration::from_secs(120), stream.next()).await.expect("event stream stalled") {
+    while let Some(e) = tokio::time::timeout(Duration::from_secs(120), stream.next())
+        .await
+        .expect("event stream stalled")
+    {
         match e.unwrap() {
             JobEvent::Done(job) => return (events, *job),
             other => events.push(other),
@@ -47,31 +57,67 @@ fn seq_of(e: &JobEvent) -> u64 {
 async fn submit_stream_and_download_every_artifact() {
     let server = Server::start(&[], &[]);
     let client = &server.client;
-    let job = client.submit(dome_obj(), "dome.obj", Some(&small_params()), &SubmitOptions::default()).await.unwrap();
+    let job = client
+        .submit(
+            dome_obj(),
+            "dome.obj",
+            Some(&small_params()),
+            &SubmitOptions::default(),
+        )
+        .await
+        .unwrap();
     assert_eq!(job.status, JobStatus::Queued);
     assert_eq!(job.params.triangles_target, Some(200));
 
     let (events, done) = all_events(client, job.id, None).await;
     assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
     let seqs: Vec<u64> = events.iter().map(seq_of).collect();
-    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "sequence ids are contiguous: {seqs:?}");
-    let statuses: Vec<JobStatus> = events.iter().filter_map(|e| if let JobEvent::Status { data, .. } = e { Some(data.status) } else { None }).collect();
-    assert_eq!(statuses, vec![JobStatus::Queued, JobStatus::Running, JobStatus::Succeeded]);
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "sequence ids are contiguous: {seqs:?}"
+    );
+    let statuses: Vec<JobStatus> = events
+        .iter()
+        .filter_map(|e| {
+            if let JobEvent::Status { data, .. } = e {
+                Some(data.status)
+            } else {
+                None
+            }
+        })
+        .collect();
+    assert_eq!(
+        statuses,
+        vec![JobStatus::Queued, JobStatus::Running, JobStatus::Succeeded]
+    );
 
     // Resuming after any id gives exactly the rest.
     let middle = seqs[seqs.len() / 2];
     let (rest, _) = all_events(client, job.id, Some(middle)).await;
-    assert_eq!(rest.iter().map(seq_of).collect::<Vec<_>>(), seqs.iter().copied().filter(|s| *s > middle).collect::<Vec<_>>());
+    assert_eq!(
+        rest.iter().map(seq_of).collect::<Vec<_>>(),
+        seqs.iter()
+            .copied()
+            .filter(|s| *s > middle)
+            .collect::<Vec<_>>()
+    );
 
     let fetched = client.job(job.id).await.unwrap();
     assert_eq!(fetched, done);
     let names: BTreeSet<&str> = done.artifacts.iter().map(|a| a.name.as_str()).collect();
-    assert_eq!(names.len(), done.artifacts.len(), "artifact names are unique");
+    assert_eq!(
+        names.len(),
+        done.artifacts.len(),
+        "artifact names are unique"
+    );
     let http = reqwest::Client::new();
     for artifact in &done.artifacts {
         let download = client.artifact(job.id, &artifact.name).await.unwrap();
         assert_eq!(download.bytes.len() as u64, artifact.size_bytes);
-        assert_eq!(hex::encode(Sha256::digest(&download.bytes)), artifact.sha256);
+        assert_eq!(
+            hex::encode(Sha256::digest(&download.bytes)),
+            artifact.sha256
+        );
         assert_eq!(download.media_type, artifact.media_type);
         let etag = download.etag.expect("artifacts carry an ETag");
         let again = http
@@ -83,11 +129,22 @@ async fn submit_stream_and_download_every_artifact() {
             .unwrap();
         assert_eq!(again.status(), reqwest::StatusCode::NOT_MODIFIED);
     }
-    let missing = problem(client.artifact(job.id, "no-such-file.bin").await.unwrap_err());
+    let missing = problem(
+        client
+            .artifact(job.id, "no-such-file.bin")
+            .await
+            .unwrap_err(),
+    );
     assert_eq!(missing.status, 404);
 
-    let page = client.list_jobs(Some(JobStatus::Succeeded), Some(10), None).await.unwrap();
-    assert_eq!(page.jobs.iter().map(|j| j.id).collect::<Vec<_>>(), vec![job.id]);
+    let page = client
+        .list_jobs(Some(JobStatus::Succeeded), Some(10), None)
+        .await
+        .unwrap();
+    assert_eq!(
+        page.jobs.iter().map(|j| j.id).collect::<Vec<_>>(),
+        vec![job.id]
+    );
 
     client.delete(job.id).await.unwrap();
     assert_eq!(problem(client.job(job.id).await.unwrap_err()).status, 404);
@@ -95,15 +152,27 @@ async fn submit_stream_and_download_every_artifact() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_requests_answer_problem_json_and_never_become_jobs() {
-    let server = Server::start(&["--triangles-max", "5000", "--mesh-bytes-max", "100000"], &[]);
+    let server = Server::start(
+        &["--triangles-max", "5000", "--mesh-bytes-max", "100000"],
+        &[],
+    );
     let client = &server.client;
     // Wrong parameters, named by field. Sent raw so that unknown fields reach the server.
     let http = reqwest::Client::new();
     let post = |params: &'static str, mesh: Vec<u8>| {
         let form = reqwest::multipart::Form::new()
-            .part("mesh", reqwest::multipart::Part::bytes(mesh).file_name("dome.obj"))
-            .part("params", reqwest::multipart::Part::bytes(params.as_bytes().to_vec()));
-        http.post(format!("{}/v1/jobs", server.base_url)).bearer_auth(&server.key).multipart(form).send()
+            .part(
+                "mesh",
+                reqwest::multipart::Part::bytes(mesh).file_name("dome.obj"),
+            )
+            .part(
+                "params",
+                reqwest::multipart::Part::bytes(params.as_bytes().to_vec()),
+            );
+        http.post(format!("{}/v1/jobs", server.base_url))
+            .bearer_auth(&server.key)
+            .multipart(form)
+            .send()
     };
     for (params, field, status) in [
         (r#"{"triangle_target": 200}"#, "triangle_target", 422),
@@ -114,7 +183,10 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
     ] {
         let response = post(params, dome_obj()).await.unwrap();
         assert_eq!(response.status().as_u16(), status, "{params}");
-        assert_eq!(response.headers()["content-type"], "application/problem+json");
+        assert_eq!(
+            response.headers()["content-type"],
+            "application/problem+json"
+        );
         let p: api::Problem = response.json().await.unwrap();
         assert_eq!(p.field.as_deref(), Some(field), "{params}: {p:?}");
         assert!(!p.code.is_empty());
@@ -131,20 +203,45 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
         .await
         .unwrap();
     assert_eq!(no_mesh.status().as_u16(), 422);
-    let not_multipart = http.post(format!("{}/v1/jobs", server.base_url)).bearer_auth(&server.key).body("{}").send().await.unwrap();
+    let not_multipart = http
+        .post(format!("{}/v1/jobs", server.base_url))
+        .bearer_auth(&server.key)
+        .body("{}")
+        .send()
+        .await
+        .unwrap();
     assert_eq!(not_multipart.status().as_u16(), 415);
-    assert_eq!(not_multipart.headers()["content-type"], "application/problem+json");
+    assert_eq!(
+        not_multipart.headers()["content-type"],
+        "application/problem+json"
+    );
 
     // Routing and method errors are problem documents too.
-    for (method, path, status) in [(reqwest::Method::GET, "/nope", 404), (reqwest::Method::PUT, "/v1/jobs", 405), (reqwest::Method::GET, "/v1/jobs/not-a-uuid", 404)] {
-        let r = http.request(method, format!("{}{}", server.base_url, path)).bearer_auth(&server.key).send().await.unwrap();
+    for (method, path, status) in [
+        (reqwest::Method::GET, "/nope", 404),
+        (reqwest::Method::PUT, "/v1/jobs", 405),
+        (reqwest::Method::GET, "/v1/jobs/not-a-uuid", 404),
+    ] {
+        let r = http
+            .request(method, format!("{}{}", server.base_url, path))
+            .bearer_auth(&server.key)
+            .send()
+            .await
+            .unwrap();
         assert_eq!(r.status().as_u16(), status, "{path}");
-        assert_eq!(r.headers()["content-type"], "application/problem+json", "{path}");
+        assert_eq!(
+            r.headers()["content-type"],
+            "application/problem+json",
+            "{path}"
+        );
         let p: api::Problem = r.json().await.unwrap();
         assert_eq!(p.status, status);
     }
     let page = client.list_jobs(None, None, None).await.unwrap();
-    assert!(page.jobs.is_empty(), "no rejected request became a job: {page:?}");
+    assert!(
+        page.jobs.is_empty(),
+        "no rejected request became a job: {page:?}"
+    );
     let bad_query = problem(client.list_jobs(None, Some(1000), None).await.unwrap_err());
     assert_eq!(bad_query.field.as_deref(), Some("page_size"));
 }
@@ -153,15 +250,35 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
 async fn idempotent_resubmission_answers_the_same_job() {
     let server = Server::start(&[], &[]);
     let client = &server.client;
-    let options = SubmitOptions { idempotency_key: Some("order-17".into()), webhook_url: None };
-    let first = client.submit(dome_obj(), "dome.obj", Some(&small_params()), &options).await.unwrap();
-    let second = client.submit(dome_obj(), "dome.obj", Some(&small_params()), &options).await.unwrap();
+    let options = SubmitOptions {
+        idempotency_key: Some("order-17".into()),
+        webhook_url: None,
+    };
+    let first = client
+        .submit(dome_obj(), "dome.obj", Some(&small_params()), &options)
+        .await
+        .unwrap();
+    let second = client
+        .submit(dome_obj(), "dome.obj", Some(&small_params()), &options)
+        .await
+        .unwrap();
     assert_eq!(first.id, second.id);
-    let other = DesignParams { triangles_target: Some(300), ..DesignParams::default() };
-    let mismatch = problem(client.submit(dome_obj(), "dome.obj", Some(&other), &options).await.unwrap_err());
+    let other = DesignParams {
+        triangles_target: Some(300),
+        ..DesignParams::default()
+    };
+    let mismatch = problem(
+        client
+            .submit(dome_obj(), "dome.obj", Some(&other), &options)
+            .await
+            .unwrap_err(),
+    );
     assert_eq!(mismatch.status, 422);
     assert_eq!(mismatch.code, "idempotency_key_reused");
-    assert_eq!(client.list_jobs(None, None, None).await.unwrap().jobs.len(), 1);
+    assert_eq!(
+        client.list_jobs(None, None, None).await.unwrap().jobs.len(),
+        1
+    );
     client.wait(first.id).await.unwrap();
 }
 
@@ -169,7 +286,15 @@ async fn idempotent_resubmission_answers_the_same_job() {
 async fn cancel_reaches_a_running_job() {
     let server = Server::start(&[], &[("AUXETIC_TEST_STAGE_DELAY_MS", "300".into())]);
     let client = &server.client;
-    let job = client.submit(dome_obj(), "dome.obj", Some(&small_params()), &SubmitOptions::default()).await.unwrap();
+    let job = client
+        .submit(
+            dome_obj(),
+            "dome.obj",
+            Some(&small_params()),
+            &SubmitOptions::default(),
+        )
+        .await
+        .unwrap();
     let mut stream = std::pin::pin!(client.events(job.id, None).await.unwrap());
     // Wait until the solver reports progress: the job is running on a worker.
     while let Some(e) = stream.next().await {
@@ -198,7 +323,16 @@ async fn cancel_reaches_a_running_job() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tenants_are_isolated_and_keys_required() {
     let server = Server::start(&[], &[]);
-    let job = server.client.submit(dome_obj(), "dome.obj", Some(&small_params()), &SubmitOptions::default()).await.unwrap();
+    let job = server
+        .client
+        .submit(
+            dome_obj(),
+            "dome.obj",
+            Some(&small_params()),
+            &SubmitOptions::default(),
+        )
+        .await
+        .unwrap();
     let done = server.client.wait(job.id).await.unwrap();
     assert_eq!(done.status, JobStatus::Succeeded);
 
@@ -206,18 +340,38 @@ async fn tenants_are_isolated_and_keys_required() {
     assert_eq!(problem(other.job(job.id).await.unwrap_err()).status, 404);
     assert_eq!(problem(other.cancel(job.id).await.unwrap_err()).status, 404);
     assert_eq!(problem(other.delete(job.id).await.unwrap_err()).status, 404);
-    assert_eq!(problem(other.events(job.id, None).await.err().unwrap()).status, 404);
+    assert_eq!(
+        problem(other.events(job.id, None).await.err().unwrap()).status,
+        404
+    );
     for a in &done.artifacts {
-        assert_eq!(problem(other.artifact(job.id, &a.name).await.unwrap_err()).status, 404);
+        assert_eq!(
+            problem(other.artifact(job.id, &a.name).await.unwrap_err()).status,
+            404
+        );
     }
-    assert!(other.list_jobs(None, None, None).await.unwrap().jobs.is_empty());
+    assert!(
+        other
+            .list_jobs(None, None, None)
+            .await
+            .unwrap()
+            .jobs
+            .is_empty()
+    );
 
     let anonymous = api::Client::new(server.base_url.clone(), None);
     let p = problem(anonymous.job(job.id).await.unwrap_err());
     assert_eq!((p.status, p.code.as_str()), (401, "unauthorized"));
     let wrong = api::Client::new(server.base_url.clone(), Some("ak_wrong".into()));
-    assert_eq!(problem(wrong.list_jobs(None, None, None).await.unwrap_err()).status, 401);
-    assert_eq!(server.client.job(job.id).await.unwrap().id, job.id, "the owner still sees it");
+    assert_eq!(
+        problem(wrong.list_jobs(None, None, None).await.unwrap_err()).status,
+        401
+    );
+    assert_eq!(
+        server.client.job(job.id).await.unwrap().id,
+        job.id,
+        "the owner still sees it"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -225,15 +379,46 @@ async fn health_openapi_and_metrics_answer() {
     let server = Server::start(&[], &[]);
     let http = reqwest::Client::new();
     for path in ["/livez", "/readyz"] {
-        assert_eq!(http.get(format!("{}{}", server.base_url, path)).send().await.unwrap().status(), 200, "{path}");
+        assert_eq!(
+            http.get(format!("{}{}", server.base_url, path))
+                .send()
+                .await
+                .unwrap()
+                .status(),
+            200,
+            "{path}"
+        );
     }
-    let doc: serde_json::Value = http.get(format!("{}/openapi.json", server.base_url)).send().await.unwrap().json().await.unwrap();
+    let doc: serde_json::Value = http
+        .get(format!("{}/openapi.json", server.base_url))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     assert!(doc["openapi"].as_str().unwrap().starts_with("3.1"));
-    for path in ["/v1/jobs", "/v1/jobs/{id}", "/v1/jobs/{id}/events", "/v1/jobs/{id}/artifacts/{name}", "/v1/jobs/{id}/cancel"] {
+    for path in [
+        "/v1/jobs",
+        "/v1/jobs/{id}",
+        "/v1/jobs/{id}/events",
+        "/v1/jobs/{id}/artifacts/{name}",
+        "/v1/jobs/{id}/cancel",
+    ] {
         assert!(doc["paths"][path].is_object(), "{path} is documented");
     }
-    assert!(doc["components"]["schemas"]["DesignParams"]["properties"]["triangles_target"]["default"].is_number());
-    let metrics = http.get(format!("{}/metrics", server.base_url)).send().await.unwrap().text().await.unwrap();
+    assert!(
+        doc["components"]["schemas"]["DesignParams"]["properties"]["triangles_target"]["default"]
+            .is_number()
+    );
+    let metrics = http
+        .get(format!("{}/metrics", server.base_url))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
     assert!(metrics.contains("# TYPE auxetic_http_requests_total counter"));
     assert!(metrics.contains("auxetic_jobs{status=\"queued\"}"));
 }
@@ -246,12 +431,41 @@ async fn initial_key_file_is_private_and_restart_keeps_it() {
     let path = dir.path().join("initial-api-key");
     let from_file = std::fs::read_to_string(&path).unwrap();
     assert_eq!(from_file.trim(), first.key);
-    assert_eq!(std::fs::metadata(&path).unwrap().permissions().mode() & 0o777, 0o600);
-    assert!(first.process.terminate().success(), "SIGTERM stops the server cleanly");
+    assert_eq!(
+        std::fs::metadata(&path).unwrap().permissions().mode() & 0o777,
+        0o600
+    );
+    assert!(
+        first.process.terminate().success(),
+        "SIGTERM stops the server cleanly"
+    );
     // A second start on the same data prints no new key and the old one still works.
-    let process = common::Process::start(&["serve", "--listen", "127.0.0.1:0", "--data-dir", dir.path().to_str().unwrap()], &common::fast_env());
+    let process = common::Process::start(
+        &[
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--data-dir",
+            dir.path().to_str().unwrap(),
+        ],
+        &common::fast_env(),
+    );
     let url = process.base_url();
-    assert!(process.lines.lock().unwrap().iter().all(|l| !l.starts_with("AUXETIC_API_KEY=")));
+    assert!(
+        process
+            .lines
+            .lock()
+            .unwrap()
+            .iter()
+            .all(|l| !l.starts_with("AUXETIC_API_KEY="))
+    );
     let client = api::Client::new(url, Some(first.key.clone()));
-    assert!(client.list_jobs(None, None, None).await.unwrap().jobs.is_empty());
+    assert!(
+        client
+            .list_jobs(None, None, None)
+            .await
+            .unwrap()
+            .jobs
+            .is_empty()
+    );
 }

@@ -14,7 +14,12 @@ use server::db::Db;
 /// A migrated SQLite database in its own temporary directory.
 pub async fn sqlite_db() -> (Db, tempfile::TempDir) {
     let dir = tempfile::tempdir().unwrap();
-    let db = Db::connect(&format!("sqlite://{}?mode=rwc", dir.path().join("test.db").display())).await.unwrap();
+    let db = Db::connect(&format!(
+        "sqlite://{}?mode=rwc",
+        dir.path().join("test.db").display()
+    ))
+    .await
+    .unwrap();
     db.migrate().await.unwrap();
     (db, dir)
 }
@@ -25,8 +30,13 @@ pub fn postgres_url() -> Option<String> {
     match std::env::var("AUXETIC_TEST_POSTGRES_URL") {
         Ok(url) if !url.is_empty() => Some(url),
         _ => {
-            assert!(std::env::var_os("CI").is_none(), "AUXETIC_TEST_POSTGRES_URL must be set in CI (for example postgres://postgres@127.0.0.1:5432/test)");
-            eprintln!("AUXETIC_TEST_POSTGRES_URL is unset: skipping the PostgreSQL half outside CI");
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "AUXETIC_TEST_POSTGRES_URL must be set in CI (for example postgres://postgres@127.0.0.1:5432/test)"
+            );
+            eprintln!(
+                "AUXETIC_TEST_POSTGRES_URL is unset: skipping the PostgreSQL half outside CI"
+            );
             None
         }
     }
@@ -36,11 +46,18 @@ pub fn postgres_url() -> Option<String> {
 pub async fn postgres_schema_url() -> Option<String> {
     let base = postgres_url()?;
     let schema = format!("t_{}", uuid::Uuid::now_v7().simple());
-    let admin = Db::connect(&base).await.expect("cannot reach the test PostgreSQL server");
-    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE SCHEMA {schema}"))).execute(&admin.pool).await.unwrap();
+    let admin = Db::connect(&base)
+        .await
+        .expect("cannot reach the test PostgreSQL server");
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE SCHEMA {schema}")))
+        .execute(&admin.pool)
+        .await
+        .unwrap();
     admin.pool.close().await;
     let separator = if base.contains('?') { '&' } else { '?' };
-    Some(format!("{base}{separator}options=-c%20search_path%3D{schema}"))
+    Some(format!(
+        "{base}{separator}options=-c%20search_path%3D{schema}"
+    ))
 }
 
 /// A migrated PostgreSQL database in a fresh schema.
@@ -76,7 +93,12 @@ impl Process {
     /// Starts `auxetic ARGS` with `envs`; stderr is drained on a thread (so the child never blocks).
     pub fn start(args: &[&str], envs: &[(&str, String)]) -> Process {
         let mut command = Command::new(env!("CARGO_BIN_EXE_auxetic"));
-        command.args(args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped()).env("RUST_LOG", "info");
+        command
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .env("RUST_LOG", "info");
         for (k, v) in envs {
             command.env(k, v);
         }
@@ -97,18 +119,33 @@ impl Process {
                 sink.lock().unwrap().push(line);
             }
         });
-        Process { child, lines, listening }
+        Process {
+            child,
+            lines,
+            listening,
+        }
     }
 
     /// The base URL once the server listens.
     pub fn base_url(&self) -> String {
-        self.listening.recv_timeout(Duration::from_secs(60)).unwrap_or_else(|_| panic!("the server did not start:\n{}", self.lines.lock().unwrap().join("\n")))
+        self.listening
+            .recv_timeout(Duration::from_secs(60))
+            .unwrap_or_else(|_| {
+                panic!(
+                    "the server did not start:\n{}",
+                    self.lines.lock().unwrap().join("\n")
+                )
+            })
     }
 
     /// The initial API key the server printed on first start.
     pub fn initial_key(&self) -> String {
         let lines = self.lines.lock().unwrap();
-        lines.iter().find_map(|l| l.strip_prefix("AUXETIC_API_KEY=")).map(str::to_string).expect("no initial key printed")
+        lines
+            .iter()
+            .find_map(|l| l.strip_prefix("AUXETIC_API_KEY="))
+            .map(str::to_string)
+            .expect("no initial key printed")
     }
 
     /// (job id, attempt) of every attempt this process started, read from its JSON logs.
@@ -118,7 +155,12 @@ impl Process {
             .iter()
             .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
             .filter(|v| v["fields"]["message"] == "attempt started")
-            .map(|v| (v["span"]["job_id"].as_str().unwrap_or("").to_string(), v["span"]["attempt"].as_i64().unwrap_or(-1)))
+            .map(|v| {
+                (
+                    v["span"]["job_id"].as_str().unwrap_or("").to_string(),
+                    v["span"]["attempt"].as_i64().unwrap_or(-1),
+                )
+            })
             .collect()
     }
 
@@ -129,7 +171,10 @@ impl Process {
 
     /// Sends SIGTERM and waits for a clean exit.
     pub fn terminate(&mut self) -> std::process::ExitStatus {
-        let _ = Command::new("kill").arg("-TERM").arg(self.child.id().to_string()).status();
+        let _ = Command::new("kill")
+            .arg("-TERM")
+            .arg(self.child.id().to_string())
+            .status();
         self.child.wait().unwrap()
     }
 }
@@ -172,7 +217,13 @@ impl Server {
     }
 
     pub fn start_in(data_dir: &Path, extra_args: &[&str], extra_env: &[(&str, String)]) -> Server {
-        let mut args = vec!["serve", "--listen", "127.0.0.1:0", "--data-dir", data_dir.to_str().unwrap()];
+        let mut args = vec![
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--data-dir",
+            data_dir.to_str().unwrap(),
+        ];
         args.extend_from_slice(extra_args);
         let mut env = fast_env();
         env.extend(extra_env.iter().cloned());
@@ -180,15 +231,36 @@ impl Server {
         let base_url = process.base_url();
         let key = process.initial_key();
         let client = api::Client::new(base_url.clone(), Some(key.clone()));
-        Server { process, base_url, key, data_dir: data_dir.to_path_buf(), client, _dir: None }
+        Server {
+            process,
+            base_url,
+            key,
+            data_dir: data_dir.to_path_buf(),
+            client,
+            _dir: None,
+        }
     }
 
     /// A key of another tenant, made with `auxetic keys create` on the same stores.
     pub fn key_for(&self, tenant: &str, extra_args: &[&str]) -> String {
-        let mut args = vec!["keys", "create", "--tenant", tenant, "--data-dir", self.data_dir.to_str().unwrap()];
+        let mut args = vec![
+            "keys",
+            "create",
+            "--tenant",
+            tenant,
+            "--data-dir",
+            self.data_dir.to_str().unwrap(),
+        ];
         args.extend_from_slice(extra_args);
-        let out = Command::new(env!("CARGO_BIN_EXE_auxetic")).args(&args).output().unwrap();
-        assert!(out.status.success(), "keys create failed: {}", String::from_utf8_lossy(&out.stderr));
+        let out = Command::new(env!("CARGO_BIN_EXE_auxetic"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "keys create failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let key = String::from_utf8(out.stdout).unwrap();
         assert_eq!(key.lines().count(), 1, "keys create prints the key alone");
         key.trim().to_string()
