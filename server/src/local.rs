@@ -35,11 +35,13 @@ pub struct ParamFlags {
     pub json: bool,
 }
 
-/// Exit status of `analyze` and `design`: 0 done (feasible), 1 infeasible, 2 bad input.
+/// Exit status of `analyze` and `design`: 0 done (feasible), 1 infeasible, 2 bad input,
+/// 3 the pipeline failed on valid input (a bug to report).
 pub enum Exit {
     Ok,
     Infeasible,
     BadInput,
+    Failed,
 }
 
 impl Exit {
@@ -48,6 +50,7 @@ impl Exit {
             Exit::Ok => 0,
             Exit::Infeasible => 1,
             Exit::BadInput => 2,
+            Exit::Failed => 3,
         }
     }
 }
@@ -138,6 +141,16 @@ fn report_error(json: bool, e: &solver::design::DesignError) {
     }
 }
 
+/// The exit status for a pipeline error: bad input and parameters are the user's to fix.
+fn exit_for(e: &solver::design::DesignError) -> Exit {
+    use solver::design::DesignError;
+    match e {
+        DesignError::Params(_) | DesignError::Input(_) => Exit::BadInput,
+        DesignError::Infeasible(_) => Exit::Infeasible,
+        _ => Exit::Failed,
+    }
+}
+
 fn read_input(input: &Path) -> anyhow::Result<(Vec<u8>, Option<String>)> {
     let bytes = std::fs::read(input).with_context(|| format!("cannot read {}", input.display()))?;
     Ok((
@@ -170,9 +183,14 @@ pub fn analyze(
                 write_artifacts(dir, &analysis.artifacts)?;
             }
             if flags.json {
+                let report = analysis
+                    .artifacts
+                    .iter()
+                    .find(|a| a.name == "analysis.json")
+                    .and_then(|a| serde_json::from_slice::<serde_json::Value>(&a.bytes).ok());
                 println!(
                     "{}",
-                    serde_json::json!({"type": "result", "feasible": analysis.feasible, "summary": analysis.summary})
+                    serde_json::json!({"type": "result", "feasible": analysis.feasible, "analysis": report, "summary": analysis.summary})
                 );
             } else {
                 println!(
@@ -197,7 +215,7 @@ pub fn analyze(
         }
         Err(e) => {
             report_error(flags.json, &e);
-            Ok(Exit::BadInput)
+            Ok(exit_for(&e))
         }
     }
 }
@@ -240,8 +258,12 @@ pub fn design(
             Ok(Exit::Ok)
         }
         Err(e) => {
+            // An infeasible surface still gets its analysis written, so the user sees where.
+            if let solver::design::DesignError::Infeasible(analysis) = &e {
+                write_artifacts(out, &analysis.artifacts)?;
+            }
             report_error(flags.json, &e);
-            Ok(Exit::BadInput)
+            Ok(exit_for(&e))
         }
     }
 }

@@ -6,14 +6,14 @@ use crate::export::dxf::dxf_of_pattern;
 use crate::export::svg::svg_of_pattern;
 use crate::export::{ExportError, FabricationSummary, cut_pattern, deployed_glb_bytes, summary_of};
 use crate::io::obj_bytes;
-use crate::params::{DesignParams, ParamError};
 use crate::linkage::linkage_json_bytes;
 use crate::linkage_design::{LinkageDesign, LinkageError, linkage_design};
+use crate::params::{DesignParams, ParamError};
 use crate::progress::Stage;
-use glam::DVec3;
-use std::time::Instant;
 use crate::progress::{Cancelled, Monitor};
 use crate::validate::{InputError, ValidMesh, ValidationLimits, valid_mesh_from_bytes};
+use glam::DVec3;
+use std::time::Instant;
 
 /// One output file of a design; `name` is part of the API (for example `pattern.svg`).
 #[derive(Clone, Debug, PartialEq)]
@@ -84,20 +84,38 @@ pub struct Analysis {
 
 /// Cheap checks run when a job is submitted: parameters, mesh parsing and validation.
 /// Everything that can make a design fail on bad input fails here first.
-pub fn check_input(input: &[u8], file_name: Option<&str>, params: &DesignParams) -> Result<InputSummary, DesignError> {
+pub fn check_input(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+) -> Result<InputSummary, DesignError> {
     let valid = valid_input(input, file_name, params)?;
-    Ok(InputSummary { n_vertices: valid.mesh.n_vertices(), n_faces: valid.mesh.n_faces() })
+    Ok(InputSummary {
+        n_vertices: valid.mesh.n_vertices(),
+        n_faces: valid.mesh.n_faces(),
+    })
 }
 
 /// Parameters checked, then the mesh read and validated under the parameters' limits.
-fn valid_input(input: &[u8], file_name: Option<&str>, params: &DesignParams) -> Result<ValidMesh, DesignError> {
+fn valid_input(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+) -> Result<ValidMesh, DesignError> {
     params.validate()?;
-    let limits = ValidationLimits { faces_max: params.faces_max };
+    let limits = ValidationLimits {
+        faces_max: params.faces_max,
+    };
     Ok(valid_mesh_from_bytes(input, file_name, &limits)?)
 }
 
 /// Validation, orientation, repair, flattening and the scale-feasibility verdict.
-pub fn analyze(input: &[u8], file_name: Option<&str>, params: &DesignParams, monitor: &Monitor) -> Result<Analysis, DesignError> {
+pub fn analyze(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<Analysis, DesignError> {
     let (result, warnings) = analysis_of_input(input, file_name, params, monitor)?;
     Ok(analysis_outcome(&result, warnings))
 }
@@ -124,19 +142,43 @@ fn analysis_of_input(
 fn analysis_outcome(result: &AnalysisResult, input_warnings: Vec<String>) -> Analysis {
     let mut report = result.to_json();
     if let Some(list) = report.get_mut("warnings").and_then(|w| w.as_array_mut()) {
-        let mut all: Vec<serde_json::Value> = input_warnings.iter().map(|w| serde_json::Value::from(w.as_str())).collect();
+        let mut all: Vec<serde_json::Value> = input_warnings
+            .iter()
+            .map(|w| serde_json::Value::from(w.as_str()))
+            .collect();
         all.append(list);
         *list = all;
     }
-    let flat: Vec<DVec3> = result.flattening.positions.iter().map(|p| DVec3::new(p.x, p.y, 0.0)).collect();
+    let flat: Vec<DVec3> = result
+        .flattening
+        .positions
+        .iter()
+        .map(|p| DVec3::new(p.x, p.y, 0.0))
+        .collect();
     let mut report_bytes = serde_json::to_vec_pretty(&report).unwrap_or_default();
     report_bytes.push(b'\n');
     let artifacts = vec![
-        Artifact { name: "target.obj", media_type: "model/obj", bytes: obj_bytes(&result.mesh.positions, &result.mesh.faces) },
-        Artifact { name: "flat.obj", media_type: "model/obj", bytes: obj_bytes(&flat, &result.mesh.faces) },
-        Artifact { name: "analysis.json", media_type: "application/json", bytes: report_bytes },
+        Artifact {
+            name: "target.obj",
+            media_type: "model/obj",
+            bytes: obj_bytes(&result.mesh.positions, &result.mesh.faces),
+        },
+        Artifact {
+            name: "flat.obj",
+            media_type: "model/obj",
+            bytes: obj_bytes(&flat, &result.mesh.faces),
+        },
+        Artifact {
+            name: "analysis.json",
+            media_type: "application/json",
+            bytes: report_bytes,
+        },
     ];
-    Analysis { feasible: result.feasible, summary: analysis_summary(result, &input_warnings), artifacts }
+    Analysis {
+        feasible: result.feasible,
+        summary: analysis_summary(result, &input_warnings),
+        artifacts,
+    }
 }
 
 /// A few lines a person reads on the terminal: topology, curvature, repair, scale, verdict.
@@ -144,11 +186,21 @@ fn analysis_summary(result: &AnalysisResult, input_warnings: &[String]) -> Strin
     use std::fmt::Write;
     let mut out = String::new();
     let c = &result.curvature;
-    let _ = writeln!(out, "surface: disk, {} vertices, {} faces, area {:.4} mm^2", result.mesh.n_vertices(), result.mesh.n_faces(), c.area);
+    let _ = writeln!(
+        out,
+        "surface: disk, {} vertices, {} faces, area {:.4} mm^2",
+        result.mesh.n_vertices(),
+        result.mesh.n_faces(),
+        c.area
+    );
     let _ = writeln!(
         out,
         "orientation: {} (total mean curvature {:.4})",
-        if result.flipped { "flipped so that the inflated side is outward" } else { "as given" },
+        if result.flipped {
+            "flipped so that the inflated side is outward"
+        } else {
+            "as given"
+        },
         result.total_mean_curvature
     );
     let _ = writeln!(
@@ -156,7 +208,11 @@ fn analysis_summary(result: &AnalysisResult, input_warnings: &[String]) -> Strin
         "mean curvature: min {:.4e}, max {:.4e}, mean {:.4e} per mm; {} interior vertices with H <= 0",
         c.mean_min, c.mean_max, c.mean_mean, c.vertices_nonpositive_mean
     );
-    let _ = writeln!(out, "gaussian curvature: min {:.4e}, max {:.4e} per mm^2", c.gaussian_min, c.gaussian_max);
+    let _ = writeln!(
+        out,
+        "gaussian curvature: min {:.4e}, max {:.4e} per mm^2",
+        c.gaussian_min, c.gaussian_max
+    );
     match &result.repair {
         Some(r) => {
             let _ = writeln!(
@@ -166,7 +222,11 @@ fn analysis_summary(result: &AnalysisResult, input_warnings: &[String]) -> Strin
                 r.displacement_max_rel,
                 r.displacement_mean_rel,
                 r.iterations,
-                if r.converged { "" } else { " (did not reach H >= epsilon)" }
+                if r.converged {
+                    ""
+                } else {
+                    " (did not reach H >= epsilon)"
+                }
             );
         }
         None => {
@@ -187,19 +247,40 @@ fn analysis_summary(result: &AnalysisResult, input_warnings: &[String]) -> Strin
     for w in input_warnings.iter().chain(&result.warnings) {
         let _ = writeln!(out, "warning: {w}");
     }
-    let _ = write!(out, "verdict: {}", if result.feasible { "feasible" } else { "infeasible" });
+    let _ = write!(
+        out,
+        "verdict: {}",
+        if result.feasible {
+            "feasible"
+        } else {
+            "infeasible"
+        }
+    );
     out
 }
 
 /// Runs the whole pipeline on the mesh in `input` (format from `file_name`'s extension, else
 /// the content) and returns the artifacts. An infeasible surface is `DesignError::Infeasible`
 /// carrying the analysis, so callers can still hand out `analysis.json`.
-pub fn design(input: &[u8], file_name: Option<&str>, params: &DesignParams, monitor: &Monitor) -> Result<Design, DesignError> {
+pub fn design(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<Design, DesignError> {
     let (analysis, input_warnings) = analysis_of_input(input, file_name, params, monitor)?;
     if !analysis.feasible {
-        return Err(DesignError::Infeasible(Box::new(analysis_outcome(&analysis, input_warnings))));
+        return Err(DesignError::Infeasible(Box::new(analysis_outcome(
+            &analysis,
+            input_warnings,
+        ))));
     }
-    let linkage = linkage_design(&analysis.mesh, &analysis.flattening.positions, params, monitor)?;
+    let linkage = linkage_design(
+        &analysis.mesh,
+        &analysis.flattening.positions,
+        params,
+        monitor,
+    )?;
 
     let clock = Instant::now();
     monitor.report(Stage::Export, 0.0, None, None);
@@ -211,22 +292,57 @@ pub fn design(input: &[u8], file_name: Option<&str>, params: &DesignParams, moni
     let pattern_dxf = dxf_of_pattern(&pattern, &params.fabrication)?;
     monitor.report(Stage::Export, 0.5, None, None);
     let surface = SurfaceIndex::new(&analysis.mesh);
-    let distances_mm: Vec<f64> = linkage.linkage.vertices_deployed.iter().map(|&p| surface.distance(p)).collect();
+    let distances_mm: Vec<f64> = linkage
+        .linkage
+        .vertices_deployed
+        .iter()
+        .map(|&p| surface.distance(p))
+        .collect();
     // No simulation frames yet: the animation runs straight from rest to deployed.
     let deployed_glb = deployed_glb_bytes(&linkage.linkage, &analysis.mesh, &distances_mm, &[])?;
     let export_s = clock.elapsed().as_secs_f64();
-    let report = design_report(&analysis, &linkage, &summary_of(&pattern), &input_warnings, export_s);
+    let report = design_report(
+        &analysis,
+        &linkage,
+        &summary_of(&pattern),
+        &input_warnings,
+        export_s,
+    );
     let mut report_bytes = serde_json::to_vec_pretty(&report).unwrap_or_default();
     report_bytes.push(b'\n');
     monitor.report(Stage::Export, 1.0, None, None);
     Ok(Design {
         artifacts: vec![
-            Artifact { name: "linkage.json", media_type: "application/json", bytes: linkage_json },
-            Artifact { name: "pattern.svg", media_type: "image/svg+xml", bytes: pattern_svg },
-            Artifact { name: "pattern.dxf", media_type: "application/dxf", bytes: pattern_dxf },
-            Artifact { name: "deployed.glb", media_type: "model/gltf-binary", bytes: deployed_glb },
-            Artifact { name: "target.obj", media_type: "model/obj", bytes: target_obj },
-            Artifact { name: "report.json", media_type: "application/json", bytes: report_bytes },
+            Artifact {
+                name: "linkage.json",
+                media_type: "application/json",
+                bytes: linkage_json,
+            },
+            Artifact {
+                name: "pattern.svg",
+                media_type: "image/svg+xml",
+                bytes: pattern_svg,
+            },
+            Artifact {
+                name: "pattern.dxf",
+                media_type: "application/dxf",
+                bytes: pattern_dxf,
+            },
+            Artifact {
+                name: "deployed.glb",
+                media_type: "model/gltf-binary",
+                bytes: deployed_glb,
+            },
+            Artifact {
+                name: "target.obj",
+                media_type: "model/obj",
+                bytes: target_obj,
+            },
+            Artifact {
+                name: "report.json",
+                media_type: "application/json",
+                bytes: report_bytes,
+            },
         ],
     })
 }
@@ -245,10 +361,16 @@ fn design_report(
     warnings.extend(analysis.warnings.iter().cloned());
     let q = &linkage.quality;
     if !q.converged_3d {
-        warnings.push(format!("the deployed-state optimisation stopped at its iteration cap ({} iterations)", q.iterations_3d));
+        warnings.push(format!(
+            "the deployed-state optimisation stopped at its iteration cap ({} iterations)",
+            q.iterations_3d
+        ));
     }
     if !q.converged_2d {
-        warnings.push(format!("the rest-state optimisation stopped at its iteration cap ({} iterations)", q.iterations_2d));
+        warnings.push(format!(
+            "the rest-state optimisation stopped at its iteration cap ({} iterations)",
+            q.iterations_2d
+        ));
     }
     let t = &analysis.timings;
     let lt = &linkage.timings;

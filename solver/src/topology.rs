@@ -26,11 +26,20 @@ pub struct Topology {
 pub enum TopologyError {
     #[error("edge ({a}, {b}) is shared by {faces} faces; a manifold edge belongs to one or two")]
     NonManifoldEdge { a: usize, b: usize, faces: usize },
-    #[error("vertex {vertex} is non-manifold: its faces form {fans} fans that touch only at the vertex")]
+    #[error(
+        "vertex {vertex} is non-manifold: its faces form {fans} fans that touch only at the vertex"
+    )]
     NonManifoldVertex { vertex: usize, fans: usize },
     #[error("faces {face_a} and {face_b} are oriented inconsistently across edge ({a}, {b})")]
-    InconsistentOrientation { a: usize, b: usize, face_a: usize, face_b: usize },
-    #[error("the surface is not orientable (like a Moebius strip): no choice of face orientations is consistent at face {face}")]
+    InconsistentOrientation {
+        a: usize,
+        b: usize,
+        face_a: usize,
+        face_b: usize,
+    },
+    #[error(
+        "the surface is not orientable (like a Moebius strip): no choice of face orientations is consistent at face {face}"
+    )]
     NonOrientable { face: usize },
 }
 
@@ -67,7 +76,9 @@ pub(crate) struct DisjointSets {
 
 impl DisjointSets {
     pub(crate) fn new(n: usize) -> Self {
-        Self { parent: (0..n).collect() }
+        Self {
+            parent: (0..n).collect(),
+        }
     }
 
     pub(crate) fn root(&mut self, mut x: usize) -> usize {
@@ -123,7 +134,11 @@ pub fn consistently_oriented(mesh: &TriMesh) -> Result<Orientation, TopologyErro
     for group in half.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
         let (lo, hi, _, _) = group[0];
         if group.len() > 2 {
-            return Err(TopologyError::NonManifoldEdge { a: lo, b: hi, faces: group.len() });
+            return Err(TopologyError::NonManifoldEdge {
+                a: lo,
+                b: hi,
+                faces: group.len(),
+            });
         }
         if let &[(_, _, fa, ia), (_, _, fb, ib)] = group {
             let same = mesh.faces[fa][(ia + 1) % 3] == mesh.faces[fb][(ib + 1) % 3];
@@ -190,7 +205,11 @@ pub fn topology(mesh: &TriMesh) -> Result<Topology, TopologyError> {
     for group in half.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
         let (lo, hi, _, _) = group[0];
         if group.len() > 2 {
-            return Err(TopologyError::NonManifoldEdge { a: lo, b: hi, faces: group.len() });
+            return Err(TopologyError::NonManifoldEdge {
+                a: lo,
+                b: hi,
+                faces: group.len(),
+            });
         }
         let e = edges.len();
         edges.push([lo, hi]);
@@ -203,7 +222,12 @@ pub fn topology(mesh: &TriMesh) -> Result<Topology, TopologyError> {
             let from_a = mesh.faces[fa][(ia + 1) % 3];
             let from_b = mesh.faces[fb][(ib + 1) % 3];
             if from_a == from_b {
-                return Err(TopologyError::InconsistentOrientation { a: lo, b: hi, face_a: fa, face_b: fb });
+                return Err(TopologyError::InconsistentOrientation {
+                    a: lo,
+                    b: hi,
+                    face_a: fa,
+                    face_b: fb,
+                });
             }
         }
         edge_faces.push(sides);
@@ -223,9 +247,17 @@ pub fn topology(mesh: &TriMesh) -> Result<Topology, TopologyError> {
             fans.union(corner(f0, b), corner(f1, b));
         }
     }
-    let n_vertices = mesh.positions.len().max(mesh.faces.iter().flatten().map(|&v| v + 1).max().unwrap_or(0));
-    let mut vertex_fans: Vec<(usize, usize)> =
-        (0..3 * n_faces).map(|c| (mesh.faces[c / 3][c % 3], fans.root(c))).collect();
+    let n_vertices = mesh.positions.len().max(
+        mesh.faces
+            .iter()
+            .flatten()
+            .map(|&v| v + 1)
+            .max()
+            .unwrap_or(0),
+    );
+    let mut vertex_fans: Vec<(usize, usize)> = (0..3 * n_faces)
+        .map(|c| (mesh.faces[c / 3][c % 3], fans.root(c)))
+        .collect();
     vertex_fans.sort_unstable();
     vertex_fans.dedup();
     let mut n_vertices_referenced = 0;
@@ -237,7 +269,10 @@ pub fn topology(mesh: &TriMesh) -> Result<Topology, TopologyError> {
             j += 1;
         }
         if j - i > 1 {
-            return Err(TopologyError::NonManifoldVertex { vertex: v, fans: j - i });
+            return Err(TopologyError::NonManifoldVertex {
+                vertex: v,
+                fans: j - i,
+            });
         }
         n_vertices_referenced += 1;
         i = j;
@@ -270,13 +305,26 @@ pub fn topology(mesh: &TriMesh) -> Result<Topology, TopologyError> {
         boundary_loops.push(lp);
     }
 
-    Ok(Topology { edges, edge_faces, face_edges, boundary_loops, n_vertices_referenced })
+    Ok(Topology {
+        edges,
+        edge_faces,
+        face_edges,
+        boundary_loops,
+        n_vertices_referenced,
+    })
 }
 
 /// Connected components of the faces (through shared vertices), as a component index per
 /// face numbered in order of first appearance.
 pub fn face_components(mesh: &TriMesh) -> (usize, Vec<usize>) {
-    let n_vertices = mesh.positions.len().max(mesh.faces.iter().flatten().map(|&v| v + 1).max().unwrap_or(0));
+    let n_vertices = mesh.positions.len().max(
+        mesh.faces
+            .iter()
+            .flatten()
+            .map(|&v| v + 1)
+            .max()
+            .unwrap_or(0),
+    );
     let mut sets = DisjointSets::new(n_vertices);
     for &[a, b, c] in &mesh.faces {
         sets.union(a, b);
@@ -323,7 +371,10 @@ mod tests {
         let lp = &topo.boundary_loops[0];
         let signed_area: f64 = (0..lp.len())
             .map(|i| {
-                let (p, q) = (mesh.positions[lp[i]], mesh.positions[lp[(i + 1) % lp.len()]]);
+                let (p, q) = (
+                    mesh.positions[lp[i]],
+                    mesh.positions[lp[(i + 1) % lp.len()]],
+                );
                 p.x * q.y - q.x * p.y
             })
             .sum();
@@ -334,19 +385,40 @@ mod tests {
     fn rejects_non_manifold_and_misoriented_input() {
         let mut mesh = surfaces::flat_disk(1.0, 2);
         mesh.faces[3] = [mesh.faces[3][0], mesh.faces[3][2], mesh.faces[3][1]];
-        assert!(matches!(topology(&mesh), Err(TopologyError::InconsistentOrientation { .. })));
+        assert!(matches!(
+            topology(&mesh),
+            Err(TopologyError::InconsistentOrientation { .. })
+        ));
 
         // Two triangles touching at one vertex only.
         let pinched = TriMesh::new(
-            vec![glam::DVec3::ZERO, glam::DVec3::X, glam::DVec3::Y, -glam::DVec3::X, -glam::DVec3::Y],
+            vec![
+                glam::DVec3::ZERO,
+                glam::DVec3::X,
+                glam::DVec3::Y,
+                -glam::DVec3::X,
+                -glam::DVec3::Y,
+            ],
             vec![[0, 1, 2], [0, 3, 4]],
         );
-        assert!(matches!(topology(&pinched), Err(TopologyError::NonManifoldVertex { vertex: 0, fans: 2 })));
+        assert!(matches!(
+            topology(&pinched),
+            Err(TopologyError::NonManifoldVertex { vertex: 0, fans: 2 })
+        ));
 
         let fin = TriMesh::new(
-            vec![glam::DVec3::ZERO, glam::DVec3::X, glam::DVec3::Y, -glam::DVec3::Y, glam::DVec3::Z],
+            vec![
+                glam::DVec3::ZERO,
+                glam::DVec3::X,
+                glam::DVec3::Y,
+                -glam::DVec3::Y,
+                glam::DVec3::Z,
+            ],
             vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]],
         );
-        assert!(matches!(topology(&fin), Err(TopologyError::NonManifoldEdge { faces: 3, .. })));
+        assert!(matches!(
+            topology(&fin),
+            Err(TopologyError::NonManifoldEdge { faces: 3, .. })
+        ));
     }
 }

@@ -12,27 +12,61 @@ fn dome_obj() -> Vec<u8> {
 }
 
 fn small_params() -> DesignParams {
-    DesignParams { triangles_target: 300, ..DesignParams::default() }
+    DesignParams {
+        triangles_target: 300,
+        ..DesignParams::default()
+    }
 }
 
 fn artifact<'a>(d: &'a solver::design::Design, name: &str) -> &'a [u8] {
-    &d.artifacts.iter().find(|a| a.name == name).unwrap_or_else(|| panic!("{name} missing")).bytes
+    &d.artifacts
+        .iter()
+        .find(|a| a.name == name)
+        .unwrap_or_else(|| panic!("{name} missing"))
+        .bytes
 }
 
 #[test]
 fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
-    let d = design(&dome_obj(), Some("dome.obj"), &small_params(), &Monitor::silent()).unwrap();
+    let d = design(
+        &dome_obj(),
+        Some("dome.obj"),
+        &small_params(),
+        &Monitor::silent(),
+    )
+    .unwrap();
     let names: Vec<&str> = d.artifacts.iter().map(|a| a.name).collect();
-    for name in ["linkage.json", "pattern.svg", "pattern.dxf", "deployed.glb", "target.obj", "report.json"] {
+    for name in [
+        "linkage.json",
+        "pattern.svg",
+        "pattern.dxf",
+        "deployed.glb",
+        "target.obj",
+        "report.json",
+    ] {
         assert!(names.contains(&name), "{name} not in {names:?}");
     }
     let report: serde_json::Value = serde_json::from_slice(artifact(&d, "report.json")).unwrap();
     assert_eq!(report["feasible"], true);
     assert!(report["scale_ratio"].as_f64().unwrap() < 1.8);
     let triangles = report["triangles"].as_u64().unwrap();
-    assert!((270..=330).contains(&triangles), "{triangles} triangles for a target of 300");
-    for stage in ["repair", "flatten", "lattice", "optimize_3d", "optimize_2d", "simulate", "export"] {
-        assert!(report["timings_s"][stage].is_number(), "timings_s.{stage} missing");
+    assert!(
+        (270..=330).contains(&triangles),
+        "{triangles} triangles for a target of 300"
+    );
+    for stage in [
+        "repair",
+        "flatten",
+        "lattice",
+        "optimize_3d",
+        "optimize_2d",
+        "simulate",
+        "export",
+    ] {
+        assert!(
+            report["timings_s"][stage].is_number(),
+            "timings_s.{stage} missing"
+        );
     }
     assert!(report["quality"].is_object() && report["simulation"].is_object());
     let q = &report["quality"];
@@ -45,60 +79,151 @@ fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
 
     let linkage: serde_json::Value = serde_json::from_slice(artifact(&d, "linkage.json")).unwrap();
     assert_eq!(linkage["format"], "auxetic-linkage");
-    assert_eq!(linkage["triangles"].as_array().unwrap().len() as u64, triangles);
-    assert!(std::str::from_utf8(artifact(&d, "pattern.svg")).unwrap().contains("<g id=\"cut\""));
+    assert_eq!(
+        linkage["triangles"].as_array().unwrap().len() as u64,
+        triangles
+    );
+    assert!(
+        std::str::from_utf8(artifact(&d, "pattern.svg"))
+            .unwrap()
+            .contains("<g id=\"cut\"")
+    );
     assert_eq!(&artifact(&d, "deployed.glb")[..4], b"glTF");
 }
 
 #[test]
 fn the_same_input_gives_byte_identical_geometry() {
-    let a = design(&dome_obj(), Some("dome.obj"), &small_params(), &Monitor::silent()).unwrap();
-    let b = design(&dome_obj(), Some("dome.obj"), &small_params(), &Monitor::silent()).unwrap();
-    for name in ["linkage.json", "pattern.svg", "pattern.dxf", "deployed.glb", "target.obj"] {
-        assert!(artifact(&a, name) == artifact(&b, name), "{name} differs between two runs");
+    let a = design(
+        &dome_obj(),
+        Some("dome.obj"),
+        &small_params(),
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let b = design(
+        &dome_obj(),
+        Some("dome.obj"),
+        &small_params(),
+        &Monitor::silent(),
+    )
+    .unwrap();
+    for name in [
+        "linkage.json",
+        "pattern.svg",
+        "pattern.dxf",
+        "deployed.glb",
+        "target.obj",
+    ] {
+        assert!(
+            artifact(&a, name) == artifact(&b, name),
+            "{name} differs between two runs"
+        );
     }
 }
 
 #[test]
 fn the_hemisphere_is_infeasible_with_a_ratio_of_about_two() {
-    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/meshes/hemisphere.obj")).unwrap();
-    let analysis = analyze(&bytes, Some("hemisphere.obj"), &DesignParams::default(), &Monitor::silent()).unwrap();
+    let bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/meshes/hemisphere.obj"
+    ))
+    .unwrap();
+    let analysis = analyze(
+        &bytes,
+        Some("hemisphere.obj"),
+        &DesignParams::default(),
+        &Monitor::silent(),
+    )
+    .unwrap();
     assert!(!analysis.feasible);
-    let json = analysis.artifacts.iter().find(|a| a.name == "analysis.json").unwrap();
+    let json = analysis
+        .artifacts
+        .iter()
+        .find(|a| a.name == "analysis.json")
+        .unwrap();
     let report: serde_json::Value = serde_json::from_slice(&json.bytes).unwrap();
     let ratio = report["scale_ratio"].as_f64().unwrap();
     assert!((ratio - 2.0).abs() < 0.02, "ratio {ratio}");
     assert_eq!(report["feasible"], false);
-    match design(&bytes, Some("hemisphere.obj"), &DesignParams::default(), &Monitor::silent()) {
+    match design(
+        &bytes,
+        Some("hemisphere.obj"),
+        &DesignParams::default(),
+        &Monitor::silent(),
+    ) {
         Err(e @ DesignError::Infeasible(_)) => assert_eq!(e.code(), "infeasible_surface"),
-        other => panic!("expected an infeasible surface, got {:?}", other.map(|d| d.artifacts.len())),
+        other => panic!(
+            "expected an infeasible surface, got {:?}",
+            other.map(|d| d.artifacts.len())
+        ),
     }
 }
 
 #[test]
 fn flat_obj_has_the_vertex_order_of_target_obj() {
-    let analysis = analyze(&dome_obj(), Some("dome.obj"), &DesignParams::default(), &Monitor::silent()).unwrap();
+    let analysis = analyze(
+        &dome_obj(),
+        Some("dome.obj"),
+        &DesignParams::default(),
+        &Monitor::silent(),
+    )
+    .unwrap();
     let text = |name: &str| {
-        String::from_utf8(analysis.artifacts.iter().find(|a| a.name == name).unwrap().bytes.clone()).unwrap()
+        String::from_utf8(
+            analysis
+                .artifacts
+                .iter()
+                .find(|a| a.name == name)
+                .unwrap()
+                .bytes
+                .clone(),
+        )
+        .unwrap()
     };
     let (target, flat) = (text("target.obj"), text("flat.obj"));
-    let faces = |s: &str| s.lines().filter(|l| l.starts_with("f ")).map(str::to_owned).collect::<Vec<_>>();
+    let faces = |s: &str| {
+        s.lines()
+            .filter(|l| l.starts_with("f "))
+            .map(str::to_owned)
+            .collect::<Vec<_>>()
+    };
     assert_eq!(faces(&target), faces(&flat));
     let vertices = |s: &str| s.lines().filter(|l| l.starts_with("v ")).count();
     assert_eq!(vertices(&target), vertices(&flat));
-    assert!(flat.lines().filter(|l| l.starts_with("v ")).all(|l| l.ends_with(" 0")));
+    assert!(
+        flat.lines()
+            .filter(|l| l.starts_with("v "))
+            .all(|l| l.ends_with(" 0"))
+    );
 }
 
 #[test]
 fn bad_input_and_bad_parameters_are_typed_errors() {
-    let e = check_input(b"this is not a mesh", Some("x.obj"), &DesignParams::default()).unwrap_err();
+    let e = check_input(
+        b"this is not a mesh",
+        Some("x.obj"),
+        &DesignParams::default(),
+    )
+    .unwrap_err();
     assert!(matches!(e, DesignError::Input(_)), "{e}");
-    let params = DesignParams { scale_ratio_max: 3.0, ..DesignParams::default() };
+    let params = DesignParams {
+        scale_ratio_max: 3.0,
+        ..DesignParams::default()
+    };
     let e = check_input(&dome_obj(), Some("dome.obj"), &params).unwrap_err();
     assert_eq!(e.code(), "invalid_parameters");
     assert!(e.to_string().contains("scale_ratio_max"));
-    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/meshes/punctured-torus.obj")).unwrap();
-    let e = check_input(&bytes, Some("punctured-torus.obj"), &DesignParams::default()).unwrap_err();
+    let bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/meshes/punctured-torus.obj"
+    ))
+    .unwrap();
+    let e = check_input(
+        &bytes,
+        Some("punctured-torus.obj"),
+        &DesignParams::default(),
+    )
+    .unwrap_err();
     assert_eq!(e.code(), "unsupported_topology");
 }
 
