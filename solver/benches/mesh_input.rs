@@ -20,9 +20,20 @@ fn main() {
     // 6 rings^2 faces: 130 rings give about 100k faces.
     let mesh = surfaces::sphere_cap(1.0, 1.2, 130);
     let obj = obj_bytes(&mesh.positions, &mesh.faces);
-    println!("mesh: {} vertices, {} faces, OBJ {} bytes", mesh.n_vertices(), mesh.n_faces(), obj.len());
-    println!("obj_bytes: {:.3} s", seconds(3, || obj_bytes(&mesh.positions, &mesh.faces)));
-    println!("read_mesh OBJ: {:.3} s", seconds(3, || read_mesh(&obj, MeshFormat::Obj)));
+    println!(
+        "mesh: {} vertices, {} faces, OBJ {} bytes",
+        mesh.n_vertices(),
+        mesh.n_faces(),
+        obj.len()
+    );
+    println!(
+        "obj_bytes: {:.3} s",
+        seconds(3, || obj_bytes(&mesh.positions, &mesh.faces))
+    );
+    println!(
+        "read_mesh OBJ: {:.3} s",
+        seconds(3, || read_mesh(&obj, MeshFormat::Obj))
+    );
     let raw = match read_mesh(&obj, MeshFormat::Obj) {
         Ok(raw) => raw,
         Err(e) => {
@@ -31,7 +42,10 @@ fn main() {
         }
     };
     let limits = ValidationLimits::default();
-    println!("validated_mesh: {:.3} s", seconds(3, || validated_mesh(raw.clone(), &limits)));
+    println!(
+        "validated_mesh: {:.3} s",
+        seconds(3, || validated_mesh(raw.clone(), &limits))
+    );
 
     // A binary STL of the same surface, to time the welding of a triangle soup.
     let mut stl = vec![0u8; 80];
@@ -45,5 +59,8 @@ fn main() {
         }
         stl.extend([0, 0]);
     }
-    println!("read_mesh binary STL (welding): {:.3} s", seconds(3, || read_mesh(&stl, MeshFormat::Stl)));
+    println!(
+        "read_mesh binary STL (welding): {:.3} s",
+        seconds(3, || read_mesh(&stl, MeshFormat::Stl))
+    );
 }

@@ -21,7 +21,9 @@ pub struct ValidationLimits {
 
 impl Default for ValidationLimits {
     fn default() -> Self {
-        Self { faces_max: 1_000_000 }
+        Self {
+            faces_max: 1_000_000,
+        }
     }
 }
 
@@ -45,7 +47,10 @@ impl SurfaceKind {
             (0, 1) => SurfaceKind::Disk,
             (0, 2) => SurfaceKind::Annulus,
             (0, 0) => SurfaceKind::Sphere,
-            _ => SurfaceKind::Other { genus, boundary_loops },
+            _ => SurfaceKind::Other {
+                genus,
+                boundary_loops,
+            },
         }
     }
 
@@ -71,12 +76,26 @@ impl SurfaceKind {
             SurfaceKind::Disk => "a disk (one boundary loop)".into(),
             SurfaceKind::Annulus => "an annulus or tube (two boundary loops)".into(),
             SurfaceKind::Sphere => "a closed surface of genus 0 (a sphere, no boundary)".into(),
-            SurfaceKind::Other { genus: 0, boundary_loops } => {
-                format!("a sphere with {boundary_loops} holes (genus 0, {boundary_loops} boundary loops)")
+            SurfaceKind::Other {
+                genus: 0,
+                boundary_loops,
+            } => {
+                format!(
+                    "a sphere with {boundary_loops} holes (genus 0, {boundary_loops} boundary loops)"
+                )
             }
-            SurfaceKind::Other { genus, boundary_loops: 0 } => format!("a closed surface of genus {genus}"),
-            SurfaceKind::Other { genus, boundary_loops } => {
-                format!("a surface of genus {genus} with {boundary_loops} boundary loop{}", if boundary_loops == 1 { "" } else { "s" })
+            SurfaceKind::Other {
+                genus,
+                boundary_loops: 0,
+            } => format!("a closed surface of genus {genus}"),
+            SurfaceKind::Other {
+                genus,
+                boundary_loops,
+            } => {
+                format!(
+                    "a surface of genus {genus} with {boundary_loops} boundary loop{}",
+                    if boundary_loops == 1 { "" } else { "s" }
+                )
             }
         }
     }
@@ -100,31 +119,59 @@ pub enum ValidationError {
     NoVertices,
     #[error("the mesh has no faces")]
     NoFaces,
-    #[error("the mesh has {faces} faces, more than the limit of {limit}; simplify (decimate) it first")]
+    #[error(
+        "the mesh has {faces} faces, more than the limit of {limit}; simplify (decimate) it first"
+    )]
     TooManyFaces { faces: usize, limit: usize },
     #[error("face {face} references vertex {vertex}, but there are only {vertices} vertices")]
-    IndexOutOfRange { face: usize, vertex: usize, vertices: usize },
+    IndexOutOfRange {
+        face: usize,
+        vertex: usize,
+        vertices: usize,
+    },
     #[error("vertex {vertex} has a coordinate that is not a finite number ({x}, {y}, {z})")]
-    NonFiniteCoordinate { vertex: usize, x: f64, y: f64, z: f64 },
+    NonFiniteCoordinate {
+        vertex: usize,
+        x: f64,
+        y: f64,
+        z: f64,
+    },
     #[error("face {face} uses vertex {vertex} more than once; remove the degenerate face")]
     RepeatedVertexInFace { face: usize, vertex: usize },
     #[error(
         "face {face} has zero area ({area:e}, bounding-box diagonal {diagonal:e}); remove degenerate faces or merge their vertices"
     )]
-    ZeroAreaFace { face: usize, area: f64, diagonal: f64 },
+    ZeroAreaFace {
+        face: usize,
+        area: f64,
+        diagonal: f64,
+    },
     #[error("faces {first} and {second} have the same three vertices; remove the duplicate")]
     DuplicateFace { first: usize, second: usize },
-    #[error("edge between vertices {a} and {b} is shared by {faces} faces; a surface edge may belong to at most two")]
+    #[error(
+        "edge between vertices {a} and {b} is shared by {faces} faces; a surface edge may belong to at most two"
+    )]
     NonManifoldEdge { a: usize, b: usize, faces: usize },
     #[error(
         "vertex {vertex} is non-manifold: {fans} separate fans of faces meet only at this vertex; split the vertex or remove faces"
     )]
     NonManifoldVertex { vertex: usize, fans: usize },
-    #[error("the faces cannot be oriented consistently (the surface is non-orientable, like a Moebius strip), first conflict at face {face}")]
+    #[error(
+        "the faces cannot be oriented consistently (the surface is non-orientable, like a Moebius strip), first conflict at face {face}"
+    )]
     NonOrientable { face: usize },
-    #[error("faces {face_a} and {face_b} are oriented inconsistently across the edge between vertices {a} and {b}")]
-    InconsistentOrientation { a: usize, b: usize, face_a: usize, face_b: usize },
-    #[error("the mesh has {components} separate connected pieces; upload a single connected surface")]
+    #[error(
+        "faces {face_a} and {face_b} are oriented inconsistently across the edge between vertices {a} and {b}"
+    )]
+    InconsistentOrientation {
+        a: usize,
+        b: usize,
+        face_a: usize,
+        face_b: usize,
+    },
+    #[error(
+        "the mesh has {components} separate connected pieces; upload a single connected surface"
+    )]
     SeveralComponents { components: usize },
     #[error(
         "the surface is {}; only disks (one boundary loop, no handles) are supported yet{}",
@@ -136,7 +183,9 @@ pub enum ValidationError {
 
 fn hint(kind: &SurfaceKind) -> &'static str {
     match kind {
-        SurfaceKind::Annulus | SurfaceKind::Sphere => "; cutting tubes and closed surfaces open is not yet supported",
+        SurfaceKind::Annulus | SurfaceKind::Sphere => {
+            "; cutting tubes and closed surfaces open is not yet supported"
+        }
         _ => "; cut the surface open into a disk",
     }
 }
@@ -184,7 +233,11 @@ impl InputError {
 
 /// The one entry point from uploaded bytes to a valid mesh: detect the format (from the file
 /// name's extension, else the content), read, validate.
-pub fn valid_mesh_from_bytes(bytes: &[u8], file_name: Option<&str>, limits: &ValidationLimits) -> Result<ValidMesh, InputError> {
+pub fn valid_mesh_from_bytes(
+    bytes: &[u8],
+    file_name: Option<&str>,
+    limits: &ValidationLimits,
+) -> Result<ValidMesh, InputError> {
     let format = MeshFormat::detect(file_name, bytes)?;
     let raw = read_mesh(bytes, format)?;
     Ok(validated_mesh(raw, limits)?)
@@ -192,7 +245,10 @@ pub fn valid_mesh_from_bytes(bytes: &[u8], file_name: Option<&str>, limits: &Val
 
 /// Checks a raw mesh and returns it cleaned (unreferenced vertices dropped, orientation made
 /// consistent) or the first problem found. Checks run cheapest first.
-pub fn validated_mesh(raw: RawMesh, limits: &ValidationLimits) -> Result<ValidMesh, ValidationError> {
+pub fn validated_mesh(
+    raw: RawMesh,
+    limits: &ValidationLimits,
+) -> Result<ValidMesh, ValidationError> {
     let RawMesh { mesh, mut warnings } = raw;
     let n = mesh.positions.len();
     if n == 0 {
@@ -202,11 +258,18 @@ pub fn validated_mesh(raw: RawMesh, limits: &ValidationLimits) -> Result<ValidMe
         return Err(ValidationError::NoFaces);
     }
     if mesh.faces.len() > limits.faces_max {
-        return Err(ValidationError::TooManyFaces { faces: mesh.faces.len(), limit: limits.faces_max });
+        return Err(ValidationError::TooManyFaces {
+            faces: mesh.faces.len(),
+            limit: limits.faces_max,
+        });
     }
     for (face, corners) in mesh.faces.iter().enumerate() {
         if let Some(&vertex) = corners.iter().find(|&&v| v >= n) {
-            return Err(ValidationError::IndexOutOfRange { face, vertex, vertices: n });
+            return Err(ValidationError::IndexOutOfRange {
+                face,
+                vertex,
+                vertices: n,
+            });
         }
         let [a, b, c] = *corners;
         if a == b || a == c {
@@ -231,12 +294,19 @@ pub fn validated_mesh(raw: RawMesh, limits: &ValidationLimits) -> Result<ValidMe
     }
     let dropped = n - original.len();
     if dropped > 0 {
-        warnings.push(format!("{dropped} vertices not used by any face were dropped"));
+        warnings.push(format!(
+            "{dropped} vertices not used by any face were dropped"
+        ));
     }
     let positions: Vec<_> = original.iter().map(|&v| mesh.positions[v]).collect();
     let faces: Vec<[usize; 3]> = mesh.faces.iter().map(|f| f.map(|v| new_index[v])).collect();
     if let Some((k, p)) = positions.iter().enumerate().find(|(_, p)| !p.is_finite()) {
-        return Err(ValidationError::NonFiniteCoordinate { vertex: original[k], x: p.x, y: p.y, z: p.z });
+        return Err(ValidationError::NonFiniteCoordinate {
+            vertex: original[k],
+            x: p.x,
+            y: p.y,
+            z: p.z,
+        });
     }
     let mut mesh = TriMesh::new(positions, faces);
 
@@ -246,7 +316,11 @@ pub fn validated_mesh(raw: RawMesh, limits: &ValidationLimits) -> Result<ValidMe
         let area = mesh.face_area(face);
         // Written so that a NaN area (overflowing coordinates) is rejected too.
         if !(area > area_min) {
-            return Err(ValidationError::ZeroAreaFace { face, area, diagonal });
+            return Err(ValidationError::ZeroAreaFace {
+                face,
+                area,
+                diagonal,
+            });
         }
     }
 
@@ -262,7 +336,10 @@ pub fn validated_mesh(raw: RawMesh, limits: &ValidationLimits) -> Result<ValidMe
         .collect();
     sorted.sort_unstable();
     if let Some(pair) = sorted.windows(2).find(|w| w[0].0 == w[1].0) {
-        return Err(ValidationError::DuplicateFace { first: pair[0].1, second: pair[1].1 });
+        return Err(ValidationError::DuplicateFace {
+            first: pair[0].1,
+            second: pair[1].1,
+        });
     }
 
     let back = |e: TopologyError| topology_error(e, &original);
@@ -288,18 +365,38 @@ pub fn validated_mesh(raw: RawMesh, limits: &ValidationLimits) -> Result<ValidMe
     if kind != SurfaceKind::Disk {
         return Err(ValidationError::UnsupportedTopology { kind });
     }
-    Ok(ValidMesh { mesh, topology, kind, warnings })
+    Ok(ValidMesh {
+        mesh,
+        topology,
+        kind,
+        warnings,
+    })
 }
 
 /// A topology error with vertex numbers mapped back to the input's numbering.
 fn topology_error(e: TopologyError, original: &[usize]) -> ValidationError {
     let v = |i: usize| original.get(i).copied().unwrap_or(i);
     match e {
-        TopologyError::NonManifoldEdge { a, b, faces } => ValidationError::NonManifoldEdge { a: v(a), b: v(b), faces },
-        TopologyError::NonManifoldVertex { vertex, fans } => ValidationError::NonManifoldVertex { vertex: v(vertex), fans },
-        TopologyError::InconsistentOrientation { a, b, face_a, face_b } => {
-            ValidationError::InconsistentOrientation { a: v(a), b: v(b), face_a, face_b }
-        }
+        TopologyError::NonManifoldEdge { a, b, faces } => ValidationError::NonManifoldEdge {
+            a: v(a),
+            b: v(b),
+            faces,
+        },
+        TopologyError::NonManifoldVertex { vertex, fans } => ValidationError::NonManifoldVertex {
+            vertex: v(vertex),
+            fans,
+        },
+        TopologyError::InconsistentOrientation {
+            a,
+            b,
+            face_a,
+            face_b,
+        } => ValidationError::InconsistentOrientation {
+            a: v(a),
+            b: v(b),
+            face_a,
+            face_b,
+        },
         TopologyError::NonOrientable { face } => ValidationError::NonOrientable { face },
     }
 }

@@ -6,7 +6,10 @@ use glam::DVec3;
 use solver::io::{MeshFormat, RawMesh, ReadError, obj_bytes, read_mesh};
 use solver::mesh::TriMesh;
 use solver::surfaces;
-use solver::validate::{InputError, SurfaceKind, ValidationError, ValidationLimits, valid_mesh_from_bytes, validated_mesh};
+use solver::validate::{
+    InputError, SurfaceKind, ValidationError, ValidationLimits, valid_mesh_from_bytes,
+    validated_mesh,
+};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/meshes");
 
@@ -19,7 +22,13 @@ fn load(name: &str) -> Result<solver::validate::ValidMesh, InputError> {
 }
 
 fn validate(mesh: TriMesh) -> Result<solver::validate::ValidMesh, ValidationError> {
-    validated_mesh(RawMesh { mesh, warnings: Vec::new() }, &ValidationLimits::default())
+    validated_mesh(
+        RawMesh {
+            mesh,
+            warnings: Vec::new(),
+        },
+        &ValidationLimits::default(),
+    )
 }
 
 #[test]
@@ -29,7 +38,11 @@ fn disk_meshes_load_as_disks() {
         assert_eq!(valid.kind, SurfaceKind::Disk, "{name}");
         assert_eq!(valid.topology.boundary_loops.len(), 1, "{name}");
         assert_eq!(valid.topology.euler_characteristic(), 1, "{name}");
-        assert_eq!(valid.topology.n_vertices_referenced, valid.mesh.n_vertices(), "{name}");
+        assert_eq!(
+            valid.topology.n_vertices_referenced,
+            valid.mesh.n_vertices(),
+            "{name}"
+        );
     }
 }
 
@@ -37,14 +50,30 @@ fn disk_meshes_load_as_disks() {
 fn box_is_triangulated_then_rejected_as_closed() {
     let bytes = data_file("box.obj");
     let raw = read_mesh(&bytes, MeshFormat::Obj).unwrap();
-    assert!(raw.warnings.iter().any(|w| w.contains("triangulated")), "{:?}", raw.warnings);
+    assert!(
+        raw.warnings.iter().any(|w| w.contains("triangulated")),
+        "{:?}",
+        raw.warnings
+    );
     // An n-corner face becomes n - 2 triangles.
     let text = String::from_utf8_lossy(&bytes);
-    let expected: usize = text.lines().filter(|l| l.starts_with("f ")).map(|l| l.split_whitespace().count() - 3).sum();
-    assert!(expected > text.lines().filter(|l| l.starts_with("f ")).count(), "box.obj is expected to have polygons");
+    let expected: usize = text
+        .lines()
+        .filter(|l| l.starts_with("f "))
+        .map(|l| l.split_whitespace().count() - 3)
+        .sum();
+    assert!(
+        expected > text.lines().filter(|l| l.starts_with("f ")).count(),
+        "box.obj is expected to have polygons"
+    );
     assert_eq!(raw.mesh.n_faces(), expected);
     let err = validated_mesh(raw, &ValidationLimits::default()).unwrap_err();
-    assert_eq!(err, ValidationError::UnsupportedTopology { kind: SurfaceKind::Sphere });
+    assert_eq!(
+        err,
+        ValidationError::UnsupportedTopology {
+            kind: SurfaceKind::Sphere
+        }
+    );
     assert_eq!(err.code(), "unsupported_topology");
     assert!(err.to_string().contains("genus 0"), "{err}");
 }
@@ -54,9 +83,17 @@ fn punctured_torus_is_rejected_as_genus_one_with_a_boundary() {
     let err = load("punctured-torus.obj").unwrap_err();
     assert_eq!(
         err,
-        InputError::Invalid(ValidationError::UnsupportedTopology { kind: SurfaceKind::Other { genus: 1, boundary_loops: 1 } })
+        InputError::Invalid(ValidationError::UnsupportedTopology {
+            kind: SurfaceKind::Other {
+                genus: 1,
+                boundary_loops: 1
+            }
+        })
     );
-    assert!(err.to_string().contains("genus 1 with 1 boundary loop"), "{err}");
+    assert!(
+        err.to_string().contains("genus 1 with 1 boundary loop"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -65,7 +102,9 @@ fn triple_vierbein_is_rejected_as_non_manifold() {
     assert!(
         matches!(
             err,
-            InputError::Invalid(ValidationError::NonManifoldEdge { .. } | ValidationError::NonManifoldVertex { .. })
+            InputError::Invalid(
+                ValidationError::NonManifoldEdge { .. } | ValidationError::NonManifoldVertex { .. }
+            )
         ),
         "{err}"
     );
@@ -95,7 +134,15 @@ fn inverted_triangles_are_reoriented_then_rejected_for_their_holes() {
     let loops = topology.boundary_loops.len();
     assert!(loops > 1);
     let err = validated_mesh(raw, &ValidationLimits::default()).unwrap_err();
-    assert_eq!(err, ValidationError::UnsupportedTopology { kind: SurfaceKind::Other { genus: 0, boundary_loops: loops } });
+    assert_eq!(
+        err,
+        ValidationError::UnsupportedTopology {
+            kind: SurfaceKind::Other {
+                genus: 0,
+                boundary_loops: loops
+            }
+        }
+    );
     assert!(err.to_string().contains(&format!("{loops} holes")), "{err}");
 }
 
@@ -120,7 +167,10 @@ fn assert_same_surface(read: &TriMesh, original: &TriMesh, tolerance: f64, what:
     assert_eq!(read.n_vertices(), original.n_vertices(), "{what}");
     for f in 0..read.n_faces() {
         for (p, q) in read.face_corners(f).iter().zip(original.face_corners(f)) {
-            assert!((*p - q).length() <= tolerance, "{what}: face {f}: {p} vs {q}");
+            assert!(
+                (*p - q).length() <= tolerance,
+                "{what}: face {f}: {p} vs {q}"
+            );
         }
     }
 }
@@ -128,23 +178,67 @@ fn assert_same_surface(read: &TriMesh, original: &TriMesh, tolerance: f64, what:
 #[test]
 fn generated_surfaces_round_trip_through_every_format() {
     let f32_tolerance = 1e-6;
-    for mesh in [surfaces::sphere_cap(1.0, 1.2, 6), surfaces::saddle(2.0, 3.0, 5), surfaces::two_bump_dome(2.0, 5)] {
+    for mesh in [
+        surfaces::sphere_cap(1.0, 1.2, 6),
+        surfaces::saddle(2.0, 3.0, 5),
+        surfaces::two_bump_dome(2.0, 5),
+    ] {
         let cases: Vec<(&str, Vec<u8>, MeshFormat, f64)> = vec![
-            ("obj", obj_bytes(&mesh.positions, &mesh.faces), MeshFormat::Obj, 0.0),
-            ("stl ascii", common::stl_ascii(&mesh), MeshFormat::Stl, f32_tolerance),
-            ("stl binary", common::stl_binary(&mesh), MeshFormat::Stl, f32_tolerance),
+            (
+                "obj",
+                obj_bytes(&mesh.positions, &mesh.faces),
+                MeshFormat::Obj,
+                0.0,
+            ),
+            (
+                "stl ascii",
+                common::stl_ascii(&mesh),
+                MeshFormat::Stl,
+                f32_tolerance,
+            ),
+            (
+                "stl binary",
+                common::stl_binary(&mesh),
+                MeshFormat::Stl,
+                f32_tolerance,
+            ),
             ("ply ascii", common::ply_ascii(&mesh), MeshFormat::Ply, 0.0),
-            ("ply binary le double", common::ply_binary(&mesh, false, true), MeshFormat::Ply, 0.0),
-            ("ply binary be double", common::ply_binary(&mesh, true, true), MeshFormat::Ply, 0.0),
-            ("ply binary be float", common::ply_binary(&mesh, true, false), MeshFormat::Ply, f32_tolerance),
+            (
+                "ply binary le double",
+                common::ply_binary(&mesh, false, true),
+                MeshFormat::Ply,
+                0.0,
+            ),
+            (
+                "ply binary be double",
+                common::ply_binary(&mesh, true, true),
+                MeshFormat::Ply,
+                0.0,
+            ),
+            (
+                "ply binary be float",
+                common::ply_binary(&mesh, true, false),
+                MeshFormat::Ply,
+                f32_tolerance,
+            ),
             ("glb", common::glb(&mesh), MeshFormat::Glb, f32_tolerance),
-            ("gltf embedded", common::gltf_embedded(&mesh), MeshFormat::Gltf, f32_tolerance),
+            (
+                "gltf embedded",
+                common::gltf_embedded(&mesh),
+                MeshFormat::Gltf,
+                f32_tolerance,
+            ),
         ];
         for (what, bytes, format, tolerance) in cases {
-            assert_eq!(MeshFormat::detect(None, &bytes), Ok(format), "{what}: sniffing");
+            assert_eq!(
+                MeshFormat::detect(None, &bytes),
+                Ok(format),
+                "{what}: sniffing"
+            );
             let raw = read_mesh(&bytes, format).unwrap_or_else(|e| panic!("{what}: {e}"));
             assert_same_surface(&raw.mesh, &mesh, tolerance, what);
-            let valid = validated_mesh(raw, &ValidationLimits::default()).unwrap_or_else(|e| panic!("{what}: {e}"));
+            let valid = validated_mesh(raw, &ValidationLimits::default())
+                .unwrap_or_else(|e| panic!("{what}: {e}"));
             assert_eq!(valid.kind, SurfaceKind::Disk, "{what}");
         }
     }
@@ -157,9 +251,17 @@ fn obj_round_trip_is_exact_and_deterministic() {
     assert_eq!(bytes, obj_bytes(&mesh.positions, &mesh.faces));
     let raw = read_mesh(&bytes, MeshFormat::Obj).unwrap();
     assert_eq!(raw.mesh, mesh);
-    let flat: Vec<DVec3> = mesh.positions.iter().map(|p| DVec3::new(p.x, p.y, 0.0)).collect();
+    let flat: Vec<DVec3> = mesh
+        .positions
+        .iter()
+        .map(|p| DVec3::new(p.x, p.y, 0.0))
+        .collect();
     let text = String::from_utf8(obj_bytes(&flat, &mesh.faces)).unwrap();
-    assert!(text.lines().filter(|l| l.starts_with("v ")).all(|l| l.ends_with(" 0.0")));
+    assert!(
+        text.lines()
+            .filter(|l| l.starts_with("v "))
+            .all(|l| l.ends_with(" 0.0"))
+    );
 }
 
 #[test]
@@ -167,8 +269,14 @@ fn format_detection_prefers_the_extension_then_sniffs() {
     let mesh = surfaces::flat_disk(1.0, 2);
     let obj = obj_bytes(&mesh.positions, &mesh.faces);
     assert_eq!(MeshFormat::detect(Some("x.STL"), &obj), Ok(MeshFormat::Stl));
-    assert_eq!(MeshFormat::detect(Some("upload.bin"), &obj), Ok(MeshFormat::Obj));
-    assert_eq!(MeshFormat::detect(None, &common::glb(&mesh)), Ok(MeshFormat::Glb));
+    assert_eq!(
+        MeshFormat::detect(Some("upload.bin"), &obj),
+        Ok(MeshFormat::Obj)
+    );
+    assert_eq!(
+        MeshFormat::detect(None, &common::glb(&mesh)),
+        Ok(MeshFormat::Glb)
+    );
     let err = MeshFormat::detect(Some("notes.txt"), b"hello world").unwrap_err();
     assert_eq!(err.code(), "unknown_format");
     assert!(err.to_string().contains("notes.txt"));
@@ -178,17 +286,27 @@ fn format_detection_prefers_the_extension_then_sniffs() {
 fn external_gltf_buffers_are_rejected_clearly() {
     let bytes = common::gltf_external(&surfaces::flat_disk(1.0, 2));
     let err = read_mesh(&bytes, MeshFormat::Gltf).unwrap_err();
-    assert_eq!(err, ReadError::ExternalBuffer { uri: "mesh.bin".into() });
+    assert_eq!(
+        err,
+        ReadError::ExternalBuffer {
+            uri: "mesh.bin".into()
+        }
+    );
     assert!(err.to_string().contains(".glb"));
 }
 
 #[test]
 fn gltf_primitive_modes_other_than_triangles_are_rejected() {
     let mesh = surfaces::flat_disk(1.0, 2);
-    let text = String::from_utf8(common::gltf_embedded(&mesh)).unwrap().replace("\"mode\":4", "\"mode\":5");
+    let text = String::from_utf8(common::gltf_embedded(&mesh))
+        .unwrap()
+        .replace("\"mode\":4", "\"mode\":5");
     assert!(text.contains("\"mode\":5"));
     let err = read_mesh(text.as_bytes(), MeshFormat::Gltf).unwrap_err();
-    assert!(matches!(err, ReadError::UnsupportedPrimitiveMode { .. }), "{err}");
+    assert!(
+        matches!(err, ReadError::UnsupportedPrimitiveMode { .. }),
+        "{err}"
+    );
     assert_eq!(err.code(), "unsupported_primitive_mode");
 }
 
@@ -198,19 +316,41 @@ fn triangle_fan() -> TriMesh {
 
 #[test]
 fn validation_error_empty() {
-    assert_eq!(validate(TriMesh::default()).unwrap_err(), ValidationError::NoVertices);
+    assert_eq!(
+        validate(TriMesh::default()).unwrap_err(),
+        ValidationError::NoVertices
+    );
     let no_faces = TriMesh::new(vec![DVec3::ZERO], vec![]);
     assert_eq!(validate(no_faces).unwrap_err(), ValidationError::NoFaces);
-    assert_eq!(read_mesh(b"", MeshFormat::Obj).unwrap_err(), ReadError::Empty);
-    assert_eq!(read_mesh(b"v 0 0 0\n", MeshFormat::Obj).unwrap_err(), ReadError::NoFaces);
+    assert_eq!(
+        read_mesh(b"", MeshFormat::Obj).unwrap_err(),
+        ReadError::Empty
+    );
+    assert_eq!(
+        read_mesh(b"v 0 0 0\n", MeshFormat::Obj).unwrap_err(),
+        ReadError::NoFaces
+    );
 }
 
 #[test]
 fn validation_error_too_many_faces() {
     let mesh = triangle_fan();
     let n = mesh.n_faces();
-    let err = validated_mesh(RawMesh { mesh, warnings: vec![] }, &ValidationLimits { faces_max: n - 1 }).unwrap_err();
-    assert_eq!(err, ValidationError::TooManyFaces { faces: n, limit: n - 1 });
+    let err = validated_mesh(
+        RawMesh {
+            mesh,
+            warnings: vec![],
+        },
+        &ValidationLimits { faces_max: n - 1 },
+    )
+    .unwrap_err();
+    assert_eq!(
+        err,
+        ValidationError::TooManyFaces {
+            faces: n,
+            limit: n - 1
+        }
+    );
     assert_eq!(err.code(), "too_many_faces");
 }
 
@@ -219,7 +359,14 @@ fn validation_error_index_out_of_range() {
     let mut mesh = triangle_fan();
     let n = mesh.n_vertices();
     mesh.faces[4][1] = n + 3;
-    assert_eq!(validate(mesh).unwrap_err(), ValidationError::IndexOutOfRange { face: 4, vertex: n + 3, vertices: n });
+    assert_eq!(
+        validate(mesh).unwrap_err(),
+        ValidationError::IndexOutOfRange {
+            face: 4,
+            vertex: n + 3,
+            vertices: n
+        }
+    );
 }
 
 #[test]
@@ -227,7 +374,10 @@ fn validation_error_non_finite_coordinate() {
     let mut mesh = triangle_fan();
     mesh.positions[5].y = f64::NAN;
     let err = validate(mesh.clone()).unwrap_err();
-    assert!(matches!(err, ValidationError::NonFiniteCoordinate { vertex: 5, .. }), "{err}");
+    assert!(
+        matches!(err, ValidationError::NonFiniteCoordinate { vertex: 5, .. }),
+        "{err}"
+    );
     mesh.positions[5].y = f64::INFINITY;
     assert_eq!(validate(mesh).unwrap_err().code(), "non_finite_coordinate");
 }
@@ -237,14 +387,20 @@ fn validation_error_degenerate_faces() {
     let mut mesh = triangle_fan();
     mesh.faces[2][2] = mesh.faces[2][0];
     let vertex = mesh.faces[2][0];
-    assert_eq!(validate(mesh).unwrap_err(), ValidationError::RepeatedVertexInFace { face: 2, vertex });
+    assert_eq!(
+        validate(mesh).unwrap_err(),
+        ValidationError::RepeatedVertexInFace { face: 2, vertex }
+    );
 
     // A sliver: one corner moved onto the line through the other two.
     let mut mesh = triangle_fan();
     let [a, b, c] = mesh.faces[9];
     mesh.positions[c] = 0.5 * (mesh.positions[a] + mesh.positions[b]);
     let err = validate(mesh).unwrap_err();
-    assert!(matches!(err, ValidationError::ZeroAreaFace { face: 9, .. }), "{err}");
+    assert!(
+        matches!(err, ValidationError::ZeroAreaFace { face: 9, .. }),
+        "{err}"
+    );
     assert_eq!(err.code(), "zero_area_face");
 }
 
@@ -254,7 +410,13 @@ fn validation_error_duplicate_face() {
     let [a, b, c] = mesh.faces[3];
     mesh.faces.push([b, c, a]);
     let last = mesh.faces.len() - 1;
-    assert_eq!(validate(mesh).unwrap_err(), ValidationError::DuplicateFace { first: 3, second: last });
+    assert_eq!(
+        validate(mesh).unwrap_err(),
+        ValidationError::DuplicateFace {
+            first: 3,
+            second: last
+        }
+    );
 }
 
 #[test]
@@ -265,7 +427,14 @@ fn validation_error_non_manifold_edge() {
     let apex = mesh.positions.len() - 1;
     mesh.faces.push([a, b, apex]);
     let (lo, hi) = (a.min(b), a.max(b));
-    assert_eq!(validate(mesh).unwrap_err(), ValidationError::NonManifoldEdge { a: lo, b: hi, faces: 3 });
+    assert_eq!(
+        validate(mesh).unwrap_err(),
+        ValidationError::NonManifoldEdge {
+            a: lo,
+            b: hi,
+            faces: 3
+        }
+    );
 }
 
 #[test]
@@ -273,16 +442,30 @@ fn validation_error_non_manifold_vertex() {
     // Two disks sharing one boundary vertex: one piece, but pinched.
     let disk = triangle_fan();
     let n = disk.n_vertices();
-    let touching = disk.positions.iter().position(|p| (p.x - 1.0).abs() < 1e-12 && p.y.abs() < 1e-12).unwrap();
+    let touching = disk
+        .positions
+        .iter()
+        .position(|p| (p.x - 1.0).abs() < 1e-12 && p.y.abs() < 1e-12)
+        .unwrap();
     let mut mesh = disk.clone();
-    mesh.positions.extend(disk.positions.iter().map(|p| DVec3::new(2.0 - p.x, p.y, p.z)));
+    mesh.positions.extend(
+        disk.positions
+            .iter()
+            .map(|p| DVec3::new(2.0 - p.x, p.y, p.z)),
+    );
     mesh.faces.extend(disk.faces.iter().map(|f| {
         let g = f.map(|v| if v == touching { touching } else { v + n });
         [g[0], g[2], g[1]]
     }));
     let err = validate(mesh).unwrap_err();
     // The second disk's copy of the shared vertex is now unreferenced and dropped first.
-    assert_eq!(err, ValidationError::NonManifoldVertex { vertex: touching, fans: 2 });
+    assert_eq!(
+        err,
+        ValidationError::NonManifoldVertex {
+            vertex: touching,
+            fans: 2
+        }
+    );
 }
 
 #[test]
@@ -298,12 +481,19 @@ fn validation_error_non_orientable() {
     }
     for i in 0..segments {
         let (a, b) = (2 * i, 2 * i + 1);
-        let (c, d) = if i + 1 < segments { (2 * i + 2, 2 * i + 3) } else { (1, 0) };
+        let (c, d) = if i + 1 < segments {
+            (2 * i + 2, 2 * i + 3)
+        } else {
+            (1, 0)
+        };
         faces.push([a, c, b]);
         faces.push([b, c, d]);
     }
     let err = validate(TriMesh::new(positions, faces)).unwrap_err();
-    assert!(matches!(err, ValidationError::NonOrientable { .. }), "{err}");
+    assert!(
+        matches!(err, ValidationError::NonOrientable { .. }),
+        "{err}"
+    );
 }
 
 #[test]
@@ -317,7 +507,11 @@ fn inconsistent_orientation_is_repaired_towards_the_majority() {
     let valid = validate(broken).unwrap();
     assert_eq!(valid.mesh, mesh);
     assert_eq!(valid.warnings.len(), 1);
-    assert!(valid.warnings[0].starts_with("3 of"), "{}", valid.warnings[0]);
+    assert!(
+        valid.warnings[0].starts_with("3 of"),
+        "{}",
+        valid.warnings[0]
+    );
 }
 
 #[test]
@@ -325,9 +519,17 @@ fn validation_error_several_components() {
     let disk = triangle_fan();
     let n = disk.n_vertices();
     let mut mesh = disk.clone();
-    mesh.positions.extend(disk.positions.iter().map(|p| *p + DVec3::new(5.0, 0.0, 0.0)));
-    mesh.faces.extend(disk.faces.iter().map(|f| f.map(|v| v + n)));
-    assert_eq!(validate(mesh).unwrap_err(), ValidationError::SeveralComponents { components: 2 });
+    mesh.positions.extend(
+        disk.positions
+            .iter()
+            .map(|p| *p + DVec3::new(5.0, 0.0, 0.0)),
+    );
+    mesh.faces
+        .extend(disk.faces.iter().map(|f| f.map(|v| v + n)));
+    assert_eq!(
+        validate(mesh).unwrap_err(),
+        ValidationError::SeveralComponents { components: 2 }
+    );
 }
 
 #[test]
@@ -335,17 +537,36 @@ fn validation_error_unsupported_topologies() {
     let tube = surfaces::cylinder_patch(1.0, std::f64::consts::TAU, 2.0, 8);
     // The generated patch repeats the seam vertices; weld them to close the tube.
     let tube = weld(&tube);
-    assert_eq!(validate(tube).unwrap_err(), ValidationError::UnsupportedTopology { kind: SurfaceKind::Annulus });
+    assert_eq!(
+        validate(tube).unwrap_err(),
+        ValidationError::UnsupportedTopology {
+            kind: SurfaceKind::Annulus
+        }
+    );
 
     let sphere = weld(&surfaces::sphere_cap(1.0, std::f64::consts::FRAC_PI_2, 6));
     let mut closed = sphere.clone();
     let n = sphere.n_vertices();
-    closed.positions.extend(sphere.positions.iter().map(|p| DVec3::new(p.x, p.y, -p.z)));
-    let boundary: Vec<usize> = (0..n).filter(|&v| sphere.positions[v].z.abs() < 1e-9).collect();
+    closed
+        .positions
+        .extend(sphere.positions.iter().map(|p| DVec3::new(p.x, p.y, -p.z)));
+    let boundary: Vec<usize> = (0..n)
+        .filter(|&v| sphere.positions[v].z.abs() < 1e-9)
+        .collect();
     let lower = |v: usize| if boundary.contains(&v) { v } else { v + n };
-    closed.faces.extend(sphere.faces.iter().map(|f| [lower(f[0]), lower(f[2]), lower(f[1])]));
+    closed.faces.extend(
+        sphere
+            .faces
+            .iter()
+            .map(|f| [lower(f[0]), lower(f[2]), lower(f[1])]),
+    );
     let err = validate(closed).unwrap_err();
-    assert_eq!(err, ValidationError::UnsupportedTopology { kind: SurfaceKind::Sphere });
+    assert_eq!(
+        err,
+        ValidationError::UnsupportedTopology {
+            kind: SurfaceKind::Sphere
+        }
+    );
     assert!(err.to_string().contains("not yet supported"), "{err}");
 }
 
@@ -360,7 +581,10 @@ fn weld(mesh: &TriMesh) -> TriMesh {
             positions.len() - 1
         }));
     }
-    TriMesh::new(positions, mesh.faces.iter().map(|f| f.map(|v| map[v])).collect())
+    TriMesh::new(
+        positions,
+        mesh.faces.iter().map(|f| f.map(|v| map[v])).collect(),
+    )
 }
 
 #[test]
@@ -373,7 +597,10 @@ fn unreferenced_vertices_are_dropped_with_a_warning() {
     mesh.positions.push(DVec3::splat(9.0));
     let valid = validate(mesh).unwrap();
     assert_eq!(valid.mesh, triangle_fan());
-    assert_eq!(valid.warnings, vec!["2 vertices not used by any face were dropped".to_string()]);
+    assert_eq!(
+        valid.warnings,
+        vec!["2 vertices not used by any face were dropped".to_string()]
+    );
 }
 
 #[test]
@@ -382,21 +609,59 @@ fn every_error_has_a_distinct_code() {
         ValidationError::NoVertices.code(),
         ValidationError::NoFaces.code(),
         ValidationError::TooManyFaces { faces: 0, limit: 0 }.code(),
-        ValidationError::IndexOutOfRange { face: 0, vertex: 0, vertices: 0 }.code(),
-        ValidationError::NonFiniteCoordinate { vertex: 0, x: 0.0, y: 0.0, z: 0.0 }.code(),
+        ValidationError::IndexOutOfRange {
+            face: 0,
+            vertex: 0,
+            vertices: 0,
+        }
+        .code(),
+        ValidationError::NonFiniteCoordinate {
+            vertex: 0,
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+        }
+        .code(),
         ValidationError::RepeatedVertexInFace { face: 0, vertex: 0 }.code(),
-        ValidationError::ZeroAreaFace { face: 0, area: 0.0, diagonal: 0.0 }.code(),
-        ValidationError::DuplicateFace { first: 0, second: 0 }.code(),
-        ValidationError::NonManifoldEdge { a: 0, b: 0, faces: 0 }.code(),
+        ValidationError::ZeroAreaFace {
+            face: 0,
+            area: 0.0,
+            diagonal: 0.0,
+        }
+        .code(),
+        ValidationError::DuplicateFace {
+            first: 0,
+            second: 0,
+        }
+        .code(),
+        ValidationError::NonManifoldEdge {
+            a: 0,
+            b: 0,
+            faces: 0,
+        }
+        .code(),
         ValidationError::NonManifoldVertex { vertex: 0, fans: 0 }.code(),
         ValidationError::NonOrientable { face: 0 }.code(),
-        ValidationError::InconsistentOrientation { a: 0, b: 0, face_a: 0, face_b: 0 }.code(),
+        ValidationError::InconsistentOrientation {
+            a: 0,
+            b: 0,
+            face_a: 0,
+            face_b: 0,
+        }
+        .code(),
         ValidationError::SeveralComponents { components: 0 }.code(),
-        ValidationError::UnsupportedTopology { kind: SurfaceKind::Sphere }.code(),
+        ValidationError::UnsupportedTopology {
+            kind: SurfaceKind::Sphere,
+        }
+        .code(),
     ];
     let mut sorted = codes.to_vec();
     sorted.sort_unstable();
     sorted.dedup();
     assert_eq!(sorted.len(), codes.len());
-    assert!(codes.iter().all(|c| c.chars().all(|ch| ch.is_ascii_lowercase() || ch == '_')));
+    assert!(
+        codes
+            .iter()
+            .all(|c| c.chars().all(|ch| ch.is_ascii_lowercase() || ch == '_'))
+    );
 }

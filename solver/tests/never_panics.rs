@@ -11,7 +11,13 @@ use solver::mesh::TriMesh;
 use solver::surfaces;
 use solver::validate::{ValidationLimits, valid_mesh_from_bytes, validated_mesh};
 
-const FORMATS: [MeshFormat; 5] = [MeshFormat::Obj, MeshFormat::Stl, MeshFormat::Ply, MeshFormat::Gltf, MeshFormat::Glb];
+const FORMATS: [MeshFormat; 5] = [
+    MeshFormat::Obj,
+    MeshFormat::Stl,
+    MeshFormat::Ply,
+    MeshFormat::Gltf,
+    MeshFormat::Glb,
+];
 
 /// Feeds the bytes to detection, every reader, validation and the combined entry point.
 /// Reaching the end is the property: a panic fails the test.
@@ -20,7 +26,10 @@ fn exercise(bytes: &[u8]) {
     for format in FORMATS {
         match read_mesh(bytes, format) {
             Ok(raw) => match validated_mesh(raw, &limits) {
-                Ok(valid) => assert_eq!(valid.topology.n_vertices_referenced, valid.mesh.n_vertices()),
+                Ok(valid) => assert_eq!(
+                    valid.topology.n_vertices_referenced,
+                    valid.mesh.n_vertices()
+                ),
                 Err(e) => assert!(!e.code().is_empty() && !e.to_string().is_empty()),
             },
             Err(e) => assert!(!e.code().is_empty() && !e.to_string().is_empty()),
@@ -54,23 +63,52 @@ fn seed_files() -> Vec<Vec<u8>> {
 
 #[derive(Clone, Debug)]
 enum Mutation {
-    Flip { at: usize, value: u8 },
-    Truncate { at: usize },
-    Insert { at: usize, garbage: Vec<u8> },
+    Flip {
+        at: usize,
+        value: u8,
+    },
+    Truncate {
+        at: usize,
+    },
+    Insert {
+        at: usize,
+        garbage: Vec<u8>,
+    },
     /// Replaces a run of digits with a huge number (header counts, indices, lengths).
-    HugeNumber { nth: usize, digits: &'static str },
+    HugeNumber {
+        nth: usize,
+        digits: &'static str,
+    },
     /// Overwrites four bytes with a little-endian u32 (binary counts and lengths).
-    Word { at: usize, value: u32 },
+    Word {
+        at: usize,
+        value: u32,
+    },
 }
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     prop_oneof![
         (any::<usize>(), any::<u8>()).prop_map(|(at, value)| Mutation::Flip { at, value }),
         any::<usize>().prop_map(|at| Mutation::Truncate { at }),
-        (any::<usize>(), prop::collection::vec(any::<u8>(), 1..16)).prop_map(|(at, garbage)| Mutation::Insert { at, garbage }),
-        (any::<usize>(), prop::sample::select(vec!["1000000000000", "18446744073709551615", "4294967295", "-1", "0", "99999999999999999999999"]))
+        (any::<usize>(), prop::collection::vec(any::<u8>(), 1..16))
+            .prop_map(|(at, garbage)| Mutation::Insert { at, garbage }),
+        (
+            any::<usize>(),
+            prop::sample::select(vec![
+                "1000000000000",
+                "18446744073709551615",
+                "4294967295",
+                "-1",
+                "0",
+                "99999999999999999999999"
+            ])
+        )
             .prop_map(|(nth, digits)| Mutation::HugeNumber { nth, digits }),
-        (any::<usize>(), prop::sample::select(vec![0u32, 1, 0x7fff_ffff, u32::MAX, 12, 84])).prop_map(|(at, value)| Mutation::Word { at, value }),
+        (
+            any::<usize>(),
+            prop::sample::select(vec![0u32, 1, 0x7fff_ffff, u32::MAX, 12, 84])
+        )
+            .prop_map(|(at, value)| Mutation::Word { at, value }),
     ]
 }
 
@@ -170,13 +208,22 @@ proptest! {
 fn absurd_header_counts_are_refused_quickly() {
     let ply = b"ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\nproperty float x\nproperty float y\n\
 property float z\nelement face 1000000000000\nproperty list uint uint vertex_indices\nend_header\n";
-    assert_eq!(read_mesh(ply, MeshFormat::Ply).unwrap_err().code(), "truncated_file");
+    assert_eq!(
+        read_mesh(ply, MeshFormat::Ply).unwrap_err().code(),
+        "truncated_file"
+    );
     let ply = b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
 element face 1\nproperty list uint uint vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n4294967295 0 1 2\n";
-    assert_eq!(read_mesh(ply, MeshFormat::Ply).unwrap_err().code(), "truncated_file");
+    assert_eq!(
+        read_mesh(ply, MeshFormat::Ply).unwrap_err().code(),
+        "truncated_file"
+    );
     let mut stl = vec![0u8; 80];
     stl.extend(u32::MAX.to_le_bytes());
-    assert_eq!(read_mesh(&stl, MeshFormat::Stl).unwrap_err().code(), "truncated_file");
+    assert_eq!(
+        read_mesh(&stl, MeshFormat::Stl).unwrap_err().code(),
+        "truncated_file"
+    );
 }
 
 /// Inputs found by fuzzing (cargo fuzz, `fuzz/`), kept as regression tests.

@@ -12,14 +12,17 @@ use ::gltf::mesh::{Mode, Semantic};
 use glam::DVec3;
 
 fn bad(reason: impl Into<String>) -> ReadError {
-    ReadError::BadGltf { reason: reason.into() }
+    ReadError::BadGltf {
+        reason: reason.into(),
+    }
 }
 
 pub(crate) fn read_gltf(bytes: &[u8]) -> Result<RawMesh, ReadError> {
     let gltf = ::gltf::Gltf::from_slice(bytes).map_err(|e| match e {
-        ::gltf::Error::Binary(_) if bytes.len() < 12 => {
-            ReadError::Truncated { format: "GLB", detail: "shorter than the 12-byte header".into() }
-        }
+        ::gltf::Error::Binary(_) if bytes.len() < 12 => ReadError::Truncated {
+            format: "GLB",
+            detail: "shorter than the 12-byte header".into(),
+        },
         other => bad(other.to_string()),
     })?;
     let document = &gltf.document;
@@ -32,7 +35,8 @@ pub(crate) fn read_gltf(bytes: &[u8]) -> Result<RawMesh, ReadError> {
             return Err(ReadError::ExternalBuffer { uri: shown });
         }
     }
-    let buffers = ::gltf::import_buffers(document, None, gltf.blob.clone()).map_err(|e| bad(e.to_string()))?;
+    let buffers = ::gltf::import_buffers(document, None, gltf.blob.clone())
+        .map_err(|e| bad(e.to_string()))?;
 
     let mut meshes = document.meshes();
     let mesh = meshes.next().ok_or(ReadError::NoMesh)?;
@@ -44,25 +48,41 @@ pub(crate) fn read_gltf(bytes: &[u8]) -> Result<RawMesh, ReadError> {
         warnings.push(format!("only the first primitive of the first mesh was read; {others} other primitives were ignored"));
     }
     if primitive.mode() != Mode::Triangles {
-        return Err(ReadError::UnsupportedPrimitiveMode { mode: format!("{:?}", primitive.mode()) });
+        return Err(ReadError::UnsupportedPrimitiveMode {
+            mode: format!("{:?}", primitive.mode()),
+        });
     }
-    let position_accessor = primitive.get(&Semantic::Positions).ok_or_else(|| bad("the primitive has no POSITION attribute"))?;
-    if position_accessor.data_type() != DataType::F32 || position_accessor.dimensions() != Dimensions::Vec3 {
+    let position_accessor = primitive
+        .get(&Semantic::Positions)
+        .ok_or_else(|| bad("the primitive has no POSITION attribute"))?;
+    if position_accessor.data_type() != DataType::F32
+        || position_accessor.dimensions() != Dimensions::Vec3
+    {
         return Err(bad("POSITION must be a VEC3 of 32-bit floats"));
     }
     let mut positions = Vec::new();
     accessor_elements(&position_accessor, &buffers, 12, |e| {
-        let f = |k: usize| e.get(4 * k..4 * k + 4).and_then(|w| w.try_into().ok()).map_or(0.0, f32::from_le_bytes);
+        let f = |k: usize| {
+            e.get(4 * k..4 * k + 4)
+                .and_then(|w| w.try_into().ok())
+                .map_or(0.0, f32::from_le_bytes)
+        };
         positions.push(DVec3::new(f(0) as f64, f(1) as f64, f(2) as f64));
     })?;
 
     let Some(index_accessor) = primitive.indices() else {
         // Without indices every three positions form a triangle: a soup, welded like STL.
         if positions.len() % 3 != 0 {
-            return Err(bad(format!("{} positions without indices is not a whole number of triangles", positions.len())));
+            return Err(bad(format!(
+                "{} positions without indices is not a whole number of triangles",
+                positions.len()
+            )));
         }
         let (positions, faces) = welded(&positions);
-        return Ok(RawMesh { mesh: TriMesh::new(positions, faces), warnings });
+        return Ok(RawMesh {
+            mesh: TriMesh::new(positions, faces),
+            warnings,
+        });
     };
     if index_accessor.dimensions() != Dimensions::Scalar {
         return Err(bad("indices must be scalars"));
@@ -71,7 +91,11 @@ pub(crate) fn read_gltf(bytes: &[u8]) -> Result<RawMesh, ReadError> {
         DataType::U8 => 1,
         DataType::U16 => 2,
         DataType::U32 => 4,
-        other => return Err(bad(format!("indices must be unsigned integers, not {other:?}"))),
+        other => {
+            return Err(bad(format!(
+                "indices must be unsigned integers, not {other:?}"
+            )));
+        }
     };
     let mut indices = Vec::new();
     accessor_elements(&index_accessor, &buffers, size, |e| {
@@ -80,18 +104,28 @@ pub(crate) fn read_gltf(bytes: &[u8]) -> Result<RawMesh, ReadError> {
         indices.push(u32::from_le_bytes(word) as usize);
     })?;
     if indices.len() % 3 != 0 {
-        return Err(bad(format!("{} indices is not a whole number of triangles", indices.len())));
+        return Err(bad(format!(
+            "{} indices is not a whole number of triangles",
+            indices.len()
+        )));
     }
     let n = positions.len();
     let mut faces = Vec::with_capacity(indices.len() / 3);
     for (f, tri) in indices.chunks_exact(3).enumerate() {
         let face = [tri[0], tri[1], tri[2]];
         if let Some(&v) = face.iter().find(|&&v| v >= n) {
-            return Err(ReadError::IndexOutOfRange { face: f, vertex: v as i64, vertices: n });
+            return Err(ReadError::IndexOutOfRange {
+                face: f,
+                vertex: v as i64,
+                vertices: n,
+            });
         }
         faces.push(face);
     }
-    Ok(RawMesh { mesh: TriMesh::new(positions, faces), warnings })
+    Ok(RawMesh {
+        mesh: TriMesh::new(positions, faces),
+        warnings,
+    })
 }
 
 /// Calls `element` with the bytes of each element of a dense accessor, after checking that
@@ -103,16 +137,31 @@ fn accessor_elements(
     mut element: impl FnMut(&[u8]),
 ) -> Result<(), ReadError> {
     if accessor.sparse().is_some() {
-        return Err(bad(format!("accessor {} is sparse; sparse accessors are not supported", accessor.index())));
+        return Err(bad(format!(
+            "accessor {} is sparse; sparse accessors are not supported",
+            accessor.index()
+        )));
     }
-    let view = accessor.view().ok_or_else(|| bad(format!("accessor {} has no buffer view", accessor.index())))?;
-    let buffer = buffers.get(view.buffer().index()).ok_or_else(|| bad("a buffer view refers to a missing buffer"))?;
+    let view = accessor
+        .view()
+        .ok_or_else(|| bad(format!("accessor {} has no buffer view", accessor.index())))?;
+    let buffer = buffers
+        .get(view.buffer().index())
+        .ok_or_else(|| bad("a buffer view refers to a missing buffer"))?;
     let stride = view.stride().unwrap_or(element_bytes);
     if stride < element_bytes {
-        return Err(bad(format!("buffer view {} has a stride smaller than its elements", view.index())));
+        return Err(bad(format!(
+            "buffer view {} has a stride smaller than its elements",
+            view.index()
+        )));
     }
     let count = accessor.count();
-    let out_of_range = || bad(format!("accessor {} reaches past the end of its buffer", accessor.index()));
+    let out_of_range = || {
+        bad(format!(
+            "accessor {} reaches past the end of its buffer",
+            accessor.index()
+        ))
+    };
     let view_bytes = view
         .offset()
         .checked_add(view.length())
@@ -126,10 +175,16 @@ fn accessor_elements(
         .and_then(|b| b.checked_add(element_bytes))
         .and_then(|b| b.checked_add(accessor.offset()))
         .ok_or_else(out_of_range)?;
-    let data = view_bytes.get(accessor.offset()..).filter(|_| needed <= view_bytes.len()).ok_or_else(out_of_range)?;
+    let data = view_bytes
+        .get(accessor.offset()..)
+        .filter(|_| needed <= view_bytes.len())
+        .ok_or_else(out_of_range)?;
     for k in 0..count {
         let start = k * stride;
-        element(data.get(start..start + element_bytes).ok_or_else(out_of_range)?);
+        element(
+            data.get(start..start + element_bytes)
+                .ok_or_else(out_of_range)?,
+        );
     }
     Ok(())
 }

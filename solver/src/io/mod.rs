@@ -44,16 +44,25 @@ pub struct RawMesh {
 pub enum ReadError {
     #[error("the file is empty")]
     Empty,
-    #[error("cannot tell the mesh format: {reason}; upload an .obj, .stl, .ply, .gltf or .glb file")]
+    #[error(
+        "cannot tell the mesh format: {reason}; upload an .obj, .stl, .ply, .gltf or .glb file"
+    )]
     UnknownFormat { reason: String },
     #[error("the {format} file is truncated: {detail}")]
-    Truncated { format: &'static str, detail: String },
+    Truncated {
+        format: &'static str,
+        detail: String,
+    },
     #[error("line {line}: '{token}' is not a valid number")]
     BadNumber { line: usize, token: String },
     #[error("line {line}: {reason}")]
     Syntax { line: usize, reason: String },
     #[error("face {face} references vertex {vertex}, but the file has {vertices} vertices")]
-    IndexOutOfRange { face: usize, vertex: i64, vertices: usize },
+    IndexOutOfRange {
+        face: usize,
+        vertex: i64,
+        vertices: usize,
+    },
     #[error("face {face} has {corners} corners; a face needs at least three")]
     TooFewCorners { face: usize, corners: usize },
     #[error("face {face} is a polygon that cannot be triangulated: {reason}")]
@@ -64,7 +73,9 @@ pub enum ReadError {
     BadGltf { reason: String },
     #[error("the glTF file has no mesh with a primitive to read")]
     NoMesh,
-    #[error("the glTF primitive uses mode {mode}; only triangle lists (mode TRIANGLES) are supported")]
+    #[error(
+        "the glTF primitive uses mode {mode}; only triangle lists (mode TRIANGLES) are supported"
+    )]
     UnsupportedPrimitiveMode { mode: String },
     #[error(
         "the glTF file refers to the external buffer '{uri}'; upload a .glb file or a .gltf with the buffers embedded as data URIs"
@@ -105,7 +116,9 @@ impl MeshFormat {
         }
         Self::sniff(bytes).ok_or_else(|| ReadError::UnknownFormat {
             reason: match file_name {
-                Some(name) => format!("'{name}' has no known extension and its content matches no mesh format"),
+                Some(name) => format!(
+                    "'{name}' has no known extension and its content matches no mesh format"
+                ),
                 None => "the content matches no mesh format".to_string(),
             },
         })
@@ -195,7 +208,11 @@ pub(crate) fn welded(corners: &[DVec3]) -> (Vec<DVec3>, Vec<[usize; 3]>) {
         let mut face = [0usize; 3];
         for (slot, p) in face.iter_mut().zip(tri) {
             // Adding 0.0 turns -0.0 into 0.0, so the two zeros weld.
-            let key = [(p.x + 0.0).to_bits(), (p.y + 0.0).to_bits(), (p.z + 0.0).to_bits()];
+            let key = [
+                (p.x + 0.0).to_bits(),
+                (p.y + 0.0).to_bits(),
+                (p.z + 0.0).to_bits(),
+            ];
             *slot = *index_of.entry(key).or_insert_with(|| {
                 positions.push(*p);
                 positions.len() - 1

@@ -12,7 +12,9 @@ use glam::DVec3;
 use std::fmt::Write as _;
 
 /// Keywords that only occur in OBJ files, for content sniffing.
-const KEYWORDS: &[&[u8]] = &[b"v", b"vt", b"vn", b"vp", b"f", b"o", b"g", b"s", b"usemtl", b"mtllib", b"l", b"p"];
+const KEYWORDS: &[&[u8]] = &[
+    b"v", b"vt", b"vn", b"vp", b"f", b"o", b"g", b"s", b"usemtl", b"mtllib", b"l", b"p",
+];
 
 /// True if the first non-comment line starts with an OBJ keyword.
 pub(crate) fn looks_like_obj(bytes: &[u8]) -> bool {
@@ -60,12 +62,19 @@ pub(crate) fn read_obj(bytes: &[u8]) -> Result<RawMesh, ReadError> {
                     if index == 0 {
                         return Err(ReadError::Syntax {
                             line: line_no,
-                            reason: format!("vertex index 0 in '{}'; OBJ indices start at 1", token_text(token)),
+                            reason: format!(
+                                "vertex index 0 in '{}'; OBJ indices start at 1",
+                                token_text(token)
+                            ),
                         });
                     }
                     corners.push(index);
                 }
-                records.push(FaceRecord { line: line_no, start, vertices_before: positions.len() });
+                records.push(FaceRecord {
+                    line: line_no,
+                    start,
+                    vertices_before: positions.len(),
+                });
             }
             b"l" | b"p" => ignored_elements += 1,
             // Texture coordinates, normals, groups, materials and comments carry no geometry we use.
@@ -82,29 +91,44 @@ pub(crate) fn read_obj(bytes: &[u8]) -> Result<RawMesh, ReadError> {
         polygon.clear();
         for &index in corners.get(record.start..end).unwrap_or(&[]) {
             // Positive indices count from 1; negative ones back from the last vertex so far.
-            let resolved = if index > 0 { index - 1 } else { record.vertices_before as i64 + index };
+            let resolved = if index > 0 {
+                index - 1
+            } else {
+                record.vertices_before as i64 + index
+            };
             if resolved < 0 || resolved >= n as i64 {
-                return Err(ReadError::IndexOutOfRange { face: f, vertex: index, vertices: n });
+                return Err(ReadError::IndexOutOfRange {
+                    face: f,
+                    vertex: index,
+                    vertices: n,
+                });
             }
             polygon.push(resolved as usize);
         }
-        triangulate_polygon(&positions, &polygon, f, &mut stats, &mut faces).map_err(|e| match e {
-            ReadError::TooFewCorners { corners, .. } => ReadError::Syntax {
-                line: record.line,
-                reason: format!("a face needs at least three corners, this one has {corners}"),
+        triangulate_polygon(&positions, &polygon, f, &mut stats, &mut faces).map_err(
+            |e| match e {
+                ReadError::TooFewCorners { corners, .. } => ReadError::Syntax {
+                    line: record.line,
+                    reason: format!("a face needs at least three corners, this one has {corners}"),
+                },
+                ReadError::BadPolygon { reason, .. } => ReadError::Syntax {
+                    line: record.line,
+                    reason: format!("the polygon cannot be triangulated: {reason}"),
+                },
+                other => other,
             },
-            ReadError::BadPolygon { reason, .. } => ReadError::Syntax {
-                line: record.line,
-                reason: format!("the polygon cannot be triangulated: {reason}"),
-            },
-            other => other,
-        })?;
+        )?;
     }
     let mut warnings: Vec<String> = polygon_warning(&stats).into_iter().collect();
     if ignored_elements > 0 {
-        warnings.push(format!("{ignored_elements} line and point elements ('l', 'p') were ignored"));
+        warnings.push(format!(
+            "{ignored_elements} line and point elements ('l', 'p') were ignored"
+        ));
     }
-    Ok(RawMesh { mesh: TriMesh::new(positions, faces), warnings })
+    Ok(RawMesh {
+        mesh: TriMesh::new(positions, faces),
+        warnings,
+    })
 }
 
 /// An OBJ file of the given triangles: a header comment, one `v` line per position with
@@ -113,7 +137,12 @@ pub(crate) fn read_obj(bytes: &[u8]) -> Result<RawMesh, ReadError> {
 pub fn obj_bytes(positions: &[DVec3], faces: &[[usize; 3]]) -> Vec<u8> {
     let mut out = String::with_capacity(40 * positions.len() + 20 * faces.len() + 80);
     // Writing to a String cannot fail, so the results of `writeln!` are ignored.
-    let _ = writeln!(out, "# auxetic: {} vertices, {} faces", positions.len(), faces.len());
+    let _ = writeln!(
+        out,
+        "# auxetic: {} vertices, {} faces",
+        positions.len(),
+        faces.len()
+    );
     for p in positions {
         let _ = writeln!(out, "v {:?} {:?} {:?}", p.x, p.y, p.z);
     }
@@ -138,18 +167,38 @@ mod tests {
 
     #[test]
     fn reports_line_numbers_and_indices() {
-        assert_eq!(read_obj(b"v 0 0 0\nv 1 x 0\n"), Err(ReadError::BadNumber { line: 2, token: "x".into() }));
+        assert_eq!(
+            read_obj(b"v 0 0 0\nv 1 x 0\n"),
+            Err(ReadError::BadNumber {
+                line: 2,
+                token: "x".into()
+            })
+        );
         assert_eq!(
             read_obj(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"),
-            Err(ReadError::IndexOutOfRange { face: 0, vertex: 9, vertices: 3 })
+            Err(ReadError::IndexOutOfRange {
+                face: 0,
+                vertex: 9,
+                vertices: 3
+            })
         );
-        assert!(matches!(read_obj(b"v 0 0 0\nf 1 1\n"), Err(ReadError::Syntax { line: 2, .. })));
-        assert!(matches!(read_obj(b"v 0 0\n"), Err(ReadError::Syntax { line: 1, .. })));
+        assert!(matches!(
+            read_obj(b"v 0 0 0\nf 1 1\n"),
+            Err(ReadError::Syntax { line: 2, .. })
+        ));
+        assert!(matches!(
+            read_obj(b"v 0 0\n"),
+            Err(ReadError::Syntax { line: 1, .. })
+        ));
     }
 
     #[test]
     fn writer_output_reads_back_exactly() {
-        let positions = vec![DVec3::new(0.1, -2.5e-7, 3.0), DVec3::new(1.0 / 3.0, 0.0, -0.0), DVec3::Y];
+        let positions = vec![
+            DVec3::new(0.1, -2.5e-7, 3.0),
+            DVec3::new(1.0 / 3.0, 0.0, -0.0),
+            DVec3::Y,
+        ];
         let faces = vec![[0, 1, 2]];
         let bytes = obj_bytes(&positions, &faces);
         assert!(bytes.starts_with(b"# "));

@@ -88,7 +88,9 @@ struct Header {
 }
 
 fn bad_header(reason: impl Into<String>) -> ReadError {
-    ReadError::BadPlyHeader { reason: reason.into() }
+    ReadError::BadPlyHeader {
+        reason: reason.into(),
+    }
 }
 
 fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
@@ -99,12 +101,16 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
     loop {
         let rest = bytes.get(pos..).unwrap_or(&[]);
         let Some(len) = rest.iter().position(|&b| b == b'\n') else {
-            return Err(ReadError::Truncated { format: "PLY", detail: "the header has no 'end_header' line".into() });
+            return Err(ReadError::Truncated {
+                format: "PLY",
+                detail: "the header has no 'end_header' line".into(),
+            });
         };
         let raw_line = &rest[..len];
         pos += len + 1;
         line_no += 1;
-        let line = String::from_utf8_lossy(raw_line.strip_suffix(b"\r").unwrap_or(raw_line)).into_owned();
+        let line =
+            String::from_utf8_lossy(raw_line.strip_suffix(b"\r").unwrap_or(raw_line)).into_owned();
         let words: Vec<&str> = line.split_ascii_whitespace().collect();
         match words.as_slice() {
             [] => {}
@@ -120,33 +126,62 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
             }
             ["comment", ..] | ["obj_info", ..] => {}
             ["element", name, count] => {
-                let count = count
-                    .parse::<u64>()
-                    .map_err(|_| bad_header(format!("element '{name}' has the invalid count '{count}'")))?;
-                elements.push(Element { name: name.to_string(), count, properties: Vec::new() });
+                let count = count.parse::<u64>().map_err(|_| {
+                    bad_header(format!("element '{name}' has the invalid count '{count}'"))
+                })?;
+                elements.push(Element {
+                    name: name.to_string(),
+                    count,
+                    properties: Vec::new(),
+                });
             }
             ["property", "list", count, item, name] => {
                 let (Some(count), Some(item)) = (Scalar::parse(count), Scalar::parse(item)) else {
-                    return Err(bad_header(format!("property list '{name}' has an unknown type")));
+                    return Err(bad_header(format!(
+                        "property list '{name}' has an unknown type"
+                    )));
                 };
                 if count.is_float() {
-                    return Err(bad_header(format!("property list '{name}' has a floating-point count type")));
+                    return Err(bad_header(format!(
+                        "property list '{name}' has a floating-point count type"
+                    )));
                 }
-                let element = elements.last_mut().ok_or_else(|| bad_header("a property comes before any element"))?;
-                element.properties.push(Property { name: name.to_string(), kind: PropertyKind::List { count, item } });
+                let element = elements
+                    .last_mut()
+                    .ok_or_else(|| bad_header("a property comes before any element"))?;
+                element.properties.push(Property {
+                    name: name.to_string(),
+                    kind: PropertyKind::List { count, item },
+                });
             }
             ["property", kind, name] => {
-                let kind = Scalar::parse(kind)
-                    .ok_or_else(|| bad_header(format!("property '{name}' has the unknown type '{kind}'")))?;
-                let element = elements.last_mut().ok_or_else(|| bad_header("a property comes before any element"))?;
-                element.properties.push(Property { name: name.to_string(), kind: PropertyKind::Scalar(kind) });
+                let kind = Scalar::parse(kind).ok_or_else(|| {
+                    bad_header(format!("property '{name}' has the unknown type '{kind}'"))
+                })?;
+                let element = elements
+                    .last_mut()
+                    .ok_or_else(|| bad_header("a property comes before any element"))?;
+                element.properties.push(Property {
+                    name: name.to_string(),
+                    kind: PropertyKind::Scalar(kind),
+                });
             }
             ["end_header"] => break,
-            _ => return Err(bad_header(format!("line {line_no} is not a header line: '{}'", token_text(raw_line)))),
+            _ => {
+                return Err(bad_header(format!(
+                    "line {line_no} is not a header line: '{}'",
+                    token_text(raw_line)
+                )));
+            }
         }
     }
     let encoding = encoding.ok_or_else(|| bad_header("the 'format' line is missing"))?;
-    Ok(Header { encoding, elements, body_start: pos, lines: line_no })
+    Ok(Header {
+        encoding,
+        elements,
+        body_start: pos,
+        lines: line_no,
+    })
 }
 
 /// Reads the scalar values of the body one at a time, in either encoding.
@@ -164,7 +199,10 @@ impl Body<'_> {
     }
 
     fn truncated(&self) -> ReadError {
-        ReadError::Truncated { format: "PLY", detail: "the data ends before every element the header announces".into() }
+        ReadError::Truncated {
+            format: "PLY",
+            detail: "the data ends before every element the header announces".into(),
+        }
     }
 
     fn value(&mut self, kind: Scalar) -> Result<f64, ReadError> {
@@ -176,7 +214,10 @@ impl Body<'_> {
 
     fn binary_value(&mut self, kind: Scalar) -> Result<f64, ReadError> {
         let n = kind.bytes();
-        let slice = self.bytes.get(self.pos..self.pos + n).ok_or_else(|| self.truncated())?;
+        let slice = self
+            .bytes
+            .get(self.pos..self.pos + n)
+            .ok_or_else(|| self.truncated())?;
         self.pos += n;
         let mut word = [0u8; 8];
         word[..n].copy_from_slice(slice);
@@ -207,7 +248,11 @@ impl Body<'_> {
             self.pos += 1;
         }
         let start = self.pos;
-        while self.bytes.get(self.pos).is_some_and(|b| !b.is_ascii_whitespace()) {
+        while self
+            .bytes
+            .get(self.pos)
+            .is_some_and(|b| !b.is_ascii_whitespace())
+        {
             self.pos += 1;
         }
         let token = self.bytes.get(start..self.pos).unwrap_or(&[]);
@@ -225,7 +270,10 @@ impl Body<'_> {
     fn list_len(&mut self, kind: Scalar) -> Result<usize, ReadError> {
         let n = self.value(kind)?;
         if n < 0.0 {
-            return Err(ReadError::Syntax { line: self.line, reason: format!("negative list length {n}") });
+            return Err(ReadError::Syntax {
+                line: self.line,
+                reason: format!("negative list length {n}"),
+            });
         }
         Ok(n as usize)
     }
@@ -233,7 +281,12 @@ impl Body<'_> {
 
 pub(crate) fn read_ply(bytes: &[u8]) -> Result<RawMesh, ReadError> {
     let header = parse_header(bytes)?;
-    let mut body = Body { bytes, pos: header.body_start, encoding: header.encoding, line: header.lines + 1 };
+    let mut body = Body {
+        bytes,
+        pos: header.body_start,
+        encoding: header.encoding,
+        line: header.lines + 1,
+    };
     let mut positions: Vec<DVec3> = Vec::new();
     let mut corners: Vec<f64> = Vec::new();
     let mut face_starts: Vec<usize> = Vec::new();
@@ -271,10 +324,15 @@ pub(crate) fn read_ply(bytes: &[u8]) -> Result<RawMesh, ReadError> {
         match element.name.as_str() {
             "vertex" => {
                 let axis = |name: &str| {
-                    element.properties.iter().position(|p| p.name == name && matches!(p.kind, PropertyKind::Scalar(_)))
+                    element
+                        .properties
+                        .iter()
+                        .position(|p| p.name == name && matches!(p.kind, PropertyKind::Scalar(_)))
                 };
                 let (Some(ix), Some(iy), Some(iz)) = (axis("x"), axis("y"), axis("z")) else {
-                    return Err(bad_header("the vertex element needs scalar properties x, y and z"));
+                    return Err(bad_header(
+                        "the vertex element needs scalar properties x, y and z",
+                    ));
                 };
                 positions.reserve(count);
                 for _ in 0..count {
@@ -294,9 +352,12 @@ pub(crate) fn read_ply(bytes: &[u8]) -> Result<RawMesh, ReadError> {
             }
             "face" => {
                 let Some(list) = element.properties.iter().position(|p| {
-                    matches!(p.kind, PropertyKind::List { .. }) && (p.name == "vertex_indices" || p.name == "vertex_index")
+                    matches!(p.kind, PropertyKind::List { .. })
+                        && (p.name == "vertex_indices" || p.name == "vertex_index")
                 }) else {
-                    return Err(bad_header("the face element needs a list property 'vertex_indices'"));
+                    return Err(bad_header(
+                        "the face element needs a list property 'vertex_indices'",
+                    ));
                 };
                 face_starts.reserve(count);
                 for _ in 0..count {
@@ -330,7 +391,11 @@ pub(crate) fn read_ply(bytes: &[u8]) -> Result<RawMesh, ReadError> {
         polygon.clear();
         for &value in corners.get(start..end).unwrap_or(&[]) {
             if value.fract() != 0.0 || value < 0.0 || value >= n as f64 {
-                return Err(ReadError::IndexOutOfRange { face: f, vertex: value as i64, vertices: n });
+                return Err(ReadError::IndexOutOfRange {
+                    face: f,
+                    vertex: value as i64,
+                    vertices: n,
+                });
             }
             polygon.push(value as usize);
         }
@@ -340,15 +405,25 @@ pub(crate) fn read_ply(bytes: &[u8]) -> Result<RawMesh, ReadError> {
     if !skipped.is_empty() {
         warnings.push(format!("PLY elements ignored: {}", skipped.join(", ")));
     }
-    Ok(RawMesh { mesh: TriMesh::new(positions, faces), warnings })
+    Ok(RawMesh {
+        mesh: TriMesh::new(positions, faces),
+        warnings,
+    })
 }
 
 /// Reads one property; a scalar's value, or each list item, is passed to `item` (a scalar
 /// is returned as well so callers can pick coordinates).
-fn read_property(body: &mut Body, kind: PropertyKind, mut item: impl FnMut(f64)) -> Result<f64, ReadError> {
+fn read_property(
+    body: &mut Body,
+    kind: PropertyKind,
+    mut item: impl FnMut(f64),
+) -> Result<f64, ReadError> {
     match kind {
         PropertyKind::Scalar(s) => body.value(s),
-        PropertyKind::List { count, item: item_kind } => {
+        PropertyKind::List {
+            count,
+            item: item_kind,
+        } => {
             let n = body.list_len(count)?;
             // Every item consumes input, so a bogus length fails once the data runs out.
             for _ in 0..n {
@@ -386,13 +461,32 @@ property float z\nelement nothing 1000000000000000\nend_header\n0 0 0\n";
 
     #[test]
     fn bad_headers_and_indices_are_reported() {
-        assert!(matches!(read_ply(b"ply\nformat ascii 1.0\nproperty float x\nend_header\n"), Err(ReadError::BadPlyHeader { .. })));
-        assert!(matches!(read_ply(b"ply\nformat ascii 1.0\nelement vertex 1\n"), Err(ReadError::Truncated { .. })));
+        assert!(matches!(
+            read_ply(b"ply\nformat ascii 1.0\nproperty float x\nend_header\n"),
+            Err(ReadError::BadPlyHeader { .. })
+        ));
+        assert!(matches!(
+            read_ply(b"ply\nformat ascii 1.0\nelement vertex 1\n"),
+            Err(ReadError::Truncated { .. })
+        ));
         let text = b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
 element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n";
-        assert_eq!(read_ply(text), Err(ReadError::IndexOutOfRange { face: 0, vertex: 3, vertices: 3 }));
+        assert_eq!(
+            read_ply(text),
+            Err(ReadError::IndexOutOfRange {
+                face: 0,
+                vertex: 3,
+                vertices: 3
+            })
+        );
         let text = b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
 end_header\n0 0 0\n1 zz 0\n0 1 0\n";
-        assert_eq!(read_ply(text), Err(ReadError::BadNumber { line: 9, token: "zz".into() }));
+        assert_eq!(
+            read_ply(text),
+            Err(ReadError::BadNumber {
+                line: 9,
+                token: "zz".into()
+            })
+        );
     }
 }

@@ -28,7 +28,12 @@ pub(crate) fn triangulate_polygon(
     out: &mut Vec<[usize; 3]>,
 ) -> Result<(), ReadError> {
     match corners {
-        [] | [_] | [_, _] => return Err(ReadError::TooFewCorners { face, corners: corners.len() }),
+        [] | [_] | [_, _] => {
+            return Err(ReadError::TooFewCorners {
+                face,
+                corners: corners.len(),
+            });
+        }
         &[a, b, c] => {
             out.push([a, b, c]);
             return Ok(());
@@ -39,10 +44,17 @@ pub(crate) fn triangulate_polygon(
     let n = corners.len();
     let centre = (0..n).map(point).sum::<DVec3>() / n as f64;
     // Newell's normal: robust for non-convex and slightly non-planar polygons.
-    let normal: DVec3 = (0..n).map(|i| (point(i) - centre).cross(point((i + 1) % n) - centre)).sum();
-    let size = (0..n).map(|i| (point(i) - centre).length()).fold(0.0, f64::max);
+    let normal: DVec3 = (0..n)
+        .map(|i| (point(i) - centre).cross(point((i + 1) % n) - centre))
+        .sum();
+    let size = (0..n)
+        .map(|i| (point(i) - centre).length())
+        .fold(0.0, f64::max);
     if !(normal.length() > 0.0) || !size.is_finite() {
-        return Err(ReadError::BadPolygon { face, reason: "its corners are collinear or not finite".into() });
+        return Err(ReadError::BadPolygon {
+            face,
+            reason: "its corners are collinear or not finite".into(),
+        });
     }
     let unit = normal.normalize();
     let tolerance = RELATIVE_TOLERANCE * size;
@@ -68,13 +80,19 @@ pub(crate) fn triangulate_polygon(
     // Project onto the polygon's plane, in a frame where the polygon runs counter-clockwise.
     let u = unit.any_orthonormal_vector();
     let v = unit.cross(u);
-    let flat: Vec<DVec2> = (0..n).map(|i| DVec2::new((point(i) - centre).dot(u), (point(i) - centre).dot(v))).collect();
+    let flat: Vec<DVec2> = (0..n)
+        .map(|i| DVec2::new((point(i) - centre).dot(u), (point(i) - centre).dot(v)))
+        .collect();
     let mut remaining: Vec<usize> = (0..n).collect();
     let mut triangles = Vec::with_capacity(n - 2);
     while remaining.len() > 3 {
         let m = remaining.len();
         let ear = (0..m).find(|&k| {
-            let (ia, ib, ic) = (remaining[(k + m - 1) % m], remaining[k], remaining[(k + 1) % m]);
+            let (ia, ib, ic) = (
+                remaining[(k + m - 1) % m],
+                remaining[k],
+                remaining[(k + 1) % m],
+            );
             let (a, b, c) = (flat[ia], flat[ib], flat[ic]);
             (b - a).perp_dot(c - b) > 0.0
                 && remaining
@@ -83,9 +101,16 @@ pub(crate) fn triangulate_polygon(
                     .all(|&j| !inside_or_on_triangle(flat[j], a, b, c))
         });
         let Some(k) = ear else {
-            return Err(ReadError::BadPolygon { face, reason: "it is self-intersecting (no ear to clip)".into() });
+            return Err(ReadError::BadPolygon {
+                face,
+                reason: "it is self-intersecting (no ear to clip)".into(),
+            });
         };
-        triangles.push([remaining[(k + m - 1) % m], remaining[k], remaining[(k + 1) % m]]);
+        triangles.push([
+            remaining[(k + m - 1) % m],
+            remaining[k],
+            remaining[(k + 1) % m],
+        ]);
         remaining.remove(k);
     }
     triangles.push([remaining[0], remaining[1], remaining[2]]);
@@ -106,7 +131,11 @@ mod tests {
     use super::*;
 
     fn area_sum(positions: &[DVec3], tris: &[[usize; 3]]) -> DVec3 {
-        tris.iter().map(|&[a, b, c]| 0.5 * (positions[b] - positions[a]).cross(positions[c] - positions[a])).sum()
+        tris.iter()
+            .map(|&[a, b, c]| {
+                0.5 * (positions[b] - positions[a]).cross(positions[c] - positions[a])
+            })
+            .sum()
     }
 
     #[test]
@@ -116,26 +145,46 @@ mod tests {
         let mut stats = TriangulationStats::default();
         triangulate_polygon(&p, &[0, 1, 2, 3], 0, &mut stats, &mut out).unwrap();
         assert_eq!(out.len(), 2);
-        assert_eq!(stats, TriangulationStats { polygons: 1, fans: 1, ear_clipped: 0 });
+        assert_eq!(
+            stats,
+            TriangulationStats {
+                polygons: 1,
+                fans: 1,
+                ear_clipped: 0
+            }
+        );
         assert!((area_sum(&p, &out) - DVec3::new(0.0, 0.0, 1.0)).length() < 1e-12);
     }
 
     #[test]
     fn non_convex_polygon_is_ear_clipped_with_exact_area() {
         // An L shape of area 3 whose fan from corner 0 would overlap itself.
-        let p: Vec<DVec3> = [(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (1.0, 1.0), (1.0, 2.0), (0.0, 2.0)]
-            .iter()
-            .map(|&(x, y)| DVec3::new(x, y, 0.0))
-            .collect();
+        let p: Vec<DVec3> = [
+            (0.0, 0.0),
+            (2.0, 0.0),
+            (2.0, 1.0),
+            (1.0, 1.0),
+            (1.0, 2.0),
+            (0.0, 2.0),
+        ]
+        .iter()
+        .map(|&(x, y)| DVec3::new(x, y, 0.0))
+        .collect();
         let corners = [3, 4, 5, 0, 1, 2];
         let mut out = Vec::new();
         let mut stats = TriangulationStats::default();
         triangulate_polygon(&p, &corners, 0, &mut stats, &mut out).unwrap();
         assert_eq!(stats.ear_clipped, 1);
         assert_eq!(out.len(), 4);
-        let total: f64 = out.iter().map(|&[a, b, c]| 0.5 * (p[b] - p[a]).cross(p[c] - p[a]).z).sum();
+        let total: f64 = out
+            .iter()
+            .map(|&[a, b, c]| 0.5 * (p[b] - p[a]).cross(p[c] - p[a]).z)
+            .sum();
         assert!((total - 3.0).abs() < 1e-12);
-        assert!(out.iter().all(|&[a, b, c]| (p[b] - p[a]).cross(p[c] - p[a]).z > 0.0));
+        assert!(
+            out.iter()
+                .all(|&[a, b, c]| (p[b] - p[a]).cross(p[c] - p[a]).z > 0.0)
+        );
     }
 
     #[test]
@@ -149,7 +198,10 @@ mod tests {
         ));
         assert!(matches!(
             triangulate_polygon(&p, &[0, 1], 2, &mut stats, &mut out),
-            Err(ReadError::TooFewCorners { face: 2, corners: 2 })
+            Err(ReadError::TooFewCorners {
+                face: 2,
+                corners: 2
+            })
         ));
     }
 }

@@ -15,7 +15,10 @@ const RECORD_BYTES: usize = 50;
 /// True if the length is exactly 84 + 50 n for the n stored after the 80-byte header.
 pub(crate) fn is_binary_stl_size(bytes: &[u8]) -> bool {
     binary_face_count(bytes).is_some_and(|n| {
-        (n as u64).checked_mul(RECORD_BYTES as u64).map(|b| b + HEADER_BYTES as u64 + 4) == Some(bytes.len() as u64)
+        (n as u64)
+            .checked_mul(RECORD_BYTES as u64)
+            .map(|b| b + HEADER_BYTES as u64 + 4)
+            == Some(bytes.len() as u64)
     })
 }
 
@@ -64,14 +67,20 @@ fn read_binary_stl(bytes: &[u8]) -> Result<RawMesh, ReadError> {
             let mut xyz = [0.0; 3];
             for (j, c) in xyz.iter_mut().enumerate() {
                 let at = 12 + 12 * k + 4 * j;
-                let word: [u8; 4] = record.get(at..at + 4).and_then(|w| w.try_into().ok()).unwrap_or([0; 4]);
+                let word: [u8; 4] = record
+                    .get(at..at + 4)
+                    .and_then(|w| w.try_into().ok())
+                    .unwrap_or([0; 4]);
                 *c = f32::from_le_bytes(word) as f64;
             }
             corners.push(DVec3::from_array(xyz));
         }
     }
     let (positions, faces) = welded(&corners);
-    Ok(RawMesh { mesh: TriMesh::new(positions, faces), warnings: Vec::new() })
+    Ok(RawMesh {
+        mesh: TriMesh::new(positions, faces),
+        warnings: Vec::new(),
+    })
 }
 
 /// Reads `solid` / `facet normal` / `outer loop` / 3 `vertex` / `endloop` / `endfacet` /
@@ -87,7 +96,10 @@ fn read_ascii_stl(bytes: &[u8]) -> Result<RawMesh, ReadError> {
         let mut it = tokens(line);
         let Some(keyword) = it.next() else { continue };
         let keyword = keyword.to_ascii_lowercase();
-        let syntax = |reason: &str| ReadError::Syntax { line: line_no, reason: reason.to_string() };
+        let syntax = |reason: &str| ReadError::Syntax {
+            line: line_no,
+            reason: reason.to_string(),
+        };
         match keyword.as_slice() {
             b"solid" => solids += 1,
             b"facet" => {
@@ -104,7 +116,9 @@ fn read_ascii_stl(bytes: &[u8]) -> Result<RawMesh, ReadError> {
                 }
                 let mut xyz = [0.0; 3];
                 for c in &mut xyz {
-                    let token = it.next().ok_or_else(|| syntax("'vertex' needs three coordinates"))?;
+                    let token = it
+                        .next()
+                        .ok_or_else(|| syntax("'vertex' needs three coordinates"))?;
                     *c = parse_f64(token, line_no)?;
                 }
                 facet_corners += 1;
@@ -117,13 +131,20 @@ fn read_ascii_stl(bytes: &[u8]) -> Result<RawMesh, ReadError> {
                 if !in_facet || facet_corners != 3 {
                     return Err(ReadError::Syntax {
                         line: facet_line.max(1),
-                        reason: format!("a facet needs exactly three vertices, this one has {facet_corners}"),
+                        reason: format!(
+                            "a facet needs exactly three vertices, this one has {facet_corners}"
+                        ),
                     });
                 }
                 in_facet = false;
             }
             b"outer" | b"endloop" | b"endsolid" => {}
-            _ => return Err(syntax(&format!("unexpected keyword '{}' in an ascii STL", super::text::token_text(&keyword)))),
+            _ => {
+                return Err(syntax(&format!(
+                    "unexpected keyword '{}' in an ascii STL",
+                    super::text::token_text(&keyword)
+                )));
+            }
         }
     }
     if in_facet {
@@ -133,10 +154,16 @@ fn read_ascii_stl(bytes: &[u8]) -> Result<RawMesh, ReadError> {
         });
     }
     if solids == 0 {
-        return Err(ReadError::Syntax { line: 1, reason: "an ascii STL starts with 'solid'".into() });
+        return Err(ReadError::Syntax {
+            line: 1,
+            reason: "an ascii STL starts with 'solid'".into(),
+        });
     }
     let (positions, faces) = welded(&corners);
-    Ok(RawMesh { mesh: TriMesh::new(positions, faces), warnings: Vec::new() })
+    Ok(RawMesh {
+        mesh: TriMesh::new(positions, faces),
+        warnings: Vec::new(),
+    })
 }
 
 #[cfg(test)]
@@ -158,7 +185,9 @@ facet normal 0 0 1\nouter loop\nvertex 1 0 0\nvertex 1 1 0\nvertex 0 1 0\nendloo
         let mut bytes = b"solid but binary".to_vec();
         bytes.resize(80, b' ');
         bytes.extend(1u32.to_le_bytes());
-        for v in [0.0f32, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+        for v in [
+            0.0f32, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0,
+        ] {
             bytes.extend(v.to_le_bytes());
         }
         bytes.extend([0, 0]);
@@ -172,8 +201,14 @@ facet normal 0 0 1\nouter loop\nvertex 1 0 0\nvertex 1 1 0\nvertex 0 1 0\nendloo
         let mut bytes = vec![0u8; 80];
         bytes.extend(1000u32.to_le_bytes());
         assert!(matches!(read_stl(&bytes), Err(ReadError::Truncated { .. })));
-        assert!(matches!(read_stl(&[1, 2, 3]), Err(ReadError::Truncated { .. })));
+        assert!(matches!(
+            read_stl(&[1, 2, 3]),
+            Err(ReadError::Truncated { .. })
+        ));
         let short = b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nendloop\nendfacet\nendsolid x\n";
-        assert!(matches!(read_stl(short), Err(ReadError::Syntax { line: 2, .. })));
+        assert!(matches!(
+            read_stl(short),
+            Err(ReadError::Syntax { line: 2, .. })
+        ));
     }
 }

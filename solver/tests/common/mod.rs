@@ -9,9 +9,17 @@ pub fn stl_ascii(mesh: &TriMesh) -> Vec<u8> {
     let mut out = String::from("solid test\n");
     for f in 0..mesh.n_faces() {
         let n = mesh.face_normal_scaled(f).normalize_or_zero();
-        let _ = writeln!(out, "  facet normal {:e} {:e} {:e}\n    outer loop", n.x, n.y, n.z);
+        let _ = writeln!(
+            out,
+            "  facet normal {:e} {:e} {:e}\n    outer loop",
+            n.x, n.y, n.z
+        );
         for p in mesh.face_corners(f) {
-            let _ = writeln!(out, "      vertex {:?} {:?} {:?}", p.x as f32, p.y as f32, p.z as f32);
+            let _ = writeln!(
+                out,
+                "      vertex {:?} {:?} {:?}",
+                p.x as f32, p.y as f32, p.z as f32
+            );
         }
         out.push_str("    endloop\n  endfacet\n");
     }
@@ -56,7 +64,11 @@ property uchar red\nelement face {}\nproperty list uchar int vertex_indices\npro
 /// property and an extra element, all to be skipped.
 pub fn ply_binary(mesh: &TriMesh, big_endian: bool, double: bool) -> Vec<u8> {
     let coord = if double { "double" } else { "float" };
-    let order = if big_endian { "binary_big_endian" } else { "binary_little_endian" };
+    let order = if big_endian {
+        "binary_big_endian"
+    } else {
+        "binary_little_endian"
+    };
     let mut out = format!(
         "ply\nformat {order} 1.0\nelement vertex {}\nproperty {coord} x\nproperty short extra\nproperty {coord} y\n\
 property {coord} z\nelement face {}\nproperty list uchar uint vertex_indices\nelement material 1\nproperty list int float values\nend_header\n",
@@ -161,7 +173,10 @@ pub fn glb(mesh: &TriMesh) -> Vec<u8> {
 
 /// A .gltf with the buffer embedded as a base64 data URI.
 pub fn gltf_embedded(mesh: &TriMesh) -> Vec<u8> {
-    let uri = format!("data:application/octet-stream;base64,{}", base64(&gltf_buffer(mesh)));
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64(&gltf_buffer(mesh))
+    );
     serde_json::to_vec(&gltf_parts(mesh, Some(uri)).1).unwrap_or_default()
 }
 
@@ -174,7 +189,11 @@ fn base64(bytes: &[u8]) -> String {
     const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut out = String::new();
     for chunk in bytes.chunks(3) {
-        let b = [chunk[0], *chunk.get(1).unwrap_or(&0), *chunk.get(2).unwrap_or(&0)];
+        let b = [
+            chunk[0],
+            *chunk.get(1).unwrap_or(&0),
+            *chunk.get(2).unwrap_or(&0),
+        ];
         let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
         for k in 0..4 {
             if k <= chunk.len() {
