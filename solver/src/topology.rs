@@ -349,4 +349,21 @@ mod tests {
         );
         assert!(matches!(topology(&fin), Err(TopologyError::NonManifoldEdge { faces: 3, .. })));
     }
+
+    #[test]
+    fn orientation_is_repaired_towards_the_majority_of_each_component() {
+        let mesh = surfaces::flat_disk(1.0, 3);
+        assert_eq!(consistently_oriented(&mesh).unwrap(), Orientation { faces: mesh.faces.clone(), flipped: 0 });
+        let turn = |m: &TriMesh, which: &dyn Fn(usize) -> bool| {
+            TriMesh::new(m.positions.clone(), m.faces.iter().enumerate().map(|(f, &[a, b, c])| if which(f) { [a, c, b] } else { [a, b, c] }).collect())
+        };
+        let few = turn(&mesh, &|f| f % 5 == 2);
+        let fixed = consistently_oriented(&few).unwrap();
+        assert_eq!(fixed.faces, mesh.faces);
+        assert_eq!(fixed.flipped, (0..mesh.n_faces()).filter(|f| f % 5 == 2).count());
+        // With most faces turned, the turned orientation is the majority and wins.
+        let most = turn(&mesh, &|f| f % 5 != 2);
+        assert_eq!(consistently_oriented(&most).unwrap().faces, mesh.flipped().faces);
+        assert!(topology(&TriMesh::new(mesh.positions.clone(), consistently_oriented(&most).unwrap().faces)).is_ok());
+    }
 }
