@@ -151,7 +151,8 @@ pub fn parse_wire_params(json: &[u8]) -> Result<api::DesignParams, ParamError> {
         let path = e.path().to_string();
         let inner = e.into_inner();
         let message = inner.to_string();
-        // serde names an unknown field in its message; put it in the path too.
+        // serde names an unknown field in its message; serde_path_to_error may or may not
+        // have put it at the end of the path already.
         let field = match (
             message
                 .strip_prefix("unknown field `")
@@ -159,6 +160,9 @@ pub fn parse_wire_params(json: &[u8]) -> Result<api::DesignParams, ParamError> {
             path.as_str(),
         ) {
             (Some(name), ".") => name.to_string(),
+            (Some(name), prefix) if prefix == name || prefix.ends_with(&format!(".{name}")) => {
+                prefix.to_string()
+            }
             (Some(name), prefix) => format!("{prefix}.{name}"),
             (None, ".") => "params".to_string(),
             (None, prefix) => prefix.to_string(),
