@@ -44,10 +44,16 @@ for _ in $(seq 1 300); do
 done
 key=$(tr -d '\n' <"$data_dir/initial-api-key")
 
+# positive_data_acceptance is excluded: it expects every schema-valid request to succeed, but
+# a schema cannot say "a page token this server issued", "a reachable webhook URL" or "bytes
+# that form a valid mesh"; those are rejected with 422 problem documents on purpose. Every
+# other check (server errors, schema conformance of responses, status codes, content types,
+# negative data rejection, auth) runs.
 status=0
 schemathesis run "http://127.0.0.1:$port/openapi.json" \
     --url "http://127.0.0.1:$port" \
     --checks all \
+    --exclude-checks positive_data_acceptance \
     --seed "$seed" \
     --max-examples "$max_examples" \
     --generation-database none \

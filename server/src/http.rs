@@ -277,7 +277,14 @@ async fn read_submission(
                 has_mesh = true;
             }
             "params" => {
-                submission.params_json = Some(field.bytes().await.map_err(multipart_error)?)
+                let bytes = field.bytes().await.map_err(multipart_error)?;
+                // JSON `null` (and an empty part) mean "no parameters", as the schema's
+                // nullable `params` says.
+                let text = String::from_utf8_lossy(&bytes);
+                let text = text.trim();
+                if !(text.is_empty() || text == "null") {
+                    submission.params_json = Some(bytes);
+                }
             }
             "webhook_url" => {
                 submission.webhook_url = Some(field.text().await.map_err(multipart_error)?)
@@ -383,18 +390,18 @@ async fn create_job_inner(
     multipart: Result<Multipart, MultipartRejection>,
 ) -> Result<Response, ApiError> {
     let idempotency_key = match headers.get("idempotency-key") {
+        // An empty key is the same as no key; any other header value of up to 255 bytes is a
+        // key (bytes outside visible ASCII are kept, as the lossy UTF-8 of the value).
+        Some(v) if v.as_bytes().iter().all(u8::is_ascii_whitespace) => None,
         Some(v) => {
-            let key = v
-                .to_str()
-                .ok()
-                .map(str::trim)
-                .filter(|k| !k.is_empty() && k.len() <= 255)
+            let key = Some(String::from_utf8_lossy(v.as_bytes()).into_owned())
+                .filter(|k| k.len() <= 255)
                 .ok_or_else(|| {
                     ApiError::field(
                         StatusCode::BAD_REQUEST,
                         "invalid_idempotency_key",
                         "Idempotency-Key",
-                        "the Idempotency-Key must be 1 to 255 visible characters",
+                        "the Idempotency-Key must be at most 255 bytes",
                     )
                 })?;
             Some(key.to_string())
@@ -623,6 +630,7 @@ struct ListQuery {
     /// Only jobs in this state: queued, running, succeeded, failed, cancelled.
     status: Option<String>,
     /// 1 to 100, default 20.
+    #[param(value_type = Option<i64>, minimum = 1, maximum = 100)]
     page_size: Option<String>,
     /// `next_page_token` of the previous page.
     page_token: Option<String>,
@@ -674,7 +682,7 @@ async fn list_jobs(
             )
         })?),
     };
-    let page_size = match query.page_size.as_deref() {
+    let page_size = match query.page_size.as_deref().filter(|s| !s.is_empty()) {
         None => 20,
         Some(s) => s
             .parse::<i64>()

@@ -190,11 +190,12 @@ fn flat_obj_has_the_vertex_order_of_target_obj() {
     assert_eq!(faces(&target), faces(&flat));
     let vertices = |s: &str| s.lines().filter(|l| l.starts_with("v ")).count();
     assert_eq!(vertices(&target), vertices(&flat));
-    assert!(
-        flat.lines()
-            .filter(|l| l.starts_with("v "))
-            .all(|l| l.ends_with(" 0"))
-    );
+    assert!(flat.lines().filter(|l| l.starts_with("v ")).all(|l| {
+        l.split_whitespace()
+            .nth(3)
+            .and_then(|z| z.parse::<f64>().ok())
+            == Some(0.0)
+    }));
 }
 
 #[test]
