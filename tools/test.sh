@@ -30,5 +30,7 @@ status=0
 tools/with-test-services.sh cargo nextest run --workspace --no-fail-fast --profile ci || status=$?
 
 log "schemathesis"
-AUXETIC_BIN="${CARGO_TARGET_DIR:-$root/target}/debug/auxetic" tools/schemathesis.sh || status=$?
+bin="${CARGO_TARGET_DIR:-$root/target}/debug/auxetic"
+[ -x "$bin" ] || cargo build -p server --bin auxetic
+AUXETIC_BIN="$bin" tools/schemathesis.sh || status=$?
 exit $status
