@@ -159,6 +159,23 @@ fn read_input(input: &Path) -> anyhow::Result<(Vec<u8>, Option<String>)> {
     ))
 }
 
+/// The input file's bytes and name and the solver parameters, or `None` (after saying why on
+/// stderr) when the parameters are invalid.
+fn pipeline_input(
+    input: &Path,
+    flags: &ParamFlags,
+    faces_max: usize,
+) -> anyhow::Result<Option<(Vec<u8>, Option<String>, solver::params::DesignParams)>> {
+    let (bytes, name) = read_input(input)?;
+    match crate::params::solver_params(&wire_params(flags)?, faces_max) {
+        Ok(params) => Ok(Some((bytes, name, params))),
+        Err(e) => {
+            eprintln!("auxetic: {e}");
+            Ok(None)
+        }
+    }
+}
+
 /// `auxetic analyze INPUT [--out DIR] [--json]`.
 pub fn analyze(
     input: &Path,
@@ -166,13 +183,8 @@ pub fn analyze(
     flags: &ParamFlags,
     faces_max: usize,
 ) -> anyhow::Result<Exit> {
-    let (bytes, name) = read_input(input)?;
-    let params = match crate::params::solver_params(&wire_params(flags)?, faces_max) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("auxetic: {e}");
-            return Ok(Exit::BadInput);
-        }
+    let Some((bytes, name, params)) = pipeline_input(input, flags, faces_max)? else {
+        return Ok(Exit::BadInput);
     };
     let result = with_progress(flags.json, |m| {
         solver::design::analyze(&bytes, name.as_deref(), &params, m)
@@ -227,13 +239,8 @@ pub fn design(
     flags: &ParamFlags,
     faces_max: usize,
 ) -> anyhow::Result<Exit> {
-    let (bytes, name) = read_input(input)?;
-    let params = match crate::params::solver_params(&wire_params(flags)?, faces_max) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("auxetic: {e}");
-            return Ok(Exit::BadInput);
-        }
+    let Some((bytes, name, params)) = pipeline_input(input, flags, faces_max)? else {
+        return Ok(Exit::BadInput);
     };
     let result = with_progress(flags.json, |m| {
         solver::design::design(&bytes, name.as_deref(), &params, m)
