@@ -11,6 +11,12 @@ fn dome_obj() -> Vec<u8> {
     obj_bytes(&dome.positions, &dome.faces)
 }
 
+/// A file of the shared test meshes, as bytes.
+fn shared_mesh(name: &str) -> Vec<u8> {
+    let path = format!("{}/tests/data/meshes/{name}", env!("CARGO_MANIFEST_DIR"));
+    std::fs::read(&path).unwrap_or_else(|e| panic!("cannot read {path}: {e}"))
+}
+
 fn small_params() -> DesignParams {
     DesignParams {
         triangles_target: 300,
@@ -123,11 +129,7 @@ fn the_same_input_gives_byte_identical_geometry() {
 
 #[test]
 fn the_hemisphere_is_infeasible_with_a_ratio_of_about_two() {
-    let bytes = std::fs::read(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/meshes/hemisphere.obj"
-    ))
-    .unwrap();
+    let bytes = shared_mesh("hemisphere.obj");
     let analysis = analyze(
         &bytes,
         Some("hemisphere.obj"),
@@ -214,11 +216,7 @@ fn bad_input_and_bad_parameters_are_typed_errors() {
     let e = check_input(&dome_obj(), Some("dome.obj"), &params).unwrap_err();
     assert_eq!(e.code(), "invalid_parameters");
     assert!(e.to_string().contains("scale_ratio_max"));
-    let bytes = std::fs::read(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/meshes/punctured-torus.obj"
-    ))
-    .unwrap();
+    let bytes = shared_mesh("punctured-torus.obj");
     let e = check_input(
         &bytes,
         Some("punctured-torus.obj"),
