@@ -8,8 +8,8 @@ use crate::mesh::TriMesh;
 use crate::operators::{
     cotan_laplacian, gaussian_curvature, mean_curvature_signed, mixed_area_mass,
 };
-use crate::orientation::oriented_mesh;
-use crate::params::DesignParams;
+use crate::orientation::{GravityError, hanging_check, oriented_mesh};
+use crate::params::{Deployment, DesignParams};
 use crate::progress::{Cancelled, Monitor, Stage};
 use crate::repair::{RepairError, RepairReport, repaired_surface};
 use crate::topology::{Topology, TopologyError};
@@ -74,6 +74,8 @@ pub enum AnalysisError {
     #[error("the surface could not be re-oriented: {0}")]
     Orientation(#[from] TopologyError),
     #[error(transparent)]
+    Gravity(#[from] GravityError),
+    #[error(transparent)]
     Repair(#[from] RepairError),
     #[error(transparent)]
     Flatten(#[from] FlattenError),
@@ -86,6 +88,8 @@ impl AnalysisError {
     pub fn code(&self) -> &'static str {
         match self {
             AnalysisError::Orientation(_) => "invalid_topology",
+            AnalysisError::Gravity(GravityError::FacesUp { .. }) => "not_hanging",
+            AnalysisError::Gravity(GravityError::NotHeightField { .. }) => "not_a_height_field",
             AnalysisError::Repair(RepairError::Cancelled(_))
             | AnalysisError::Flatten(FlattenError::Cancelled(_))
             | AnalysisError::Cancelled(_) => "cancelled",
@@ -147,6 +151,9 @@ pub fn analysis(
     monitor.check()?;
     monitor.report(Stage::Orient, 0.0, None, None);
     let oriented = oriented_mesh(mesh, topology, params.orientation)?;
+    if params.deployment == Deployment::Gravity {
+        hanging_check(&oriented.mesh)?;
+    }
     monitor.report(Stage::Orient, 1.0, None, None);
     timings.orient_s = clock.elapsed().as_secs_f64();
 

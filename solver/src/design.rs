@@ -8,9 +8,11 @@ use crate::export::{ExportError, FabricationSummary, cut_pattern, deployed_glb_b
 use crate::io::obj_bytes;
 use crate::linkage::linkage_json_bytes;
 use crate::linkage_design::{LinkageDesign, LinkageError, linkage_design};
-use crate::params::{DesignParams, ParamError};
+use crate::orientation::{hanging_check, oriented_mesh};
+use crate::params::{Deployment, DesignParams, ParamError};
 use crate::progress::Stage;
 use crate::progress::{Cancelled, Monitor};
+use crate::simulate::{DEVIATION_MAX, Simulation, SimulationError, simulation};
 use crate::validate::{InputError, ValidMesh, ValidationLimits, valid_mesh_from_bytes};
 use glam::DVec3;
 use std::time::Instant;
@@ -40,6 +42,8 @@ pub enum DesignError {
     Analysis(#[from] AnalysisError),
     #[error(transparent)]
     Linkage(#[from] LinkageError),
+    #[error(transparent)]
+    Simulation(#[from] SimulationError),
     #[error("fabrication output: {0}")]
     Export(#[from] ExportError),
     /// The surface cannot be realised by the linkage; the analysis says why and where.
@@ -59,6 +63,8 @@ impl DesignError {
             DesignError::Infeasible(_) => "infeasible_surface",
             DesignError::Linkage(LinkageError::Cancelled(_)) => "cancelled",
             DesignError::Linkage(_) => "linkage_failed",
+            DesignError::Simulation(SimulationError::Cancelled(_)) => "cancelled",
+            DesignError::Simulation(_) => "simulation_failed",
             DesignError::Export(_) => "fabrication_failed",
             DesignError::Cancelled(_) => "cancelled",
         }
@@ -90,6 +96,13 @@ pub fn check_input(
     params: &DesignParams,
 ) -> Result<InputSummary, DesignError> {
     let valid = valid_input(input, file_name, params)?;
+    if params.deployment == Deployment::Gravity {
+        // Orienting costs about as much as validating; it lets a surface that cannot hang be
+        // refused at submission instead of failing on a worker.
+        let oriented = oriented_mesh(&valid.mesh, &valid.topology, params.orientation)
+            .map_err(AnalysisError::from)?;
+        hanging_check(&oriented.mesh).map_err(AnalysisError::from)?;
+    }
     Ok(InputSummary {
         n_vertices: valid.mesh.n_vertices(),
         n_faces: valid.mesh.n_faces(),
@@ -283,6 +296,18 @@ pub fn design(
     )?;
 
     let clock = Instant::now();
+    let diagonal = analysis.mesh.bbox_diagonal();
+    let surface = SurfaceIndex::new(&analysis.mesh);
+    let simulated = simulation(
+        &linkage.linkage,
+        &surface,
+        diagonal,
+        params.solver.iterations_max_simulation,
+        monitor,
+    )?;
+    let simulate_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
     monitor.report(Stage::Export, 0.0, None, None);
     let target_obj = obj_bytes(&analysis.mesh.positions, &analysis.mesh.faces);
     let linkage_json = linkage_json_bytes(&linkage.linkage);
@@ -291,22 +316,26 @@ pub fn design(
     let pattern_svg = svg_of_pattern(&pattern, &params.fabrication.colours).into_bytes();
     let pattern_dxf = dxf_of_pattern(&pattern, &params.fabrication)?;
     monitor.report(Stage::Export, 0.5, None, None);
-    let surface = SurfaceIndex::new(&analysis.mesh);
     let distances_mm: Vec<f64> = linkage
         .linkage
         .vertices_deployed
         .iter()
         .map(|&p| surface.distance(p))
         .collect();
-    // No simulation frames yet: the animation runs straight from rest to deployed.
-    let deployed_glb = deployed_glb_bytes(&linkage.linkage, &analysis.mesh, &distances_mm, &[])?;
+    let deployed_glb = deployed_glb_bytes(
+        &linkage.linkage,
+        &analysis.mesh,
+        &distances_mm,
+        &simulated.frames,
+    )?;
     let export_s = clock.elapsed().as_secs_f64();
     let report = design_report(
         &analysis,
         &linkage,
+        &simulated,
         &summary_of(&pattern),
         &input_warnings,
-        export_s,
+        [simulate_s, export_s],
     );
     let mut report_bytes = serde_json::to_vec_pretty(&report).unwrap_or_default();
     report_bytes.push(b'\n');
@@ -352,9 +381,10 @@ pub fn design(
 fn design_report(
     analysis: &AnalysisResult,
     linkage: &LinkageDesign,
+    simulated: &Simulation,
     fabrication: &FabricationSummary,
     input_warnings: &[String],
-    export_s: f64,
+    [simulate_s, export_s]: [f64; 2],
 ) -> serde_json::Value {
     let part_one = analysis.to_json();
     let mut warnings: Vec<String> = input_warnings.to_vec();
@@ -372,6 +402,20 @@ fn design_report(
             q.iterations_2d
         ));
     }
+    if !simulated.converged {
+        warnings.push(format!(
+            "the deployment simulation stopped at its step cap ({} steps) before equilibrium; \
+             its figures describe the last step",
+            simulated.steps
+        ));
+    }
+    if simulated.deviation_max > DEVIATION_MAX {
+        warnings.push(format!(
+            "the simulated deployment deviates from the designed shape by {:.5} of the bbox \
+             diagonal (limit {DEVIATION_MAX})",
+            simulated.deviation_max
+        ));
+    }
     let t = &analysis.timings;
     let lt = &linkage.timings;
     serde_json::json!({
@@ -386,12 +430,11 @@ fn design_report(
             "lattice": lt.lattice_s + lt.lift_s,
             "optimize_3d": lt.optimize_3d_s,
             "optimize_2d": lt.optimize_2d_s,
-            "simulate": 0.0,
+            "simulate": simulate_s,
             "export": export_s,
         },
         "quality": q.to_json(),
-        // The deployment simulation is not part of the pipeline yet; `run` says so explicitly.
-        "simulation": { "run": false },
+        "simulation": simulated.to_json(),
         "fabrication": fabrication,
         "input": part_one["input"],
         "orientation": part_one["orientation"],

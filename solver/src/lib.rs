@@ -25,6 +25,7 @@ pub mod progress;
 pub mod projective;
 pub mod repair;
 pub mod rest_2d;
+pub mod simulate;
 pub mod surfaces;
 pub mod topology;
 pub mod validate;

@@ -55,6 +55,51 @@ pub fn oriented_mesh(
     })
 }
 
+/// Why an oriented surface cannot be deployed by gravity: the load pulls along -z, so the
+/// outward side must face down everywhere (a height field over the xy plane, bulging down).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum GravityError {
+    #[error(
+        "gravity deployment needs a surface that hangs below its support, but its outward \
+         (positive mean curvature) side faces up on {up_area_percent:.0}% of its area: turn the mesh \
+         upside down (z -> -z) or use `deployment` = \"inflation\""
+    )]
+    FacesUp { up_area_percent: f64 },
+    #[error(
+        "gravity deployment needs a height field over the xy plane whose outward side faces down \
+         everywhere, but face {face} faces sideways or up (unit normal z = {normal_z:.3})"
+    )]
+    NotHeightField { face: usize, normal_z: f64 },
+}
+
+/// Checks that the oriented surface can hang: every face's outward normal points down.
+pub fn hanging_check(oriented: &TriMesh) -> Result<(), GravityError> {
+    let (mut up, mut total) = (0.0, 0.0);
+    let mut first_bad = None;
+    for f in 0..oriented.n_faces() {
+        let n = oriented.face_normal_scaled(f);
+        let area = 0.5 * n.length();
+        total += area;
+        let normal_z = n.normalize_or_zero().z;
+        if normal_z > 0.0 {
+            up += area;
+        }
+        // A face at most a micro-radian off vertical still projects injectively.
+        if normal_z > -1e-6 && first_bad.is_none() {
+            first_bad = Some((f, normal_z));
+        }
+    }
+    if up > 0.5 * total {
+        return Err(GravityError::FacesUp {
+            up_area_percent: 100.0 * up / total.max(f64::MIN_POSITIVE),
+        });
+    }
+    match first_bad {
+        Some((face, normal_z)) => Err(GravityError::NotHeightField { face, normal_z }),
+        None => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -77,6 +122,37 @@ mod tests {
             turned.topology.boundary_loops,
             topology(&dome).unwrap().boundary_loops
         );
+    }
+
+    #[test]
+    fn only_a_surface_hanging_down_passes_the_gravity_check() {
+        let dome = surfaces::sphere_cap(1.0, 1.0, 5);
+        assert!(matches!(
+            hanging_check(&dome),
+            Err(GravityError::FacesUp { up_area_percent }) if up_area_percent > 99.0
+        ));
+        // Turned upside down by a rotation about x, its outward side faces down.
+        let hanging = TriMesh::new(
+            dome.positions
+                .iter()
+                .map(|p| glam::DVec3::new(p.x, -p.y, -p.z))
+                .collect(),
+            dome.faces.clone(),
+        );
+        assert_eq!(hanging_check(&hanging), Ok(()));
+        // A cap past the equator overhangs: not a height field.
+        let deep = surfaces::sphere_cap(1.0, 2.0, 8);
+        let deep = TriMesh::new(
+            deep.positions
+                .iter()
+                .map(|p| glam::DVec3::new(p.x, -p.y, -p.z))
+                .collect(),
+            deep.faces.clone(),
+        );
+        assert!(matches!(
+            hanging_check(&deep),
+            Err(GravityError::NotHeightField { .. })
+        ));
     }
 
     #[test]

@@ -74,6 +74,16 @@ impl<'a> Monitor<'a> {
         }
     }
 
+    /// The same cancellation flag without reports: for inner solves whose per-iteration
+    /// progress would drown the outer loop's.
+    pub fn quiet(&self) -> Monitor<'a> {
+        fn ignore(_: &Progress) {}
+        Monitor {
+            callback: &ignore,
+            cancel: self.cancel,
+        }
+    }
+
     pub fn report(
         &self,
         stage: Stage,

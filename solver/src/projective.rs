@@ -33,6 +33,9 @@ pub enum Projection {
     Equilateral { normal: DVec3 },
     /// Three vertices form a rotated and translated copy of `reference`, never mirrored (2D only).
     RigidTriangle { reference: [DVec2; 3] },
+    /// Two vertices at distance `length` (2D or 3D): the edge constraint of a rigid triangle
+    /// in the deployment simulation.
+    Distance { length: f64 },
     /// One vertex at a fixed point.
     Closeness { target: DVec3 },
     /// One vertex at its closest point on the solver's surface.
@@ -52,6 +55,7 @@ impl Projection {
             Projection::Closeness { .. } => "closeness",
             Projection::ClosestOnSurface => "closest_on_surface",
             Projection::HingeAngle { .. } => "hinge_angle",
+            Projection::Distance { .. } => "distance",
         }
     }
 
@@ -66,6 +70,7 @@ impl Projection {
     fn arity_ok(&self, k: usize) -> bool {
         match self {
             Projection::Circle => k >= 3,
+            Projection::Distance { .. } => k == 2,
             Projection::Equilateral { .. }
             | Projection::RigidTriangle { .. }
             | Projection::HingeAngle { .. } => k == 3,
@@ -95,6 +100,8 @@ pub enum SolverError {
     },
     #[error("constraint {constraint} has weight {weight}; weights must be positive and finite")]
     Weight { constraint: usize, weight: f64 },
+    #[error("constraint {constraint} asks for distance {length}; it must be finite and >= 0")]
+    Length { constraint: usize, length: f64 },
     #[error("constraint {constraint} ({kind}) is only defined for 2D points")]
     NeedsPlane {
         constraint: usize,
@@ -262,6 +269,14 @@ impl<'s> ProjectiveSolver<'s> {
                     kind: p.name(),
                 });
             }
+            if let Projection::Distance { length } = *p
+                && !(length.is_finite() && length >= 0.0)
+            {
+                return Err(SolverError::Length {
+                    constraint: c,
+                    length,
+                });
+            }
             if surface.is_none() && matches!(p, Projection::ClosestOnSurface) {
                 return Err(SolverError::NoSurface { constraint: c });
             }
@@ -340,8 +355,9 @@ impl<'s> ProjectiveSolver<'s> {
         self.factor_numeric(&a)
     }
 
-    /// Replaces the target of every `Closeness` constraint with the current position of its
-    /// vertex, so closeness acts as a damping term without pulling towards an old guess.
+    /// Replaces the target of every `Closeness` constraint with the position of its vertex in
+    /// `x`: the current positions make closeness a damping term without pulling towards an old
+    /// guess; the inertial prediction makes it the momentum term of projective dynamics.
     pub fn retarget_closeness(&mut self, x: &[f64]) {
         let dim = self.dim;
         for c in 0..self.constraints.len() {
@@ -722,6 +738,21 @@ fn project(
                 residual += (pts[j] - q[j]).length_squared();
                 write(out, j, q[j]);
             }
+        }
+        Projection::Distance { length } => {
+            // Centred endpoints are c and -c; the closest pair at distance `length` keeps the
+            // direction (any direction if the endpoints coincide).
+            let (p0, p1) = (centred(0), centred(1));
+            let d = p1 - p0;
+            let dir = if d.length_squared() > 0.0 {
+                d.normalize()
+            } else {
+                DVec3::X
+            };
+            let q = [-dir * (0.5 * length), dir * (0.5 * length)];
+            residual = (p0 - q[0]).length_squared() + (p1 - q[1]).length_squared();
+            write(out, 0, q[0]);
+            write(out, 1, q[1]);
         }
         Projection::Closeness { .. } | Projection::ClosestOnSurface => {}
     }

@@ -1,5 +1,8 @@
 //! The whole pipeline through `design::design` and `design::analyze` on generated surfaces and the shared meshes.
 
+#[path = "common/gltf_validator.rs"]
+mod gltf_validator;
+
 use solver::design::{DesignError, analyze, check_input, design};
 use solver::io::obj_bytes;
 use solver::params::DesignParams;
@@ -94,7 +97,57 @@ fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
             .unwrap()
             .contains("<g id=\"cut\"")
     );
-    assert_eq!(&artifact(&d, "deployed.glb")[..4], b"glTF");
+    let simulation = &report["simulation"];
+    assert_eq!(simulation["run"], true);
+    assert_eq!(simulation["load"], "inflation");
+    assert_eq!(simulation["converged"], true, "{simulation}");
+    assert!(simulation["deviation_max"].as_f64().unwrap() <= solver::simulate::DEVIATION_MAX);
+    assert!(simulation["frames"].as_u64().unwrap() >= 3);
+    assert!(report["timings_s"]["simulate"].as_f64().unwrap() > 0.0);
+
+    // The GLB is valid and its `deploy` animation runs through the simulation's frames.
+    let glb = artifact(&d, "deployed.glb");
+    gltf_validator::assert_valid(glb, "design_deployed.glb");
+    let gltf = gltf::Gltf::from_slice(glb).unwrap();
+    let deploy = gltf
+        .animations()
+        .find(|a| a.name() == Some("deploy"))
+        .expect("a deploy animation");
+    let keyframes = deploy.channels().next().unwrap().sampler().input().count();
+    let frames = simulation["frames"].as_u64().unwrap() as usize;
+    assert!(
+        keyframes >= frames.min(solver::export::glb::KEYFRAMES_MAX),
+        "{keyframes} keyframes for {frames} frames"
+    );
+}
+
+#[test]
+fn gravity_needs_a_hanging_surface_and_simulates_under_gravity() {
+    let gravity = DesignParams {
+        deployment: solver::params::Deployment::Gravity,
+        ..small_params()
+    };
+    // A dome bulges up: refused before any work, with a stable code.
+    let err = check_input(&dome_obj(), Some("dome.obj"), &gravity).unwrap_err();
+    assert_eq!(err.code(), "not_hanging", "{err}");
+    assert!(err.to_string().contains("upside down"), "{err}");
+    // The same dome turned upside down hangs.
+    let dome = surfaces::paraboloid_dome(60.0, 18.0, 14);
+    let hanging: Vec<glam::DVec3> = dome
+        .positions
+        .iter()
+        .map(|p| glam::DVec3::new(p.x, -p.y, -p.z))
+        .collect();
+    let bytes = obj_bytes(&hanging, &dome.faces);
+    check_input(&bytes, Some("bowl.obj"), &gravity).unwrap();
+    let d = design(&bytes, Some("bowl.obj"), &gravity, &Monitor::silent()).unwrap();
+    let report: serde_json::Value = serde_json::from_slice(artifact(&d, "report.json")).unwrap();
+    let simulation = &report["simulation"];
+    assert_eq!(simulation["load"], "gravity");
+    assert_eq!(simulation["converged"], true, "{simulation}");
+    assert!(simulation["deviation_max"].as_f64().unwrap() <= solver::simulate::DEVIATION_MAX);
+    let linkage: serde_json::Value = serde_json::from_slice(artifact(&d, "linkage.json")).unwrap();
+    assert_eq!(linkage["deployment"], "gravity");
 }
 
 #[test]

@@ -1,5 +1,8 @@
 //! Fabrication artifacts parsed back and compared with the linkage geometry they came from.
 
+#[path = "common/gltf_validator.rs"]
+mod gltf_validator;
+
 use glam::{DVec2, DVec3};
 use solver::export::{
     ExportError, GapKind, cut_pattern, deployed_glb_bytes, fabrication_summary, pattern_dxf_bytes,
@@ -801,44 +804,7 @@ fn glb_reads_back_with_meshes_colours_and_the_deploy_animation() {
 fn glb_passes_the_khronos_validator() {
     let (l, target, distances, frames) = glb_inputs();
     let bytes = deployed_glb_bytes(&l, &target, &distances, &frames).unwrap();
-    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let script = repo.join("tools/gltf-validator/validate.mjs");
-    let package = repo.join("tools/gltf-validator/node_modules/gltf-validator");
-    let node_ok = std::process::Command::new("node")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !node_ok || !package.exists() {
-        let why = format!(
-            "node available: {node_ok}; {} exists: {}",
-            package.display(),
-            package.exists()
-        );
-        if std::env::var_os("CI").is_some() {
-            panic!(
-                "the glTF validator must run in CI ({why}); run `npm ci --prefix tools/gltf-validator`"
-            );
-        }
-        eprintln!(
-            "skipping the Khronos validator ({why}); run `npm ci --prefix tools/gltf-validator` to enable it"
-        );
-        return;
-    }
-    let file = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("deployed.glb");
-    std::fs::write(&file, &bytes).unwrap();
-    let out = std::process::Command::new("node")
-        .arg(&script)
-        .arg(&file)
-        .output()
-        .unwrap();
-    let report = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "validator found errors:\n{report}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let json: serde_json::Value = serde_json::from_str(&report).unwrap();
-    assert_eq!(json["issues"]["numErrors"], 0);
+    gltf_validator::assert_valid(&bytes, "deployed.glb");
 }
 
 #[test]

@@ -76,7 +76,7 @@ property {coord} z\nelement face {}\nproperty list uchar uint vertex_indices\nel
         mesh.n_faces()
     )
     .into_bytes();
-    let mut put = |out: &mut Vec<u8>, bytes: &[u8]| {
+    let put = |out: &mut Vec<u8>, bytes: &[u8]| {
         if big_endian {
             out.extend(bytes.iter().rev());
         } else {
