@@ -24,11 +24,13 @@ pub const DEVIATION_MAX: f64 = 1e-3;
 
 /// Weight of every edge-length constraint; the other weights are relative to it.
 const EDGE_WEIGHT: f64 = 1.0;
-/// Momentum weight m / h^2 of a vertex of average mass, relative to `EDGE_WEIGHT`. Smaller is
-/// a longer time step: fewer steps to equilibrium but harder inner solves. Measured on a 60
+/// Momentum weight m / h^2 of a vertex of average mass, relative to `EDGE_WEIGHT`, for
+/// linkages of up to `INERTIA_VERTICES_REFERENCE` vertices (scaled down beyond). Smaller is a
+/// longer time step: fewer steps to equilibrium but harder inner solves. Measured on a 60
 /// degree cap (600 triangles): 1e-2 needs thousands of steps, 1e-4 and 1e-5 about a hundred,
 /// with the same equilibrium.
 const INERTIA_RATIO: f64 = 1e-4;
+const INERTIA_VERTICES_REFERENCE: f64 = 900.0;
 /// Anchors are the support frame; their closeness weight makes them practically immovable
 /// while keeping the matrix well conditioned.
 const ANCHOR_WEIGHT: f64 = 1e4;
@@ -38,12 +40,15 @@ const DAMPING: f64 = 0.3;
 /// membrane tension T ~ p R / 2, so strain ~ p R / (2 w) with R the bbox diagonal): the
 /// deploy phase moves quickly, the settle phase measures with a nearly inextensible sheet.
 const LOAD_STRAIN_DEPLOY: f64 = 1e-3;
-const LOAD_STRAIN_SETTLE: f64 = 1e-6;
-/// Settle once the mass-weighted RMS step is below this fraction of the bbox diagonal.
-const SETTLE_STEP: f64 = 1e-6;
-/// Equilibrium: the mass-weighted RMS step is below this fraction of the bbox diagonal; the
-/// kinetic energy tolerance below is its square.
-const EQUILIBRIUM_STEP: f64 = 1e-9;
+const LOAD_STRAIN_SETTLE: f64 = 1e-5;
+/// The kinetic energy is measured against the load: the sum of m |v|^2 over the sum of
+/// m |f / m|^2 (the energy of one free step under the load), so it is scale free and its
+/// square root estimates the force imbalance over the load (divided by the damping). The
+/// deploy phase ends below `SETTLE_KINETIC_ENERGY`; equilibrium is below the tolerance,
+/// where the remaining imbalance is about 0.03% of the load. A tolerance of 1e-8 moved the
+/// measured deviation by 3e-5 of the bbox diagonal on a 2000-triangle dome, for 40% more steps.
+const SETTLE_KINETIC_ENERGY: f64 = 1e-4;
+const KINETIC_ENERGY_TOLERANCE: f64 = 1e-6;
 /// Local/global iterations per time step, and their stopping tolerance. Too few (5) let the
 /// kinetic energy fall below its tolerance while the state still creeps, and the reported
 /// equilibrium is then off by several times the true deviation.
@@ -61,7 +66,7 @@ pub struct Simulation {
     /// Time steps run, and local/global iterations over all of them.
     pub steps: usize,
     pub iterations: usize,
-    /// Mass-weighted mean squared step over the bbox diagonal squared, at the last step.
+    /// Kinetic energy of the last step over the energy of one free step under the load.
     pub kinetic_energy_relative: f64,
     pub kinetic_energy_tolerance: f64,
     /// Largest and mean vertex distance between equilibrium and optimised deployed state,
@@ -270,6 +275,10 @@ pub fn simulation(
         return Err(SimulationError::Scale(diagonal));
     }
     monitor.check()?;
+    // The time step grows with the vertex count so that the number of steps to equilibrium
+    // does not: the slowest shape modes span the whole sheet, a number of lattice spacings
+    // that grows with the resolution.
+    let inertia_ratio = INERTIA_RATIO * (INERTIA_VERTICES_REFERENCE / n as f64).min(1.0);
     monitor.report(Stage::Simulate, 0.0, None, None);
     let deployed = &linkage.vertices_deployed;
     let rest = &linkage.vertices_rest;
@@ -297,7 +306,7 @@ pub fn simulation(
     let mass_mean = mass.iter().sum::<f64>() / n.max(1) as f64;
     let momentum: Vec<f64> = mass
         .iter()
-        .map(|m| INERTIA_RATIO * EDGE_WEIGHT * (m / mass_mean).max(1e-6))
+        .map(|m| inertia_ratio * EDGE_WEIGHT * (m / mass_mean).max(1e-6))
         .collect();
 
     let mut cs = ConstraintSet::new();
@@ -363,8 +372,7 @@ pub fn simulation(
         .fold(0.0, f64::max)
         / diagonal;
 
-    let mass_total: f64 = momentum.iter().sum();
-    let ke_tolerance = EQUILIBRIUM_STEP * EQUILIBRIUM_STEP;
+    let ke_tolerance = KINETIC_ENERGY_TOLERANCE;
     let mut q_prev = q.clone();
     let mut s = vec![0.0; 3 * n];
     let mut x = vec![0.0; 3 * n];
@@ -410,7 +418,11 @@ pub fn simulation(
         let report = solver.solve(&mut x, &inner, &quiet)?;
         iterations += report.iterations;
         let mut ke = 0.0;
+        let mut free = 0.0;
         for v in 0..n {
+            if !is_anchor[v] {
+                free += forces[v].length_squared() / momentum[v];
+            }
             let d = DVec3::new(
                 x[3 * v] - q[3 * v],
                 x[3 * v + 1] - q[3 * v + 1],
@@ -418,7 +430,7 @@ pub fn simulation(
             );
             ke += momentum[v] * d.length_squared();
         }
-        ke_relative = ke / (mass_total * diagonal * diagonal);
+        ke_relative = ke / free.max(f64::MIN_POSITIVE);
         std::mem::swap(&mut q_prev, &mut q);
         q.copy_from_slice(&x);
         steps = step;
@@ -429,7 +441,7 @@ pub fn simulation(
             Some(step),
             Some(ke_relative),
         );
-        if !settling && ke_relative < SETTLE_STEP * SETTLE_STEP && step > 1 {
+        if !settling && ke_relative < SETTLE_KINETIC_ENERGY && step > 1 {
             settling = true;
         } else if settling && ke_relative < ke_tolerance {
             converged = true;
