@@ -1,8 +1,9 @@
 //! Closest points on a triangle mesh through an R-tree of its triangles (the surface term of the linkage optimisation).
 
 use crate::mesh::TriMesh;
-use glam::DVec3;
+use glam::{DVec3, IVec3};
 use rstar::{AABB, PointDistance, RTree, RTreeObject};
+use rustc_hash::FxHashMap;
 
 /// One mesh triangle as an R-tree entry: its corners and its face index.
 #[derive(Clone, Debug)]
@@ -53,13 +54,129 @@ pub struct SurfaceIndex {
     tree: RTree<IndexedTriangle>,
     /// Corners of every face (degenerate placeholders for faces that were skipped).
     corners: Vec<[DVec3; 3]>,
+    /// A hashed uniform grid for the small boxes of hinted queries (none for meshes whose
+    /// faces are too uneven in size for one cell size).
+    grid: Option<FaceGrid>,
+}
+
+/// Most cells a hinted query visits in the grid before it asks the R-tree instead.
+const GRID_QUERY_CELLS_MAX: i64 = 27;
+
+/// Faces bucketed by the cubic cells their bounding boxes meet: the hinted queries of the
+/// linkage optimisation ask for boxes far smaller than a face, and a few hash look-ups
+/// answer them several times faster than a descent of the R-tree.
+struct FaceGrid {
+    origin: DVec3,
+    cell_inverse: f64,
+    /// Range of `faces` for every occupied cell.
+    cells: FxHashMap<IVec3, (u32, u32)>,
+    faces: Vec<u32>,
+}
+
+impl FaceGrid {
+    /// Cells as large as the mean face bounding box, so a face meets a few cells; `None` when
+    /// the faces would fill more than `16` cells each on average (very uneven face sizes) or
+    /// the mesh is too large for 32-bit face numbers.
+    fn new(corners: &[[DVec3; 3]]) -> Option<Self> {
+        let valid = || {
+            corners
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| c.iter().all(|v| v.is_finite()))
+        };
+        let n_valid = valid().count();
+        if n_valid == 0 || corners.len() >= u32::MAX as usize {
+            return None;
+        }
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        let mut extent_sum = 0.0;
+        for (_, &[a, b, c]) in valid() {
+            let (l, h) = (a.min(b).min(c), a.max(b).max(c));
+            lo = lo.min(l);
+            hi = hi.max(h);
+            extent_sum += (h - l).max_element();
+        }
+        let cell = extent_sum / n_valid as f64;
+        if !(cell.is_finite() && cell > 0.0) {
+            return None;
+        }
+        let cell_inverse = 1.0 / cell;
+        // Cell coordinates must fit i32 comfortably.
+        if ((hi - lo).max_element() * cell_inverse) > 1e6 {
+            return None;
+        }
+        let to_cell = |p: DVec3| ((p - lo) * cell_inverse).floor().as_ivec3();
+        let mut entries: Vec<(IVec3, u32)> = Vec::new();
+        for (f, &[a, b, c]) in valid() {
+            let (l, h) = (to_cell(a.min(b).min(c)), to_cell(a.max(b).max(c)));
+            let count = (h - l + IVec3::ONE).as_i64vec3();
+            if count.x * count.y * count.z > 64 {
+                return None;
+            }
+            for z in l.z..=h.z {
+                for y in l.y..=h.y {
+                    for x in l.x..=h.x {
+                        entries.push((IVec3::new(x, y, z), f as u32));
+                    }
+                }
+            }
+            if entries.len() > 16 * n_valid + 1024 {
+                return None;
+            }
+        }
+        entries.sort_unstable_by_key(|&(k, f)| (k.z, k.y, k.x, f));
+        let mut cells = FxHashMap::default();
+        let mut start = 0;
+        while start < entries.len() {
+            let key = entries[start].0;
+            let mut end = start;
+            while end < entries.len() && entries[end].0 == key {
+                end += 1;
+            }
+            cells.insert(key, (start as u32, end as u32));
+            start = end;
+        }
+        Some(Self {
+            origin: lo,
+            cell_inverse,
+            cells,
+            faces: entries.into_iter().map(|(_, f)| f).collect(),
+        })
+    }
+
+    /// Calls `visit` with every face in every cell that meets the box [lo, hi] (a face may
+    /// come more than once) and returns true, or returns false without visiting when the box
+    /// spans more than `GRID_QUERY_CELLS_MAX` cells.
+    fn visit_faces_near(&self, lo: DVec3, hi: DVec3, mut visit: impl FnMut(usize)) -> bool {
+        let (l, h) = (
+            ((lo - self.origin) * self.cell_inverse).floor(),
+            ((hi - self.origin) * self.cell_inverse).floor(),
+        );
+        let span = h - l + DVec3::ONE;
+        if !(span.x * span.y * span.z <= GRID_QUERY_CELLS_MAX as f64) {
+            return false;
+        }
+        let (l, h) = (l.as_ivec3(), h.as_ivec3());
+        for z in l.z..=h.z {
+            for y in l.y..=h.y {
+                for x in l.x..=h.x {
+                    if let Some(&(a, b)) = self.cells.get(&IVec3::new(x, y, z)) {
+                        for &f in &self.faces[a as usize..b as usize] {
+                            visit(f as usize);
+                        }
+                    }
+                }
+            }
+        }
+        true
+    }
 }
 
 impl SurfaceIndex {
     /// Indexes every face whose corner indices are in range (others cannot be located and are skipped).
     pub fn new(mesh: &TriMesh) -> Self {
         let n = mesh.positions.len();
-        let corners = mesh
+        let corners: Vec<[DVec3; 3]> = mesh
             .faces
             .iter()
             .map(|face| {
@@ -82,9 +199,11 @@ impl SurfaceIndex {
                 )
             })
             .collect();
+        let grid = FaceGrid::new(&corners);
         Self {
             tree: RTree::bulk_load(triangles),
             corners,
+            grid,
         }
     }
 
@@ -101,22 +220,36 @@ impl SurfaceIndex {
             return self.closest_point(p);
         }
         let r = DVec3::splat(d * (1.0 + 1e-12) + f64::MIN_POSITIVE);
-        let env = AABB::from_corners((p - r).to_array(), (p + r).to_array());
         let mut best = SurfacePoint {
             point: q,
             face: hint,
         };
         let mut best_d2 = (q - p).length_squared();
-        for t in self.tree.locate_in_envelope_intersecting(env) {
-            let [a, b, c] = t.corners;
+        // The closest face meets the box, so any superset of the faces meeting it gives the
+        // same answer; ties go to the lowest face number either way.
+        let mut consider = |face: usize, [a, b, c]: [DVec3; 3]| {
             let q = closest_point_on_triangle(p, a, b, c);
             let d2 = (q - p).length_squared();
-            if d2 < best_d2 || (d2 == best_d2 && t.face < best.face) {
-                best = SurfacePoint {
-                    point: q,
-                    face: t.face,
-                };
+            if d2 < best_d2 || (d2 == best_d2 && face < best.face) {
+                best = SurfacePoint { point: q, face };
                 best_d2 = d2;
+            }
+        };
+        let (lo, hi) = (p - r, p + r);
+        let gridded = self.grid.as_ref().is_some_and(|g| {
+            g.visit_faces_near(lo, hi, |f| {
+                // Most faces of a cell miss the much smaller query box; their bounding boxes
+                // say so for a fraction of the closest-point computation.
+                let [a, b, c] = self.corners[f];
+                if a.min(b).min(c).cmple(hi).all() && a.max(b).max(c).cmpge(lo).all() {
+                    consider(f, [a, b, c]);
+                }
+            })
+        });
+        if !gridded {
+            let env = AABB::from_corners(lo.to_array(), hi.to_array());
+            for t in self.tree.locate_in_envelope_intersecting(env) {
+                consider(t.face, t.corners);
             }
         }
         Some(best)
@@ -253,5 +386,39 @@ mod tests {
             })
             .fold(f64::INFINITY, f64::min);
         assert!((index.distance(p) - brute).abs() < 1e-14);
+    }
+
+    #[test]
+    fn grid_and_tree_give_the_same_hinted_answers() {
+        // Points near and far from a saddle and from a mesh with one huge face (which makes the
+        // grid give up): the hinted search equals the R-tree's exact answer, face included.
+        let saddle = surfaces::saddle(50.0, 60.0, 16);
+        let mut uneven = surfaces::sphere_cap(10.0, 0.8, 8);
+        let n = uneven.positions.len();
+        uneven
+            .positions
+            .extend([DVec3::new(-1e3, -1e3, 0.0), DVec3::new(1e3, -1e3, 0.0)]);
+        uneven.faces.push([n, n + 1, 0]);
+        for (mesh, gridded) in [(saddle, true), (uneven, false)] {
+            let index = SurfaceIndex::new(&mesh);
+            assert_eq!(index.grid.is_some(), gridded);
+            for k in 0..400usize {
+                let t = k as f64;
+                let p = DVec3::new(
+                    (t * 0.37).sin() * 40.0,
+                    (t * 0.73).cos() * 40.0,
+                    (t * 1.91).sin() * (1.0 + (k % 7) as f64 * 5.0),
+                );
+                let exact = index.closest_point(p).unwrap();
+                for hint in [exact.face, (k * 31) % mesh.n_faces()] {
+                    let near = index.closest_point_near(p, hint).unwrap();
+                    let (d_exact, d_near) = ((exact.point - p).length(), (near.point - p).length());
+                    assert!(
+                        (d_near - d_exact).abs() <= 1e-12 * d_exact,
+                        "{d_near} vs {d_exact}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -16,7 +16,7 @@ use faer::sparse::linalg::cholesky::{
     LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMat, Triplet};
-use faer::{Conj, Mat, Par, Side};
+use faer::{Conj, Mat, MatMut, Par, Side};
 use glam::{DMat3, DVec2, DVec3};
 use rayon::prelude::*;
 use std::f64::consts::PI;
@@ -213,7 +213,8 @@ pub struct ProjectiveSolver<'s> {
     /// Last closest face of every `ClosestOnSurface` constraint (usize::MAX: none yet). Each
     /// constraint only touches its own slot, and the hint changes the speed, not the answer.
     surface_hints: Vec<AtomicUsize>,
-    rhs: Mat<f64>,
+    /// Right-hand side of the global step, column-major (`n_points` rows, `dim` columns).
+    rhs: Vec<f64>,
 }
 
 impl<'s> ProjectiveSolver<'s> {
@@ -294,7 +295,7 @@ impl<'s> ProjectiveSolver<'s> {
             surface_hints: (0..n_constraints)
                 .map(|_| AtomicUsize::new(usize::MAX))
                 .collect(),
-            rhs: Mat::zeros(n_points, dim),
+            rhs: vec![0.0; n_points * dim],
         };
         solver.factor_numeric(&a)?;
         Ok(solver)
@@ -402,33 +403,35 @@ impl<'s> ProjectiveSolver<'s> {
 
     /// Global step: solves for the positions that best fit the current projections.
     fn global_step(&mut self, x: &[f64], out: &mut [f64]) {
-        let dim = self.dim;
+        let (dim, n) = (self.dim, self.n_points);
         let cs = &self.constraints;
-        for k in 0..dim {
-            let col = self.rhs.col_as_slice_mut(k);
-            for (v, r) in col.iter_mut().enumerate() {
-                *r = self.proximal * x[v * dim + k];
+        // Column-major right-hand side, one column per coordinate, filled through plain
+        // slices (indexing a faer matrix entry by entry costs more than the sums themselves).
+        let rhs = &mut self.rhs;
+        for (v, p) in x.chunks_exact(dim).enumerate() {
+            for k in 0..dim {
+                rhs[k * n + v] = self.proximal * p[k];
             }
         }
         for c in 0..cs.len() {
             let w = cs.weights[c];
             let (o0, o1) = (cs.offsets[c], cs.offsets[c + 1]);
-            for (j, &v) in cs.indices[o0..o1].iter().enumerate() {
+            let projected = &self.projected[o0 * dim..o1 * dim];
+            for (&v, q) in cs.indices[o0..o1].iter().zip(projected.chunks_exact(dim)) {
                 for k in 0..dim {
-                    self.rhs[(v, k)] += w * self.projected[(o0 + j) * dim + k];
+                    rhs[k * n + v] += w * q[k];
                 }
             }
         }
         LltRef::new(&self.symbolic, &self.factor).solve_in_place_with_conj(
             Conj::No,
-            self.rhs.as_mut(),
+            MatMut::from_column_major_slice_mut(rhs, n, dim),
             Par::Seq,
             MemStack::new(&mut self.solve_scratch),
         );
-        for k in 0..dim {
-            let col = self.rhs.col_as_slice(k);
-            for (v, r) in col.iter().enumerate() {
-                out[v * dim + k] = *r;
+        for (v, p) in out.chunks_exact_mut(dim).enumerate() {
+            for k in 0..dim {
+                p[k] = rhs[k * n + v];
             }
         }
     }
@@ -463,11 +466,8 @@ impl<'s> ProjectiveSolver<'s> {
         let energy_initial = energy;
         let mut g = vec![0.0; len];
         let mut candidate = vec![0.0; len];
-        let mut g_prev: Vec<f64> = Vec::new();
-        let mut f_prev: Vec<f64> = Vec::new();
-        // Anderson history: differences of residuals f = G(x) - x and of images G(x).
-        let mut d_f: Vec<Vec<f64>> = Vec::new();
-        let mut d_g: Vec<Vec<f64>> = Vec::new();
+        let mut f = vec![0.0; len];
+        let mut history = AndersonHistory::new(m, len);
         let mut report = SolveReport {
             iterations: 0,
             converged: false,
@@ -480,37 +480,17 @@ impl<'s> ProjectiveSolver<'s> {
         for it in 1..=options.iterations_max {
             monitor.check()?;
             self.global_step(x, &mut g);
-            let f: Vec<f64> = g.iter().zip(x.iter()).map(|(a, b)| a - b).collect();
-            let mut accelerated = false;
-            if m > 0 {
-                if !f_prev.is_empty() {
-                    d_f.push(f.iter().zip(&f_prev).map(|(a, b)| a - b).collect());
-                    d_g.push(g.iter().zip(&g_prev).map(|(a, b)| a - b).collect());
-                    if d_f.len() > m {
-                        d_f.remove(0);
-                        d_g.remove(0);
-                    }
-                }
-                g_prev.clone_from(&g);
-                f_prev.clone_from(&f);
-                if let Some(gamma) = anderson_coefficients(&d_f, &f) {
-                    candidate.copy_from_slice(&g);
-                    for (col, &gj) in d_g.iter().zip(&gamma) {
-                        for (c, d) in candidate.iter_mut().zip(col) {
-                            *c -= gj * d;
-                        }
-                    }
-                    accelerated = candidate.iter().all(|v| v.is_finite());
-                }
+            for ((r, a), b) in f.iter_mut().zip(&g).zip(x.iter()) {
+                *r = a - b;
             }
+            let accelerated = m > 0 && history.accelerated(&g, &f, &mut candidate);
             let mut new_energy;
             if accelerated {
                 new_energy = self.local_step(&candidate);
                 if !(new_energy.is_finite() && new_energy <= energy) {
                     // The safeguard of Peng et al.: the plain step never raises the energy.
                     report.accelerations_rejected += 1;
-                    d_f.clear();
-                    d_g.clear();
+                    history.clear();
                     candidate.copy_from_slice(&g);
                     new_energy = self.local_step(&candidate);
                 }
@@ -545,35 +525,122 @@ impl<'s> ProjectiveSolver<'s> {
     }
 }
 
-/// The least-squares coefficients gamma minimising |f - dF gamma| (normal equations with a
-/// relative Tikhonov term; the systems are at most a few columns, so faer's dense solver is
-/// not worth its setup here).
-fn anderson_coefficients(d_f: &[Vec<f64>], f: &[f64]) -> Option<Vec<f64>> {
-    let k = d_f.len();
-    if k == 0 {
-        return None;
-    }
-    let mut gram = Mat::<f64>::zeros(k, k);
-    let mut rhs = Mat::<f64>::zeros(k, 1);
-    for i in 0..k {
-        for j in 0..=i {
-            let v: f64 = d_f[i].iter().zip(&d_f[j]).map(|(a, b)| a * b).sum();
-            gram[(i, j)] = v;
-            gram[(j, i)] = v;
+/// Anderson acceleration's memory: the last `m` differences of residuals f = G(x) - x and of
+/// images G(x), in buffers reused across iterations, with the Gram matrix of the residual
+/// differences kept up to date (one new row per iteration instead of all of it).
+struct AndersonHistory {
+    m: usize,
+    /// Oldest first.
+    d_f: Vec<Vec<f64>>,
+    d_g: Vec<Vec<f64>>,
+    /// gram[i][j] = d_f[i] . d_f[j] for j <= i.
+    gram: Vec<Vec<f64>>,
+    f_prev: Vec<f64>,
+    g_prev: Vec<f64>,
+    has_prev: bool,
+    /// Buffers of dropped columns, reused for new ones.
+    spare: Vec<Vec<f64>>,
+}
+
+impl AndersonHistory {
+    fn new(m: usize, len: usize) -> Self {
+        Self {
+            m,
+            d_f: Vec::with_capacity(m + 1),
+            d_g: Vec::with_capacity(m + 1),
+            gram: Vec::with_capacity(m + 1),
+            f_prev: vec![0.0; len],
+            g_prev: vec![0.0; len],
+            has_prev: false,
+            spare: Vec::new(),
         }
-        rhs[(i, 0)] = d_f[i].iter().zip(f).map(|(a, b)| a * b).sum();
     }
-    let trace: f64 = (0..k).map(|i| gram[(i, i)]).sum();
-    if !(trace.is_finite() && trace > 0.0) {
-        return None;
+
+    /// Forgets every difference (after a rejected step); the current iterate starts anew.
+    fn clear(&mut self) {
+        self.spare.append(&mut self.d_f);
+        self.spare.append(&mut self.d_g);
+        self.gram.clear();
     }
-    for i in 0..k {
-        gram[(i, i)] += 1e-10 * trace;
+
+    fn buffer(&mut self, len: usize) -> Vec<f64> {
+        self.spare.pop().unwrap_or_else(|| vec![0.0; len])
     }
-    let llt = gram.llt(Side::Lower).ok()?;
-    let sol = faer::linalg::solvers::Solve::solve(&llt, &rhs);
-    let gamma: Vec<f64> = (0..k).map(|i| sol[(i, 0)]).collect();
-    gamma.iter().all(|g| g.is_finite()).then_some(gamma)
+
+    /// Records the image `g` and residual `f` of this iteration and writes the accelerated
+    /// iterate g - dG gamma into `out`; false (and `out` untouched) when there is no history
+    /// yet or the least-squares problem is degenerate.
+    fn accelerated(&mut self, g: &[f64], f: &[f64], out: &mut [f64]) -> bool {
+        if self.has_prev {
+            let (mut df, mut dg) = (self.buffer(f.len()), self.buffer(g.len()));
+            for ((d, a), b) in df.iter_mut().zip(f).zip(&self.f_prev) {
+                *d = a - b;
+            }
+            for ((d, a), b) in dg.iter_mut().zip(g).zip(&self.g_prev) {
+                *d = a - b;
+            }
+            if self.d_f.len() == self.m {
+                self.spare.push(self.d_f.remove(0));
+                self.spare.push(self.d_g.remove(0));
+                self.gram.remove(0);
+                for row in &mut self.gram {
+                    row.remove(0);
+                }
+            }
+            let mut row: Vec<f64> = self.d_f.iter().map(|c| dot(c, &df)).collect();
+            row.push(dot(&df, &df));
+            self.gram.push(row);
+            self.d_f.push(df);
+            self.d_g.push(dg);
+        }
+        self.has_prev = true;
+        self.f_prev.copy_from_slice(f);
+        self.g_prev.copy_from_slice(g);
+        let Some(gamma) = self.coefficients(f) else {
+            return false;
+        };
+        out.copy_from_slice(g);
+        for (col, &gj) in self.d_g.iter().zip(&gamma) {
+            for (c, d) in out.iter_mut().zip(col) {
+                *c -= gj * d;
+            }
+        }
+        out.iter().all(|v| v.is_finite())
+    }
+
+    /// The least-squares coefficients gamma minimising |f - dF gamma| (normal equations with
+    /// a relative Tikhonov term; the systems are at most a few columns, so faer's dense
+    /// solver is not worth its setup here).
+    fn coefficients(&self, f: &[f64]) -> Option<Vec<f64>> {
+        let k = self.d_f.len();
+        if k == 0 {
+            return None;
+        }
+        let mut gram = Mat::<f64>::zeros(k, k);
+        let mut rhs = Mat::<f64>::zeros(k, 1);
+        for i in 0..k {
+            for j in 0..=i {
+                gram[(i, j)] = self.gram[i][j];
+                gram[(j, i)] = self.gram[i][j];
+            }
+            rhs[(i, 0)] = dot(&self.d_f[i], f);
+        }
+        let trace: f64 = (0..k).map(|i| gram[(i, i)]).sum();
+        if !(trace.is_finite() && trace > 0.0) {
+            return None;
+        }
+        for i in 0..k {
+            gram[(i, i)] += 1e-10 * trace;
+        }
+        let llt = gram.llt(Side::Lower).ok()?;
+        let sol = faer::linalg::solvers::Solve::solve(&llt, &rhs);
+        let gamma: Vec<f64> = (0..k).map(|i| sol[(i, 0)]).collect();
+        gamma.iter().all(|g| g.is_finite()).then_some(gamma)
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// The lower triangle of sum_c w_c A_c^T A_c + proximal I, and its largest diagonal entry.
@@ -669,15 +736,27 @@ fn project(
         write(out, 0, q);
         return (xv - q).length_squared();
     }
-    // Centred vertices; at most a handful, so a small stack buffer would do, but polygons may
-    // be longer than six at cones, so use a vector only for circles.
     let mean = verts.iter().map(|&v| point(x, dim, v)).sum::<DVec3>() / k as f64;
     let centred = |j: usize| point(x, dim, verts[j]) - mean;
     let mut residual = 0.0;
     match p {
         Projection::Circle => {
-            let pts: Vec<DVec3> = (0..k).map(centred).collect();
-            let projected = circle_projection(&pts, dim);
+            // Openings are hexagons (longer polygons at cones), so a stack buffer usually
+            // holds them and the local step allocates nothing.
+            const STACK: usize = 8;
+            let (mut pts_stack, mut proj_stack) = ([DVec3::ZERO; STACK], [DVec3::ZERO; STACK]);
+            let (mut pts_heap, mut proj_heap) = (Vec::new(), Vec::new());
+            let (pts, projected): (&mut [DVec3], &mut [DVec3]) = if k <= STACK {
+                (&mut pts_stack[..k], &mut proj_stack[..k])
+            } else {
+                pts_heap.resize(k, DVec3::ZERO);
+                proj_heap.resize(k, DVec3::ZERO);
+                (&mut pts_heap, &mut proj_heap)
+            };
+            for (j, p) in pts.iter_mut().enumerate() {
+                *p = centred(j);
+            }
+            circle_projection_into(pts, dim, projected);
             let pm = projected.iter().sum::<DVec3>() / k as f64;
             for (j, q) in projected.iter().enumerate() {
                 let q = *q - pm;
@@ -739,50 +818,61 @@ fn plane_basis(n: DVec3) -> (DVec3, DVec3) {
 /// circle in that plane, and every point moved to its closest point on that circle.
 /// Input and output are centred.
 pub fn circle_projection(pts: &[DVec3], dim: usize) -> Vec<DVec3> {
+    let mut out = vec![DVec3::ZERO; pts.len()];
+    circle_projection_into(pts, dim, &mut out);
+    out
+}
+
+/// `circle_projection` written into `out` (as long as `pts`), so the local step needs no
+/// allocation per opening.
+fn circle_projection_into(pts: &[DVec3], dim: usize, out: &mut [DVec3]) {
     let k = pts.len();
+    let flattened = |out: &mut [DVec3], n: DVec3| {
+        for (o, p) in out.iter_mut().zip(pts) {
+            *o = *p - n * p.dot(n);
+        }
+    };
     let n = if dim == 2 {
         DVec3::Z
     } else {
         let newell: DVec3 = (0..k).map(|i| pts[i].cross(pts[(i + 1) % k])).sum();
         if newell.length_squared() <= 0.0 {
-            return pts.to_vec();
+            out.copy_from_slice(pts);
+            return;
         }
         newell.normalize()
     };
     let (e1, e2) = plane_basis(n);
-    let uv: Vec<DVec2> = pts
-        .iter()
-        .map(|p| DVec2::new(p.dot(e1), p.dot(e2)))
-        .collect();
+    let uv = |p: &DVec3| DVec2::new(p.dot(e1), p.dot(e2));
     // Kasa: minimise sum (u^2 + v^2 + D u + E v + F)^2 over D, E, F.
     let mut m = DMat3::ZERO;
     let mut b = DVec3::ZERO;
-    for q in &uv {
+    for q in pts.iter().map(uv) {
         let row = DVec3::new(q.x, q.y, 1.0);
         m += DMat3::from_cols(row * row.x, row * row.y, row * row.z);
         b -= row * q.length_squared();
     }
     if m.determinant().abs() <= 1e-300 {
-        return pts.iter().map(|p| *p - n * p.dot(n)).collect();
+        flattened(out, n);
+        return;
     }
     let sol = m.inverse() * b;
     let centre = DVec2::new(-0.5 * sol.x, -0.5 * sol.y);
     let r2 = centre.length_squared() - sol.z;
     if !(r2.is_finite() && r2 > 0.0) {
-        return pts.iter().map(|p| *p - n * p.dot(n)).collect();
+        flattened(out, n);
+        return;
     }
     let r = r2.sqrt();
-    uv.iter()
-        .map(|q| {
-            let d = *q - centre;
-            let on = if d.length_squared() > 0.0 {
-                centre + d.normalize() * r
-            } else {
-                centre + DVec2::X * r
-            };
-            e1 * on.x + e2 * on.y
-        })
-        .collect()
+    for (o, q) in out.iter_mut().zip(pts.iter().map(uv)) {
+        let d = q - centre;
+        let on = if d.length_squared() > 0.0 {
+            centre + d.normalize() * r
+        } else {
+            centre + DVec2::X * r
+        };
+        *o = e1 * on.x + e2 * on.y;
+    }
 }
 
 /// The closest counter-clockwise (about `n_ref`) equilateral triangle to the centred triangle
@@ -803,20 +893,19 @@ pub fn equilateral_projection(pts: [DVec3; 3], n_ref: DVec3) -> [DVec3; 3] {
         n_ref
     };
     let (e1, e2) = plane_basis(n);
+    // The cube roots of unity w^j, j = 0, 1, 2.
+    let h = 0.75f64.sqrt();
+    let roots = [DVec2::X, DVec2::new(-0.5, h), DVec2::new(-0.5, -h)];
     let mut alpha = DVec2::ZERO;
-    for (j, p) in pts.iter().enumerate() {
+    for (p, w) in pts.iter().zip(roots) {
         let z = DVec2::new(p.dot(e1), p.dot(e2));
-        let a = -2.0 * PI * j as f64 / 3.0;
-        alpha += DVec2::new(a.cos(), a.sin()).rotate(z);
+        alpha += DVec2::new(w.x, -w.y).rotate(z);
     }
     alpha /= 3.0;
-    let mut out = [DVec3::ZERO; 3];
-    for (j, o) in out.iter_mut().enumerate() {
-        let a = 2.0 * PI * j as f64 / 3.0;
-        let z = DVec2::new(a.cos(), a.sin()).rotate(alpha);
-        *o = e1 * z.x + e2 * z.y;
-    }
-    out
+    roots.map(|w| {
+        let z = w.rotate(alpha);
+        e1 * z.x + e2 * z.y
+    })
 }
 
 /// The counter-clockwise angle at `hinge` from the edge to `next` to the edge to `previous`,
