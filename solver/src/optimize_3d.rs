@@ -128,6 +128,7 @@ pub fn deployed_positions(
         surface_distance = surface_distance_relative(&p, surface, bbox_diagonal);
         mean_edge = mean_edge_length(&p, &kagome.triangles);
     }
+    monitor.report(Stage::Optimize3d, 1.0, None, None);
     let report = Optimize3dReport {
         iterations: phases.iter().map(|r| r.iterations).sum(),
         converged: phases.last().is_some_and(|r| r.converged),

@@ -191,6 +191,7 @@ pub fn rest_positions(
         overlapping_pairs: overlapping_pairs(&rest, &kagome.triangles, tolerance),
         mirrored: mirrored_triangles(&rest, &kagome.triangles),
     };
+    monitor.report(Stage::Optimize2d, 1.0, None, None);
     Ok((rest, report))
 }
 
