@@ -151,15 +151,21 @@ fn reset_peak_resident() {
 }
 
 fn run_one_size(n: usize) {
-    // A 60 degree spherical cap of radius 100 mm (scale ratio 4/3, well inside the limit),
-    // fine enough that the surface is smoother than the largest linkage.
-    let mesh = surfaces::sphere_cap(100.0, PI / 3.0, 60);
+    // A 60 degree spherical cap (scale ratio 4/3, well inside the limit) of radius 100 mm at
+    // 2k triangles, growing with the triangle count so the triangles keep one size (about
+    // 4.5 mm) that the default joints and kerf can cut; a smaller cap at 100k triangles
+    // would fail in fabrication output, not in the solver.
+    let radius = 100.0 * (n as f64 / 2000.0).sqrt().max(1.0);
+    let mesh = surfaces::sphere_cap(radius, PI / 3.0, 60);
     let input = obj_bytes(&mesh.positions, &mesh.faces);
     drop(mesh);
-    let params = DesignParams {
+    let mut params = DesignParams {
         triangles_target: n,
         ..DesignParams::default()
     };
+    // The pattern of the largest cap is about a metre across; one sheet that holds it keeps
+    // sheet packing out of the measurement.
+    params.fabrication.sheet_size_mm = [4000.0, 4000.0];
     reset_peak_resident();
     let start = Instant::now();
     let clock = Mutex::new(StageClock {
