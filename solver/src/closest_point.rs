@@ -153,7 +153,7 @@ impl FaceGrid {
             ((hi - self.origin) * self.cell_inverse).floor(),
         );
         let span = h - l + DVec3::ONE;
-        if !(span.x * span.y * span.z <= GRID_QUERY_CELLS_MAX as f64) {
+        if !span.is_finite() || span.x * span.y * span.z > GRID_QUERY_CELLS_MAX as f64 {
             return false;
         }
         let (l, h) = (l.as_ivec3(), h.as_ivec3());
