@@ -114,8 +114,9 @@ fn conformal_flattening(mesh: &TriMesh) -> Vec<DVec2> {
 }
 
 /// The elongated two-bump dome (length 200 mm) at half its height, with a least-squares
-/// conformal flattening. At full height its conformal scale ratio (free boundary) exceeds the
-/// factor 2 the linkage can expand, which the rest stage rightly rejects.
+/// conformal flattening (two pinned vertices; at full height this map's scale range exceeds
+/// the factor 2 the linkage can expand). The full height runs through the real pipeline in
+/// `two_bump_dome_at_full_height_through_the_pipeline_meets_every_target`.
 fn two_bump() -> (TriMesh, Vec<DVec2>) {
     let mut mesh = surfaces::two_bump_dome(200.0, 20);
     for p in &mut mesh.positions {
@@ -242,47 +243,33 @@ fn two_bump_dome_meets_every_target() {
     check_quality("two-bump dome", &design, 1000);
 }
 
-/// The elongated two-bump dome through the real pipeline: orientation, curvature repair and
-/// Boundary First Flattening (`analysis`), then the linkage stages on the repaired surface.
-fn two_bump_through_the_pipeline(height_scale: f64, triangles: usize) -> LinkageDesign {
-    let mut mesh = surfaces::two_bump_dome(200.0, 24);
-    for p in &mut mesh.positions {
-        p.z *= height_scale;
-    }
+/// The full-height dome needs a finer lattice than the domes above: its scale ratio after
+/// repair and BFF is 1.49, and with 1000 triangles (flat spacing about 6 mm) the anchor
+/// triangles at the two pointed ends of the ellipse, where the boundary turns on a radius of
+/// 25 mm and the surface meets the ground steeply, shrink from side 3.1 to 1.8 mm in the
+/// deployed-state solve (equilateral error 1.7%, co-circularity 0.7%), so the side range
+/// exceeds the factor 2 and the rest stage rejects it; 3000 triangles still miss (0.56% and
+/// 0.33%); 6000 triangles meet every target.
+#[test]
+fn two_bump_dome_at_full_height_through_the_pipeline_meets_every_target() {
+    // The real pipeline: orientation, curvature repair and Boundary First Flattening
+    // (`analysis`), then the linkage stages on the repaired surface.
+    let mesh = surfaces::two_bump_dome(200.0, 24);
     let topology = solver::topology::topology(&mesh).unwrap();
     let p = DesignParams {
         pre_open: 0.2,
-        ..params(triangles)
+        ..params(6000)
     };
     let analysis = solver::analyze::analysis(&mesh, &topology, &p, &Monitor::silent()).unwrap();
     assert!(analysis.feasible, "scale ratio {}", analysis.scale.ratio);
-    linkage_design(
+    let design = linkage_design(
         &analysis.mesh,
         &analysis.flattening.positions,
         &p,
         &Monitor::silent(),
     )
-    .unwrap()
-}
-
-/// Not met yet. At full height the analysis is feasible (scale ratio 1.49 after repair and
-/// BFF), but the deployed-state solve stops at its iteration cap in its second phase with
-/// equilateral error 1.7%, co-circularity 0.7% and surface distance 7.9e-4; the anchor
-/// triangles at the two pointed ends of the ellipse shrink from side 3.1 to 1.8 mm, so the
-/// side range exceeds the factor 2 and the rest stage rejects it. At 0.9 and 0.75 of the
-/// height the same ends fail the same way, at 0.6 only co-circularity (0.21%) misses.
-#[test]
-#[ignore = "the deployed state misses the targets at the pointed ends; see the comment"]
-fn two_bump_dome_at_full_height_through_the_pipeline_meets_every_target() {
-    let design = two_bump_through_the_pipeline(1.0, 1000);
-    check_quality("two-bump dome, full height", &design, 1000);
-}
-
-/// The largest tested height at which the real pipeline meets every target today.
-#[test]
-fn two_bump_dome_at_half_height_through_the_pipeline_meets_every_target() {
-    let design = two_bump_through_the_pipeline(0.5, 1000);
-    check_quality("two-bump dome, half height", &design, 1000);
+    .unwrap();
+    check_quality("two-bump dome, full height", &design, 6000);
 }
 
 /// The deployed-state problem solved with plain local/global iterations: exact projections
