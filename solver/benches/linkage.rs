@@ -76,7 +76,7 @@ fn main() {
     }
     println!();
     println!(
-        "{:>8} {:>9} {:>8} {:>11} {:>6} {:>6} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "{:>8} {:>9} {:>8} {:>11} {:>6} {:>6} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>6} {:>6} {:>9} {:>9}",
         "target",
         "triangles",
         "total_s",
@@ -89,7 +89,11 @@ fn main() {
         "surface",
         "coverage",
         "rest_edge",
-        "overlaps"
+        "overlaps",
+        "steps",
+        "equil",
+        "sim_dev",
+        "sim_dist"
     );
     for s in summaries {
         println!("{s}");
@@ -216,10 +220,11 @@ fn run_one_size(n: usize) {
         .unwrap_or(Value::Null);
     let q = &report["quality"];
     let t = &report["timings_s"];
+    let sim = &report["simulation"];
     let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
     let u = |v: &Value| v.as_u64().map_or("-".to_string(), |n| n.to_string());
     println!(
-        "summary {:>8} {:>9} {:>8.2} {:>11.3} {:>6} {:>6} {:>8.1} {:>8.2e} {:>9.2e} {:>9.2e} {:>9.2} {:>9.2e} {:>9}",
+        "summary {:>8} {:>9} {:>8.2} {:>11.3} {:>6} {:>6} {:>8.1} {:>8.2e} {:>9.2e} {:>9.2e} {:>9.2} {:>9.2e} {:>9} {:>6} {:>6} {:>9.2e} {:>9.2e}",
         n,
         u(&q["triangles"]),
         total,
@@ -232,6 +237,10 @@ fn run_one_size(n: usize) {
         f(&q["surface_distance"]),
         f(&q["coverage_spacings"]),
         f(&q["rest_edge_error"]),
-        u(&q["overlapping_pairs"])
+        u(&q["overlapping_pairs"]),
+        u(&sim["steps"]),
+        sim["converged"],
+        f(&sim["deviation_max"]),
+        f(&sim["target_distance_max"])
     );
 }

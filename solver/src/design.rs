@@ -404,8 +404,9 @@ fn design_report(
     }
     if !simulated.converged {
         warnings.push(format!(
-            "the deployment simulation stopped at its step cap ({} steps) before equilibrium; \
-             its figures describe the last step",
+            "the deployment simulation stopped at its {} ({} steps) before equilibrium; its \
+             figures describe the last step",
+            simulated.stopped.replace('_', " "),
             simulated.steps
         ));
     }

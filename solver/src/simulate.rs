@@ -24,13 +24,12 @@ pub const DEVIATION_MAX: f64 = 1e-3;
 
 /// Weight of every edge-length constraint; the other weights are relative to it.
 const EDGE_WEIGHT: f64 = 1.0;
-/// Momentum weight m / h^2 of a vertex of average mass, relative to `EDGE_WEIGHT`, for
-/// linkages of up to `INERTIA_VERTICES_REFERENCE` vertices (scaled down beyond). Smaller is a
-/// longer time step: fewer steps to equilibrium but harder inner solves. Measured on a 60
+/// Momentum weight m / h^2 of a vertex of average mass, relative to `EDGE_WEIGHT`. Smaller is
+/// a longer time step: fewer steps to equilibrium but harder inner solves. Measured on a 60
 /// degree cap (600 triangles): 1e-2 needs thousands of steps, 1e-4 and 1e-5 about a hundred,
-/// with the same equilibrium.
+/// with the same equilibrium. Shrinking it with the vertex count cut the steps at 2k
+/// triangles but stopped runs early in a slow creep (the deviation came out twice as large).
 const INERTIA_RATIO: f64 = 1e-4;
-const INERTIA_VERTICES_REFERENCE: f64 = 900.0;
 /// Anchors are the support frame; their closeness weight makes them practically immovable
 /// while keeping the matrix well conditioned.
 const ANCHOR_WEIGHT: f64 = 1e4;
@@ -54,6 +53,11 @@ const KINETIC_ENERGY_TOLERANCE: f64 = 1e-6;
 /// equilibrium is then off by several times the true deviation.
 const INNER_ITERATIONS_MAX: usize = 20;
 const INNER_TOLERANCE: f64 = 1e-11;
+/// Work cap in vertex-iterations (vertices times local/global iterations, about a third of a
+/// microsecond each on one core): the steps to equilibrium grow with the resolution (about 100
+/// at 2k triangles, 500 at 8k), so large linkages stop here, deterministically, and report
+/// that they did not reach equilibrium rather than run for an hour.
+const VERTEX_ITERATIONS_MAX: f64 = 1.5e8;
 /// Frames kept for the animation (evenly spaced over the run, first and last included).
 const FRAMES_MAX: usize = 48;
 
@@ -63,6 +67,8 @@ const FRAMES_MAX: usize = 48;
 pub struct Simulation {
     pub load: Deployment,
     pub converged: bool,
+    /// Why the run ended: "equilibrium", "step_cap" or "work_cap".
+    pub stopped: &'static str,
     /// Time steps run, and local/global iterations over all of them.
     pub steps: usize,
     pub iterations: usize,
@@ -93,6 +99,7 @@ impl Simulation {
             "run": true,
             "load": self.load.name(),
             "converged": self.converged,
+            "stopped": self.stopped,
             "steps": self.steps,
             "iterations": self.iterations,
             "kinetic_energy_relative": self.kinetic_energy_relative,
@@ -275,10 +282,6 @@ pub fn simulation(
         return Err(SimulationError::Scale(diagonal));
     }
     monitor.check()?;
-    // The time step grows with the vertex count so that the number of steps to equilibrium
-    // does not: the slowest shape modes span the whole sheet, a number of lattice spacings
-    // that grows with the resolution.
-    let inertia_ratio = INERTIA_RATIO * (INERTIA_VERTICES_REFERENCE / n as f64).min(1.0);
     monitor.report(Stage::Simulate, 0.0, None, None);
     let deployed = &linkage.vertices_deployed;
     let rest = &linkage.vertices_rest;
@@ -306,7 +309,7 @@ pub fn simulation(
     let mass_mean = mass.iter().sum::<f64>() / n.max(1) as f64;
     let momentum: Vec<f64> = mass
         .iter()
-        .map(|m| inertia_ratio * EDGE_WEIGHT * (m / mass_mean).max(1e-6))
+        .map(|m| INERTIA_RATIO * EDGE_WEIGHT * (m / mass_mean).max(1e-6))
         .collect();
 
     let mut cs = ConstraintSet::new();
@@ -383,7 +386,12 @@ pub fn simulation(
     let mut converged = false;
     let mut ke_relative = f64::INFINITY;
     let mut steps = 0;
+    let mut stopped = "step_cap";
     for step in 1..=steps_max {
+        if (iterations * n) as f64 > VERTEX_ITERATIONS_MAX {
+            stopped = "work_cap";
+            break;
+        }
         monitor.check()?;
         let strain = if settling {
             LOAD_STRAIN_SETTLE
@@ -445,6 +453,7 @@ pub fn simulation(
             settling = true;
         } else if settling && ke_relative < ke_tolerance {
             converged = true;
+            stopped = "equilibrium";
             break;
         }
     }
@@ -470,6 +479,7 @@ pub fn simulation(
     Ok(Simulation {
         load: linkage.deployment,
         converged,
+        stopped,
         steps,
         iterations,
         kinetic_energy_relative: ke_relative,

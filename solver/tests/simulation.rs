@@ -42,6 +42,7 @@ fn simulated(mesh: &TriMesh, linkage: &Linkage) -> Simulation {
 fn assert_equilibrium(name: &str, sim: &Simulation) {
     let figures = serde_json::to_string(&sim.to_json()).unwrap();
     assert!(sim.converged, "{name}: no equilibrium: {figures}");
+    assert_eq!(sim.stopped, "equilibrium");
     assert!(
         sim.kinetic_energy_relative < sim.kinetic_energy_tolerance,
         "{name}: {figures}"
@@ -242,4 +243,5 @@ fn cancellation_and_bad_linkages_are_typed_errors() {
     // A step cap too small for equilibrium is a reported result, not an error.
     let capped = simulation(&linkage, &surface, diagonal, 3, &Monitor::silent()).unwrap();
     assert!(!capped.converged && capped.steps == 3);
+    assert_eq!(capped.stopped, "step_cap");
 }
