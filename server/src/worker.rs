@@ -248,7 +248,7 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
         Ok(Err(e)) => Outcome::Failed {
             code: e.code().to_string(),
             message: e.to_string(),
-            report: None,
+            report: failure_report(&e),
         },
         Err(join) => {
             tracing::error!(error = %join, "the solver panicked");
@@ -260,6 +260,20 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
         }
     };
     finish(ctx, &lease, outcome).await;
+}
+
+/// The machine-readable figures behind a failure: for an infeasible surface the whole
+/// `analysis.json` (scale ratio, where its extremes are, curvature, repair), so an integrator
+/// can act on it without parsing the message.
+fn failure_report(e: &solver::design::DesignError) -> Option<String> {
+    match e {
+        solver::design::DesignError::Infeasible(analysis) => analysis
+            .artifacts
+            .iter()
+            .find(|a| a.name == "analysis.json")
+            .and_then(|a| String::from_utf8(a.bytes.clone()).ok()),
+        _ => None,
+    }
 }
 
 fn retry_delay(ctx: &WorkerContext, lease: &queue::Lease) -> i64 {

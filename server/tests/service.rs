@@ -8,7 +8,7 @@ use std::collections::BTreeSet;
 use std::time::Duration;
 
 use api::{ClientError, DesignParams, JobEvent, JobStatus, SubmitOptions};
-use common::{Server, dome_obj};
+use common::{Server, dome_obj, hemisphere_obj};
 use futures::StreamExt;
 use sha2::{Digest, Sha256};
 
@@ -191,6 +191,15 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
         assert_eq!(p.field.as_deref(), Some(field), "{params}: {p:?}");
         assert!(!p.code.is_empty());
     }
+    // A dome cannot hang under gravity: refused at submission, not on a worker.
+    let bulging_up = post(r#"{"deployment": "gravity"}"#, dome_obj())
+        .await
+        .unwrap();
+    assert_eq!(bulging_up.status().as_u16(), 422);
+    let p: api::Problem = bulging_up.json().await.unwrap();
+    assert_eq!(p.code, "not_hanging", "{p:?}");
+    assert_eq!(p.field.as_deref(), Some("mesh"));
+
     let big = post("{}", vec![b'#'; 200_000]).await.unwrap();
     assert_eq!(big.status().as_u16(), 413);
     assert_eq!(big.headers()["content-type"], "application/problem+json");
@@ -280,6 +289,35 @@ async fn idempotent_resubmission_answers_the_same_job() {
         1
     );
     client.wait(first.id).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_infeasible_surface_fails_with_its_analysis() {
+    let server = Server::start(&[], &[]);
+    let client = &server.client;
+    let job = client
+        .submit(
+            hemisphere_obj(),
+            "hemisphere.obj",
+            Some(&small_params()),
+            &SubmitOptions::default(),
+        )
+        .await
+        .unwrap();
+    let (_, done) = all_events(client, job.id, None).await;
+    assert_eq!(done.status, JobStatus::Failed, "{done:?}");
+    assert!(done.artifacts.is_empty());
+    let error = done.error.expect("a failed job says why");
+    assert_eq!(error.code, "infeasible_surface");
+    let report = error.report.expect("the analysis comes with the failure");
+    assert_eq!(report["feasible"], false);
+    let ratio = report["scale_ratio"].as_f64().unwrap();
+    // The hemisphere's stereographic scale ratio is exactly 2 in the limit.
+    assert!(
+        (ratio - 2.0).abs() < 0.1 && ratio > 1.8,
+        "scale ratio {ratio}"
+    );
+    assert!(error.message.contains("scale ratio"), "{}", error.message);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -70,16 +70,14 @@ pub async fn postgres_db() -> Option<Db> {
 
 /// The OBJ text of a small paraboloid dome, the surface the end-to-end tests design.
 pub fn dome_obj() -> Vec<u8> {
-    use std::fmt::Write;
     let mesh = solver::surfaces::paraboloid_dome(50.0, 15.0, 8);
-    let mut out = String::from("# paraboloid dome\n");
-    for p in &mesh.positions {
-        let _ = writeln!(out, "v {} {} {}", p.x, p.y, p.z);
-    }
-    for f in &mesh.faces {
-        let _ = writeln!(out, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1);
-    }
-    out.into_bytes()
+    solver::io::obj_bytes(&mesh.positions, &mesh.faces)
+}
+
+/// The OBJ text of a hemisphere: its conformal scale ratio is 2, beyond the default limit 1.8.
+pub fn hemisphere_obj() -> Vec<u8> {
+    let mesh = solver::surfaces::sphere_cap(40.0, std::f64::consts::FRAC_PI_2, 8);
+    solver::io::obj_bytes(&mesh.positions, &mesh.faces)
 }
 
 /// One `auxetic` child process whose stderr is collected line by line.
