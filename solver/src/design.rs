@@ -298,13 +298,16 @@ pub fn design(
     let clock = Instant::now();
     let diagonal = analysis.mesh.bbox_diagonal();
     let surface = SurfaceIndex::new(&analysis.mesh);
-    let simulated = simulation(
-        &linkage.linkage,
-        &surface,
-        diagonal,
-        params.solver.iterations_max_simulation,
-        monitor,
-    )?;
+    let simulated = match params.solver.iterations_max_simulation {
+        0 => None,
+        steps_max => Some(simulation(
+            &linkage.linkage,
+            &surface,
+            diagonal,
+            steps_max,
+            monitor,
+        )?),
+    };
     let simulate_s = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
@@ -326,13 +329,13 @@ pub fn design(
         &linkage.linkage,
         &analysis.mesh,
         &distances_mm,
-        &simulated.frames,
+        simulated.as_ref().map_or(&[][..], |s| &s.frames),
     )?;
     let export_s = clock.elapsed().as_secs_f64();
     let report = design_report(
         &analysis,
         &linkage,
-        &simulated,
+        simulated.as_ref(),
         &summary_of(&pattern),
         &input_warnings,
         [simulate_s, export_s],
@@ -381,7 +384,7 @@ pub fn design(
 fn design_report(
     analysis: &AnalysisResult,
     linkage: &LinkageDesign,
-    simulated: &Simulation,
+    simulated: Option<&Simulation>,
     fabrication: &FabricationSummary,
     input_warnings: &[String],
     [simulate_s, export_s]: [f64; 2],
@@ -402,20 +405,22 @@ fn design_report(
             q.iterations_2d
         ));
     }
-    if !simulated.converged {
-        warnings.push(format!(
+    match simulated {
+        Some(sim) if !sim.converged => warnings.push(format!(
             "the deployment simulation stopped at its {} ({} steps) before equilibrium; its \
              figures describe the last step",
-            simulated.stopped.replace('_', " "),
-            simulated.steps
-        ));
-    }
-    if simulated.deviation_max > DEVIATION_MAX {
-        warnings.push(format!(
+            sim.stopped.replace('_', " "),
+            sim.steps
+        )),
+        Some(sim) if sim.deviation_max > DEVIATION_MAX => warnings.push(format!(
             "the simulated deployment deviates from the designed shape by {:.5} of the bbox \
              diagonal (limit {DEVIATION_MAX})",
-            simulated.deviation_max
-        ));
+            sim.deviation_max
+        )),
+        Some(_) => {}
+        None => warnings.push(
+            "the deployment simulation was skipped (`solver.iterations_max_simulation` = 0)".into(),
+        ),
     }
     let t = &analysis.timings;
     let lt = &linkage.timings;
@@ -435,7 +440,10 @@ fn design_report(
             "export": export_s,
         },
         "quality": q.to_json(),
-        "simulation": simulated.to_json(),
+        "simulation": simulated.map_or_else(
+            || serde_json::json!({ "run": false, "reason": "solver.iterations_max_simulation is 0" }),
+            Simulation::to_json,
+        ),
         "fabrication": fabrication,
         "input": part_one["input"],
         "orientation": part_one["orientation"],

@@ -82,6 +82,7 @@ impl Default for RepairParams {
 pub struct SolverParams {
     pub iterations_max_3d: usize,
     pub iterations_max_2d: usize,
+    /// Time steps of the deployment simulation; 0 skips it.
     pub iterations_max_simulation: usize,
     /// Stop when the relative change of positions per iteration falls below this.
     pub tolerance: f64,
@@ -278,15 +279,16 @@ impl DesignParams {
         for (value, field) in [
             (self.solver.iterations_max_3d, "solver.iterations_max_3d"),
             (self.solver.iterations_max_2d, "solver.iterations_max_2d"),
-            (
-                self.solver.iterations_max_simulation,
-                "solver.iterations_max_simulation",
-            ),
         ] {
             require((1..=100_000).contains(&value), field, || {
                 format!("must be between 1 and 100000, got {value}")
             })?;
         }
+        // 0 skips the deployment simulation (for large designs, where it is the slowest stage).
+        let steps = self.solver.iterations_max_simulation;
+        require(steps <= 100_000, "solver.iterations_max_simulation", || {
+            format!("must be between 0 (no simulation) and 100000, got {steps}")
+        })?;
         require(
             self.solver.tolerance.is_finite()
                 && self.solver.tolerance > 0.0

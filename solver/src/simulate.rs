@@ -53,11 +53,12 @@ const KINETIC_ENERGY_TOLERANCE: f64 = 1e-6;
 /// equilibrium is then off by several times the true deviation.
 const INNER_ITERATIONS_MAX: usize = 20;
 const INNER_TOLERANCE: f64 = 1e-11;
-/// Work cap in vertex-iterations (vertices times local/global iterations, about a third of a
-/// microsecond each on one core): the steps to equilibrium grow with the resolution (about 100
-/// at 2k triangles, 500 at 8k), so large linkages stop here, deterministically, and report
-/// that they did not reach equilibrium rather than run for an hour.
-const VERTEX_ITERATIONS_MAX: f64 = 1.5e8;
+/// Work cap in vertex-iterations (vertices times local/global iterations, 0.3 to 0.6
+/// microseconds each on one core): the steps to equilibrium grow with the resolution (about
+/// 300 at 2k triangles, 250 at 8k, using 6e7 vertex-iterations there), so larger linkages stop
+/// here, deterministically, after at most about 40 s, and report that they did not reach
+/// equilibrium. `solver.iterations_max_simulation` = 0 skips the simulation.
+const VERTEX_ITERATIONS_MAX: f64 = 7e7;
 /// Frames kept for the animation (evenly spaced over the run, first and last included).
 const FRAMES_MAX: usize = 48;
 

@@ -122,6 +122,23 @@ fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
 }
 
 #[test]
+fn the_simulation_can_be_skipped_and_says_so() {
+    let mut params = small_params();
+    params.solver.iterations_max_simulation = 0;
+    let d = design(&dome_obj(), Some("dome.obj"), &params, &Monitor::silent()).unwrap();
+    let report: serde_json::Value = serde_json::from_slice(artifact(&d, "report.json")).unwrap();
+    assert_eq!(report["simulation"]["run"], false);
+    assert!(
+        report["warnings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|w| w.as_str().unwrap().contains("simulation was skipped"))
+    );
+    gltf_validator::assert_valid(artifact(&d, "deployed.glb"), "unsimulated.glb");
+}
+
+#[test]
 fn gravity_needs_a_hanging_surface_and_simulates_under_gravity() {
     let gravity = DesignParams {
         deployment: solver::params::Deployment::Gravity,

@@ -41,6 +41,8 @@ fn simulated(mesh: &TriMesh, linkage: &Linkage) -> Simulation {
 /// The figures every correct design must show.
 fn assert_equilibrium(name: &str, sim: &Simulation) {
     let figures = serde_json::to_string(&sim.to_json()).unwrap();
+    // Printed so that `cargo test -- --nocapture` shows the figures the README quotes.
+    println!("{name}: {figures}");
     assert!(sim.converged, "{name}: no equilibrium: {figures}");
     assert_eq!(sim.stopped, "equilibrium");
     assert!(
