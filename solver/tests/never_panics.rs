@@ -226,6 +226,32 @@ element face 1\nproperty list uint uint vertex_indices\nend_header\n0 0 0\n1 0 0
     );
 }
 
+/// Writes `seed_files()` into the per-target corpus folders under `$SEED_DIR` for the cargo-fuzz
+/// targets in `fuzz/` (run by `fuzz/seed.sh`), so the fuzzer starts from the same valid files.
+#[test]
+#[ignore = "writes files; run by fuzz/seed.sh"]
+fn write_fuzz_seed_corpora() {
+    let Ok(dir) = std::env::var("SEED_DIR") else {
+        return;
+    };
+    let targets = [
+        "read_obj",
+        "read_obj",
+        "read_stl",
+        "read_stl",
+        "read_ply",
+        "read_ply",
+        "read_ply",
+        "read_glb",
+        "read_gltf",
+    ];
+    for (k, (bytes, target)) in seed_files().iter().zip(targets).enumerate() {
+        let folder = format!("{dir}/{target}");
+        std::fs::create_dir_all(&folder).unwrap();
+        std::fs::write(format!("{folder}/generated_{k}"), bytes).unwrap();
+    }
+}
+
 /// Inputs found by fuzzing (cargo fuzz, `fuzz/`), kept as regression tests.
 #[test]
 fn fuzz_regressions() {
