@@ -161,8 +161,11 @@ pub fn analysis(
             repaired_surface(&oriented.mesh, &oriented.topology, &params.repair, monitor)?;
         if !repaired.report.converged {
             warnings.push(format!(
-                "the repair did not reach mean curvature >= epsilon everywhere (smallest H {:.3e}, wanted {:.3e}); inflation may not reach the target there",
-                repaired.report.h_min_after, repaired.report.epsilon_abs
+                "the repair did not reach mean curvature >= epsilon everywhere ({}: {} vertices below, smallest H {:.3e}, wanted {:.3e}); inflation may not reach the target there",
+                repaired.report.stop.code(),
+                repaired.report.vertices_below_epsilon,
+                repaired.report.h_min_after,
+                repaired.report.epsilon_abs
             ));
         }
         (repaired.mesh, Some(repaired.report))
@@ -238,6 +241,8 @@ impl AnalysisResult {
                 "displacement_mean_rel": r.displacement_mean_rel,
                 "iterations": r.iterations,
                 "converged": r.converged,
+                "stop": r.stop.code(),
+                "vertices_below_epsilon": r.vertices_below_epsilon,
                 "where": r.max_at.map(|s| json!({ "vertex": s.vertex, "position": s.position.to_array() })),
                 "epsilon_abs": r.epsilon_abs,
                 "mean_curvature_min_before": r.h_min_before,

@@ -39,8 +39,9 @@ const STEP_MIN_REL: f64 = 1e-8;
 /// The flow has reached a discrete minimal surface when no vertex moves more than this
 /// (relative to the bbox diagonal) in one step.
 const STATIONARY_REL: f64 = 1e-9;
-/// A flow step that leaves a triangle with less than this fraction of its input area is rejected.
-const PINCH_AREA_FRACTION: f64 = 0.05;
+/// A step that leaves a triangle with less than this fraction of the mean input triangle area
+/// (and less than it had) is rejected.
+const PINCH_AREA_FRACTION: f64 = 1e-3;
 /// The flow has settled when a step moves no vertex more than this fraction of the largest move
 /// of the first step; the correction is faster from there than the creeping flow.
 const FLOW_SETTLED_FRACTION: f64 = 1e-2;
@@ -54,6 +55,10 @@ const JACOBIAN_OFFSET_REL: f64 = 1e-7;
 /// Levenberg-Marquardt damping: the start, and the value above which the correction gives up.
 const DAMPING_START: f64 = 1e-4;
 const DAMPING_MAX: f64 = 1e8;
+/// A correction step that moves some vertex further than this (relative to the bbox diagonal)
+/// is rejected like one that raises the misfit: the linearisation is not trusted that far, and
+/// on meshes that cannot be repaired it keeps the result close to the input.
+const CORRECTION_MOVE_MAX_REL: f64 = 0.01;
 
 /// Where the surface moved most.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -61,6 +66,31 @@ pub struct DisplacementSite {
     pub vertex: usize,
     /// The vertex's position before the repair.
     pub position: DVec3,
+}
+
+/// Why the repair ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RepairStop {
+    /// Every interior vertex has H >= epsilon (also when there was nothing to repair).
+    Converged,
+    /// The flow and correction steps allowed by `iterations_max` ran out.
+    IterationLimit,
+    /// No correction step, however damped, lowers the misfit without folding a triangle or
+    /// shrinking one to nothing: on slivers and scan noise far below the triangle size of the
+    /// rest of the mesh the discrete H cannot be controlled by moving vertices alone, and the
+    /// mesh needs remeshing (not done here, since the repair keeps the connectivity).
+    Stalled,
+}
+
+impl RepairStop {
+    /// The stable snake_case name used in reports.
+    pub fn code(self) -> &'static str {
+        match self {
+            RepairStop::Converged => "converged",
+            RepairStop::IterationLimit => "iteration_limit",
+            RepairStop::Stalled => "stalled",
+        }
+    }
 }
 
 /// How far the repair moved the surface and whether it reached H >= epsilon everywhere.
@@ -75,6 +105,10 @@ pub struct RepairReport {
     pub iterations: usize,
     /// True when every interior vertex ends with H >= epsilon.
     pub converged: bool,
+    /// Why the repair ended.
+    pub stop: RepairStop,
+    /// Interior vertices that end with H < epsilon (0 when converged).
+    pub vertices_below_epsilon: usize,
     pub max_at: Option<DisplacementSite>,
     /// The absolute mean curvature bound aimed for: `params.epsilon / bbox diagonal`.
     pub epsilon_abs: f64,
@@ -193,11 +227,18 @@ fn flow_step(
     Ok(moved)
 }
 
-/// True when a step has shrunk some triangle to a small fraction of its input area: the flow with
-/// the current cotan weights pinches triangles into spikes (Kazhdan, Solomon and Ben-Chen 2012),
-/// and a correction step that does so has overshot.
-fn pinched(trial: &TriMesh, input: &TriMesh) -> bool {
-    (0..input.n_faces()).any(|f| trial.face_area(f) < PINCH_AREA_FRACTION * input.face_area(f))
+/// True when a step has folded a triangle over (its normal turned by more than a right angle
+/// from the surface before the step) or shrunk it to a small fraction of the mean input
+/// triangle: the flow with the current cotan weights pinches triangles into spikes (Kazhdan,
+/// Solomon and Ben-Chen 2012), and a correction step that does so has overshot. The bound is
+/// on the mean area and not on each triangle's own, because smoothing a scanned spike rightly
+/// shrinks the steep triangles on its flanks to a sliver of their input area.
+fn pinched(trial: &TriMesh, before: &TriMesh, area_min: f64) -> bool {
+    (0..before.n_faces()).any(|f| {
+        let (a, b) = (trial.face_normal_scaled(f), before.face_normal_scaled(f));
+        let area = 0.5 * a.length();
+        a.dot(b) < 0.0 || (area < area_min && area < 0.25 * b.length())
+    })
 }
 
 /// The vertices adjacent to each vertex, in increasing order.
@@ -247,6 +288,11 @@ pub fn repaired_surface(
     let (mut list, mut local) = block_index(&free);
     let mut step = FLOW_STEP_REL * diagonal * diagonal;
     let mut first_move = None;
+    let area_min = if mesh.n_faces() > 0 {
+        PINCH_AREA_FRACTION * mesh.total_area() / mesh.n_faces() as f64
+    } else {
+        0.0
+    };
     while !list.is_empty() && iterations < params.iterations_max {
         monitor.check()?;
         // A failed factorisation means the flow has made triangles nearly degenerate: stop with
@@ -256,7 +302,7 @@ pub fn repaired_surface(
             break;
         };
         // A step that pinches a triangle is cut until the flow passes, or given up on.
-        if pinched(&trial, mesh) {
+        if pinched(&trial, &surface, area_min) {
             step *= 0.25;
             if step < STEP_MIN_REL * diagonal * diagonal {
                 break;
@@ -293,30 +339,34 @@ pub fn repaired_surface(
     }
 
     // Correction along the normals on the flowed region and every vertex still below epsilon.
+    let mut stop = RepairStop::Converged;
     let mut region: Vec<bool> = (0..n)
         .map(|v| free[v] || (!boundary[v] && h[v] < epsilon_abs))
         .collect();
     if region.iter().any(|&r| r) {
         let correction = Correction {
-            input: mesh,
+            area_min,
             topology,
             boundary: &boundary,
             neighbours: vertex_neighbours(n, topology),
             epsilon_abs,
             target: TARGET_FACTOR * epsilon_abs,
             offset: JACOBIAN_OFFSET_REL * diagonal,
+            move_max: CORRECTION_MOVE_MAX_REL * diagonal,
         };
-        iterations += correction.run(
+        let (steps, why) = correction.run(
             &mut surface,
             &mut h,
             &mut region,
             params.iterations_max,
             monitor,
         )?;
+        iterations += steps;
+        stop = why;
     }
 
     let h_min_after = interior_min(&h, &boundary);
-    let report = displacement_report(
+    let mut report = displacement_report(
         mesh,
         &surface,
         diagonal,
@@ -326,6 +376,10 @@ pub fn repaired_surface(
         h_min_before,
         h_min_after,
     );
+    report.stop = stop;
+    report.vertices_below_epsilon = (0..n)
+        .filter(|&v| !boundary[v] && h[v] < epsilon_abs)
+        .count();
     monitor.report(Stage::Repair, 1.0, Some(iterations), Some(h_min_after));
     Ok(Repaired {
         mesh: surface,
@@ -336,7 +390,8 @@ pub fn repaired_surface(
 /// The normal correction: damped Gauss-Newton on the discrete mean curvature of the region and
 /// of the interior vertices around it, with the vertices outside the region fixed.
 struct Correction<'a> {
-    input: &'a TriMesh,
+    /// The pinch bound on triangle areas.
+    area_min: f64,
     topology: &'a Topology,
     boundary: &'a [bool],
     neighbours: Vec<Vec<usize>>,
@@ -345,6 +400,8 @@ struct Correction<'a> {
     target: f64,
     /// The finite-difference offset of the Jacobian.
     offset: f64,
+    /// The longest move of a vertex in one step.
+    move_max: f64,
 }
 
 impl Correction<'_> {
@@ -425,7 +482,8 @@ impl Correction<'_> {
         Ok(columns)
     }
 
-    /// Runs at most `steps_max` damped steps (accepted or not) and returns how many were taken.
+    /// Runs at most `steps_max` damped steps (accepted or not) and returns how many were taken
+    /// and why it stopped.
     /// `surface`, `h` and `region` are updated in place; only region vertices are written.
     fn run(
         &self,
@@ -434,10 +492,11 @@ impl Correction<'_> {
         region: &mut [bool],
         steps_max: usize,
         monitor: &Monitor,
-    ) -> Result<usize, RepairError> {
+    ) -> Result<(usize, RepairStop), RepairError> {
         let n = surface.n_vertices();
         let mut damping = DAMPING_START;
         let mut steps = 0;
+        let mut stop = RepairStop::IterationLimit;
         'outer: while steps < steps_max {
             // Every interior vertex still below epsilon joins the region, so the correction can
             // move it; the vertices it starts from stay fixed as long as they stay above.
@@ -447,6 +506,7 @@ impl Correction<'_> {
                 }
             }
             if interior_min(h, self.boundary) >= self.epsilon_abs {
+                stop = RepairStop::Converged;
                 break;
             }
             let (list, _) = block_index(region);
@@ -499,15 +559,17 @@ impl Correction<'_> {
                 for (k, &v) in list.iter().enumerate() {
                     trial.positions[v] += offsets[(k, 0)] * normals[v];
                 }
-                let accepted = !pinched(&trial, self.input) && {
-                    let h_trial = mean_curvature(&trial, self.topology);
-                    let better = self.misfit(&h_trial, region) < misfit;
-                    if better {
-                        *surface = trial;
-                        *h = h_trial;
-                    }
-                    better
-                };
+                let reach = (0..list.len()).fold(0.0f64, |m, k| m.max(offsets[(k, 0)].abs()));
+                let accepted =
+                    reach <= self.move_max && !pinched(&trial, surface, self.area_min) && {
+                        let h_trial = mean_curvature(&trial, self.topology);
+                        let better = self.misfit(&h_trial, region) < misfit;
+                        if better {
+                            *surface = trial;
+                            *h = h_trial;
+                        }
+                        better
+                    };
                 monitor.report(
                     Stage::Repair,
                     0.5 + 0.5 * steps as f64 / steps_max as f64,
@@ -519,12 +581,19 @@ impl Correction<'_> {
                     continue 'outer;
                 }
                 damping *= 8.0;
-                if damping > DAMPING_MAX || steps >= steps_max {
+                if damping > DAMPING_MAX {
+                    stop = RepairStop::Stalled;
+                    break 'outer;
+                }
+                if steps >= steps_max {
                     break 'outer;
                 }
             }
         }
-        Ok(steps)
+        if interior_min(h, self.boundary) >= self.epsilon_abs {
+            stop = RepairStop::Converged;
+        }
+        Ok((steps, stop))
     }
 }
 
@@ -565,6 +634,12 @@ fn displacement_report(
         },
         iterations,
         converged,
+        stop: if converged {
+            RepairStop::Converged
+        } else {
+            RepairStop::IterationLimit
+        },
+        vertices_below_epsilon: 0,
         max_at,
         epsilon_abs,
         h_min_before,
@@ -658,7 +733,7 @@ mod tests {
     }
 
     #[test]
-    fn shared_meshes_are_repaired_to_h_above_epsilon() {
+    fn spothead_is_repaired_to_h_above_epsilon() {
         for name in ["spothead.obj"] {
             let mesh = test_obj(name);
             let topo = topology(&mesh).unwrap();
@@ -712,6 +787,36 @@ mod tests {
                 r.vertices_moved < n && r.displacement_max_rel < 0.2,
                 "{name}: {r:?}"
             );
+        }
+    }
+
+    #[test]
+    fn face_stops_with_a_reported_reason_and_the_boundary_untouched() {
+        // face.obj has scan noise far below its triangle size (H down to -1.5e4 with a bbox
+        // diagonal of 0.2) and slivers up to 176 degrees; the flow folds triangles at every
+        // step size and the correction cannot reach epsilon there (see `RepairStop::Stalled`).
+        // A few steps suffice to check that the outcome is reported and nothing else breaks.
+        let mesh = test_obj("face.obj");
+        let topo = topology(&mesh).unwrap();
+        let oriented = oriented_mesh(&mesh, &topo, OrientationChoice::Auto).unwrap();
+        let (input, topo) = (&oriented.mesh, &oriented.topology);
+        let params = RepairParams {
+            iterations_max: 6,
+            ..RepairParams::default()
+        };
+        let repaired = repaired_surface(input, topo, &params, &Monitor::silent()).unwrap();
+        let r = repaired.report;
+        assert!(!r.converged && r.stop != RepairStop::Converged, "{r:?}");
+        let n = input.n_vertices();
+        let boundary = topo.boundary_vertex_flags(n);
+        let after = mean_curvature(&repaired.mesh, topo);
+        let below = (0..n)
+            .filter(|&v| !boundary[v] && after[v] < r.epsilon_abs)
+            .count();
+        assert_eq!(below, r.vertices_below_epsilon);
+        assert!(r.h_min_after > r.h_min_before, "{r:?}");
+        for v in (0..n).filter(|&v| boundary[v]) {
+            assert_eq!(input.positions[v], repaired.mesh.positions[v], "vertex {v}");
         }
     }
 }
