@@ -6,8 +6,9 @@
 //! The flow alone does not finish the job on scanned meshes. Its fixed point (for a large step
 //! each step is a Pinkall-Polthier minimal-surface iteration) is approached only linearly, because
 //! the vertices drift tangentially and the cotan weights keep changing with them: on
-//! `spothead.obj` the smallest H creeps from -0.1 to -0.04 over 200 steps. Slivers make it worse,
-//! since the flow collapses them and the pinch guard then cuts the step to nothing (`face.obj`).
+//! `spothead.obj` the smallest H creeps from -0.1 to -0.04 over 200 steps. Slivers make it worse:
+//! on `face.obj` (angles up to 176 degrees, scan noise with H down to -1.5e4 on a 0.2 diagonal)
+//! the flow folds triangles at every step size tried, so it cannot start at all.
 //! A normal offset along the paper's equation 1 (`L phi = M 1`) cannot lift such a region either:
 //! the region is large, so the Gaussian curvature term dominates, and the kink at the fixed rim
 //! pushes the first ring outside below epsilon. So once the flow has settled, a damped
@@ -15,6 +16,9 @@
 //! until the discrete mean curvature itself reaches a target just above epsilon: normal
 //! offsets have no tangential drift, and the Jacobian of the discrete H is exact up to finite
 //! differences (taken a colour class at a time, so a handful of evaluations gives all of it).
+//! This repairs `spothead.obj` in 16 steps; `face.obj` is not repaired (the correction lowers
+//! the misfit only slowly there, and the report says so with `RepairStop`): it needs remeshing
+//! or an intrinsic Delaunay Laplacian first, neither of which exists here yet.
 
 use crate::mesh::TriMesh;
 use crate::operators::{
