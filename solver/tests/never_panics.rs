@@ -255,7 +255,12 @@ fn write_fuzz_seed_corpora() {
 /// Inputs found by fuzzing (cargo fuzz, `fuzz/`), kept as regression tests.
 #[test]
 fn fuzz_regressions() {
-    let cases: &[&[u8]] = &[];
+    let cases: &[&[u8]] = &[
+        // A GLB header declaring a total length below its own 12 bytes: the gltf crate
+        // subtracted 12 from it unchecked (found by read_glb and read_gltf).
+        b"glTF\x02\x00\x00\x00\x0b\x00\x00\x00\x00\x00\x00\x00JSON{}",
+        b"glTF\x0d\x00\x00\x00\x00\x00\x00\x00\x02\x00\x00\x00",
+    ];
     for case in cases {
         exercise(case);
     }

@@ -18,6 +18,18 @@ fn bad(reason: impl Into<String>) -> ReadError {
 }
 
 pub(crate) fn read_gltf(bytes: &[u8]) -> Result<RawMesh, ReadError> {
+    // The gltf crate subtracts the header size from the declared length unchecked, which
+    // overflows (a panic with overflow checks on) when a GLB header declares less than itself.
+    if let Some(declared) = bytes
+        .strip_prefix(b"glTF")
+        .and_then(|rest| rest.get(4..8))
+        .map(|word| u32::from_le_bytes([word[0], word[1], word[2], word[3]]))
+        && declared < 12
+    {
+        return Err(bad(format!(
+            "the GLB header declares a total length of {declared} bytes, less than the 12-byte header itself"
+        )));
+    }
     let gltf = ::gltf::Gltf::from_slice(bytes).map_err(|e| match e {
         ::gltf::Error::Binary(_) if bytes.len() < 12 => ReadError::Truncated {
             format: "GLB",
