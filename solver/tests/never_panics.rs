@@ -260,6 +260,9 @@ fn fuzz_regressions() {
         // subtracted 12 from it unchecked (found by read_glb and read_gltf).
         b"glTF\x02\x00\x00\x00\x0b\x00\x00\x00\x00\x00\x00\x00JSON{}",
         b"glTF\x0d\x00\x00\x00\x00\x00\x00\x00\x02\x00\x00\x00",
+        // A POSITION accessor index past the accessor list: gltf-json's validation indexed
+        // with it unchecked (found by read_gltf and read_glb).
+        br#"{"accessors":[],"asset":{"version":"2.0"},"meshes":[{"primitives":[{"attributes":{"POSITION":5}}]}]}"#,
     ];
     for case in cases {
         exercise(case);

@@ -30,13 +30,33 @@ pub(crate) fn read_gltf(bytes: &[u8]) -> Result<RawMesh, ReadError> {
             "the GLB header declares a total length of {declared} bytes, less than the 12-byte header itself"
         )));
     }
-    let gltf = ::gltf::Gltf::from_slice(bytes).map_err(|e| match e {
+    let parse_error = |e: ::gltf::Error| match e {
         ::gltf::Error::Binary(_) if bytes.len() < 12 => ReadError::Truncated {
             format: "GLB",
             detail: "shorter than the 12-byte header".into(),
         },
         other => bad(other.to_string()),
-    })?;
+    };
+    // The crate's validation indexes the accessors with a primitive's POSITION index before it
+    // checks the index (a panic, found by cargo fuzz), so that one index is checked first.
+    let unchecked = ::gltf::Gltf::from_slice_without_validation(bytes).map_err(parse_error)?;
+    let root = unchecked.document.as_json();
+    let positions =
+        ::gltf::json::validation::Checked::Valid(::gltf::json::mesh::Semantic::Positions);
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            if let Some(index) = primitive.attributes.get(&positions)
+                && index.value() >= root.accessors.len()
+            {
+                return Err(bad(format!(
+                    "mesh {m} primitive {p}: POSITION refers to accessor {}, but there are {}",
+                    index.value(),
+                    root.accessors.len()
+                )));
+            }
+        }
+    }
+    let gltf = ::gltf::Gltf::from_slice(bytes).map_err(parse_error)?;
     let document = &gltf.document;
     // The service has no file system to resolve other files against; say so before decoding.
     for buffer in document.buffers() {
