@@ -18,13 +18,45 @@ fn bad(reason: impl Into<String>) -> ReadError {
 }
 
 pub(crate) fn read_gltf(bytes: &[u8]) -> Result<RawMesh, ReadError> {
-    let gltf = ::gltf::Gltf::from_slice(bytes).map_err(|e| match e {
+    // The gltf crate subtracts the header size from the declared length unchecked, which
+    // overflows (a panic with overflow checks on) when a GLB header declares less than itself.
+    if let Some(declared) = bytes
+        .strip_prefix(b"glTF")
+        .and_then(|rest| rest.get(4..8))
+        .map(|word| u32::from_le_bytes([word[0], word[1], word[2], word[3]]))
+        && declared < 12
+    {
+        return Err(bad(format!(
+            "the GLB header declares a total length of {declared} bytes, less than the 12-byte header itself"
+        )));
+    }
+    let parse_error = |e: ::gltf::Error| match e {
         ::gltf::Error::Binary(_) if bytes.len() < 12 => ReadError::Truncated {
             format: "GLB",
             detail: "shorter than the 12-byte header".into(),
         },
         other => bad(other.to_string()),
-    })?;
+    };
+    // The crate's validation indexes the accessors with a primitive's POSITION index before it
+    // checks the index (a panic, found by cargo fuzz), so that one index is checked first.
+    let unchecked = ::gltf::Gltf::from_slice_without_validation(bytes).map_err(parse_error)?;
+    let root = unchecked.document.as_json();
+    let positions =
+        ::gltf::json::validation::Checked::Valid(::gltf::json::mesh::Semantic::Positions);
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            if let Some(index) = primitive.attributes.get(&positions)
+                && index.value() >= root.accessors.len()
+            {
+                return Err(bad(format!(
+                    "mesh {m} primitive {p}: POSITION refers to accessor {}, but there are {}",
+                    index.value(),
+                    root.accessors.len()
+                )));
+            }
+        }
+    }
+    let gltf = ::gltf::Gltf::from_slice(bytes).map_err(parse_error)?;
     let document = &gltf.document;
     // The service has no file system to resolve other files against; say so before decoding.
     for buffer in document.buffers() {
