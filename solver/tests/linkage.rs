@@ -1,5 +1,9 @@
 //! End-to-end checks of the linkage stages (lattice, lift, Kagome, deployed and rest states) on generated surfaces.
 
+#[path = "common/flat_maps.rs"]
+mod flat_maps;
+
+use flat_maps::{shallow_dome, sphere_cap_60};
 use glam::{DVec2, DVec3};
 use solver::closest_point::SurfaceIndex;
 use solver::kagome::kagome_linkage;
@@ -15,27 +19,6 @@ use solver::projective::{ConstraintSet, Projection, ProjectiveSolver, SolveOptio
 use solver::rest_2d::REST_EDGE_ERROR_MAX;
 use solver::surfaces;
 use std::f64::consts::PI;
-
-/// A shallow paraboloid dome (radius 100 mm, height 15 mm) flattened by its xy projection,
-/// which is close to conformal for a shallow dome.
-fn shallow_dome() -> (TriMesh, Vec<DVec2>) {
-    let mesh = surfaces::paraboloid_dome(100.0, 15.0, 20);
-    let flat = mesh.positions.iter().map(|p| p.truncate()).collect();
-    (mesh, flat)
-}
-
-/// A spherical cap of radius 100 mm reaching 60 degrees from the pole, flattened by the
-/// stereographic projection from the opposite pole, which is exactly conformal.
-fn sphere_cap_60() -> (TriMesh, Vec<DVec2>) {
-    let r = 100.0;
-    let mesh = surfaces::sphere_cap(r, PI / 3.0, 20);
-    let flat = mesh
-        .positions
-        .iter()
-        .map(|p| p.truncate() * (r / (r + p.z)))
-        .collect();
-    (mesh, flat)
-}
 
 /// A least-squares conformal map (Levy et al. 2002) with two boundary vertices pinned: the
 /// energy E_D(u) + E_D(v) - Area(u, v) with the cotan Dirichlet energy. The xy projection of

@@ -1,5 +1,7 @@
 //! Generated target surfaces with an exactly or nearly conformal flat map, for tests of the linkage stages.
 
+#![allow(dead_code)]
+
 use glam::DVec2;
 use solver::mesh::TriMesh;
 use solver::surfaces;
