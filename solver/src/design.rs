@@ -8,10 +8,12 @@ use crate::export::{ExportError, FabricationSummary, cut_pattern, deployed_glb_b
 use crate::io::obj_bytes;
 use crate::linkage::linkage_json_bytes;
 use crate::linkage_design::{LinkageDesign, LinkageError, linkage_design};
+use crate::optimize_3d::{COCIRCULARITY_ERROR_MAX, EQUILATERAL_ERROR_MAX, SURFACE_DISTANCE_MAX};
 use crate::orientation::{hanging_check, oriented_mesh};
 use crate::params::{Deployment, DesignParams, ParamError};
 use crate::progress::Stage;
 use crate::progress::{Cancelled, Monitor};
+use crate::rest_2d::REST_EDGE_ERROR_MAX;
 use crate::simulate::{DEVIATION_MAX, Simulation, SimulationError, simulation};
 use crate::validate::{InputError, ValidMesh, ValidationLimits, valid_mesh_from_bytes};
 use glam::DVec3;
@@ -404,6 +406,33 @@ fn design_report(
             "the rest-state optimisation stopped at its iteration cap ({} iterations)",
             q.iterations_2d
         ));
+    }
+    // The quality targets of the product; a miss is a warning with the remedy, not an error,
+    // because the design may still be good enough for a prototype.
+    for (value, limit, what) in [
+        (
+            q.equilateral_error,
+            EQUILATERAL_ERROR_MAX,
+            "equilateral error",
+        ),
+        (
+            q.cocircularity_error,
+            COCIRCULARITY_ERROR_MAX,
+            "co-circularity error",
+        ),
+        (
+            q.surface_distance,
+            SURFACE_DISTANCE_MAX,
+            "distance to the surface",
+        ),
+        (q.rest_edge_error, REST_EDGE_ERROR_MAX, "rest-edge error"),
+    ] {
+        if value > limit {
+            warnings.push(format!(
+                "the {what} {value:.5} exceeds its target {limit}: the lattice is coarse for this \
+                 surface's curvature; raise `triangles_target`"
+            ));
+        }
     }
     match simulated {
         Some(sim) if !sim.converged => warnings.push(format!(

@@ -122,6 +122,38 @@ fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
 }
 
 #[test]
+fn a_lattice_too_coarse_for_the_curvature_is_a_warning_with_the_remedy() {
+    // The two-bump dome needs about 6000 triangles to meet every target (tests/linkage.rs).
+    let mesh = surfaces::two_bump_dome(200.0, 24);
+    let bytes = obj_bytes(&mesh.positions, &mesh.faces);
+    let mut params = DesignParams {
+        triangles_target: 2000,
+        // A metre-long dome, so that the default hinge bridges fit its openings.
+        scale: 5.0,
+        ..DesignParams::default()
+    };
+    params.fabrication.sheet_size_mm = [3000.0, 2000.0];
+    // The simulation is not what this test is about.
+    params.solver.iterations_max_simulation = 0;
+    let d = design(&bytes, Some("two_bump.obj"), &params, &Monitor::silent()).unwrap();
+    let report: serde_json::Value = serde_json::from_slice(artifact(&d, "report.json")).unwrap();
+    let q = &report["quality"];
+    assert!(q["equilateral_error"].as_f64().unwrap() > 0.005, "{q}");
+    let warnings: Vec<&str> = report["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_str().unwrap())
+        .collect();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("equilateral error") && w.contains("raise `triangles_target`")),
+        "{warnings:?}"
+    );
+}
+
+#[test]
 fn the_simulation_can_be_skipped_and_says_so() {
     let mut params = small_params();
     params.solver.iterations_max_simulation = 0;
