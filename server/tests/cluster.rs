@@ -7,7 +7,7 @@ use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
 use api::{DesignParams, JobEvent, JobStatus, SubmitOptions};
-use common::{Process, dome_obj, fast_env};
+use e2e::{Process, dome_obj, fast_env};
 use futures::StreamExt;
 use sha2::{Digest, Sha256};
 
@@ -337,8 +337,8 @@ async fn webhooks_are_signed_and_retried() {
     let hook_url = format!("http://{}/hook", listener.local_addr().unwrap());
     tokio::spawn(async move { axum::serve(listener, app).await.unwrap() });
 
-    let server = common::Server::start(&[], &[]);
-    let secret_out = std::process::Command::new(env!("CARGO_BIN_EXE_auxetic"))
+    let server = e2e::Server::start(&[], &[]);
+    let secret_out = std::process::Command::new(e2e::auxetic_bin())
         .args([
             "tenants",
             "webhook",

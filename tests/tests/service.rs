@@ -1,14 +1,11 @@
 //! End-to-end tests: the real `auxetic` binary on a random port, driven over HTTP with the `api`
-//! client. (They live in `server/tests/` rather than the `e2e` package because Cargo gives the
-//! binary's path, `CARGO_BIN_EXE_auxetic`, only to the package that builds it.)
-
-mod common;
+//! client.
 
 use std::collections::BTreeSet;
 use std::time::Duration;
 
 use api::{ClientError, DesignParams, JobEvent, JobStatus, SubmitOptions};
-use common::{Server, dome_obj, hemisphere_obj};
+use e2e::{Server, dome_obj, hemisphere_obj};
 use futures::StreamExt;
 use sha2::{Digest, Sha256};
 
@@ -478,7 +475,7 @@ async fn initial_key_file_is_private_and_restart_keeps_it() {
         "SIGTERM stops the server cleanly"
     );
     // A second start on the same data prints no new key and the old one still works.
-    let process = common::Process::start(
+    let process = e2e::Process::start(
         &[
             "serve",
             "--listen",
@@ -486,7 +483,7 @@ async fn initial_key_file_is_private_and_restart_keeps_it() {
             "--data-dir",
             dir.path().to_str().unwrap(),
         ],
-        &common::fast_env(),
+        &e2e::fast_env(),
     );
     let url = process.base_url();
     assert!(
