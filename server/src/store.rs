@@ -57,6 +57,8 @@ pub const JOB_COLUMNS: &str = "id, tenant_id, status, params, mesh_key, mesh_fil
      error_message, error_report, event_seq, created_at, updated_at, started_at, finished_at";
 
 impl JobRow {
+    /// By hand rather than `sqlx::FromRow`: `cancel_requested` is an integer column on both
+    /// databases (one schema for SQLite and PostgreSQL) and a `bool` here.
     pub fn from_row(row: &AnyRow) -> Result<JobRow, sqlx::Error> {
         Ok(JobRow {
             id: row.try_get("id")?,
@@ -90,7 +92,7 @@ impl JobRow {
 }
 
 /// One published artifact row.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, sqlx::FromRow)]
 pub struct ArtifactRow {
     pub name: String,
     pub attempt: i64,
@@ -100,21 +102,8 @@ pub struct ArtifactRow {
     pub storage_key: String,
 }
 
-impl ArtifactRow {
-    fn from_row(row: &AnyRow) -> Result<ArtifactRow, sqlx::Error> {
-        Ok(ArtifactRow {
-            name: row.try_get("name")?,
-            attempt: row.try_get("attempt")?,
-            media_type: row.try_get("media_type")?,
-            size_bytes: row.try_get("size_bytes")?,
-            sha256: row.try_get("sha256")?,
-            storage_key: row.try_get("storage_key")?,
-        })
-    }
-}
-
 /// One entry of a job's event log.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, sqlx::FromRow)]
 pub struct EventRow {
     pub seq: i64,
     pub attempt: i64,
@@ -436,14 +425,10 @@ pub async fn list_jobs(
 }
 
 pub async fn artifacts_of(db: &Db, job_id: &str) -> anyhow::Result<Vec<ArtifactRow>> {
-    let rows = sqlx::query("SELECT name, attempt, media_type, size_bytes, sha256, storage_key FROM artifacts WHERE job_id = $1 ORDER BY name")
+    Ok(sqlx::query_as("SELECT name, attempt, media_type, size_bytes, sha256, storage_key FROM artifacts WHERE job_id = $1 ORDER BY name")
         .bind(job_id)
         .fetch_all(&db.pool)
-        .await?;
-    Ok(rows
-        .iter()
-        .map(ArtifactRow::from_row)
-        .collect::<Result<_, _>>()?)
+        .await?)
 }
 
 /// The events of a job after `after_seq`, oldest first.
@@ -453,22 +438,12 @@ pub async fn events_after(
     after_seq: i64,
     limit: i64,
 ) -> anyhow::Result<Vec<EventRow>> {
-    let rows = sqlx::query("SELECT seq, attempt, kind, data FROM job_events WHERE job_id = $1 AND seq > $2 ORDER BY seq LIMIT $3")
+    Ok(sqlx::query_as("SELECT seq, attempt, kind, data FROM job_events WHERE job_id = $1 AND seq > $2 ORDER BY seq LIMIT $3")
         .bind(job_id)
         .bind(after_seq)
         .bind(limit)
         .fetch_all(&db.pool)
-        .await?;
-    rows.iter()
-        .map(|r| {
-            Ok(EventRow {
-                seq: r.try_get("seq")?,
-                attempt: r.try_get("attempt")?,
-                kind: r.try_get("kind")?,
-                data: r.try_get("data")?,
-            })
-        })
-        .collect()
+        .await?)
 }
 
 /// How many of the tenant's jobs are running now (for the per-tenant limit).
