@@ -100,14 +100,15 @@ pub fn deployed_positions(
     let mut p = positions(&x);
     let mut surface_distance = surface_distance_relative(&p, surface, bbox_diagonal);
     if surface_distance > 0.5 * SURFACE_DISTANCE_MAX {
-        solver.reweight(|proj| {
-            if matches!(proj, Projection::ClosestOnSurface) {
-                100.0
-            } else {
-                1.0
-            }
-        })?;
-        phases.push(solver.solve(&mut x, &options, monitor)?);
+        let boosted = |proj: &Projection| matches!(proj, Projection::ClosestOnSurface);
+        phases.push(boosted_phase(
+            &mut solver,
+            &mut x,
+            boosted,
+            100.0,
+            &options,
+            monitor,
+        )?);
         p = positions(&x);
         surface_distance = surface_distance_relative(&p, surface, bbox_diagonal);
     }
@@ -116,14 +117,15 @@ pub fn deployed_positions(
     // closeness to the surface; a last phase with the expansion term ten times stronger
     // restores the co-circularity target when needed.
     if cocircularity_error(&p, &kagome.openings, mean_edge) > 0.5 * COCIRCULARITY_ERROR_MAX {
-        solver.reweight(|proj| {
-            if matches!(proj, Projection::Circle) {
-                10.0
-            } else {
-                1.0
-            }
-        })?;
-        phases.push(solver.solve(&mut x, &options, monitor)?);
+        let boosted = |proj: &Projection| matches!(proj, Projection::Circle);
+        phases.push(boosted_phase(
+            &mut solver,
+            &mut x,
+            boosted,
+            10.0,
+            &options,
+            monitor,
+        )?);
         p = positions(&x);
         surface_distance = surface_distance_relative(&p, surface, bbox_diagonal);
         mean_edge = mean_edge_length(&p, &kagome.triangles);
@@ -138,6 +140,20 @@ pub fn deployed_positions(
         surface_distance,
     };
     Ok((p, report))
+}
+
+/// One more solve from `x` with the weights of the constraints `boosted` selects multiplied by
+/// `factor` (a numeric refactorisation; the symbolic analysis is kept).
+fn boosted_phase(
+    solver: &mut ProjectiveSolver,
+    x: &mut [f64],
+    boosted: impl Fn(&Projection) -> bool,
+    factor: f64,
+    options: &SolveOptions,
+    monitor: &Monitor,
+) -> Result<SolveReport, SolverError> {
+    solver.reweight(|proj| if boosted(proj) { factor } else { 1.0 })?;
+    solver.solve(x, options, monitor)
 }
 
 impl From<SolverError> for Optimize3dError {
