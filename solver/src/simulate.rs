@@ -194,29 +194,30 @@ fn flat(points: &[DVec3]) -> Vec<f64> {
     points.iter().flat_map(|p| p.to_array()).collect()
 }
 
-/// The unit normal of the plane that best fits `pts` (least squares through their centroid),
-/// and the centroid. The normal's sign is arbitrary.
+/// The centroid of `pts` and the unit normal of the plane that fits them best in the least
+/// squares sense: the eigenvector of their covariance with the smallest eigenvalue. The
+/// normal's sign is arbitrary; degenerate input (fewer than three distinct points) gives +z.
 fn best_fit_plane(pts: &[DVec3]) -> (DVec3, DVec3) {
     let c = pts.iter().sum::<DVec3>() / pts.len().max(1) as f64;
-    let mut cov = glam::DMat3::ZERO;
+    let mut cov = faer::Mat::<f64>::zeros(3, 3);
     for p in pts {
-        let d = *p - c;
-        cov += glam::DMat3::from_cols(d * d.x, d * d.y, d * d.z);
-    }
-    // The smallest eigenvector by inverse iteration on the shifted matrix: a 3x3 problem,
-    // so a few steps of power iteration on (trace I - cov) do.
-    let shifted = glam::DMat3::from_diagonal(DVec3::splat(
-        cov.x_axis.x + cov.y_axis.y + cov.z_axis.z + 1e-300,
-    )) - cov;
-    let mut n = DVec3::new(0.3, 0.2, 1.0).normalize();
-    for _ in 0..200 {
-        let next = shifted * n;
-        if next.length_squared() <= 0.0 {
-            break;
+        let d = (*p - c).to_array();
+        for r in 0..3 {
+            for k in 0..3 {
+                cov[(r, k)] += d[r] * d[k];
+            }
         }
-        n = next.normalize();
     }
-    (c, n)
+    let normal = cov
+        .self_adjoint_eigen(faer::Side::Lower)
+        .ok()
+        .map(|eig| {
+            let u = eig.U();
+            DVec3::new(u[(0, 0)], u[(1, 0)], u[(2, 0)])
+        })
+        .filter(|n| n.is_finite() && n.length_squared() > 0.5)
+        .unwrap_or(DVec3::Z);
+    (c, normal.normalize())
 }
 
 /// Unit load direction per vertex times the load per unit area, accumulated from the faces:
