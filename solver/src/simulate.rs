@@ -27,8 +27,9 @@ const EDGE_WEIGHT: f64 = 1.0;
 /// Momentum weight m / h^2 of a vertex of average mass, relative to `EDGE_WEIGHT`. Smaller is
 /// a longer time step: fewer steps to equilibrium but harder inner solves. Measured on a 60
 /// degree cap (600 triangles): 1e-2 needs thousands of steps, 1e-4 and 1e-5 about a hundred,
-/// with the same equilibrium. Shrinking it with the vertex count cut the steps at 2k
-/// triangles but stopped runs early in a slow creep (the deviation came out twice as large).
+/// with the same equilibrium. Shrinking it in proportion to the vertex count was worse on
+/// the same cap at 2k and 8k triangles: 215 and 814 steps instead of 109 and 505, and two
+/// to five times the deviation, from runs that stopped in a slow creep.
 const INERTIA_RATIO: f64 = 1e-4;
 /// Anchors are the support frame; their closeness weight makes them practically immovable
 /// while keeping the matrix well conditioned.
@@ -44,8 +45,9 @@ const LOAD_STRAIN_SETTLE: f64 = 1e-5;
 /// m |f / m|^2 (the energy of one free step under the load), so it is scale free and its
 /// square root estimates the force imbalance over the load (divided by the damping). The
 /// deploy phase ends below `SETTLE_KINETIC_ENERGY`; equilibrium is below the tolerance,
-/// where the remaining imbalance is about 0.03% of the load. A tolerance of 1e-8 moved the
-/// measured deviation by 3e-5 of the bbox diagonal on a 2000-triangle dome, for 40% more steps.
+/// where the remaining imbalance is about 0.03% of the load. On the 60 degree cap at 8k
+/// triangles a tolerance of 1e-7 moved the deviation from 3.50e-5 to 3.55e-5 of the bbox
+/// diagonal, for 65% more steps (831 instead of 505).
 const SETTLE_KINETIC_ENERGY: f64 = 1e-4;
 const KINETIC_ENERGY_TOLERANCE: f64 = 1e-6;
 /// Local/global iterations per time step, and their stopping tolerance. Too few (5) let the
@@ -53,11 +55,12 @@ const KINETIC_ENERGY_TOLERANCE: f64 = 1e-6;
 /// equilibrium is then off by several times the true deviation.
 const INNER_ITERATIONS_MAX: usize = 20;
 const INNER_TOLERANCE: f64 = 1e-11;
-/// Work cap in vertex-iterations (vertices times local/global iterations, 0.3 to 0.6
-/// microseconds each on one core): the steps to equilibrium grow with the resolution (about
-/// 300 at 2k triangles, 250 at 8k, using 6e7 vertex-iterations there), so larger linkages stop
-/// here, deterministically, after at most about 40 s, and report that they did not reach
-/// equilibrium. `solver.iterations_max_simulation` = 0 skips the simulation.
+/// Work cap in vertex-iterations (vertices times local/global iterations, 0.3 to 0.7
+/// microseconds each on one core in the benchmark): the 60 degree cap needed 318 steps at 2k
+/// triangles and 242 at 8k (at most 6.3e7 vertex-iterations there, start-up solve included),
+/// but larger linkages need more than the cap allows; they stop here, deterministically
+/// (about 46 s at 100k triangles), and report that they did not reach equilibrium.
+/// `solver.iterations_max_simulation` = 0 skips the simulation.
 const VERTEX_ITERATIONS_MAX: f64 = 7e7;
 /// Frames kept for the animation (evenly spaced over the run, first and last included).
 const FRAMES_MAX: usize = 48;
