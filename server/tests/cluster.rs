@@ -6,17 +6,10 @@ mod common;
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
-use api::{DesignParams, JobEvent, JobStatus, SubmitOptions};
-use e2e::{Process, dome_obj, fast_env};
+use api::{JobEvent, JobStatus, SubmitOptions};
+use e2e::{Process, dome_obj, fast_env, small_params, submit_dome};
 use futures::StreamExt;
 use sha2::{Digest, Sha256};
-
-fn small_params() -> DesignParams {
-    DesignParams {
-        triangles_target: Some(200),
-        ..DesignParams::default()
-    }
-}
 
 /// An API-only server and `workers` worker processes on one data dir (and database URL).
 struct Cluster {
@@ -75,16 +68,7 @@ async fn killed_worker_job_is_finished_by_another(database_url: Option<&str>) {
             ("AUXETIC_LEASE_MS", "1200".into()),
         ],
     );
-    let job = c
-        .client
-        .submit(
-            dome_obj(),
-            "dome.obj",
-            Some(&small_params()),
-            &SubmitOptions::default(),
-        )
-        .await
-        .unwrap();
+    let job = submit_dome(&c.client).await;
     let mut stream = std::pin::pin!(c.client.events(job.id, None).await.unwrap());
     while let Some(e) = stream.next().await {
         if let JobEvent::Progress { .. } = e.unwrap() {
@@ -145,19 +129,7 @@ async fn two_workers_never_run_the_same_attempt(database_url: Option<&str>) {
     );
     let mut ids = BTreeSet::new();
     for _ in 0..8 {
-        ids.insert(
-            c.client
-                .submit(
-                    dome_obj(),
-                    "dome.obj",
-                    Some(&small_params()),
-                    &SubmitOptions::default(),
-                )
-                .await
-                .unwrap()
-                .id
-                .to_string(),
-        );
+        ids.insert(submit_dome(&c.client).await.id.to_string());
     }
     for id in &ids {
         let done = c.client.wait(id.parse().unwrap()).await.unwrap();
@@ -274,15 +246,7 @@ async fn artifacts_on_s3_compatible_storage() {
         !dir.path().join("initial-api-key").exists(),
         "the key file is written only with local storage"
     );
-    let job = client
-        .submit(
-            dome_obj(),
-            "dome.obj",
-            Some(&small_params()),
-            &SubmitOptions::default(),
-        )
-        .await
-        .unwrap();
+    let job = submit_dome(&client).await;
     let done = client.wait(job.id).await.unwrap();
     assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
     for a in &done.artifacts {

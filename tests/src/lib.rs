@@ -33,6 +33,27 @@ pub fn auxetic_bin() -> PathBuf {
     path
 }
 
+/// Parameters small enough for a job to finish in about a second.
+pub fn small_params() -> api::DesignParams {
+    api::DesignParams {
+        triangles_target: Some(200),
+        ..api::DesignParams::default()
+    }
+}
+
+/// Submits the small dome with `small_params` and no options.
+pub async fn submit_dome(client: &api::Client) -> api::Job {
+    client
+        .submit(
+            dome_obj(),
+            "dome.obj",
+            Some(&small_params()),
+            &api::SubmitOptions::default(),
+        )
+        .await
+        .expect("the dome is accepted")
+}
+
 /// The OBJ text of a small paraboloid dome, the surface the end-to-end tests design.
 pub fn dome_obj() -> Vec<u8> {
     let mesh = solver::surfaces::paraboloid_dome(50.0, 15.0, 8);

@@ -5,16 +5,9 @@ use std::collections::BTreeSet;
 use std::time::Duration;
 
 use api::{ClientError, DesignParams, JobEvent, JobStatus, SubmitOptions};
-use e2e::{Server, dome_obj, hemisphere_obj};
+use e2e::{Server, dome_obj, hemisphere_obj, small_params, submit_dome};
 use futures::StreamExt;
 use sha2::{Digest, Sha256};
-
-fn small_params() -> DesignParams {
-    DesignParams {
-        triangles_target: Some(200),
-        ..DesignParams::default()
-    }
-}
 
 fn problem(e: ClientError) -> api::Problem {
     match e {
@@ -54,15 +47,7 @@ fn seq_of(e: &JobEvent) -> u64 {
 async fn submit_stream_and_download_every_artifact() {
     let server = Server::start(&[], &[]);
     let client = &server.client;
-    let job = client
-        .submit(
-            dome_obj(),
-            "dome.obj",
-            Some(&small_params()),
-            &SubmitOptions::default(),
-        )
-        .await
-        .unwrap();
+    let job = submit_dome(&client).await;
     assert_eq!(job.status, JobStatus::Queued);
     assert_eq!(job.params.triangles_target, Some(200));
 
@@ -321,15 +306,7 @@ async fn an_infeasible_surface_fails_with_its_analysis() {
 async fn cancel_reaches_a_running_job() {
     let server = Server::start(&[], &[("AUXETIC_TEST_STAGE_DELAY_MS", "300".into())]);
     let client = &server.client;
-    let job = client
-        .submit(
-            dome_obj(),
-            "dome.obj",
-            Some(&small_params()),
-            &SubmitOptions::default(),
-        )
-        .await
-        .unwrap();
+    let job = submit_dome(&client).await;
     let mut stream = std::pin::pin!(client.events(job.id, None).await.unwrap());
     // Wait until the solver reports progress: the job is running on a worker.
     while let Some(e) = stream.next().await {
@@ -358,16 +335,7 @@ async fn cancel_reaches_a_running_job() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tenants_are_isolated_and_keys_required() {
     let server = Server::start(&[], &[]);
-    let job = server
-        .client
-        .submit(
-            dome_obj(),
-            "dome.obj",
-            Some(&small_params()),
-            &SubmitOptions::default(),
-        )
-        .await
-        .unwrap();
+    let job = submit_dome(&server.client).await;
     let done = server.client.wait(job.id).await.unwrap();
     assert_eq!(done.status, JobStatus::Succeeded);
 
