@@ -35,6 +35,10 @@ fn artifact<'a>(d: &'a solver::design::Design, name: &str) -> &'a [u8] {
         .bytes
 }
 
+fn report_of(d: &solver::design::Design) -> serde_json::Value {
+    serde_json::from_slice(artifact(d, "report.json")).expect("report.json is JSON")
+}
+
 #[test]
 fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
     let d = design(
@@ -55,7 +59,7 @@ fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
     ] {
         assert!(names.contains(&name), "{name} not in {names:?}");
     }
-    let report: serde_json::Value = serde_json::from_slice(artifact(&d, "report.json")).unwrap();
+    let report = report_of(&d);
     assert_eq!(report["feasible"], true);
     assert!(report["scale_ratio"].as_f64().unwrap() < 1.8);
     let triangles = report["triangles"].as_u64().unwrap();
@@ -136,7 +140,7 @@ fn a_lattice_too_coarse_for_the_curvature_is_a_warning_with_the_remedy() {
     // The simulation is not what this test is about.
     params.solver.iterations_max_simulation = 0;
     let d = design(&bytes, Some("two_bump.obj"), &params, &Monitor::silent()).unwrap();
-    let report: serde_json::Value = serde_json::from_slice(artifact(&d, "report.json")).unwrap();
+    let report = report_of(&d);
     let q = &report["quality"];
     assert!(q["equilateral_error"].as_f64().unwrap() > 0.005, "{q}");
     let warnings: Vec<&str> = report["warnings"]
@@ -158,7 +162,7 @@ fn the_simulation_can_be_skipped_and_says_so() {
     let mut params = small_params();
     params.solver.iterations_max_simulation = 0;
     let d = design(&dome_obj(), Some("dome.obj"), &params, &Monitor::silent()).unwrap();
-    let report: serde_json::Value = serde_json::from_slice(artifact(&d, "report.json")).unwrap();
+    let report = report_of(&d);
     assert_eq!(report["simulation"]["run"], false);
     assert!(
         report["warnings"]
@@ -190,7 +194,7 @@ fn gravity_needs_a_hanging_surface_and_simulates_under_gravity() {
     let bytes = obj_bytes(&hanging, &dome.faces);
     check_input(&bytes, Some("bowl.obj"), &gravity).unwrap();
     let d = design(&bytes, Some("bowl.obj"), &gravity, &Monitor::silent()).unwrap();
-    let report: serde_json::Value = serde_json::from_slice(artifact(&d, "report.json")).unwrap();
+    let report = report_of(&d);
     let simulation = &report["simulation"];
     assert_eq!(simulation["load"], "gravity");
     assert_eq!(simulation["converged"], true, "{simulation}");
