@@ -47,7 +47,7 @@ fn seq_of(e: &JobEvent) -> u64 {
 async fn submit_stream_and_download_every_artifact() {
     let server = Server::start(&[], &[]);
     let client = &server.client;
-    let job = submit_dome(&client).await;
+    let job = submit_dome(client).await;
     assert_eq!(job.status, JobStatus::Queued);
     assert_eq!(job.params.triangles_target, Some(200));
 
@@ -306,7 +306,7 @@ async fn an_infeasible_surface_fails_with_its_analysis() {
 async fn cancel_reaches_a_running_job() {
     let server = Server::start(&[], &[("AUXETIC_TEST_STAGE_DELAY_MS", "300".into())]);
     let client = &server.client;
-    let job = submit_dome(&client).await;
+    let job = submit_dome(client).await;
     let mut stream = std::pin::pin!(client.events(job.id, None).await.unwrap());
     // Wait until the solver reports progress: the job is running on a worker.
     while let Some(e) = stream.next().await {
