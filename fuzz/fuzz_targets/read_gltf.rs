@@ -3,8 +3,8 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use solver::io::{MeshFormat, read_mesh};
-use solver::validate::{ValidationLimits, validated_mesh};
+use solver::input::formats::{MeshFormat, read_mesh};
+use solver::input::validate::{ValidationLimits, validated_mesh};
 
 fuzz_target!(|bytes: &[u8]| {
     if let Ok(raw) = read_mesh(bytes, MeshFormat::Gltf) {

@@ -530,13 +530,13 @@ async fn accept_job(
     let mesh = submission.mesh.clone();
     let file_name = submission.file_name.clone();
     let summary = tokio::task::spawn_blocking(move || {
-        solver::design::check_input(&mesh, file_name.as_deref(), &params)
+        solver::pipeline::check_input(&mesh, file_name.as_deref(), &params)
     })
     .await
     .map_err(|e| ApiError::Internal(anyhow::anyhow!("input check panicked: {e}")))?
     .map_err(|e| {
         let field = match &e {
-            solver::design::DesignError::Params(p) => Some(p.field.to_string()),
+            solver::pipeline::DesignError::Params(p) => Some(p.field.to_string()),
             _ => Some("mesh".to_string()),
         };
         ApiError::Client {

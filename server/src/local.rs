@@ -120,7 +120,7 @@ fn with_progress<T>(json: bool, f: impl FnOnce(&solver::progress::Monitor) -> T)
     result
 }
 
-fn write_artifacts(dir: &Path, artifacts: &[solver::design::Artifact]) -> anyhow::Result<()> {
+fn write_artifacts(dir: &Path, artifacts: &[solver::pipeline::Artifact]) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     for a in artifacts {
         let path = dir.join(a.name);
@@ -130,7 +130,7 @@ fn write_artifacts(dir: &Path, artifacts: &[solver::design::Artifact]) -> anyhow
     Ok(())
 }
 
-fn report_error(json: bool, e: &solver::design::DesignError) {
+fn report_error(json: bool, e: &solver::pipeline::DesignError) {
     if json {
         println!(
             "{}",
@@ -142,8 +142,8 @@ fn report_error(json: bool, e: &solver::design::DesignError) {
 }
 
 /// The exit status for a pipeline error: bad input and parameters are the user's to fix.
-fn exit_for(e: &solver::design::DesignError) -> Exit {
-    use solver::design::DesignError;
+fn exit_for(e: &solver::pipeline::DesignError) -> Exit {
+    use solver::pipeline::DesignError;
     match e {
         DesignError::Params(_) | DesignError::Input(_) => Exit::BadInput,
         DesignError::Infeasible(_) => Exit::Infeasible,
@@ -187,7 +187,7 @@ pub fn analyze(
         return Ok(Exit::BadInput);
     };
     let result = with_progress(flags.json, |m| {
-        solver::design::analyze(&bytes, name.as_deref(), &params, m)
+        solver::pipeline::analyze(&bytes, name.as_deref(), &params, m)
     });
     match result {
         Ok(analysis) => {
@@ -243,7 +243,7 @@ pub fn design(
         return Ok(Exit::BadInput);
     };
     let result = with_progress(flags.json, |m| {
-        solver::design::design(&bytes, name.as_deref(), &params, m)
+        solver::pipeline::design(&bytes, name.as_deref(), &params, m)
     });
     match result {
         Ok(design) => {
@@ -266,7 +266,7 @@ pub fn design(
         }
         Err(e) => {
             // An infeasible surface still gets its analysis written, so the user sees where.
-            if let solver::design::DesignError::Infeasible(analysis) = &e {
+            if let solver::pipeline::DesignError::Infeasible(analysis) = &e {
                 write_artifacts(out, &analysis.artifacts)?;
             }
             report_error(flags.json, &e);

@@ -158,7 +158,7 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
                 );
             }
         }
-        solver::design::design(&mesh, file_name.as_deref(), &params, &monitor)
+        solver::pipeline::design(&mesh, file_name.as_deref(), &params, &monitor)
     });
 
     // Progress forwarding runs beside the heartbeat so a slow database never stalls the solver.
@@ -243,8 +243,8 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
                 delay_ms: retry_delay(ctx, &lease),
             },
         },
-        Ok(Err(solver::design::DesignError::Cancelled(_))) if released => Outcome::Release,
-        Ok(Err(solver::design::DesignError::Cancelled(_))) => Outcome::Cancelled,
+        Ok(Err(solver::pipeline::DesignError::Cancelled(_))) if released => Outcome::Release,
+        Ok(Err(solver::pipeline::DesignError::Cancelled(_))) => Outcome::Cancelled,
         Ok(Err(e)) => Outcome::Failed {
             code: e.code().to_string(),
             message: e.to_string(),
@@ -265,9 +265,9 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
 /// The machine-readable figures behind a failure: for an infeasible surface the whole
 /// `analysis.json` (scale ratio, where its extremes are, curvature, repair), so an integrator
 /// can act on it without parsing the message.
-fn failure_report(e: &solver::design::DesignError) -> Option<String> {
+fn failure_report(e: &solver::pipeline::DesignError) -> Option<String> {
     match e {
-        solver::design::DesignError::Infeasible(analysis) => analysis
+        solver::pipeline::DesignError::Infeasible(analysis) => analysis
             .artifacts
             .iter()
             .find(|a| a.name == "analysis.json")
@@ -314,7 +314,7 @@ async fn prepare(
 async fn publish(
     ctx: &WorkerContext,
     lease: &queue::Lease,
-    artifacts: Vec<solver::design::Artifact>,
+    artifacts: Vec<solver::pipeline::Artifact>,
 ) -> anyhow::Result<Vec<ArtifactRow>> {
     let mut rows = Vec::with_capacity(artifacts.len());
     for a in artifacts {

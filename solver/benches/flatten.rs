@@ -1,14 +1,14 @@
 //! Times every stage of part one (operators, orientation, repair, Cholesky factorisations, BFF solve) on a ~100k-face disk, single-threaded.
 
-use solver::feasibility::scale_verdict;
-use solver::flatten::{flattening_with_factor, interior_laplacian, map_distortion};
-use solver::operators::{cotan_laplacian, mean_curvature_signed, mixed_area_mass};
-use solver::orientation::oriented_mesh;
+use solver::analysis::feasibility::scale_verdict;
+use solver::analysis::flatten::{flattening_with_factor, interior_laplacian, map_distortion};
+use solver::analysis::orientation::oriented_mesh;
+use solver::analysis::repair::repaired_surface;
+use solver::corpus;
+use solver::mesh::operators::{cotan_laplacian, mean_curvature_signed, mixed_area_mass};
+use solver::mesh::topology::topology;
 use solver::params::{OrientationChoice, RepairParams};
 use solver::progress::Monitor;
-use solver::repair::repaired_surface;
-use solver::surfaces;
-use solver::topology::topology;
 use std::time::Instant;
 
 const REPETITIONS: usize = 3;
@@ -32,7 +32,7 @@ fn timed<T>(mut f: impl FnMut() -> T) -> (T, f64, f64) {
 
 fn main() {
     faer::set_global_parallelism(faer::Par::Seq);
-    let mesh = surfaces::paraboloid_dome(1.0, 0.5, 130);
+    let mesh = corpus::paraboloid_dome(1.0, 0.5, 130);
     let topo = topology(&mesh).expect("generated disk is manifold");
     let monitor = Monitor::silent();
     println!(

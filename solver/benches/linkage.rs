@@ -15,11 +15,11 @@
 //! its own end, so set-up work before a stage's first report is counted in that stage.
 
 use serde_json::Value;
-use solver::design::design;
-use solver::io::obj_bytes;
+use solver::corpus;
+use solver::input::formats::obj_bytes;
 use solver::params::DesignParams;
+use solver::pipeline::design;
 use solver::progress::{Monitor, Progress, Stage};
-use solver::surfaces;
 use std::f64::consts::PI;
 use std::process::Command;
 use std::sync::Mutex;
@@ -160,7 +160,7 @@ fn run_one_size(n: usize) {
     // 4.5 mm) that the default joints and kerf can cut; a smaller cap at 100k triangles
     // would fail in fabrication output, not in the solver.
     let radius = 100.0 * (n as f64 / 2000.0).sqrt().max(1.0);
-    let mesh = surfaces::sphere_cap(radius, PI / 3.0, 60);
+    let mesh = corpus::sphere_cap(radius, PI / 3.0, 60);
     let input = obj_bytes(&mesh.positions, &mesh.faces);
     drop(mesh);
     let mut params = DesignParams {

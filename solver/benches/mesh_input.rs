@@ -1,8 +1,8 @@
 //! Benchmark: reading and validating a generated 100k-face mesh in every format; prints seconds per stage.
 
-use solver::io::{MeshFormat, obj_bytes, read_mesh};
-use solver::surfaces;
-use solver::validate::{ValidationLimits, validated_mesh};
+use solver::corpus;
+use solver::input::formats::{MeshFormat, obj_bytes, read_mesh};
+use solver::input::validate::{ValidationLimits, validated_mesh};
 use std::time::Instant;
 
 /// Best of a few runs, in seconds.
@@ -18,7 +18,7 @@ fn seconds<T>(runs: usize, mut f: impl FnMut() -> T) -> f64 {
 
 fn main() {
     // 6 rings^2 faces: 130 rings give about 100k faces.
-    let mesh = surfaces::sphere_cap(1.0, 1.2, 130);
+    let mesh = corpus::sphere_cap(1.0, 1.2, 130);
     let obj = obj_bytes(&mesh.positions, &mesh.faces);
     println!(
         "mesh: {} vertices, {} faces, OBJ {} bytes",

@@ -1,31 +1,30 @@
 //! Pure geometry for programmable auxetics: mesh input, conformal flattening, linkage design, simulation and fabrication output.
 //!
 //! No async, no network, no database: every stage is a plain function with a typed result.
+//! The folders are the pipeline, in order: `input` (read and validate a mesh), `analysis`
+//! (orientation, repair, flattening, the scale verdict), `linkage` (lattice, lift, Kagome
+//! linkage, deployed and rest states), `simulation` (the deployment check) and `export`
+//! (artifacts), with `pipeline` running them as one function. `mesh` and `projective` are
+//! the shared machinery underneath; `params`, `progress` and `targets` are read by every
+//! stage; `corpus` holds the generated test surfaces.
 
-pub mod analyze;
-pub mod closest_point;
-pub mod design;
+pub mod analysis;
+pub mod corpus;
 pub mod export;
-pub mod feasibility;
-pub mod flatten;
-pub mod io;
-pub mod kagome;
-pub mod kagome_fixture;
-pub mod lattice;
-pub mod lift;
+#[cfg(any(test, feature = "fixtures"))]
+pub mod fixtures;
+pub mod input;
 pub mod linkage;
-pub mod linkage_design;
-pub mod linkage_quality;
 pub mod mesh;
-pub mod operators;
-pub mod optimize_3d;
-pub mod orientation;
 pub mod params;
+pub mod pipeline;
 pub mod progress;
 pub mod projective;
-pub mod repair;
-pub mod rest_2d;
-pub mod simulate;
-pub mod surfaces;
-pub mod topology;
-pub mod validate;
+pub mod simulation;
+pub mod targets;
+
+pub use params::DesignParams;
+pub use pipeline::{
+    Analysis, Artifact, Design, DesignError, InputSummary, analyze, check_input, design,
+};
+pub use progress::{Cancelled, Monitor, Progress, Stage};

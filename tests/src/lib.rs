@@ -56,14 +56,14 @@ pub async fn submit_dome(client: &api::Client) -> api::Job {
 
 /// The OBJ text of a small paraboloid dome, the surface the end-to-end tests design.
 pub fn dome_obj() -> Vec<u8> {
-    let mesh = solver::surfaces::paraboloid_dome(50.0, 15.0, 8);
-    solver::io::obj_bytes(&mesh.positions, &mesh.faces)
+    let mesh = solver::corpus::paraboloid_dome(50.0, 15.0, 8);
+    solver::input::formats::obj_bytes(&mesh.positions, &mesh.faces)
 }
 
 /// The OBJ text of a hemisphere: its conformal scale ratio is 2, beyond the default limit 1.8.
 pub fn hemisphere_obj() -> Vec<u8> {
-    let mesh = solver::surfaces::sphere_cap(40.0, std::f64::consts::FRAC_PI_2, 8);
-    solver::io::obj_bytes(&mesh.positions, &mesh.faces)
+    let mesh = solver::corpus::sphere_cap(40.0, std::f64::consts::FRAC_PI_2, 8);
+    solver::input::formats::obj_bytes(&mesh.positions, &mesh.faces)
 }
 
 /// One `auxetic` child process whose stderr is collected line by line.

@@ -1,0 +1,351 @@
+//! Several processes on shared stores: a worker killed mid-job, two workers on one database,
+//! S3-compatible artifact storage, and signed webhooks.
+
+use crate::common;
+
+use std::collections::BTreeSet;
+use std::time::{Duration, Instant};
+
+use api::{JobEvent, JobStatus, SubmitOptions};
+use e2e::{Process, dome_obj, fast_env, small_params, submit_dome};
+use futures::StreamExt;
+use sha2::{Digest, Sha256};
+
+/// An API-only server and `workers` worker processes on one data dir (and database URL).
+struct Cluster {
+    api: Process,
+    workers: Vec<Process>,
+    client: api::Client,
+    _dir: tempfile::TempDir,
+}
+
+fn cluster(database_url: Option<&str>, workers: usize, env: &[(&str, String)]) -> Cluster {
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = dir.path().to_str().unwrap().to_string();
+    let mut store_args = vec!["--data-dir".to_string(), data_dir];
+    if let Some(url) = database_url {
+        store_args.push("--database-url".into());
+        store_args.push(url.into());
+    }
+    let mut all_env = fast_env();
+    all_env.extend(env.iter().cloned());
+    let mut api_args: Vec<&str> = vec!["serve", "--listen", "127.0.0.1:0", "--workers", "0"];
+    api_args.extend(store_args.iter().map(String::as_str));
+    let api = Process::start(&api_args, &all_env);
+    let base_url = api.base_url();
+    let client = api::Client::new(base_url, Some(api.initial_key()));
+    let mut worker_args: Vec<&str> = vec!["worker"];
+    worker_args.extend(store_args.iter().map(String::as_str));
+    let workers = (0..workers)
+        .map(|_| Process::start(&worker_args, &all_env))
+        .collect();
+    Cluster {
+        api,
+        workers,
+        client,
+        _dir: dir,
+    }
+}
+
+/// Waits (bounded) until `f` holds; process logs arrive on reader threads.
+async fn eventually(what: &str, mut f: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !f() {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "timed out waiting for {what}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+async fn killed_worker_job_is_finished_by_another(database_url: Option<&str>) {
+    let mut c = cluster(
+        database_url,
+        2,
+        &[
+            ("AUXETIC_TEST_STAGE_DELAY_MS", "300".into()),
+            ("AUXETIC_LEASE_MS", "1200".into()),
+        ],
+    );
+    let job = submit_dome(&c.client).await;
+    let mut stream = std::pin::pin!(c.client.events(job.id, None).await.unwrap());
+    while let Some(e) = stream.next().await {
+        if let JobEvent::Progress { .. } = e.unwrap() {
+            break;
+        }
+    }
+    let id = job.id.to_string();
+    let mut holder = None;
+    eventually("the worker holding the job", || {
+        holder = c.workers.iter().position(|w| {
+            w.attempts_started()
+                .iter()
+                .any(|(j, a)| *j == id && *a == 1)
+        });
+        holder.is_some()
+    })
+    .await;
+    let holder = holder.unwrap();
+    c.workers[holder].kill(); // SIGKILL: no cleanup, the lease simply runs out.
+
+    let mut statuses = Vec::new();
+    let done = loop {
+        match tokio::time::timeout(Duration::from_secs(120), stream.next())
+            .await
+            .expect("stalled")
+            .expect("stream ended")
+            .unwrap()
+        {
+            JobEvent::Status { data, .. } => statuses.push((data.status, data.attempt)),
+            JobEvent::Progress { .. } => {}
+            JobEvent::Done(job) => break *job,
+        }
+    };
+    assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
+    assert_eq!(done.attempt, 2, "the second attempt finished the job");
+    assert_eq!(
+        statuses,
+        vec![(JobStatus::Running, 2), (JobStatus::Succeeded, 2)]
+    );
+    let survivor = &c.workers[1 - holder];
+    assert!(survivor.attempts_started().contains(&(id.clone(), 2)));
+    for a in &done.artifacts {
+        let d = c.client.artifact(job.id, &a.name).await.unwrap();
+        assert_eq!(
+            hex::encode(Sha256::digest(&d.bytes)),
+            a.sha256,
+            "the listed artifacts are the ones served"
+        );
+    }
+    let _ = &c.api;
+}
+
+async fn two_workers_never_run_the_same_attempt(database_url: Option<&str>) {
+    let c = cluster(
+        database_url,
+        2,
+        &[("AUXETIC_TEST_STAGE_DELAY_MS", "20".into())],
+    );
+    let mut ids = BTreeSet::new();
+    for _ in 0..8 {
+        ids.insert(submit_dome(&c.client).await.id.to_string());
+    }
+    for id in &ids {
+        let done = c.client.wait(id.parse().unwrap()).await.unwrap();
+        assert_eq!(done.status, JobStatus::Succeeded);
+        assert_eq!(done.attempt, 1);
+    }
+    let mut started = Vec::new();
+    eventually("both workers' logs", || {
+        started = c
+            .workers
+            .iter()
+            .flat_map(|w| w.attempts_started())
+            .collect();
+        started.len() >= ids.len()
+    })
+    .await;
+    let unique: BTreeSet<_> = started.iter().cloned().collect();
+    assert_eq!(
+        unique.len(),
+        started.len(),
+        "an attempt ran twice: {started:?}"
+    );
+    assert_eq!(
+        started
+            .iter()
+            .map(|(j, _)| j.clone())
+            .collect::<BTreeSet<_>>(),
+        ids
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn killed_worker_sqlite() {
+    killed_worker_job_is_finished_by_another(None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn killed_worker_postgres() {
+    if let Some(url) = common::postgres_schema_url().await {
+        killed_worker_job_is_finished_by_another(Some(&url)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_workers_sqlite() {
+    two_workers_never_run_the_same_attempt(None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_workers_postgres() {
+    if let Some(url) = common::postgres_schema_url().await {
+        two_workers_never_run_the_same_attempt(Some(&url)).await;
+    }
+}
+
+/// The S3 endpoint of the test server (moto, started by `.ci/run`); required in CI.
+fn s3_endpoint() -> Option<String> {
+    match std::env::var("AUXETIC_TEST_S3_ENDPOINT") {
+        Ok(url) if !url.is_empty() => Some(url),
+        _ => {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "AUXETIC_TEST_S3_ENDPOINT must be set in CI (for example http://127.0.0.1:5000)"
+            );
+            eprintln!("AUXETIC_TEST_S3_ENDPOINT is unset: skipping the S3 test outside CI");
+            None
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn artifacts_on_s3_compatible_storage() {
+    let Some(endpoint) = s3_endpoint() else {
+        return;
+    };
+    let bucket = format!("auxetic-test-{}", uuid::Uuid::now_v7().simple());
+    let http = reqwest::Client::new();
+    // moto accepts unsigned requests: create the bucket directly.
+    let created = http
+        .put(format!("{endpoint}/{bucket}"))
+        .send()
+        .await
+        .unwrap();
+    assert!(
+        created.status().is_success(),
+        "cannot create bucket: {}",
+        created.status()
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let mut env = fast_env();
+    env.extend([
+        ("AWS_ENDPOINT_URL", endpoint.clone()),
+        ("AWS_ALLOW_HTTP", "true".into()),
+        ("AWS_ACCESS_KEY_ID", "test".into()),
+        ("AWS_SECRET_ACCESS_KEY", "test".into()),
+        ("AWS_REGION", "us-east-1".into()),
+        ("AWS_VIRTUAL_HOSTED_STYLE_REQUEST", "false".into()),
+    ]);
+    let artifacts_url = format!("s3://{bucket}/service");
+    let server = Process::start(
+        &[
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--data-dir",
+            dir.path().to_str().unwrap(),
+            "--artifacts-url",
+            &artifacts_url,
+        ],
+        &env,
+    );
+    let client = api::Client::new(server.base_url(), Some(server.initial_key()));
+    assert!(
+        !dir.path().join("initial-api-key").exists(),
+        "the key file is written only with local storage"
+    );
+    let job = submit_dome(&client).await;
+    let done = client.wait(job.id).await.unwrap();
+    assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
+    for a in &done.artifacts {
+        let d = client.artifact(job.id, &a.name).await.unwrap();
+        assert_eq!(hex::encode(Sha256::digest(&d.bytes)), a.sha256);
+    }
+    let listing = http
+        .get(format!(
+            "{endpoint}/{bucket}?list-type=2&prefix=service/tenants/"
+        ))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        listing.contains(&format!("/jobs/{}/input/mesh", job.id)),
+        "the mesh is stored under the tenant and job: {listing}"
+    );
+    for a in &done.artifacts {
+        assert!(listing.contains(&format!(
+            "/jobs/{}/attempts/{}/{}",
+            job.id, done.attempt, a.name
+        )));
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn webhooks_are_signed_and_retried() {
+    use axum::http::{HeaderMap, StatusCode};
+    use std::sync::{Arc, Mutex};
+    let received: Arc<Mutex<Vec<(HeaderMap, String)>>> = Arc::default();
+    let sink = received.clone();
+    let app = axum::Router::new().route(
+        "/hook",
+        axum::routing::post(move |headers: HeaderMap, body: String| {
+            let sink = sink.clone();
+            async move {
+                let mut all = sink.lock().unwrap();
+                all.push((headers, body));
+                // Fail the first delivery to exercise the retry.
+                if all.len() == 1 {
+                    StatusCode::SERVICE_UNAVAILABLE
+                } else {
+                    StatusCode::NO_CONTENT
+                }
+            }
+        }),
+    );
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let hook_url = format!("http://{}/hook", listener.local_addr().unwrap());
+    tokio::spawn(async move { axum::serve(listener, app).await.unwrap() });
+
+    let server = e2e::Server::start(&[], &[]);
+    let secret_out = std::process::Command::new(e2e::auxetic_bin())
+        .args([
+            "tenants",
+            "webhook",
+            "--tenant",
+            "default",
+            "--data-dir",
+            server.data_dir.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let secret = String::from_utf8(secret_out.stdout)
+        .unwrap()
+        .trim()
+        .to_string();
+    assert!(secret.starts_with("whsec_"));
+    let options = SubmitOptions {
+        idempotency_key: None,
+        webhook_url: Some(hook_url),
+    };
+    let job = server
+        .client
+        .submit(dome_obj(), "dome.obj", Some(&small_params()), &options)
+        .await
+        .unwrap();
+    server.client.wait(job.id).await.unwrap();
+    eventually("two webhook deliveries", || {
+        received.lock().unwrap().len() >= 2
+    })
+    .await;
+    let all = received.lock().unwrap().clone();
+    let header = |h: &HeaderMap, n: &str| h.get(n).unwrap().to_str().unwrap().to_string();
+    assert_eq!(
+        header(&all[0].0, "webhook-id"),
+        header(&all[1].0, "webhook-id"),
+        "a retry keeps the message id"
+    );
+    for (headers, body) in &all {
+        let id = header(headers, "webhook-id");
+        let timestamp: i64 = header(headers, "webhook-timestamp").parse().unwrap();
+        let expected = server::webhooks::signature(&secret, &id, timestamp, body).unwrap();
+        assert_eq!(header(headers, "webhook-signature"), expected);
+        let payload: serde_json::Value = serde_json::from_str(body).unwrap();
+        assert_eq!(payload["type"], "job.succeeded");
+        assert_eq!(payload["data"]["id"], job.id.to_string());
+    }
+}

@@ -1,0 +1,373 @@
+//! Part one of the pipeline after validation: orientation, curvature summary, feasibility repair, flattening and the scale verdict.
+
+pub mod feasibility;
+pub mod flatten;
+pub mod orientation;
+pub mod repair;
+
+use crate::analysis::feasibility::{ScaleExtreme, ScaleVerdict, scale_verdict};
+use crate::analysis::flatten::{
+    FlattenError, Flattening, MapDistortion, boundary_first_flattening, map_distortion,
+};
+use crate::analysis::orientation::{GravityError, hanging_check, oriented_mesh};
+use crate::analysis::repair::{RepairError, RepairReport, repaired_surface};
+use crate::mesh::TriMesh;
+use crate::mesh::operators::{
+    cotan_laplacian, gaussian_curvature, mean_curvature_signed, mixed_area_mass,
+};
+use crate::mesh::topology::{Topology, TopologyError};
+use crate::params::{Deployment, DesignParams};
+use crate::progress::{Cancelled, Monitor, Stage};
+use serde_json::{Value, json};
+use std::time::Instant;
+
+/// Curvature figures of a surface over its interior vertices (boundary values of the discrete
+/// operators are not curvatures of the surface).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CurvatureSummary {
+    pub mean_min: f64,
+    pub mean_max: f64,
+    /// Area-weighted mean of H.
+    pub mean_mean: f64,
+    /// Pointwise Gaussian curvature (angle defect over the mixed area).
+    pub gaussian_min: f64,
+    pub gaussian_max: f64,
+    /// Total interior angle defect over the interior vertex area.
+    pub gaussian_mean: f64,
+    pub area: f64,
+    /// Interior vertices with H <= 0 (the ones inflation cannot realise).
+    pub vertices_nonpositive_mean: usize,
+}
+
+/// Wall-clock seconds spent in each stage.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimings {
+    pub orient_s: f64,
+    pub curvature_s: f64,
+    pub repair_s: f64,
+    pub flatten_s: f64,
+    pub scale_s: f64,
+}
+
+/// Everything part one learns about a surface, and the surfaces it produces.
+#[derive(Clone, Debug)]
+pub struct AnalysisResult {
+    /// Scale verdict feasible and H >= epsilon reached (or, with repair off, H > 0 already).
+    pub feasible: bool,
+    pub flipped: bool,
+    pub total_mean_curvature: f64,
+    /// Curvature of the oriented input, before repair.
+    pub curvature: CurvatureSummary,
+    /// Present when repair is enabled.
+    pub repair: Option<RepairReport>,
+    /// True when every interior vertex of `mesh` has positive mean curvature.
+    pub curvature_feasible: bool,
+    /// The oriented and repaired target surface (`target.obj`).
+    pub mesh: TriMesh,
+    pub topology: Topology,
+    /// The flat map of `mesh` (`flat.obj`) with its log conformal scale.
+    pub flattening: Flattening,
+    pub distortion: MapDistortion,
+    pub scale: ScaleVerdict,
+    pub timings: StageTimings,
+    pub warnings: Vec<String>,
+}
+
+/// Why part one could not produce an analysis.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisError {
+    #[error("the surface could not be re-oriented: {0}")]
+    Orientation(#[from] TopologyError),
+    #[error(transparent)]
+    Gravity(#[from] GravityError),
+    #[error(transparent)]
+    Repair(#[from] RepairError),
+    #[error(transparent)]
+    Flatten(#[from] FlattenError),
+    #[error(transparent)]
+    Cancelled(#[from] Cancelled),
+}
+
+impl AnalysisError {
+    /// Stable snake_case code for the API and the command line.
+    pub fn code(&self) -> &'static str {
+        match self {
+            AnalysisError::Orientation(_) => "invalid_topology",
+            AnalysisError::Gravity(GravityError::FacesUp { .. }) => "not_hanging",
+            AnalysisError::Gravity(GravityError::NotHeightField { .. }) => "not_a_height_field",
+            AnalysisError::Repair(RepairError::Cancelled(_))
+            | AnalysisError::Flatten(FlattenError::Cancelled(_))
+            | AnalysisError::Cancelled(_) => "cancelled",
+            AnalysisError::Repair(_) => "repair_failed",
+            AnalysisError::Flatten(FlattenError::NotADisk { .. }) => "unsupported_topology",
+            AnalysisError::Flatten(_) => "flattening_failed",
+        }
+    }
+}
+
+/// Curvature figures of `mesh` over its interior vertices.
+pub fn curvature_summary(mesh: &TriMesh, topology: &Topology) -> CurvatureSummary {
+    let mass = mixed_area_mass(mesh);
+    let h = mean_curvature_signed(mesh, topology, &cotan_laplacian(mesh), &mass);
+    let k = gaussian_curvature(mesh, topology);
+    let boundary = topology.boundary_vertex_flags(mesh.n_vertices());
+    let interior: Vec<usize> = (0..mesh.n_vertices())
+        .filter(|&v| !boundary[v] && mass[v] > 0.0)
+        .collect();
+    let fold = |values: &mut dyn Iterator<Item = f64>| {
+        values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+            (lo.min(x), hi.max(x))
+        })
+    };
+    let (mean_min, mean_max) = fold(&mut interior.iter().map(|&v| h[v]));
+    let (gaussian_min, gaussian_max) = fold(&mut interior.iter().map(|&v| k[v] / mass[v]));
+    let interior_area: f64 = interior.iter().map(|&v| mass[v]).sum();
+    let ratio = |x: f64| {
+        if interior_area > 0.0 {
+            x / interior_area
+        } else {
+            0.0
+        }
+    };
+    CurvatureSummary {
+        mean_min,
+        mean_max,
+        mean_mean: ratio(interior.iter().map(|&v| h[v] * mass[v]).sum()),
+        gaussian_min,
+        gaussian_max,
+        gaussian_mean: ratio(interior.iter().map(|&v| k[v]).sum()),
+        area: mesh.total_area(),
+        vertices_nonpositive_mean: interior.iter().filter(|&&v| h[v] <= 0.0).count(),
+    }
+}
+
+/// Runs part one on a validated disk: orientation, curvature summary, repair (if enabled),
+/// Boundary First Flattening and the scale verdict, timing each stage.
+pub fn analysis(
+    mesh: &TriMesh,
+    topology: &Topology,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<AnalysisResult, AnalysisError> {
+    let mut timings = StageTimings::default();
+    let mut warnings = Vec::new();
+
+    let clock = Instant::now();
+    monitor.check()?;
+    monitor.report(Stage::Orient, 0.0, None, None);
+    let oriented = oriented_mesh(mesh, topology, params.orientation)?;
+    if params.deployment == Deployment::Gravity {
+        hanging_check(&oriented.mesh)?;
+    }
+    monitor.report(Stage::Orient, 1.0, None, None);
+    timings.orient_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    monitor.check()?;
+    let curvature = curvature_summary(&oriented.mesh, &oriented.topology);
+    timings.curvature_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    let (target, repair) = if params.repair.enabled {
+        let repaired =
+            repaired_surface(&oriented.mesh, &oriented.topology, &params.repair, monitor)?;
+        if !repaired.report.converged {
+            warnings.push(format!(
+                "the repair did not reach mean curvature >= epsilon everywhere ({}: {} vertices below, smallest H {:.3e}, wanted {:.3e}); inflation may not reach the target there",
+                repaired.report.stop.code(),
+                repaired.report.vertices_below_epsilon,
+                repaired.report.h_min_after,
+                repaired.report.epsilon_abs
+            ));
+        }
+        (repaired.mesh, Some(repaired.report))
+    } else {
+        (oriented.mesh, None)
+    };
+    timings.repair_s = clock.elapsed().as_secs_f64();
+    let curvature_feasible = match &repair {
+        Some(r) => r.converged,
+        None => {
+            let ok = curvature.vertices_nonpositive_mean == 0;
+            if !ok {
+                warnings.push(format!(
+                    "{} interior vertices have mean curvature <= 0 and repair is off; inflation cannot realise those regions",
+                    curvature.vertices_nonpositive_mean
+                ));
+            }
+            ok
+        }
+    };
+
+    let clock = Instant::now();
+    monitor.check()?;
+    let flattening = boundary_first_flattening(&target, &oriented.topology, monitor)?;
+    let distortion = map_distortion(&target, &flattening.positions);
+    if distortion.flipped_triangles > 0 {
+        warnings.push(format!(
+            "{} triangles are flipped in the flat map",
+            distortion.flipped_triangles
+        ));
+    }
+    timings.flatten_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    let scale = scale_verdict(&target, &flattening.log_scale, params.scale_ratio_max);
+    if !scale.feasible {
+        warnings.push(format!(
+            "the conformal scale ratio {:.3} exceeds the limit {:.3}: lengths must grow from vertex {} to vertex {}; cone singularities (a later release) or a smaller surface would reduce it",
+            scale.ratio, scale.ratio_max, scale.u_max_at.vertex, scale.u_min_at.vertex
+        ));
+    }
+    timings.scale_s = clock.elapsed().as_secs_f64();
+
+    Ok(AnalysisResult {
+        feasible: scale.feasible && curvature_feasible && distortion.flipped_triangles == 0,
+        flipped: oriented.flipped,
+        total_mean_curvature: oriented.total_mean_curvature,
+        curvature,
+        repair,
+        curvature_feasible,
+        mesh: target,
+        topology: oriented.topology,
+        flattening,
+        distortion,
+        scale,
+        timings,
+        warnings,
+    })
+}
+
+fn extreme_json(e: &ScaleExtreme) -> Value {
+    json!({ "vertex": e.vertex, "position": e.position.to_array(), "log_scale": e.log_scale })
+}
+
+impl AnalysisResult {
+    /// The report of part one (`analysis.json`), with the fixed top-level keys of DESIGN.md.
+    pub fn to_json(&self) -> Value {
+        let c = &self.curvature;
+        let repair = self.repair.as_ref().map(|r| {
+            json!({
+                "vertices_moved": r.vertices_moved,
+                "displacement_max_rel": r.displacement_max_rel,
+                "displacement_mean_rel": r.displacement_mean_rel,
+                "iterations": r.iterations,
+                "converged": r.converged,
+                "stop": r.stop.code(),
+                "vertices_below_epsilon": r.vertices_below_epsilon,
+                "where": r.max_at.map(|s| json!({ "vertex": s.vertex, "position": s.position.to_array() })),
+                "epsilon_abs": r.epsilon_abs,
+                "mean_curvature_min_before": r.h_min_before,
+                "mean_curvature_min_after": r.h_min_after,
+            })
+        });
+        json!({
+            "feasible": self.feasible,
+            "scale_ratio": self.scale.ratio,
+            "timings_s": {
+                "orient": self.timings.orient_s,
+                "curvature": self.timings.curvature_s,
+                "repair": self.timings.repair_s,
+                "flatten": self.timings.flatten_s,
+                "scale": self.timings.scale_s,
+            },
+            "input": { "vertices": self.mesh.n_vertices(), "faces": self.mesh.n_faces() },
+            "orientation": { "flipped": self.flipped, "total_mean_curvature": self.total_mean_curvature },
+            "curvature": {
+                "mean_min": c.mean_min, "mean_max": c.mean_max, "mean_mean": c.mean_mean,
+                "gaussian_min": c.gaussian_min, "gaussian_max": c.gaussian_max, "gaussian_mean": c.gaussian_mean,
+                "area": c.area, "vertices_nonpositive_mean": c.vertices_nonpositive_mean,
+                "feasible": self.curvature_feasible,
+            },
+            "repair": repair,
+            "scale": {
+                "ratio": self.scale.ratio,
+                "ratio_max": self.scale.ratio_max,
+                "feasible": self.scale.feasible,
+                "u_min_at": extreme_json(&self.scale.u_min_at),
+                "u_max_at": extreme_json(&self.scale.u_max_at),
+            },
+            "flattening": {
+                "quasi_conformal_mean": self.distortion.quasi_conformal_mean,
+                "quasi_conformal_max": self.distortion.quasi_conformal_max,
+                "flipped_triangles": self.distortion.flipped_triangles,
+            },
+            "warnings": self.warnings,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::corpus;
+    use crate::mesh::operators::tests::test_obj;
+    use crate::mesh::topology::topology;
+
+    #[test]
+    fn a_shallow_cap_is_feasible_and_the_report_has_the_fixed_keys() {
+        let mesh = corpus::sphere_cap(1.0, 0.7, 10).flipped();
+        let result = analysis(
+            &mesh,
+            &topology(&mesh).unwrap(),
+            &DesignParams::default(),
+            &Monitor::silent(),
+        )
+        .unwrap();
+        assert!(result.flipped && result.feasible, "{:?}", result.to_json());
+        assert_eq!(result.repair.unwrap().vertices_moved, 0);
+        let report = result.to_json();
+        for key in [
+            "feasible",
+            "scale_ratio",
+            "timings_s",
+            "curvature",
+            "repair",
+            "scale",
+        ] {
+            assert!(report.get(key).is_some(), "{key}");
+        }
+        for key in ["repair", "flatten"] {
+            assert!(
+                report["timings_s"][key].as_f64().is_some_and(|t| t >= 0.0),
+                "{key}"
+            );
+        }
+        assert_eq!(report["feasible"], Value::Bool(true));
+        assert_eq!(result.flattening.positions.len(), mesh.n_vertices());
+    }
+
+    #[test]
+    fn the_hemisphere_is_infeasible_at_the_default_limit() {
+        let mesh = test_obj("hemisphere.obj");
+        let result = analysis(
+            &mesh,
+            &topology(&mesh).unwrap(),
+            &DesignParams::default(),
+            &Monitor::silent(),
+        )
+        .unwrap();
+        assert!(!result.feasible);
+        assert!(
+            (result.scale.ratio - 2.0).abs() < 0.05,
+            "{}",
+            result.scale.ratio
+        );
+        assert!(!result.warnings.is_empty());
+    }
+
+    #[test]
+    fn a_cancelled_run_reports_cancelled() {
+        let flag = std::sync::atomic::AtomicBool::new(true);
+        let monitor = Monitor::new(&|_| {}, &flag);
+        let mesh = corpus::paraboloid_dome(1.0, 0.5, 4);
+        let err = analysis(
+            &mesh,
+            &topology(&mesh).unwrap(),
+            &DesignParams::default(),
+            &monitor,
+        )
+        .unwrap_err();
+        assert_eq!(err.code(), "cancelled");
+    }
+}

@@ -1,0 +1,225 @@
+//! Lattice, lift, Kagome linkage, deployed-state and rest-state optimisation as one function, with timings and quality figures.
+
+use crate::linkage::Linkage;
+use crate::linkage::deployed::{Optimize3dError, Optimize3dReport, deployed_positions};
+use crate::linkage::kagome::{KagomeError, kagome_linkage};
+use crate::linkage::lattice::{Lattice, LatticeError, triangle_lattice};
+use crate::linkage::lift::{FlatLocator, LiftError, lifted_points};
+use crate::linkage::quality::{coverage_spacings, mean_edge_length};
+use crate::linkage::rest::{Rest2dError, Rest2dReport, rest_positions};
+use crate::mesh::TriMesh;
+use crate::mesh::closest_point::SurfaceIndex;
+use crate::params::DesignParams;
+use crate::progress::{Cancelled, Monitor, Stage};
+use glam::DVec2;
+use std::time::Instant;
+
+/// Wall time of each stage in seconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LinkageTimings {
+    pub lattice_s: f64,
+    pub lift_s: f64,
+    pub optimize_3d_s: f64,
+    pub optimize_2d_s: f64,
+}
+
+/// Every quality figure of the linkage stages, for tests and `report.json`'s `quality`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinkageQuality {
+    pub triangles: usize,
+    pub openings: usize,
+    pub vertices: usize,
+    pub anchors: usize,
+    /// Lattice edge length in the flat domain.
+    pub lattice_spacing_flat: f64,
+    /// Max (longest - shortest) / mean side over deployed triangles.
+    pub equilateral_error: f64,
+    /// Max distance of an opening vertex from its fitted circle over the mean edge length.
+    pub cocircularity_error: f64,
+    /// Max distance of a deployed vertex from the target over the bbox diagonal.
+    pub surface_distance: f64,
+    /// Max distance of a target vertex from the nearest linkage vertex, in deployed lattice
+    /// spacings (twice the mean deployed triangle side).
+    pub coverage_spacings: f64,
+    pub iterations_3d: usize,
+    pub converged_3d: bool,
+    pub energy_3d: f64,
+    pub accelerations_rejected_3d: usize,
+    /// Constant lattice spacing H of the rest state's initial guess, in mm.
+    pub rest_spacing: f64,
+    pub side_min: f64,
+    pub side_max: f64,
+    /// Max |rest - deployed| / deployed over triangle edges.
+    pub rest_edge_error: f64,
+    pub overlapping_pairs: usize,
+    pub mirrored: usize,
+    pub iterations_2d: usize,
+    pub converged_2d: bool,
+    pub energy_2d: f64,
+}
+
+impl LinkageQuality {
+    /// The figures as a JSON object with snake_case keys.
+    pub fn to_json(&self) -> serde_json::Value {
+        let num = |v: f64| {
+            if v.is_finite() {
+                serde_json::json!(v)
+            } else {
+                serde_json::Value::Null
+            }
+        };
+        serde_json::json!({
+            "triangles": self.triangles,
+            "openings": self.openings,
+            "vertices": self.vertices,
+            "anchors": self.anchors,
+            "lattice_spacing_flat": num(self.lattice_spacing_flat),
+            "equilateral_error": num(self.equilateral_error),
+            "cocircularity_error": num(self.cocircularity_error),
+            "surface_distance": num(self.surface_distance),
+            "coverage_spacings": num(self.coverage_spacings),
+            "iterations_3d": self.iterations_3d,
+            "converged_3d": self.converged_3d,
+            "energy_3d": num(self.energy_3d),
+            "accelerations_rejected_3d": self.accelerations_rejected_3d,
+            "rest_spacing_mm": num(self.rest_spacing),
+            "side_min_mm": num(self.side_min),
+            "side_max_mm": num(self.side_max),
+            "rest_edge_error": num(self.rest_edge_error),
+            "overlapping_pairs": self.overlapping_pairs,
+            "mirrored": self.mirrored,
+            "iterations_2d": self.iterations_2d,
+            "converged_2d": self.converged_2d,
+            "energy_2d": num(self.energy_2d),
+        })
+    }
+}
+
+/// The linkage and everything measured while making it.
+#[derive(Clone, Debug)]
+pub struct LinkageDesign {
+    pub linkage: Linkage,
+    pub lattice: Lattice,
+    pub timings: LinkageTimings,
+    pub optimize_3d: Optimize3dReport,
+    pub rest_2d: Rest2dReport,
+    pub quality: LinkageQuality,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum LinkageError {
+    #[error("cannot use the flattening: {0}")]
+    Lift(#[from] LiftError),
+    #[error("cannot build the lattice: {0}")]
+    Lattice(#[from] LatticeError),
+    #[error("cannot build the linkage: {0}")]
+    Kagome(#[from] KagomeError),
+    #[error("deployed state: {0}")]
+    Optimize3d(#[from] Optimize3dError),
+    #[error("rest state: {0}")]
+    Rest2d(#[from] Rest2dError),
+    #[error(transparent)]
+    Cancelled(#[from] Cancelled),
+}
+
+/// Designs the linkage for `target` (in mm) given its flattening `flat` (one flat position
+/// per target vertex, same faces).
+pub fn linkage_design(
+    target: &TriMesh,
+    flat: &[DVec2],
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<LinkageDesign, LinkageError> {
+    let mut timings = LinkageTimings::default();
+    monitor.check()?;
+    monitor.report(Stage::Lattice, 0.0, None, None);
+    let start = Instant::now();
+    let locator = FlatLocator::new(target, flat)?;
+    let lattice = triangle_lattice(
+        target,
+        flat,
+        &locator,
+        params.triangles_target,
+        params.lattice_rotation_deg,
+        monitor,
+    )?;
+    let kagome = kagome_linkage(&lattice)?;
+    timings.lattice_s = start.elapsed().as_secs_f64();
+
+    monitor.check()?;
+    let start = Instant::now();
+    let initial = lifted_points(target, &locator, &kagome.vertex_flat)?;
+    let surface = SurfaceIndex::new(target);
+    timings.lift_s = start.elapsed().as_secs_f64();
+    monitor.report(Stage::Lattice, 1.0, None, None);
+
+    let start = Instant::now();
+    let diagonal = target.bbox_diagonal();
+    let (deployed, report_3d) = deployed_positions(
+        &kagome,
+        &initial,
+        &surface,
+        diagonal,
+        &params.solver,
+        monitor,
+    )?;
+    timings.optimize_3d_s = start.elapsed().as_secs_f64();
+
+    let start = Instant::now();
+    let (rest, report_2d) = rest_positions(
+        &kagome,
+        &lattice,
+        &deployed,
+        params.pre_open,
+        &params.solver,
+        monitor,
+    )?;
+    timings.optimize_2d_s = start.elapsed().as_secs_f64();
+
+    let mean_edge = mean_edge_length(&deployed, &kagome.triangles);
+    let quality = LinkageQuality {
+        triangles: kagome.triangles.len(),
+        openings: kagome.openings.len(),
+        vertices: kagome.n_vertices(),
+        anchors: kagome.anchors.len(),
+        lattice_spacing_flat: lattice.spacing,
+        equilateral_error: report_3d.equilateral_error,
+        cocircularity_error: report_3d.cocircularity_error,
+        surface_distance: report_3d.surface_distance,
+        coverage_spacings: coverage_spacings(&target.positions, &deployed, 2.0 * mean_edge),
+        iterations_3d: report_3d.iterations,
+        converged_3d: report_3d.converged,
+        energy_3d: report_3d.phases.last().map_or(0.0, |r| r.energy_final),
+        accelerations_rejected_3d: report_3d
+            .phases
+            .iter()
+            .map(|r| r.accelerations_rejected)
+            .sum(),
+        rest_spacing: report_2d.spacing,
+        side_min: report_2d.side_min,
+        side_max: report_2d.side_max,
+        rest_edge_error: report_2d.edge_error,
+        overlapping_pairs: report_2d.overlapping_pairs,
+        mirrored: report_2d.mirrored,
+        iterations_2d: report_2d.iterations,
+        converged_2d: report_2d.converged,
+        energy_2d: report_2d.phases.last().map_or(0.0, |r| r.energy_final),
+    };
+    let linkage = Linkage {
+        deployment: params.deployment,
+        vertices_deployed: deployed,
+        vertices_rest: rest,
+        triangles: kagome.triangles,
+        openings: kagome.openings,
+        anchors: kagome.anchors,
+        seams: Vec::new(),
+    };
+    Ok(LinkageDesign {
+        linkage,
+        lattice,
+        timings,
+        optimize_3d: report_3d,
+        rest_2d: report_2d,
+        quality,
+    })
+}

@@ -1,0 +1,487 @@
+//! The whole pipeline as one function: input bytes and parameters in, artifacts and report out.
+
+use crate::analysis::orientation::{hanging_check, oriented_mesh};
+use crate::analysis::{AnalysisError, AnalysisResult, analysis};
+use crate::export::dxf::dxf_of_pattern;
+use crate::export::svg::svg_of_pattern;
+use crate::export::{ExportError, FabricationSummary, cut_pattern, deployed_glb_bytes, summary_of};
+use crate::input::formats::obj_bytes;
+use crate::input::validate::{InputError, ValidMesh, ValidationLimits, valid_mesh_from_bytes};
+use crate::linkage::design::{LinkageDesign, LinkageError, linkage_design};
+use crate::linkage::linkage_json_bytes;
+use crate::mesh::closest_point::SurfaceIndex;
+use crate::params::{Deployment, DesignParams, ParamError};
+use crate::progress::Stage;
+use crate::progress::{Cancelled, Monitor};
+use crate::simulation::{Simulation, SimulationError, simulation};
+use crate::targets::{
+    COCIRCULARITY_ERROR_MAX, DEVIATION_MAX, EQUILATERAL_ERROR_MAX, REST_EDGE_ERROR_MAX,
+    SURFACE_DISTANCE_MAX,
+};
+use glam::DVec3;
+use std::time::Instant;
+
+/// One output file of a design; `name` is part of the API (for example `pattern.svg`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Artifact {
+    pub name: &'static str,
+    pub media_type: &'static str,
+    pub bytes: Vec<u8>,
+}
+
+/// A finished design: every artifact, `report.json` among them.
+#[derive(Clone, Debug)]
+pub struct Design {
+    pub artifacts: Vec<Artifact>,
+}
+
+/// Why a design could not be produced. `code` gives the stable machine-readable name.
+#[derive(Debug, thiserror::Error)]
+pub enum DesignError {
+    #[error(transparent)]
+    Params(#[from] ParamError),
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error(transparent)]
+    Analysis(#[from] AnalysisError),
+    #[error(transparent)]
+    Linkage(#[from] LinkageError),
+    #[error(transparent)]
+    Simulation(#[from] SimulationError),
+    #[error("fabrication output: {0}")]
+    Export(#[from] ExportError),
+    /// The surface cannot be realised by the linkage; the analysis says why and where.
+    #[error("{}", .0.summary)]
+    Infeasible(Box<Analysis>),
+    #[error(transparent)]
+    Cancelled(#[from] Cancelled),
+}
+
+impl DesignError {
+    /// Stable snake_case code for the API and the command line's JSON output.
+    pub fn code(&self) -> &'static str {
+        match self {
+            DesignError::Params(_) => "invalid_parameters",
+            DesignError::Input(e) => e.code(),
+            DesignError::Analysis(e) => e.code(),
+            DesignError::Infeasible(_) => "infeasible_surface",
+            DesignError::Linkage(LinkageError::Cancelled(_)) => "cancelled",
+            DesignError::Linkage(_) => "linkage_failed",
+            DesignError::Simulation(SimulationError::Cancelled(_)) => "cancelled",
+            DesignError::Simulation(_) => "simulation_failed",
+            DesignError::Export(_) => "fabrication_failed",
+            DesignError::Cancelled(_) => "cancelled",
+        }
+    }
+}
+
+/// What submission-time checking learned about an input: enough to accept or reject a job
+/// before it is queued.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputSummary {
+    pub n_vertices: usize,
+    pub n_faces: usize,
+}
+
+/// The outcome of `analyze`: the feasibility verdict and the files `auxetic analyze --out` writes
+/// (`target.obj`, `flat.obj`, `analysis.json`), plus a human-readable summary.
+#[derive(Clone, Debug)]
+pub struct Analysis {
+    pub feasible: bool,
+    pub summary: String,
+    pub artifacts: Vec<Artifact>,
+}
+
+/// Cheap checks run when a job is submitted: parameters, mesh parsing and validation.
+/// Everything that can make a design fail on bad input fails here first.
+pub fn check_input(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+) -> Result<InputSummary, DesignError> {
+    let valid = valid_input(input, file_name, params)?;
+    if params.deployment == Deployment::Gravity {
+        // Orienting costs about as much as validating; it lets a surface that cannot hang be
+        // refused at submission instead of failing on a worker.
+        let oriented = oriented_mesh(&valid.mesh, &valid.topology, params.orientation)
+            .map_err(AnalysisError::from)?;
+        hanging_check(&oriented.mesh).map_err(AnalysisError::from)?;
+    }
+    Ok(InputSummary {
+        n_vertices: valid.mesh.n_vertices(),
+        n_faces: valid.mesh.n_faces(),
+    })
+}
+
+/// Parameters checked, then the mesh read and validated under the parameters' limits.
+fn valid_input(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+) -> Result<ValidMesh, DesignError> {
+    params.validate()?;
+    let limits = ValidationLimits {
+        faces_max: params.faces_max,
+    };
+    Ok(valid_mesh_from_bytes(input, file_name, &limits)?)
+}
+
+/// Validation, orientation, repair, flattening and the scale-feasibility verdict.
+pub fn analyze(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<Analysis, DesignError> {
+    let (result, warnings) = analysis_of_input(input, file_name, params, monitor)?;
+    Ok(analysis_outcome(&result, warnings))
+}
+
+/// Reads and validates the input, converts it to millimetres and runs part one.
+fn analysis_of_input(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<(AnalysisResult, Vec<String>), DesignError> {
+    monitor.check()?;
+    let mut valid = valid_input(input, file_name, params)?;
+    let mm_per_unit = params.millimetres_per_unit();
+    for p in &mut valid.mesh.positions {
+        *p *= mm_per_unit;
+    }
+    monitor.report(Stage::Validate, 1.0, None, None);
+    let result = analysis(&valid.mesh, &valid.topology, params, monitor)?;
+    Ok((result, valid.warnings))
+}
+
+/// The artifacts and summary text of part one. Validation warnings come first in the report.
+fn analysis_outcome(result: &AnalysisResult, input_warnings: Vec<String>) -> Analysis {
+    let mut report = result.to_json();
+    if let Some(list) = report.get_mut("warnings").and_then(|w| w.as_array_mut()) {
+        let mut all: Vec<serde_json::Value> = input_warnings
+            .iter()
+            .map(|w| serde_json::Value::from(w.as_str()))
+            .collect();
+        all.append(list);
+        *list = all;
+    }
+    let flat: Vec<DVec3> = result
+        .flattening
+        .positions
+        .iter()
+        .map(|p| DVec3::new(p.x, p.y, 0.0))
+        .collect();
+    let mut report_bytes = serde_json::to_vec_pretty(&report).unwrap_or_default();
+    report_bytes.push(b'\n');
+    let artifacts = vec![
+        Artifact {
+            name: "target.obj",
+            media_type: "model/obj",
+            bytes: obj_bytes(&result.mesh.positions, &result.mesh.faces),
+        },
+        Artifact {
+            name: "flat.obj",
+            media_type: "model/obj",
+            bytes: obj_bytes(&flat, &result.mesh.faces),
+        },
+        Artifact {
+            name: "analysis.json",
+            media_type: "application/json",
+            bytes: report_bytes,
+        },
+    ];
+    Analysis {
+        feasible: result.feasible,
+        summary: analysis_summary(result, &input_warnings),
+        artifacts,
+    }
+}
+
+/// A few lines a person reads on the terminal: topology, curvature, repair, scale, verdict.
+fn analysis_summary(result: &AnalysisResult, input_warnings: &[String]) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let c = &result.curvature;
+    let _ = writeln!(
+        out,
+        "surface: disk, {} vertices, {} faces, area {:.4} mm^2",
+        result.mesh.n_vertices(),
+        result.mesh.n_faces(),
+        c.area
+    );
+    let _ = writeln!(
+        out,
+        "orientation: {} (total mean curvature {:.4})",
+        if result.flipped {
+            "flipped so that the inflated side is outward"
+        } else {
+            "as given"
+        },
+        result.total_mean_curvature
+    );
+    let _ = writeln!(
+        out,
+        "mean curvature: min {:.4e}, max {:.4e}, mean {:.4e} per mm; {} interior vertices with H <= 0",
+        c.mean_min, c.mean_max, c.mean_mean, c.vertices_nonpositive_mean
+    );
+    let _ = writeln!(
+        out,
+        "gaussian curvature: min {:.4e}, max {:.4e} per mm^2",
+        c.gaussian_min, c.gaussian_max
+    );
+    match &result.repair {
+        Some(r) => {
+            let _ = writeln!(
+                out,
+                "repair: {} vertices moved, max displacement {:.3e} and mean {:.3e} of the bbox diagonal, {} iterations{}",
+                r.vertices_moved,
+                r.displacement_max_rel,
+                r.displacement_mean_rel,
+                r.iterations,
+                if r.converged {
+                    ""
+                } else {
+                    " (did not reach H >= epsilon)"
+                }
+            );
+        }
+        None => {
+            let _ = writeln!(out, "repair: off");
+        }
+    }
+    let s = &result.scale;
+    let _ = writeln!(
+        out,
+        "scale ratio: {:.4} (limit {:.4}); least expanded at vertex {} {:?}, most at vertex {} {:?}",
+        s.ratio,
+        s.ratio_max,
+        s.u_min_at.vertex,
+        s.u_min_at.position.to_array(),
+        s.u_max_at.vertex,
+        s.u_max_at.position.to_array()
+    );
+    for w in input_warnings.iter().chain(&result.warnings) {
+        let _ = writeln!(out, "warning: {w}");
+    }
+    let _ = write!(
+        out,
+        "verdict: {}",
+        if result.feasible {
+            "feasible"
+        } else {
+            "infeasible"
+        }
+    );
+    out
+}
+
+/// Runs the whole pipeline on the mesh in `input` (format from `file_name`'s extension, else
+/// the content) and returns the artifacts. An infeasible surface is `DesignError::Infeasible`
+/// carrying the analysis, so callers can still hand out `analysis.json`.
+pub fn design(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<Design, DesignError> {
+    let (analysis, input_warnings) = analysis_of_input(input, file_name, params, monitor)?;
+    if !analysis.feasible {
+        return Err(DesignError::Infeasible(Box::new(analysis_outcome(
+            &analysis,
+            input_warnings,
+        ))));
+    }
+    let linkage = linkage_design(
+        &analysis.mesh,
+        &analysis.flattening.positions,
+        params,
+        monitor,
+    )?;
+
+    let clock = Instant::now();
+    let diagonal = analysis.mesh.bbox_diagonal();
+    let surface = SurfaceIndex::new(&analysis.mesh);
+    let simulated = match params.solver.iterations_max_simulation {
+        0 => None,
+        steps_max => Some(simulation(
+            &linkage.linkage,
+            &surface,
+            diagonal,
+            steps_max,
+            monitor,
+        )?),
+    };
+    let simulate_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    monitor.report(Stage::Export, 0.0, None, None);
+    let target_obj = obj_bytes(&analysis.mesh.positions, &analysis.mesh.faces);
+    let linkage_json = linkage_json_bytes(&linkage.linkage);
+    monitor.check()?;
+    let pattern = cut_pattern(&linkage.linkage, &params.fabrication)?;
+    let pattern_svg = svg_of_pattern(&pattern, &params.fabrication.colours).into_bytes();
+    let pattern_dxf = dxf_of_pattern(&pattern, &params.fabrication)?;
+    monitor.report(Stage::Export, 0.5, None, None);
+    let distances_mm: Vec<f64> = linkage
+        .linkage
+        .vertices_deployed
+        .iter()
+        .map(|&p| surface.distance(p))
+        .collect();
+    let deployed_glb = deployed_glb_bytes(
+        &linkage.linkage,
+        &analysis.mesh,
+        &distances_mm,
+        simulated.as_ref().map_or(&[][..], |s| &s.frames),
+    )?;
+    let export_s = clock.elapsed().as_secs_f64();
+    let report = design_report(
+        &analysis,
+        &linkage,
+        simulated.as_ref(),
+        &summary_of(&pattern),
+        &input_warnings,
+        [simulate_s, export_s],
+    );
+    let mut report_bytes = serde_json::to_vec_pretty(&report).unwrap_or_default();
+    report_bytes.push(b'\n');
+    monitor.report(Stage::Export, 1.0, None, None);
+    Ok(Design {
+        artifacts: vec![
+            Artifact {
+                name: "linkage.json",
+                media_type: "application/json",
+                bytes: linkage_json,
+            },
+            Artifact {
+                name: "pattern.svg",
+                media_type: "image/svg+xml",
+                bytes: pattern_svg,
+            },
+            Artifact {
+                name: "pattern.dxf",
+                media_type: "application/dxf",
+                bytes: pattern_dxf,
+            },
+            Artifact {
+                name: "deployed.glb",
+                media_type: "model/gltf-binary",
+                bytes: deployed_glb,
+            },
+            Artifact {
+                name: "target.obj",
+                media_type: "model/obj",
+                bytes: target_obj,
+            },
+            Artifact {
+                name: "report.json",
+                media_type: "application/json",
+                bytes: report_bytes,
+            },
+        ],
+    })
+}
+
+/// `report.json`: the fixed top-level keys of DESIGN.md section 3, then every figure.
+/// Timings are the only part that differs between two identical runs.
+fn design_report(
+    analysis: &AnalysisResult,
+    linkage: &LinkageDesign,
+    simulated: Option<&Simulation>,
+    fabrication: &FabricationSummary,
+    input_warnings: &[String],
+    [simulate_s, export_s]: [f64; 2],
+) -> serde_json::Value {
+    let part_one = analysis.to_json();
+    let mut warnings: Vec<String> = input_warnings.to_vec();
+    warnings.extend(analysis.warnings.iter().cloned());
+    let q = &linkage.quality;
+    if !q.converged_3d {
+        warnings.push(format!(
+            "the deployed-state optimisation stopped at its iteration cap ({} iterations)",
+            q.iterations_3d
+        ));
+    }
+    if !q.converged_2d {
+        warnings.push(format!(
+            "the rest-state optimisation stopped at its iteration cap ({} iterations)",
+            q.iterations_2d
+        ));
+    }
+    // The quality targets of the product; a miss is a warning with the remedy, not an error,
+    // because the design may still be good enough for a prototype.
+    for (value, limit, what) in [
+        (
+            q.equilateral_error,
+            EQUILATERAL_ERROR_MAX,
+            "equilateral error",
+        ),
+        (
+            q.cocircularity_error,
+            COCIRCULARITY_ERROR_MAX,
+            "co-circularity error",
+        ),
+        (
+            q.surface_distance,
+            SURFACE_DISTANCE_MAX,
+            "distance to the surface",
+        ),
+        (q.rest_edge_error, REST_EDGE_ERROR_MAX, "rest-edge error"),
+    ] {
+        if value > limit {
+            warnings.push(format!(
+                "the {what} {value:.5} exceeds its target {limit}: the lattice is coarse for this \
+                 surface's curvature; raise `triangles_target`"
+            ));
+        }
+    }
+    match simulated {
+        Some(sim) if !sim.converged => warnings.push(format!(
+            "the deployment simulation stopped at its {} ({} steps) before equilibrium; its \
+             figures describe the last step",
+            sim.stopped.replace('_', " "),
+            sim.steps
+        )),
+        Some(sim) if sim.deviation_max > DEVIATION_MAX => warnings.push(format!(
+            "the simulated deployment deviates from the designed shape by {:.5} of the bbox \
+             diagonal (limit {DEVIATION_MAX})",
+            sim.deviation_max
+        )),
+        Some(_) => {}
+        None => warnings.push(
+            "the deployment simulation was skipped (`solver.iterations_max_simulation` = 0)".into(),
+        ),
+    }
+    let t = &analysis.timings;
+    let lt = &linkage.timings;
+    serde_json::json!({
+        "feasible": analysis.feasible,
+        "scale_ratio": analysis.scale.ratio,
+        "triangles": linkage.linkage.triangles.len(),
+        "timings_s": {
+            "orient": t.orient_s,
+            "curvature": t.curvature_s,
+            "repair": t.repair_s,
+            "flatten": t.flatten_s + t.scale_s,
+            "lattice": lt.lattice_s + lt.lift_s,
+            "optimize_3d": lt.optimize_3d_s,
+            "optimize_2d": lt.optimize_2d_s,
+            "simulate": simulate_s,
+            "export": export_s,
+        },
+        "quality": q.to_json(),
+        "simulation": simulated.map_or_else(
+            || serde_json::json!({ "run": false, "reason": "solver.iterations_max_simulation is 0" }),
+            Simulation::to_json,
+        ),
+        "fabrication": fabrication,
+        "input": part_one["input"],
+        "orientation": part_one["orientation"],
+        "curvature": part_one["curvature"],
+        "repair": part_one["repair"],
+        "scale": part_one["scale"],
+        "flattening": part_one["flattening"],
+        "warnings": warnings,
+    })
+}

@@ -1,0 +1,5 @@
+//! Helpers shared by the solver's integration tests: mesh file encoders, flat maps of the analytic surfaces, the glTF validator.
+
+pub mod encoders;
+pub mod flat_maps;
+pub mod gltf_validator;

@@ -1,0 +1,341 @@
+//! The whole pipeline through `pipeline::design` and `pipeline::analyze` on generated surfaces and the shared meshes.
+
+use crate::common::gltf_validator;
+
+use solver::corpus;
+use solver::input::formats::obj_bytes;
+use solver::params::DesignParams;
+use solver::pipeline::{DesignError, analyze, check_input, design};
+use solver::progress::Monitor;
+
+fn dome_obj() -> Vec<u8> {
+    let dome = corpus::paraboloid_dome(60.0, 18.0, 14);
+    obj_bytes(&dome.positions, &dome.faces)
+}
+
+/// A file of the shared test meshes, as bytes.
+fn shared_mesh(name: &str) -> Vec<u8> {
+    let path = format!("{}/tests/data/meshes/{name}", env!("CARGO_MANIFEST_DIR"));
+    std::fs::read(&path).unwrap_or_else(|e| panic!("cannot read {path}: {e}"))
+}
+
+fn small_params() -> DesignParams {
+    DesignParams {
+        triangles_target: 300,
+        ..DesignParams::default()
+    }
+}
+
+fn artifact<'a>(d: &'a solver::pipeline::Design, name: &str) -> &'a [u8] {
+    &d.artifacts
+        .iter()
+        .find(|a| a.name == name)
+        .unwrap_or_else(|| panic!("{name} missing"))
+        .bytes
+}
+
+fn report_of(d: &solver::pipeline::Design) -> serde_json::Value {
+    serde_json::from_slice(artifact(d, "report.json")).expect("report.json is JSON")
+}
+
+#[test]
+fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
+    let d = design(
+        &dome_obj(),
+        Some("dome.obj"),
+        &small_params(),
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let names: Vec<&str> = d.artifacts.iter().map(|a| a.name).collect();
+    for name in [
+        "linkage.json",
+        "pattern.svg",
+        "pattern.dxf",
+        "deployed.glb",
+        "target.obj",
+        "report.json",
+    ] {
+        assert!(names.contains(&name), "{name} not in {names:?}");
+    }
+    let report = report_of(&d);
+    assert_eq!(report["feasible"], true);
+    assert!(report["scale_ratio"].as_f64().unwrap() < 1.8);
+    let triangles = report["triangles"].as_u64().unwrap();
+    assert!(
+        (270..=330).contains(&triangles),
+        "{triangles} triangles for a target of 300"
+    );
+    for stage in [
+        "repair",
+        "flatten",
+        "lattice",
+        "optimize_3d",
+        "optimize_2d",
+        "simulate",
+        "export",
+    ] {
+        assert!(
+            report["timings_s"][stage].is_number(),
+            "timings_s.{stage} missing"
+        );
+    }
+    assert!(report["quality"].is_object() && report["simulation"].is_object());
+    let q = &report["quality"];
+    assert!(q["equilateral_error"].as_f64().unwrap() < 0.005);
+    assert!(q["cocircularity_error"].as_f64().unwrap() < 0.002);
+    assert!(q["surface_distance"].as_f64().unwrap() < 0.0005);
+    assert!(q["rest_edge_error"].as_f64().unwrap() < 0.0005);
+    assert_eq!(q["overlapping_pairs"], 0);
+    assert_eq!(q["mirrored"], 0);
+
+    let linkage: serde_json::Value = serde_json::from_slice(artifact(&d, "linkage.json")).unwrap();
+    assert_eq!(linkage["format"], "auxetic-linkage");
+    assert_eq!(
+        linkage["triangles"].as_array().unwrap().len() as u64,
+        triangles
+    );
+    assert!(
+        std::str::from_utf8(artifact(&d, "pattern.svg"))
+            .unwrap()
+            .contains("<g id=\"cut\"")
+    );
+    let simulation = &report["simulation"];
+    assert_eq!(simulation["run"], true);
+    assert_eq!(simulation["load"], "inflation");
+    assert_eq!(simulation["converged"], true, "{simulation}");
+    assert!(simulation["deviation_max"].as_f64().unwrap() <= solver::targets::DEVIATION_MAX);
+    assert!(simulation["frames"].as_u64().unwrap() >= 3);
+    assert!(report["timings_s"]["simulate"].as_f64().unwrap() > 0.0);
+
+    // The GLB is valid and its `deploy` animation runs through the simulation's frames.
+    let glb = artifact(&d, "deployed.glb");
+    gltf_validator::assert_valid(glb, "design_deployed.glb");
+    let gltf = gltf::Gltf::from_slice(glb).unwrap();
+    let deploy = gltf
+        .animations()
+        .find(|a| a.name() == Some("deploy"))
+        .expect("a deploy animation");
+    let keyframes = deploy.channels().next().unwrap().sampler().input().count();
+    let frames = simulation["frames"].as_u64().unwrap() as usize;
+    assert!(
+        keyframes >= frames.min(solver::export::glb::KEYFRAMES_MAX),
+        "{keyframes} keyframes for {frames} frames"
+    );
+}
+
+#[test]
+fn a_lattice_too_coarse_for_the_curvature_is_a_warning_with_the_remedy() {
+    // The two-bump dome needs about 6000 triangles to meet every target (tests/linkage.rs).
+    let mesh = corpus::two_bump_dome(200.0, 24);
+    let bytes = obj_bytes(&mesh.positions, &mesh.faces);
+    let mut params = DesignParams {
+        triangles_target: 2000,
+        // A metre-long dome, so that the default hinge bridges fit its openings.
+        scale: 5.0,
+        ..DesignParams::default()
+    };
+    params.fabrication.sheet_size_mm = [3000.0, 2000.0];
+    // The simulation is not what this test is about.
+    params.solver.iterations_max_simulation = 0;
+    let d = design(&bytes, Some("two_bump.obj"), &params, &Monitor::silent()).unwrap();
+    let report = report_of(&d);
+    let q = &report["quality"];
+    assert!(q["equilateral_error"].as_f64().unwrap() > 0.005, "{q}");
+    let warnings: Vec<&str> = report["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_str().unwrap())
+        .collect();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("equilateral error") && w.contains("raise `triangles_target`")),
+        "{warnings:?}"
+    );
+}
+
+#[test]
+fn the_simulation_can_be_skipped_and_says_so() {
+    let mut params = small_params();
+    params.solver.iterations_max_simulation = 0;
+    let d = design(&dome_obj(), Some("dome.obj"), &params, &Monitor::silent()).unwrap();
+    let report = report_of(&d);
+    assert_eq!(report["simulation"]["run"], false);
+    assert!(
+        report["warnings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|w| w.as_str().unwrap().contains("simulation was skipped"))
+    );
+    gltf_validator::assert_valid(artifact(&d, "deployed.glb"), "unsimulated.glb");
+}
+
+#[test]
+fn gravity_needs_a_hanging_surface_and_simulates_under_gravity() {
+    let gravity = DesignParams {
+        deployment: solver::params::Deployment::Gravity,
+        ..small_params()
+    };
+    // A dome bulges up: refused before any work, with a stable code.
+    let err = check_input(&dome_obj(), Some("dome.obj"), &gravity).unwrap_err();
+    assert_eq!(err.code(), "not_hanging", "{err}");
+    assert!(err.to_string().contains("upside down"), "{err}");
+    // The same dome turned upside down hangs.
+    let dome = corpus::paraboloid_dome(60.0, 18.0, 14);
+    let hanging: Vec<glam::DVec3> = dome
+        .positions
+        .iter()
+        .map(|p| glam::DVec3::new(p.x, -p.y, -p.z))
+        .collect();
+    let bytes = obj_bytes(&hanging, &dome.faces);
+    check_input(&bytes, Some("bowl.obj"), &gravity).unwrap();
+    let d = design(&bytes, Some("bowl.obj"), &gravity, &Monitor::silent()).unwrap();
+    let report = report_of(&d);
+    let simulation = &report["simulation"];
+    assert_eq!(simulation["load"], "gravity");
+    assert_eq!(simulation["converged"], true, "{simulation}");
+    assert!(simulation["deviation_max"].as_f64().unwrap() <= solver::targets::DEVIATION_MAX);
+    let linkage: serde_json::Value = serde_json::from_slice(artifact(&d, "linkage.json")).unwrap();
+    assert_eq!(linkage["deployment"], "gravity");
+}
+
+#[test]
+fn the_same_input_gives_byte_identical_geometry() {
+    let a = design(
+        &dome_obj(),
+        Some("dome.obj"),
+        &small_params(),
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let b = design(
+        &dome_obj(),
+        Some("dome.obj"),
+        &small_params(),
+        &Monitor::silent(),
+    )
+    .unwrap();
+    for name in [
+        "linkage.json",
+        "pattern.svg",
+        "pattern.dxf",
+        "deployed.glb",
+        "target.obj",
+    ] {
+        assert!(
+            artifact(&a, name) == artifact(&b, name),
+            "{name} differs between two runs"
+        );
+    }
+}
+
+#[test]
+fn the_hemisphere_is_infeasible_with_a_ratio_of_about_two() {
+    let bytes = shared_mesh("hemisphere.obj");
+    let analysis = analyze(
+        &bytes,
+        Some("hemisphere.obj"),
+        &DesignParams::default(),
+        &Monitor::silent(),
+    )
+    .unwrap();
+    assert!(!analysis.feasible);
+    let json = analysis
+        .artifacts
+        .iter()
+        .find(|a| a.name == "analysis.json")
+        .unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&json.bytes).unwrap();
+    let ratio = report["scale_ratio"].as_f64().unwrap();
+    assert!((ratio - 2.0).abs() < 0.02, "ratio {ratio}");
+    assert_eq!(report["feasible"], false);
+    match design(
+        &bytes,
+        Some("hemisphere.obj"),
+        &DesignParams::default(),
+        &Monitor::silent(),
+    ) {
+        Err(e @ DesignError::Infeasible(_)) => assert_eq!(e.code(), "infeasible_surface"),
+        other => panic!(
+            "expected an infeasible surface, got {:?}",
+            other.map(|d| d.artifacts.len())
+        ),
+    }
+}
+
+#[test]
+fn flat_obj_has_the_vertex_order_of_target_obj() {
+    let analysis = analyze(
+        &dome_obj(),
+        Some("dome.obj"),
+        &DesignParams::default(),
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let text = |name: &str| {
+        String::from_utf8(
+            analysis
+                .artifacts
+                .iter()
+                .find(|a| a.name == name)
+                .unwrap()
+                .bytes
+                .clone(),
+        )
+        .unwrap()
+    };
+    let (target, flat) = (text("target.obj"), text("flat.obj"));
+    let faces = |s: &str| {
+        s.lines()
+            .filter(|l| l.starts_with("f "))
+            .map(str::to_owned)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(faces(&target), faces(&flat));
+    let vertices = |s: &str| s.lines().filter(|l| l.starts_with("v ")).count();
+    assert_eq!(vertices(&target), vertices(&flat));
+    assert!(flat.lines().filter(|l| l.starts_with("v ")).all(|l| {
+        l.split_whitespace()
+            .nth(3)
+            .and_then(|z| z.parse::<f64>().ok())
+            == Some(0.0)
+    }));
+}
+
+#[test]
+fn bad_input_and_bad_parameters_are_typed_errors() {
+    let e = check_input(
+        b"this is not a mesh",
+        Some("x.obj"),
+        &DesignParams::default(),
+    )
+    .unwrap_err();
+    assert!(matches!(e, DesignError::Input(_)), "{e}");
+    let params = DesignParams {
+        scale_ratio_max: 3.0,
+        ..DesignParams::default()
+    };
+    let e = check_input(&dome_obj(), Some("dome.obj"), &params).unwrap_err();
+    assert_eq!(e.code(), "invalid_parameters");
+    assert!(e.to_string().contains("scale_ratio_max"));
+    let bytes = shared_mesh("punctured-torus.obj");
+    let e = check_input(
+        &bytes,
+        Some("punctured-torus.obj"),
+        &DesignParams::default(),
+    )
+    .unwrap_err();
+    assert_eq!(e.code(), "unsupported_topology");
+}
+
+#[test]
+fn cancellation_stops_the_pipeline() {
+    let cancel = std::sync::atomic::AtomicBool::new(true);
+    let ignore = |_: &solver::progress::Progress| {};
+    let monitor = Monitor::new(&ignore, &cancel);
+    let e = design(&dome_obj(), Some("dome.obj"), &small_params(), &monitor).unwrap_err();
+    assert_eq!(e.code(), "cancelled");
+}

@@ -1,0 +1,9 @@
+//! The solver's integration tests, one module per area, linked as one binary (linking is what costs on two cores).
+
+mod common;
+mod design;
+mod export;
+mod linkage;
+mod meshes;
+mod never_panics;
+mod simulation;

@@ -1,0 +1,249 @@
+//! The deployment simulation on generated domes: the optimised linkage is an equilibrium under its load, and a wrong one is caught.
+
+use crate::common::flat_maps;
+
+use glam::{DVec2, DVec3};
+use solver::linkage::Linkage;
+use solver::linkage::design::linkage_design;
+use solver::linkage::kagome::kagome_linkage;
+use solver::linkage::rest::rest_positions;
+use solver::mesh::TriMesh;
+use solver::mesh::closest_point::SurfaceIndex;
+use solver::params::{Deployment, DesignParams};
+use solver::progress::Monitor;
+use solver::simulation::{Simulation, SimulationError, simulation};
+use solver::targets::{DEVIATION_MAX, REST_EDGE_ERROR_MAX};
+use std::sync::atomic::AtomicBool;
+
+fn designed(surface: (TriMesh, Vec<DVec2>), deployment: Deployment) -> (TriMesh, Linkage) {
+    let (mesh, flat) = surface;
+    let params = DesignParams {
+        triangles_target: 600,
+        deployment,
+        ..DesignParams::default()
+    };
+    let design = linkage_design(&mesh, &flat, &params, &Monitor::silent()).unwrap();
+    (mesh, design.linkage)
+}
+
+fn simulated(mesh: &TriMesh, linkage: &Linkage) -> Simulation {
+    let surface = SurfaceIndex::new(mesh);
+    simulation(
+        linkage,
+        &surface,
+        mesh.bbox_diagonal(),
+        4000,
+        &Monitor::silent(),
+    )
+    .unwrap()
+}
+
+/// The figures every correct design must show.
+fn assert_equilibrium(name: &str, sim: &Simulation) {
+    let figures = serde_json::to_string(&sim.to_json()).unwrap();
+    // Printed so that `cargo test -- --nocapture` shows the figures the README quotes.
+    println!("{name}: {figures}");
+    assert!(sim.converged, "{name}: no equilibrium: {figures}");
+    assert_eq!(sim.stopped, "equilibrium");
+    assert!(
+        sim.kinetic_energy_relative < sim.kinetic_energy_tolerance,
+        "{name}: {figures}"
+    );
+    assert!(
+        sim.start_deviation_max > 10.0 * DEVIATION_MAX,
+        "{name}: the run must start away from the answer: {figures}"
+    );
+    assert!(
+        sim.deviation_max <= DEVIATION_MAX,
+        "{name}: equilibrium too far from the design: {figures}"
+    );
+    assert!(sim.deviation_mean <= sim.deviation_max);
+    assert!(
+        sim.target_distance_max <= DEVIATION_MAX,
+        "{name}: {figures}"
+    );
+    // The measuring load stretches the sheet by about a millionth.
+    assert!(sim.edge_strain_max < 1e-5, "{name}: {figures}");
+    assert!(sim.frames.len() >= 3, "{name}: {figures}");
+    assert_eq!(sim.frames.last(), Some(&sim.equilibrium));
+    assert_ne!(sim.frames.first(), Some(&sim.equilibrium));
+}
+
+#[test]
+fn optimised_domes_are_equilibria_under_inflation() {
+    for (name, surface) in [
+        ("60 degree sphere cap", flat_maps::sphere_cap_60()),
+        ("shallow paraboloid", flat_maps::shallow_dome()),
+    ] {
+        let (mesh, linkage) = designed(surface, Deployment::Inflation);
+        let sim = simulated(&mesh, &linkage);
+        assert_eq!(sim.load, Deployment::Inflation);
+        assert_equilibrium(name, &sim);
+    }
+}
+
+#[test]
+fn a_hanging_cap_is_an_equilibrium_under_gravity() {
+    let (mesh, linkage) = designed(
+        flat_maps::upside_down(flat_maps::sphere_cap_60()),
+        Deployment::Gravity,
+    );
+    let sim = simulated(&mesh, &linkage);
+    assert_eq!(sim.load, Deployment::Gravity);
+    assert_equilibrium("hanging sphere cap", &sim);
+    // The sheet hangs: the equilibrium lies below its anchors.
+    let anchor_z = linkage
+        .anchors
+        .iter()
+        .map(|&a| linkage.vertices_deployed[a].z)
+        .fold(f64::INFINITY, f64::min);
+    let lowest = sim
+        .equilibrium
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::INFINITY, f64::min);
+    assert!(lowest < anchor_z - 0.1 * mesh.bbox_diagonal());
+}
+
+#[test]
+fn the_simulation_is_deterministic() {
+    let (mesh, linkage) = designed(flat_maps::sphere_cap_60(), Deployment::Inflation);
+    let a = simulated(&mesh, &linkage);
+    let b = simulated(&mesh, &linkage);
+    assert_eq!(a, b);
+}
+
+/// The largest distance of an opening's vertices from their best-fit circle, over the mean
+/// edge length of the linkage.
+fn cocircularity(points: &[DVec3], opening: &[usize], mean_edge: f64) -> f64 {
+    let pts: Vec<DVec3> = opening.iter().map(|&v| points[v]).collect();
+    let c = pts.iter().sum::<DVec3>() / pts.len() as f64;
+    let centred: Vec<DVec3> = pts.iter().map(|p| *p - c).collect();
+    let fitted = solver::projective::circle_projection(&centred, 3);
+    centred
+        .iter()
+        .zip(&fitted)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0, f64::max)
+        / mean_edge
+}
+
+#[test]
+fn a_linkage_with_one_opening_not_cocircular_is_caught() {
+    let (mesh, flat) = flat_maps::sphere_cap_60();
+    let params = DesignParams {
+        triangles_target: 600,
+        ..DesignParams::default()
+    };
+    let design = linkage_design(&mesh, &flat, &params, &Monitor::silent()).unwrap();
+    let (linkage, lattice) = (design.linkage, design.lattice);
+    let deployed = &linkage.vertices_deployed;
+    let mean_edge = linkage
+        .triangles
+        .iter()
+        .map(|t| (deployed[t[0]] - deployed[t[1]]).length())
+        .sum::<f64>()
+        / linkage.triangles.len() as f64;
+    // The opening nearest the pole.
+    let centre = |o: &Vec<usize>| o.iter().map(|&v| deployed[v]).sum::<DVec3>() / o.len() as f64;
+    let opening = linkage
+        .openings
+        .iter()
+        .min_by(|a, b| {
+            centre(a)
+                .truncate()
+                .length()
+                .total_cmp(&centre(b).truncate().length())
+        })
+        .unwrap()
+        .clone();
+    assert!(cocircularity(deployed, &opening, mean_edge) < 0.002);
+
+    // Dent that opening: one corner moves two fifths of the way towards its centre, which
+    // deforms the two triangles there; the 2D stage then makes rest triangles that are rigid
+    // copies of these, so the linkage is consistent but not maximally expanded there.
+    let c = centre(&opening);
+    let mut wrong_deployed = deployed.clone();
+    wrong_deployed[opening[0]] += (c - deployed[opening[0]]) * 0.4;
+    let kagome = kagome_linkage(&lattice).unwrap();
+    let (wrong_rest, report) = rest_positions(
+        &kagome,
+        &lattice,
+        &wrong_deployed,
+        params.pre_open,
+        &params.solver,
+        &Monitor::silent(),
+    )
+    .unwrap();
+    assert!(report.edge_error < REST_EDGE_ERROR_MAX, "{report:?}");
+    let closed = cocircularity(&wrong_deployed, &opening, mean_edge);
+    assert!(closed > 0.02, "{closed}");
+    let wrong = Linkage {
+        vertices_deployed: wrong_deployed,
+        vertices_rest: wrong_rest,
+        ..linkage.clone()
+    };
+
+    let sim = simulated(&mesh, &wrong);
+    assert!(
+        sim.deviation_max > DEVIATION_MAX,
+        "the wrong linkage must fail the check: {}",
+        sim.to_json()
+    );
+    // The load opens the dented opening towards its largest area, a cyclic polygon ...
+    let after = cocircularity(&sim.equilibrium, &opening, mean_edge);
+    assert!(
+        after < closed,
+        "co-circularity {closed} before, {after} after"
+    );
+    // ... and the largest deviation is at the dent, not somewhere else.
+    let worst = (0..wrong.n_vertices())
+        .max_by(|&a, &b| {
+            let d = |v: usize| (sim.equilibrium[v] - wrong.vertices_deployed[v]).length();
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    let from_dent = (deployed[worst] - deployed[opening[0]]).length();
+    assert!(
+        from_dent < 3.0 * mean_edge,
+        "worst vertex {worst} is {from_dent} mm from the dent"
+    );
+}
+
+#[test]
+fn cancellation_and_bad_linkages_are_typed_errors() {
+    let (mesh, linkage) = designed(flat_maps::sphere_cap_60(), Deployment::Inflation);
+    let surface = SurfaceIndex::new(&mesh);
+    let diagonal = mesh.bbox_diagonal();
+    let cancel = AtomicBool::new(true);
+    let ignore = |_: &solver::progress::Progress| {};
+    let monitor = Monitor::new(&ignore, &cancel);
+    assert!(matches!(
+        simulation(&linkage, &surface, diagonal, 10, &monitor),
+        Err(SimulationError::Cancelled(_))
+    ));
+    let unanchored = Linkage {
+        anchors: Vec::new(),
+        ..linkage.clone()
+    };
+    assert!(matches!(
+        simulation(&unanchored, &surface, diagonal, 10, &Monitor::silent()),
+        Err(SimulationError::NoAnchors)
+    ));
+    let short = Linkage {
+        vertices_rest: linkage.vertices_rest[1..].to_vec(),
+        ..linkage.clone()
+    };
+    assert!(matches!(
+        simulation(&short, &surface, diagonal, 10, &Monitor::silent()),
+        Err(SimulationError::Mismatch { .. })
+    ));
+    assert!(matches!(
+        simulation(&linkage, &surface, f64::NAN, 10, &Monitor::silent()),
+        Err(SimulationError::Scale(_))
+    ));
+    // A step cap too small for equilibrium is a reported result, not an error.
+    let capped = simulation(&linkage, &surface, diagonal, 3, &Monitor::silent()).unwrap();
+    assert!(!capped.converged && capped.steps == 3);
+    assert_eq!(capped.stopped, "step_cap");
+}
