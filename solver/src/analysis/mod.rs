@@ -1,5 +1,6 @@
 //! Part one of the pipeline after validation: orientation, curvature summary, feasibility repair, flattening and the scale verdict.
 
+pub mod annulus;
 pub mod feasibility;
 pub mod flatten;
 pub mod orientation;

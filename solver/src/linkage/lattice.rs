@@ -175,7 +175,7 @@ fn boundary_segments(
 }
 
 /// True when the closed segments pq and ab share a point.
-fn segments_touch(p: DVec2, q: DVec2, a: DVec2, b: DVec2) -> bool {
+pub(crate) fn segments_touch(p: DVec2, q: DVec2, a: DVec2, b: DVec2) -> bool {
     let d1 = (q - p).perp_dot(a - p);
     let d2 = (q - p).perp_dot(b - p);
     let d3 = (b - a).perp_dot(p - a);

@@ -5,7 +5,9 @@ pub mod design;
 pub mod kagome;
 pub mod lattice;
 pub mod lift;
+pub mod periodic;
 pub mod quality;
+pub mod quotient;
 pub mod rest;
 
 use crate::params::Deployment;
