@@ -1,17 +1,22 @@
 //! Lattice, lift, Kagome linkage, deployed-state and rest-state optimisation as one function, with timings and quality figures.
 
+use crate::analysis::annulus::PeriodicFlattening;
 use crate::linkage::Linkage;
 use crate::linkage::deployed::{Optimize3dError, Optimize3dReport, deployed_positions};
-use crate::linkage::kagome::{KagomeError, kagome_linkage};
+use crate::linkage::kagome::{Kagome, KagomeError, kagome_linkage};
 use crate::linkage::lattice::{Lattice, LatticeError, triangle_lattice};
 use crate::linkage::lift::{FlatLocator, LiftError, lifted_points};
+use crate::linkage::periodic::{
+    Chirality, periodic_lattice, periodic_placement, quotient_kagome, unfolded_sheet,
+};
 use crate::linkage::quality::{coverage_spacings, mean_edge_length};
-use crate::linkage::rest::{Rest2dError, Rest2dReport, rest_positions};
+use crate::linkage::quotient::QuotientError;
+use crate::linkage::rest::{Rest2dError, Rest2dReport, placed_rest_positions, rest_positions};
 use crate::mesh::TriMesh;
 use crate::mesh::closest_point::SurfaceIndex;
 use crate::params::DesignParams;
 use crate::progress::{Cancelled, Monitor, Stage};
-use glam::DVec2;
+use glam::{DVec2, DVec3};
 use std::time::Instant;
 
 /// Wall time of each stage in seconds.
@@ -104,6 +109,26 @@ pub struct LinkageDesign {
     pub optimize_3d: Optimize3dReport,
     pub rest_2d: Rest2dReport,
     pub quality: LinkageQuality,
+    /// How the lattice closes around a tube; None for a disk.
+    pub periodic: Option<PeriodicFigures>,
+}
+
+/// The lattice of a tube: its chirality, spacing and period, flat and at rest.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PeriodicFigures {
+    pub chirality: Chirality,
+    /// Lattice spacing in the flat strip, and what `triangles_target` asked for.
+    pub spacing_flat: f64,
+    pub spacing_target_flat: f64,
+    /// The period in the flat strip and in the rest state (along +x), in mm.
+    pub period_flat: DVec2,
+    pub period_rest: DVec2,
+    /// The periodic linkage's vertex count (the sheet has one more per seam pair).
+    pub vertices_periodic: usize,
+    /// Largest distance between the two vertices of a seam pair in the deployed state and
+    /// largest deviation of a rest pair from one period apart, both in mm.
+    pub seam_gap_deployed_max: f64,
+    pub seam_gap_rest_max: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -114,6 +139,8 @@ pub enum LinkageError {
     Lattice(#[from] LatticeError),
     #[error("cannot build the linkage: {0}")]
     Kagome(#[from] KagomeError),
+    #[error("cannot close the lattice around the tube: {0}")]
+    Quotient(#[from] QuotientError),
     #[error("deployed state: {0}")]
     Optimize3d(#[from] Optimize3dError),
     #[error("rest state: {0}")]
@@ -176,17 +203,54 @@ pub fn linkage_design(
     )?;
     timings.optimize_2d_s = start.elapsed().as_secs_f64();
 
-    let mean_edge = mean_edge_length(&deployed, &kagome.triangles);
-    let quality = LinkageQuality {
+    let quality = linkage_quality(
+        target,
+        &kagome,
+        lattice.spacing,
+        &deployed,
+        &report_3d,
+        &report_2d,
+    );
+    let linkage = Linkage {
+        deployment: params.deployment,
+        vertices_deployed: deployed,
+        vertices_rest: rest,
+        triangles: kagome.triangles,
+        openings: kagome.openings,
+        anchors: kagome.anchors,
+        seams: Vec::new(),
+    };
+    Ok(LinkageDesign {
+        linkage,
+        lattice,
+        timings,
+        optimize_3d: report_3d,
+        rest_2d: report_2d,
+        quality,
+        periodic: None,
+    })
+}
+
+/// The quality figures of a linkage from its stage reports.
+fn linkage_quality(
+    target: &TriMesh,
+    kagome: &Kagome,
+    lattice_spacing: f64,
+    deployed: &[DVec3],
+    report_3d: &Optimize3dReport,
+    report_2d: &Rest2dReport,
+) -> LinkageQuality {
+    let mean_edge = mean_edge_length(deployed, &kagome.triangles);
+    LinkageQuality {
         triangles: kagome.triangles.len(),
         openings: kagome.openings.len(),
         vertices: kagome.n_vertices(),
         anchors: kagome.anchors.len(),
-        lattice_spacing_flat: lattice.spacing,
+        lattice_spacing_flat: lattice_spacing,
         equilateral_error: report_3d.equilateral_error,
         cocircularity_error: report_3d.cocircularity_error,
         surface_distance: report_3d.surface_distance,
-        coverage_spacings: coverage_spacings(&target.positions, &deployed, 2.0 * mean_edge),
+        coverage_spacings: coverage_spacings(&target.positions, deployed, 2.0 * mean_edge),
         iterations_3d: report_3d.iterations,
         converged_3d: report_3d.converged,
         energy_3d: report_3d.phases.last().map_or(0.0, |r| r.energy_final),
@@ -204,15 +268,109 @@ pub fn linkage_design(
         iterations_2d: report_2d.iterations,
         converged_2d: report_2d.converged,
         energy_2d: report_2d.phases.last().map_or(0.0, |r| r.energy_final),
+    }
+}
+
+/// Designs the seamless periodic linkage of a tube `target` (in mm) from its periodic strip:
+/// the quotient lattice with the period as a lattice vector, lifted through the cut mesh,
+/// deployed on the uncut surface (no seam exists there), and laid flat as a periodic rest
+/// state whose seam pairs lie exactly one rest period apart. The rim corners are free: a tube
+/// has no anchors.
+pub fn periodic_linkage_design(
+    target: &TriMesh,
+    flat: &PeriodicFlattening,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<LinkageDesign, LinkageError> {
+    let mut timings = LinkageTimings::default();
+    monitor.check()?;
+    monitor.report(Stage::Lattice, 0.0, None, None);
+    let start = Instant::now();
+    let locator = FlatLocator::new(&flat.cut_mesh, &flat.positions)?;
+    let periodic = periodic_lattice(
+        flat,
+        &locator,
+        params.triangles_target,
+        params.lattice_rotation_deg,
+        monitor,
+    )?;
+    let kagome = quotient_kagome(&periodic.quotient, &locator)?;
+    timings.lattice_s = start.elapsed().as_secs_f64();
+
+    monitor.check()?;
+    let start = Instant::now();
+    let initial = lifted_points(&flat.cut_mesh, &locator, &kagome.vertex_flat)?;
+    let surface = SurfaceIndex::new(target);
+    timings.lift_s = start.elapsed().as_secs_f64();
+    monitor.report(Stage::Lattice, 1.0, None, None);
+
+    let start = Instant::now();
+    let diagonal = target.bbox_diagonal();
+    let (deployed, report_3d) = deployed_positions(
+        &kagome,
+        &initial,
+        &surface,
+        diagonal,
+        &params.solver,
+        monitor,
+    )?;
+    timings.optimize_3d_s = start.elapsed().as_secs_f64();
+
+    let start = Instant::now();
+    let placement = periodic_placement(&periodic.quotient, &kagome, flat.period);
+    let (rest, report_2d) = placed_rest_positions(
+        &kagome,
+        &placement,
+        &deployed,
+        params.pre_open,
+        &params.solver,
+        monitor,
+    )?;
+    timings.optimize_2d_s = start.elapsed().as_secs_f64();
+
+    let lattice = periodic.quotient.as_lattice();
+    let quality = linkage_quality(
+        target,
+        &kagome,
+        lattice.spacing,
+        &deployed,
+        &report_3d,
+        &report_2d,
+    );
+    let sheet = unfolded_sheet(&kagome, &placement);
+    let period_rest = flat.period * (report_2d.spacing / lattice.spacing);
+    let vertices_rest: Vec<DVec2> = sheet
+        .origin
+        .iter()
+        .zip(&sheet.periods)
+        .map(|(&v, &m)| rest[v] + period_rest * m as f64)
+        .collect();
+    let vertices_deployed: Vec<DVec3> = sheet.origin.iter().map(|&v| deployed[v]).collect();
+    let (mut gap_deployed, mut gap_rest): (f64, f64) = (0.0, 0.0);
+    for &[a, b] in &sheet.seams {
+        gap_deployed = gap_deployed.max((vertices_deployed[a] - vertices_deployed[b]).length());
+        let m = sheet.periods[b] - sheet.periods[a];
+        gap_rest =
+            gap_rest.max((vertices_rest[b] - vertices_rest[a] - period_rest * m as f64).length());
+    }
+    let figures = PeriodicFigures {
+        chirality: periodic.chirality,
+        spacing_flat: lattice.spacing,
+        spacing_target_flat: periodic.spacing_target,
+        period_flat: flat.period,
+        period_rest,
+        vertices_periodic: kagome.n_vertices(),
+        seam_gap_deployed_max: gap_deployed,
+        seam_gap_rest_max: gap_rest,
     };
     let linkage = Linkage {
         deployment: params.deployment,
-        vertices_deployed: deployed,
-        vertices_rest: rest,
-        triangles: kagome.triangles,
-        openings: kagome.openings,
-        anchors: kagome.anchors,
-        seams: Vec::new(),
+        vertices_deployed,
+        vertices_rest,
+        triangles: sheet.triangles,
+        openings: sheet.openings,
+        anchors: Vec::new(),
+        seams: sheet.seams,
     };
     Ok(LinkageDesign {
         linkage,
@@ -221,5 +379,6 @@ pub fn linkage_design(
         optimize_3d: report_3d,
         rest_2d: report_2d,
         quality,
+        periodic: Some(figures),
     })
 }

@@ -153,6 +153,41 @@ pub fn kagome_linkage(lattice: &Lattice) -> Result<Kagome, KagomeError> {
     })
 }
 
+/// The triangle holding each pair of linkage vertices (two vertices share at most one).
+pub struct TriangleOfPair {
+    /// (pair sorted, triangle, slot of the smaller vertex, slot of the larger), sorted.
+    entries: Vec<([usize; 2], usize, usize, usize)>,
+}
+
+impl TriangleOfPair {
+    pub fn new(triangles: &[[usize; 3]]) -> Self {
+        let mut entries = Vec::with_capacity(3 * triangles.len());
+        for (f, t) in triangles.iter().enumerate() {
+            for k in 0..3 {
+                let l = (k + 1) % 3;
+                let (a, b) = (t[k], t[l]);
+                entries.push(if a < b {
+                    ([a, b], f, k, l)
+                } else {
+                    ([b, a], f, l, k)
+                });
+            }
+        }
+        entries.sort_unstable();
+        Self { entries }
+    }
+
+    /// The triangle holding a and b, with the slot of a and the slot of b in it.
+    pub fn get(&self, a: usize, b: usize) -> Option<(usize, usize, usize)> {
+        let i = self
+            .entries
+            .binary_search_by(|e| e.0.cmp(&[a.min(b), a.max(b)]))
+            .ok()?;
+        let (_, f, lo, hi) = self.entries[i];
+        Some(if a < b { (f, lo, hi) } else { (f, hi, lo) })
+    }
+}
+
 fn edge_index(topo: &Topology, a: usize, b: usize) -> Option<usize> {
     topo.edges.binary_search(&[a.min(b), a.max(b)]).ok()
 }

@@ -8,12 +8,13 @@
 //! says so.
 
 use crate::analysis::annulus::PeriodicFlattening;
-use crate::linkage::kagome::{Kagome, KagomeError, kagome_linkage};
+use crate::linkage::kagome::{Kagome, KagomeError, TriangleOfPair, kagome_linkage};
 use crate::linkage::lift::FlatLocator;
 use crate::linkage::quotient::{
     LatticeFrame, LatticeTransition, QuotientDomain, QuotientError, QuotientLattice,
     quotient_lattice,
 };
+use crate::linkage::rest::RestPlacement;
 use crate::progress::Monitor;
 use glam::DVec2;
 use std::f64::consts::FRAC_PI_3;
@@ -234,6 +235,138 @@ pub fn quotient_kagome(
     Ok(kagome)
 }
 
+/// The placement of a quotient linkage's triangles for the periodic rest state: each face at
+/// its placed copy, each linkage vertex at home in the first triangle that holds it, and the
+/// other triangle's copy of it a whole number of periods away.
+pub fn periodic_placement(
+    lattice: &QuotientLattice,
+    kagome: &Kagome,
+    period: DVec2,
+) -> RestPlacement {
+    let n = kagome.n_vertices();
+    let mut home: Vec<Option<DVec2>> = vec![None; n];
+    let face_corners: Vec<[DVec2; 3]> = (0..lattice.faces.len())
+        .map(|f| lattice.face_positions(f))
+        .collect();
+    let mut slot_shifts = Vec::with_capacity(kagome.triangles.len());
+    for (f, t) in kagome.triangles.iter().enumerate() {
+        let c = face_corners[f];
+        let mut shifts = [DVec2::ZERO; 3];
+        for (k, &v) in t.iter().enumerate() {
+            let mid = 0.5 * (c[k] + c[(k + 1) % 3]);
+            let h = *home[v].get_or_insert(mid);
+            // Snap to a whole number of periods: the copies differ by a lattice translation.
+            let periods = ((mid - h).dot(period) / period.length_squared()).round();
+            shifts[k] = periods * period;
+        }
+        slot_shifts.push(shifts);
+    }
+    RestPlacement {
+        face_corners,
+        face_up: lattice.face_up.clone(),
+        slot_shifts,
+        period,
+        lattice_spacing: lattice.frame.spacing,
+    }
+}
+
+/// A periodic linkage laid flat: each linkage vertex once per copy its triangles use, the
+/// pairs of copies that join across the seam, and the openings with the copies that close
+/// them in one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct UnfoldedSheet {
+    /// The periodic linkage vertex of each sheet vertex, and how many periods it is shifted
+    /// from that vertex's home.
+    pub origin: Vec<usize>,
+    pub periods: Vec<i64>,
+    pub triangles: Vec<[usize; 3]>,
+    pub openings: Vec<Vec<usize>>,
+    /// [home copy, shifted copy]: the shifted copy lies `periods` periods from the home one.
+    pub seams: Vec<[usize; 2]>,
+}
+
+/// Unfolds a periodic linkage along its placement. Home copies keep the periodic vertex's
+/// index; every other copy is appended, in vertex order.
+pub fn unfolded_sheet(kagome: &Kagome, placement: &RestPlacement) -> UnfoldedSheet {
+    let n = kagome.n_vertices();
+    let periods_of = |f: usize, k: usize| -> i64 {
+        let p = placement.period;
+        if p.length_squared() > 0.0 {
+            (placement.shift(f, k).dot(p) / p.length_squared()).round() as i64
+        } else {
+            0
+        }
+    };
+    let mut extra: Vec<(usize, i64)> = Vec::new();
+    for (f, t) in kagome.triangles.iter().enumerate() {
+        for (k, &v) in t.iter().enumerate() {
+            let m = periods_of(f, k);
+            if m != 0 {
+                extra.push((v, m));
+            }
+        }
+    }
+    extra.sort_unstable();
+    extra.dedup();
+    let mut origin: Vec<usize> = (0..n).collect();
+    let mut periods = vec![0i64; n];
+    let mut seams = Vec::with_capacity(extra.len());
+    for &(v, m) in &extra {
+        seams.push([v, origin.len()]);
+        origin.push(v);
+        periods.push(m);
+    }
+    let copy = |v: usize, m: i64| -> Option<usize> {
+        if m == 0 {
+            Some(v)
+        } else {
+            extra.binary_search(&(v, m)).ok().map(|i| n + i)
+        }
+    };
+    let triangles: Vec<[usize; 3]> = kagome
+        .triangles
+        .iter()
+        .enumerate()
+        .map(|(f, t)| std::array::from_fn(|k| copy(t[k], periods_of(f, k)).unwrap_or(t[k])))
+        .collect();
+    // Openings: walk around from the first triangle's frame; a hinge whose copy in that frame
+    // does not exist (both its triangles lie across the seam) keeps its home copy.
+    let pairs = TriangleOfPair::new(&kagome.triangles);
+    let openings = kagome
+        .openings
+        .iter()
+        .map(|cycle| {
+            let k = cycle.len();
+            let mut offset = 0i64;
+            let mut out = Vec::with_capacity(k);
+            for i in 0..k {
+                let (v, next) = (cycle[i], cycle[(i + 1) % k]);
+                let Some((f, kv, kn)) = pairs.get(v, next) else {
+                    out.push(v);
+                    continue;
+                };
+                if i == 0 {
+                    offset = -periods_of(f, kv);
+                }
+                let m = periods_of(f, kv) + offset;
+                out.push(copy(v, m).unwrap_or(v));
+                // The next triangle is placed so that it shares `next` with this one.
+                if let Some((g, kg, _)) = pairs.get(next, cycle[(i + 2) % k]) {
+                    offset += periods_of(f, kn) - periods_of(g, kg);
+                }
+            }
+            out
+        })
+        .collect();
+    UnfoldedSheet {
+        origin,
+        periods,
+        triangles,
+        openings,
+        seams,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -331,6 +464,85 @@ mod tests {
                     .iter()
                     .all(|p| locator.locate(*p).is_some())
             );
+        }
+    }
+
+    #[test]
+    fn a_cylinder_designs_to_a_seamless_periodic_linkage_within_every_target() {
+        use crate::linkage::design::periodic_linkage_design;
+        use crate::params::DesignParams;
+        use crate::targets::*;
+        // Four mesh segments per lattice cell around, as the stent generator makes them: a
+        // coarser prism's creases bend the triangles that straddle them.
+        let (r, n) = (1.5, 128);
+        let mesh = tube::cylinder(r, 6.0, n);
+        let flat = strip(&mesh, TubeEnds::KeepLength);
+        let params = DesignParams {
+            triangles_target: 2000,
+            ..DesignParams::default()
+        };
+        let design = periodic_linkage_design(&mesh, &flat, &params, &Monitor::silent()).unwrap();
+        let q = &design.quality;
+        let p = design.periodic.as_ref().unwrap();
+        eprintln!("{q:?}\n{p:?}");
+        assert!(q.equilateral_error < EQUILATERAL_ERROR_MAX);
+        assert!(q.cocircularity_error < COCIRCULARITY_ERROR_MAX);
+        assert!(q.surface_distance < SURFACE_DISTANCE_MAX);
+        assert!(q.rest_edge_error < REST_EDGE_ERROR_MAX);
+        assert_eq!((q.overlapping_pairs, q.mirrored), (0, 0));
+        let c = p.chirality;
+        let h = flat.period.length() / (c.norm_squared() as f64).sqrt();
+        // The map is an isometry, so the deployed sides are half the lattice spacing; the
+        // free rims bend their triangles more than the middle third, which is uniform up to
+        // the curvature of the openings (the hexagons cannot be planar on the cylinder).
+        let l = &design.linkage;
+        let (mut lo, mut hi, mut sum, mut count) = (f64::INFINITY, 0.0f64, 0.0, 0.0);
+        for t in &l.triangles {
+            let d = t.map(|v| l.vertices_deployed[v]);
+            let side =
+                ((d[1] - d[0]).length() + (d[2] - d[1]).length() + (d[0] - d[2]).length()) / 3.0;
+            sum += side;
+            count += 1.0;
+            let z = (d[0].z + d[1].z + d[2].z) / 3.0;
+            if (2.0..4.0).contains(&z) {
+                lo = lo.min(side);
+                hi = hi.max(side);
+            }
+        }
+        eprintln!(
+            "mean side {} (h / 2 = {}), middle spread {}",
+            sum / count,
+            h / 2.0,
+            (hi - lo) / lo
+        );
+        assert!((sum / count - h / 2.0).abs() < 0.01 * h / 2.0);
+        assert!((hi - lo) / lo < 0.03);
+        assert!((p.spacing_flat - h).abs() < 1e-12);
+        let rest_period = flat.period * (q.rest_spacing / h);
+        assert!((p.period_rest - rest_period).length() < 1e-9 * rest_period.length());
+        // Seams: the pairs coincide when deployed and lie one period apart at rest.
+        assert!(!l.seams.is_empty() && l.anchors.is_empty());
+        assert_eq!(p.seam_gap_deployed_max, 0.0);
+        assert!(p.seam_gap_rest_max < 1e-9 * rest_period.length(), "{p:?}");
+        assert_eq!(
+            l.vertices_deployed.len(),
+            p.vertices_periodic + l.seams.len()
+        );
+        // Every sheet vertex is in one or two triangles; each seam vertex in exactly one.
+        let mut uses = vec![0usize; l.vertices_rest.len()];
+        for t in &l.triangles {
+            for &v in t {
+                uses[v] += 1;
+            }
+        }
+        assert!(uses.iter().all(|&u| u == 1 || u == 2));
+        for &[a, b] in &l.seams {
+            assert_eq!((uses[a], uses[b]), (1, 1));
+        }
+        // Rest triangles counter-clockwise in the sheet.
+        for t in &l.triangles {
+            let [a, b, c] = t.map(|v| l.vertices_rest[v]);
+            assert!((b - a).perp_dot(c - a) > 0.0);
         }
     }
 }

@@ -1,6 +1,6 @@
 //! The flat rest state of the linkage: rotating-triangle initial guess at constant lattice spacing, then rigid, non-overlapping projection.
 
-use crate::linkage::kagome::Kagome;
+use crate::linkage::kagome::{Kagome, TriangleOfPair};
 use crate::linkage::lattice::Lattice;
 use crate::linkage::quality::{mirrored_triangles, overlapping_pairs, rest_edge_error};
 use crate::params::SolverParams;
@@ -62,10 +62,51 @@ fn triangle_sides(kagome: &Kagome, deployed: &[DVec3]) -> Vec<f64> {
         .collect()
 }
 
+/// Where each linkage triangle lies in the flat lattice plane: its lattice face's corners and
+/// orientation, and on a periodic sheet (a tube) the shift of each of its vertices from the
+/// vertex's home copy, a multiple of the period; a disk has no shifts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RestPlacement {
+    pub face_corners: Vec<[DVec2; 3]>,
+    pub face_up: Vec<bool>,
+    /// Per triangle and corner slot (slot k is the vertex between face corners k and k + 1),
+    /// in lattice units; empty without a period.
+    pub slot_shifts: Vec<[DVec2; 3]>,
+    /// The period in lattice units (zero without one).
+    pub period: DVec2,
+    pub lattice_spacing: f64,
+}
+
+impl RestPlacement {
+    /// The placement of a disk lattice: every face where the lattice has it, no shifts.
+    pub fn of_lattice(lattice: &Lattice) -> Self {
+        Self {
+            face_corners: lattice
+                .faces
+                .iter()
+                .map(|f| f.map(|v| lattice.positions[v]))
+                .collect(),
+            face_up: lattice.face_up.clone(),
+            slot_shifts: Vec::new(),
+            period: DVec2::ZERO,
+            lattice_spacing: lattice.spacing,
+        }
+    }
+
+    /// Shift of slot k of triangle f in lattice units.
+    pub fn shift(&self, f: usize, k: usize) -> DVec2 {
+        self.slot_shifts.get(f).map_or(DVec2::ZERO, |s| s[k])
+    }
+
+    pub fn is_periodic(&self) -> bool {
+        !self.slot_shifts.is_empty()
+    }
+}
+
 /// The rotating-triangle initial guess (design brief section 2 step 8) and its spacing H.
 pub fn rest_initial_guess(
     kagome: &Kagome,
-    lattice: &Lattice,
+    placement: &RestPlacement,
     deployed: &[DVec3],
     pre_open: f64,
 ) -> Result<(Vec<DVec2>, f64, f64, f64), Rest2dError> {
@@ -76,21 +117,22 @@ pub fn rest_initial_guess(
         return Err(Rest2dError::ScaleRange { side_min, side_max });
     }
     let spacing = side_max + pre_open.clamp(0.0, 1.0) * (2.0 * side_min - side_max);
-    let scale = spacing / lattice.spacing;
+    let scale = spacing / placement.lattice_spacing;
     let mut sum = vec![DVec2::ZERO; kagome.n_vertices()];
     let mut count = vec![0usize; kagome.n_vertices()];
     for (f, t) in kagome.triangles.iter().enumerate() {
-        let corners = lattice.faces[f].map(|v| lattice.positions[v] * scale);
+        let corners = placement.face_corners[f].map(|p| p * scale);
         let centre = (corners[0] + corners[1] + corners[2]) / 3.0;
         let s = sides[f];
         // Spacing = 2 s cos(angle): fully open at 0, fully closed at 60 degrees.
         let angle = (spacing / (2.0 * s)).clamp(0.5, 1.0).acos();
-        let turn = DVec2::from_angle(if lattice.face_up[f] { angle } else { -angle });
+        let turn = DVec2::from_angle(if placement.face_up[f] { angle } else { -angle });
         let grow = 2.0 * s / spacing;
         for (k, &v) in t.iter().enumerate() {
-            // Linkage vertex k of face (a, b, c) is the midpoint of corner k and corner k + 1.
+            // Linkage vertex k of face (a, b, c) is the midpoint of corner k and corner k + 1;
+            // on a periodic sheet it is averaged in its home copy.
             let mid = 0.5 * (corners[k] + corners[(k + 1) % 3]);
-            sum[v] += centre + turn.rotate(mid - centre) * grow;
+            sum[v] += centre + turn.rotate(mid - centre) * grow - placement.shift(f, k) * scale;
             count[v] += 1;
         }
     }
@@ -122,6 +164,22 @@ pub fn rest_positions(
     params: &SolverParams,
     monitor: &Monitor,
 ) -> Result<(Vec<DVec2>, Rest2dReport), Rest2dError> {
+    let placement = RestPlacement::of_lattice(lattice);
+    placed_rest_positions(kagome, &placement, deployed, pre_open, params, monitor)
+}
+
+/// The rest state of a linkage placed by `placement`. On a periodic sheet the positions are
+/// the home copies, every constraint sees its vertices where its triangle's copy puts them
+/// (shifted by periods), so the sheet stays exactly periodic and closes into a tube; the
+/// figures are measured on the placed copies, overlaps across the seam included.
+pub fn placed_rest_positions(
+    kagome: &Kagome,
+    placement: &RestPlacement,
+    deployed: &[DVec3],
+    pre_open: f64,
+    params: &SolverParams,
+    monitor: &Monitor,
+) -> Result<(Vec<DVec2>, Rest2dReport), Rest2dError> {
     let n = kagome.n_vertices();
     if deployed.len() != n {
         return Err(Rest2dError::Positions {
@@ -130,26 +188,48 @@ pub fn rest_positions(
         });
     }
     let (guess, spacing, side_min, side_max) =
-        rest_initial_guess(kagome, lattice, deployed, pre_open)?;
+        rest_initial_guess(kagome, placement, deployed, pre_open)?;
+    let scale = spacing / placement.lattice_spacing;
+    let shift = |f: usize, k: usize| (placement.shift(f, k) * scale).extend(0.0);
     let mut cs = ConstraintSet::new();
-    for t in &kagome.triangles {
+    for (f, t) in kagome.triangles.iter().enumerate() {
         let l = |a: usize, b: usize| (deployed[t[a]] - deployed[t[b]]).length();
-        cs.push(
-            Projection::RigidTriangle {
-                reference: flat_reference(l(0, 1), l(1, 2), l(2, 0)),
-            },
-            WEIGHT_RIGID,
-            t,
-        );
+        let projection = Projection::RigidTriangle {
+            reference: flat_reference(l(0, 1), l(1, 2), l(2, 0)),
+        };
+        if placement.is_periodic() {
+            cs.push_shifted(
+                projection,
+                WEIGHT_RIGID,
+                t,
+                &[shift(f, 0), shift(f, 1), shift(f, 2)],
+            );
+        } else {
+            cs.push(projection, WEIGHT_RIGID, t);
+        }
     }
+    // A gap lies between the triangle holding (hinge, next) and the one holding
+    // (hinge, previous); on a periodic sheet the second is placed next to the first.
+    let pairs = TriangleOfPair::new(&kagome.triangles);
     for g in &kagome.hinge_gaps {
-        cs.push(
-            Projection::HingeAngle {
-                min_angle: HINGE_ANGLE_MIN,
-            },
-            WEIGHT_HINGE,
-            g,
-        );
+        let projection = Projection::HingeAngle {
+            min_angle: HINGE_ANGLE_MIN,
+        };
+        let [hinge, next, previous] = *g;
+        match (pairs.get(hinge, next), pairs.get(hinge, previous)) {
+            (Some((f1, h1, n1)), Some((f2, h2, p2))) if placement.is_periodic() => {
+                let across = shift(f1, h1) - shift(f2, h2);
+                cs.push_shifted(
+                    projection,
+                    WEIGHT_HINGE,
+                    g,
+                    &[shift(f1, h1), shift(f1, n1), shift(f2, p2) + across],
+                );
+            }
+            _ => {
+                cs.push(projection, WEIGHT_HINGE, g);
+            }
+        }
     }
     for (v, p) in guess.iter().enumerate() {
         cs.push(
@@ -172,12 +252,14 @@ pub fn rest_positions(
     let to_points =
         |x: &[f64]| -> Vec<DVec2> { x.chunks_exact(2).map(|c| DVec2::new(c[0], c[1])).collect() };
     let mut rest = to_points(&x);
-    if rest_edge_error(&rest, deployed, &kagome.triangles) > 0.5 * REST_EDGE_ERROR_MAX {
+    let figures =
+        |rest: &[DVec2]| placed_figures(kagome, placement, rest, deployed, scale, side_min);
+    if figures(&rest).0 > 0.5 * REST_EDGE_ERROR_MAX {
         solver.retarget_closeness(&x);
         phases.push(solver.solve(&mut x, &options, monitor)?);
         rest = to_points(&x);
     }
-    let tolerance = 1e-7 * side_min;
+    let (edge_error, overlapping_pairs, mirrored) = figures(&rest);
     let report = Rest2dReport {
         spacing,
         side_min,
@@ -185,12 +267,56 @@ pub fn rest_positions(
         iterations: phases.iter().map(|r| r.iterations).sum(),
         converged: phases.last().is_some_and(|r| r.converged),
         phases,
-        edge_error: rest_edge_error(&rest, deployed, &kagome.triangles),
-        overlapping_pairs: overlapping_pairs(&rest, &kagome.triangles, tolerance),
-        mirrored: mirrored_triangles(&rest, &kagome.triangles),
+        edge_error,
+        overlapping_pairs,
+        mirrored,
     };
     monitor.report(Stage::Optimize2d, 1.0, None, None);
     Ok((rest, report))
+}
+
+/// Rest-edge error, overlapping pairs and mirrored triangles of the placed rest state. On a
+/// periodic sheet each triangle is measured at its placed copy, and overlaps are counted
+/// within the strip and between the strip and its copy one period on.
+fn placed_figures(
+    kagome: &Kagome,
+    placement: &RestPlacement,
+    rest: &[DVec2],
+    deployed: &[DVec3],
+    scale: f64,
+    side_min: f64,
+) -> (f64, usize, usize) {
+    let tolerance = 1e-7 * side_min;
+    if !placement.is_periodic() {
+        return (
+            rest_edge_error(rest, deployed, &kagome.triangles),
+            overlapping_pairs(rest, &kagome.triangles, tolerance),
+            mirrored_triangles(rest, &kagome.triangles),
+        );
+    }
+    let m = kagome.triangles.len();
+    let mut soup = Vec::with_capacity(6 * m);
+    let mut soup_deployed = Vec::with_capacity(3 * m);
+    for (f, t) in kagome.triangles.iter().enumerate() {
+        for (k, &v) in t.iter().enumerate() {
+            soup.push(rest[v] + placement.shift(f, k) * scale);
+            soup_deployed.push(deployed[v]);
+        }
+    }
+    let triangles: Vec<[usize; 3]> = (0..m).map(|f| [3 * f, 3 * f + 1, 3 * f + 2]).collect();
+    let within = overlapping_pairs(&soup, &triangles, tolerance);
+    let period = placement.period * scale;
+    for i in 0..3 * m {
+        soup.push(soup[i] + period);
+    }
+    let twice: Vec<[usize; 3]> = (0..2 * m).map(|f| [3 * f, 3 * f + 1, 3 * f + 2]).collect();
+    let union = overlapping_pairs(&soup, &twice, tolerance);
+    soup.truncate(3 * m);
+    (
+        rest_edge_error(&soup, &soup_deployed, &triangles),
+        union - within,
+        mirrored_triangles(&soup, &triangles),
+    )
 }
 
 impl From<SolverError> for Rest2dError {

@@ -17,6 +17,7 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Conj, MatMut, Par, Side};
+use glam::DVec3;
 use rayon::prelude::*;
 use std::sync::atomic::AtomicUsize;
 
@@ -72,12 +73,18 @@ pub enum SolverError {
 }
 
 /// A list of constraints over points of one dimension, stored flat (vertex indices by offsets).
+///
+/// A constraint may see its vertices shifted by constant vectors (`push_shifted`): a periodic
+/// sheet keeps one position per vertex, and a triangle that straddles the period's seam sees
+/// its far corners one period away.
 #[derive(Clone, Debug, Default)]
 pub struct ConstraintSet {
     projections: Vec<Projection>,
     weights: Vec<f64>,
     offsets: Vec<usize>,
     indices: Vec<usize>,
+    /// One shift per entry of `indices`, or empty while no constraint has a shift.
+    shifts: Vec<DVec3>,
 }
 
 impl ConstraintSet {
@@ -87,6 +94,7 @@ impl ConstraintSet {
             weights: Vec::new(),
             offsets: vec![0],
             indices: Vec::new(),
+            shifts: Vec::new(),
         }
     }
 
@@ -95,8 +103,38 @@ impl ConstraintSet {
         self.projections.push(projection);
         self.weights.push(weight);
         self.indices.extend_from_slice(vertices);
+        if !self.shifts.is_empty() {
+            self.shifts.resize(self.indices.len(), DVec3::ZERO);
+        }
         self.offsets.push(self.indices.len());
         self.projections.len() - 1
+    }
+
+    /// Appends a constraint that sees vertex `vertices[j]` at its position plus `shifts[j]`
+    /// (missing shifts are zero; in 2D the z component is ignored).
+    pub fn push_shifted(
+        &mut self,
+        projection: Projection,
+        weight: f64,
+        vertices: &[usize],
+        shifts: &[DVec3],
+    ) -> usize {
+        let c = self.push(projection, weight, vertices);
+        self.shifts.resize(self.indices.len(), DVec3::ZERO);
+        let start = self.offsets[c];
+        for (j, s) in shifts.iter().take(vertices.len()).enumerate() {
+            self.shifts[start + j] = *s;
+        }
+        c
+    }
+
+    /// The shift of each vertex of constraint c (empty when the set has no shifts).
+    pub fn shifts(&self, c: usize) -> &[DVec3] {
+        if self.shifts.is_empty() {
+            &[]
+        } else {
+            &self.shifts[self.offsets[c]..self.offsets[c + 1]]
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -311,8 +349,15 @@ impl<'s> ProjectiveSolver<'s> {
         let dim = self.dim;
         for c in 0..self.constraints.len() {
             if let Projection::Closeness { target } = &mut self.constraints.projections[c] {
-                let v = self.constraints.indices[self.constraints.offsets[c]];
-                *target = point(x, dim, v);
+                let o = self.constraints.offsets[c];
+                let v = self.constraints.indices[o];
+                let shift = self
+                    .constraints
+                    .shifts
+                    .get(o)
+                    .copied()
+                    .unwrap_or(DVec3::ZERO);
+                *target = point(x, dim, v) + shift;
             }
         }
     }
@@ -352,6 +397,7 @@ impl<'s> ProjectiveSolver<'s> {
                         * project(
                             &cs.projections[c],
                             &cs.indices[o0..o1],
+                            cs.shifts(c),
                             x,
                             dim,
                             surface,
@@ -540,7 +586,52 @@ fn bbox_diagonal(x: &[f64], dim: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::DVec3;
+
+    #[test]
+    fn shifted_constraints_close_a_periodic_chain() {
+        // Six points on a periodic line of period 6: distance 1 between neighbours, the last
+        // pair across the period. From an uneven start the chain spaces out evenly, and the
+        // shifted constraint sees the first point one period on.
+        let (n, period) = (6usize, 6.0);
+        let mut cs = ConstraintSet::new();
+        for i in 0..n - 1 {
+            cs.push(Projection::Distance { length: 1.0 }, 1.0, &[i, i + 1]);
+        }
+        cs.push_shifted(
+            Projection::Distance { length: 1.0 },
+            1.0,
+            &[n - 1, 0],
+            &[DVec3::ZERO, DVec3::new(period, 0.0, 0.0)],
+        );
+        cs.push(
+            Projection::Closeness {
+                target: DVec3::ZERO,
+            },
+            1e-6,
+            &[0],
+        );
+        assert_eq!(cs.shifts(0), &[DVec3::ZERO, DVec3::ZERO]);
+        let mut solver = ProjectiveSolver::new(2, n, cs, None).unwrap();
+        let mut x: Vec<f64> = [0.0, 0.7, 2.6, 2.9, 4.5, 4.8]
+            .iter()
+            .flat_map(|&v| [v, 0.0])
+            .collect();
+        let opts = SolveOptions {
+            iterations_max: 5000,
+            tolerance: 1e-14,
+            anderson_history: 0,
+            stage: Stage::Optimize2d,
+        };
+        solver.solve(&mut x, &opts, &Monitor::silent()).unwrap();
+        for i in 0..n {
+            let next = if i + 1 < n {
+                x[2 * (i + 1)]
+            } else {
+                x[0] + period
+            };
+            assert!((next - x[2 * i] - 1.0).abs() < 1e-6, "{x:?}");
+        }
+    }
 
     #[test]
     fn global_matrix_sums_duplicates() {

@@ -71,10 +71,14 @@ pub(super) fn point(x: &[f64], dim: usize, v: usize) -> DVec3 {
 }
 
 /// Writes the projection of one constraint into `out` (`dim` numbers per vertex) and returns
-/// its unweighted squared distance |A x_c - P(x_c)|^2.
+/// its unweighted squared distance |A x_c - P(x_c)|^2. The constraint sees vertex j at its
+/// position plus `shifts[j]` (no shift when `shifts` is empty); the projection written is
+/// for the unshifted positions, so the global step needs no change.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn project(
     p: &Projection,
     verts: &[usize],
+    shifts: &[DVec3],
     x: &[f64],
     dim: usize,
     surface: Option<&SurfaceIndex>,
@@ -89,8 +93,10 @@ pub(super) fn project(
             out[j * dim + 2] = q.z;
         }
     };
+    let shift = |j: usize| shifts.get(j).copied().unwrap_or(DVec3::ZERO);
+    let at = |j: usize| point(x, dim, verts[j]) + shift(j);
     if !p.is_centred() {
-        let xv = point(x, dim, verts[0]);
+        let xv = at(0);
         let q = match p {
             Projection::Closeness { target } => {
                 if dim == 2 {
@@ -104,11 +110,11 @@ pub(super) fn project(
                 .inspect(|s| hint.store(s.face, Ordering::Relaxed))
                 .map_or(xv, |s| s.point),
         };
-        write(out, 0, q);
+        write(out, 0, q - shift(0));
         return (xv - q).length_squared();
     }
-    let mean = verts.iter().map(|&v| point(x, dim, v)).sum::<DVec3>() / k as f64;
-    let centred = |j: usize| point(x, dim, verts[j]) - mean;
+    let mean = (0..k).map(at).sum::<DVec3>() / k as f64;
+    let centred = |j: usize| at(j) - mean;
     let mut residual = 0.0;
     match p {
         Projection::Circle => {
@@ -189,6 +195,19 @@ pub(super) fn project(
             write(out, 1, q[1]);
         }
         Projection::Closeness { .. } | Projection::ClosestOnSurface => {}
+    }
+    if !shifts.is_empty() {
+        // The row of vertex j is x_j - mean(x); its target is the projection less the
+        // centred shift.
+        let mean_shift = shifts.iter().sum::<DVec3>() / k as f64;
+        for (j, s) in shifts.iter().enumerate() {
+            let d = *s - mean_shift;
+            out[j * dim] -= d.x;
+            out[j * dim + 1] -= d.y;
+            if dim == 3 {
+                out[j * dim + 2] -= d.z;
+            }
+        }
     }
     residual
 }
