@@ -18,6 +18,15 @@ pub const KEYFRAMES_MAX: usize = 32;
 /// Length of the `deploy` animation.
 pub const DEPLOY_DURATION_S: f32 = 4.0;
 
+/// Application-specific vertex attribute of the deployed linkage (glTF prefixes it with `_`):
+/// each vertex's distance to the target surface in millimetres, the value COLOR_0 shows.
+pub const TARGET_DISTANCE_ATTRIBUTE: &str = "TARGET_DISTANCE_MM";
+
+/// Application-specific vertex attribute of the deployed linkage, present when a simulation
+/// ran: each vertex's distance between the simulated equilibrium and the optimised deployed
+/// state, in millimetres.
+pub const DEVIATION_ATTRIBUTE: &str = "DEVIATION_MM";
+
 /// Colour ramp for the distance field: 0 is blue, `1` (the largest distance) red.
 fn ramp_colour(t: f64) -> [f32; 4] {
     let t = if t.is_finite() {
@@ -183,6 +192,7 @@ impl Builder {
         positions: &[DVec3],
         faces: &[[usize; 3]],
         colours: Option<&[[f32; 4]]>,
+        scalars: &[(&str, Vec<f32>)],
         material: json::Index<json::Material>,
         morph_positions: &[Vec<[f32; 3]>],
     ) -> json::Index<json::Node> {
@@ -210,6 +220,21 @@ impl Builder {
                 None,
             );
             attributes.insert(Valid(json::mesh::Semantic::Colors(0)), accessor);
+        }
+        for (semantic, values) in scalars {
+            let bytes: Vec<u8> = values.iter().flat_map(|x| x.to_le_bytes()).collect();
+            let accessor = self.accessor(
+                &bytes,
+                values.len(),
+                json::accessor::ComponentType::F32,
+                json::accessor::Type::Scalar,
+                Some(json::buffer::Target::ArrayBuffer),
+                None,
+            );
+            attributes.insert(
+                Valid(json::mesh::Semantic::Extras(semantic.to_string())),
+                accessor,
+            );
         }
         let indices = self.indices(faces);
         let targets: Vec<json::mesh::MorphTarget> = morph_positions
@@ -256,7 +281,9 @@ fn check_finite(points: &[DVec3], what: &'static str) -> Result<(), ExportError>
 /// per linkage vertex, its distance to `target`), the target surface, the rest state beside
 /// them on the support plane (the plane z = lowest deployed z), and an animation `deploy`
 /// from the rest state through `frames` (intermediate positions of a deployment simulation,
-/// each one position per linkage vertex; may be empty) to the deployed state.
+/// each one position per linkage vertex, the last one its equilibrium; may be empty) to the
+/// deployed state. The deployed linkage also carries the distances and, with frames, the
+/// equilibrium's deviation as scalar attributes (`_TARGET_DISTANCE_MM`, `_DEVIATION_MM`).
 pub fn deployed_glb_bytes(
     linkage: &Linkage,
     target: &TriMesh,
@@ -395,11 +422,32 @@ pub fn deployed_glb_bytes(
     let linkage_material = b.material("linkage", [1.0, 1.0, 1.0, 1.0]);
     let target_material = b.material("target_surface", [0.6, 0.6, 0.65, 0.35]);
     let rest_material = b.material("rest_state", [0.85, 0.75, 0.55, 1.0]);
+    // The fields behind the colours, for viewers that colour by value and show a legend:
+    // distance to the target and, after a simulation, the distance of the equilibrium (the
+    // last frame) from the optimised deployed state.
+    let mut scalars = vec![(
+        TARGET_DISTANCE_ATTRIBUTE,
+        distances_mm
+            .iter()
+            .map(|&d| d.abs() as f32)
+            .collect::<Vec<f32>>(),
+    )];
+    if let Some(equilibrium) = frames.last() {
+        scalars.push((
+            DEVIATION_ATTRIBUTE,
+            equilibrium
+                .iter()
+                .zip(deployed)
+                .map(|(p, d)| p.distance(*d) as f32)
+                .collect(),
+        ));
+    }
     let deployed_node = b.mesh(
         "linkage_deployed",
         deployed,
         &linkage.triangles,
         Some(&colours),
+        &scalars,
         linkage_material,
         &morph,
     );
@@ -408,6 +456,7 @@ pub fn deployed_glb_bytes(
         &target.positions,
         &target.faces,
         None,
+        &[],
         target_material,
         &[],
     );
@@ -416,6 +465,7 @@ pub fn deployed_glb_bytes(
         &rest_beside,
         &linkage.triangles,
         None,
+        &[],
         rest_material,
         &[],
     );

@@ -745,6 +745,25 @@ fn glb_reads_back_with_meshes_colours_and_the_deploy_animation() {
     );
     assert_eq!(prim.indices().unwrap().count(), 3 * l.triangles.len());
     assert_eq!(prim.morph_targets().count(), frames.len() + 1);
+    // The scalar fields: the distances as given, and the deviation of the last frame (the
+    // deployed state with z scaled by 0.8) from the deployed state, 0.2 |z|.
+    let scalar = |name: &str| -> Vec<f32> {
+        let accessor = prim
+            .get(&gltf::Semantic::Extras(name.into()))
+            .unwrap_or_else(|| panic!("no _{name}"));
+        gltf::accessor::Iter::<f32>::new(accessor, |b: gltf::Buffer| Some(&buffers[b.index()][..]))
+            .unwrap()
+            .collect()
+    };
+    let target_distance = scalar(solver::export::glb::TARGET_DISTANCE_ATTRIBUTE);
+    for (got, want) in target_distance.iter().zip(&distances) {
+        assert!((*got as f64 - want).abs() < 1e-3, "{got} {want}");
+    }
+    let deviation = scalar(solver::export::glb::DEVIATION_ATTRIBUTE);
+    assert_eq!(deviation.len(), l.n_vertices());
+    for (got, p) in deviation.iter().zip(&l.vertices_deployed) {
+        assert!((*got as f64 - 0.2 * p.z.abs()).abs() < 1e-3, "{got} {p}");
+    }
     assert!(doc.materials().all(|m| m.double_sided()));
     let reader = prim.reader(|b| Some(&buffers[b.index()]));
     for (p, q) in reader.read_positions().unwrap().zip(&l.vertices_deployed) {
