@@ -10,6 +10,7 @@ use crate::input::validate::{InputError, ValidMesh, ValidationLimits, valid_mesh
 use crate::linkage::design::{LinkageDesign, LinkageError, linkage_design};
 use crate::linkage::linkage_json_bytes;
 use crate::mesh::closest_point::SurfaceIndex;
+use crate::mesh::operators::{cotan_laplacian, mean_curvature_signed, mixed_area_mass};
 use crate::params::{Deployment, DesignParams, ParamError};
 use crate::progress::Stage;
 use crate::progress::{Cancelled, Monitor};
@@ -133,17 +134,64 @@ pub fn analyze(
     params: &DesignParams,
     monitor: &Monitor,
 ) -> Result<Analysis, DesignError> {
-    let (result, warnings) = analysis_of_input(input, file_name, params, monitor)?;
+    let (result, warnings, _) = analysis_of_input(input, file_name, params, monitor)?;
     Ok(analysis_outcome(&result, warnings))
 }
 
-/// Reads and validates the input, converts it to millimetres and runs part one.
+/// Per-vertex fields of an analysed surface, for a viewer that colours it: the repaired target
+/// (the frame and units of `target.obj`) with its log conformal scale, its signed mean
+/// curvature and the vertices the repair moved.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SurfaceFields {
+    pub positions_mm: Vec<DVec3>,
+    pub faces: Vec<[usize; 3]>,
+    /// Log conformal scale u: the sheet grows by e^u there, relative to the surface.
+    pub log_scale: Vec<f64>,
+    /// Signed mean curvature of the repaired surface per millimetre; `None` on the boundary,
+    /// where the discrete operator gives no curvature of the surface.
+    pub mean_curvature_per_mm: Vec<Option<f64>>,
+    /// Vertices whose position the repair changed, ascending.
+    pub repaired_vertices: Vec<usize>,
+}
+
+/// `analyze`, and the per-vertex fields of the surface it analysed.
+pub fn analyze_with_fields(
+    input: &[u8],
+    file_name: Option<&str>,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<(Analysis, SurfaceFields), DesignError> {
+    let (result, warnings, input_positions) = analysis_of_input(input, file_name, params, monitor)?;
+    let mesh = &result.mesh;
+    let mass = mixed_area_mass(mesh);
+    let h = mean_curvature_signed(mesh, &result.topology, &cotan_laplacian(mesh), &mass);
+    let boundary = result.topology.boundary_vertex_flags(mesh.n_vertices());
+    let fields = SurfaceFields {
+        positions_mm: mesh.positions.clone(),
+        faces: mesh.faces.clone(),
+        log_scale: result.flattening.log_scale.clone(),
+        mean_curvature_per_mm: h
+            .iter()
+            .zip(&boundary)
+            .map(|(&h, &on_boundary)| (!on_boundary).then_some(h))
+            .collect(),
+        // Orientation and repair keep the vertex order, so the input's vertex i is the
+        // target's vertex i.
+        repaired_vertices: (0..mesh.n_vertices())
+            .filter(|&v| input_positions[v] != mesh.positions[v])
+            .collect(),
+    };
+    Ok((analysis_outcome(&result, warnings), fields))
+}
+
+/// Reads and validates the input, converts it to millimetres and runs part one. Also returns
+/// the input's vertex positions in millimetres, before repair.
 fn analysis_of_input(
     input: &[u8],
     file_name: Option<&str>,
     params: &DesignParams,
     monitor: &Monitor,
-) -> Result<(AnalysisResult, Vec<String>), DesignError> {
+) -> Result<(AnalysisResult, Vec<String>, Vec<DVec3>), DesignError> {
     monitor.check()?;
     let mut valid = valid_input(input, file_name, params)?;
     let mm_per_unit = params.millimetres_per_unit();
@@ -152,7 +200,7 @@ fn analysis_of_input(
     }
     monitor.report(Stage::Validate, 1.0, None, None);
     let result = analysis(&valid.mesh, &valid.topology, params, monitor)?;
-    Ok((result, valid.warnings))
+    Ok((result, valid.warnings, valid.mesh.positions))
 }
 
 /// The artifacts and summary text of part one. Validation warnings come first in the report.
@@ -285,7 +333,7 @@ pub fn design(
     params: &DesignParams,
     monitor: &Monitor,
 ) -> Result<Design, DesignError> {
-    let (analysis, input_warnings) = analysis_of_input(input, file_name, params, monitor)?;
+    let (analysis, input_warnings, _) = analysis_of_input(input, file_name, params, monitor)?;
     if !analysis.feasible {
         return Err(DesignError::Infeasible(Box::new(analysis_outcome(
             &analysis,

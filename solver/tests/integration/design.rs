@@ -5,7 +5,7 @@ use crate::common::gltf_validator;
 use solver::corpus;
 use solver::input::formats::obj_bytes;
 use solver::params::DesignParams;
-use solver::pipeline::{DesignError, analyze, check_input, design};
+use solver::pipeline::{DesignError, analyze, analyze_with_fields, check_input, design};
 use solver::progress::Monitor;
 
 fn dome_obj() -> Vec<u8> {
@@ -303,6 +303,90 @@ fn flat_obj_has_the_vertex_order_of_target_obj() {
             .and_then(|z| z.parse::<f64>().ok())
             == Some(0.0)
     }));
+}
+
+fn analysis_report(analysis: &solver::pipeline::Analysis) -> serde_json::Value {
+    let json = analysis
+        .artifacts
+        .iter()
+        .find(|a| a.name == "analysis.json")
+        .expect("analysis.json");
+    serde_json::from_slice(&json.bytes).expect("analysis.json is JSON")
+}
+
+#[test]
+fn the_analysis_fields_agree_with_the_report_on_a_dome() {
+    let (analysis, fields) = analyze_with_fields(
+        &dome_obj(),
+        Some("dome.obj"),
+        &DesignParams::default(),
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let report = analysis_report(&analysis);
+    let n = fields.positions_mm.len();
+    assert_eq!(fields.log_scale.len(), n);
+    assert_eq!(fields.mean_curvature_per_mm.len(), n);
+    assert_eq!(report["input"]["vertices"], n);
+    assert_eq!(report["input"]["faces"], fields.faces.len());
+    let (lo, hi) = fields
+        .log_scale
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &u| {
+            (lo.min(u), hi.max(u))
+        });
+    let ratio = report["scale_ratio"].as_f64().unwrap();
+    assert!(((hi - lo).exp() - ratio).abs() < 1e-9 * ratio, "{ratio}");
+    // A dome needs no repair; its interior curves positively, its boundary has no value.
+    assert!(fields.repaired_vertices.is_empty());
+    assert_eq!(report["repair"]["vertices_moved"], 0);
+    let interior: Vec<f64> = fields
+        .mean_curvature_per_mm
+        .iter()
+        .flatten()
+        .copied()
+        .collect();
+    assert!(interior.len() < n && !interior.is_empty());
+    assert!(interior.iter().all(|&h| h > 0.0));
+}
+
+#[test]
+fn the_analysis_fields_mark_the_repaired_dent_of_a_dome() {
+    // A dome with a dent at (18, 0): only the dent and its rim may move.
+    let mut mesh = corpus::paraboloid_dome(60.0, 36.0, 12);
+    for p in &mut mesh.positions {
+        let r2 = (p.x - 18.0).powi(2) + p.y * p.y;
+        p.z -= 4.8 * (-r2 / 36.0).exp();
+    }
+    let (analysis, fields) = analyze_with_fields(
+        &obj_bytes(&mesh.positions, &mesh.faces),
+        Some("dent.obj"),
+        &DesignParams::default(),
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let report = analysis_report(&analysis);
+    assert!(!fields.repaired_vertices.is_empty());
+    assert_eq!(
+        report["repair"]["vertices_moved"],
+        fields.repaired_vertices.len()
+    );
+    assert!(fields.repaired_vertices.windows(2).all(|w| w[0] < w[1]));
+    for &v in &fields.repaired_vertices {
+        let p = mesh.positions[v];
+        assert!((p.x - 18.0).hypot(p.y) < 30.0, "vertex {v} at {p} moved");
+        assert_ne!(fields.positions_mm[v], p);
+    }
+    // The repair reached its bound, so every interior vertex ends above it.
+    assert_eq!(report["repair"]["converged"], true);
+    let epsilon = report["repair"]["epsilon_abs"].as_f64().unwrap();
+    assert!(
+        fields
+            .mean_curvature_per_mm
+            .iter()
+            .flatten()
+            .all(|&h| h >= epsilon)
+    );
 }
 
 #[test]
