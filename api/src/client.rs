@@ -7,7 +7,7 @@ use uuid::Uuid;
 
 use crate::{
     DesignParams, Job, JobEvent, JobPage, JobStatus, PROBLEM_MEDIA_TYPE, Problem, Progress,
-    StatusEvent,
+    StatusEvent, SurfaceAnalysis,
 };
 
 /// What can go wrong talking to the service.
@@ -48,6 +48,24 @@ pub struct Download {
     pub bytes: Bytes,
     pub media_type: String,
     pub etag: Option<String>,
+}
+
+/// The multipart body of a mesh and its optional parameters.
+fn mesh_form(
+    mesh: Vec<u8>,
+    file_name: &str,
+    params: Option<&DesignParams>,
+) -> Result<reqwest::multipart::Form, ClientError> {
+    let mut form = reqwest::multipart::Form::new().part(
+        "mesh",
+        reqwest::multipart::Part::bytes(mesh).file_name(file_name.to_string()),
+    );
+    if let Some(params) = params {
+        let part = reqwest::multipart::Part::bytes(serde_json::to_vec(params)?)
+            .mime_str("application/json")?;
+        form = form.part("params", part);
+    }
+    Ok(form)
 }
 
 /// Client of one server with one API key.
@@ -91,15 +109,7 @@ impl Client {
         params: Option<&DesignParams>,
         options: &SubmitOptions,
     ) -> Result<Job, ClientError> {
-        let mut form = reqwest::multipart::Form::new().part(
-            "mesh",
-            reqwest::multipart::Part::bytes(mesh).file_name(file_name.to_string()),
-        );
-        if let Some(params) = params {
-            let part = reqwest::multipart::Part::bytes(serde_json::to_vec(params)?)
-                .mime_str("application/json")?;
-            form = form.part("params", part);
-        }
+        let mut form = mesh_form(mesh, file_name, params)?;
         if let Some(url) = &options.webhook_url {
             form = form.text("webhook_url", url.clone());
         }
@@ -110,6 +120,23 @@ impl Client {
             builder = builder.header("Idempotency-Key", key);
         }
         json_of(builder.send().await?).await
+    }
+
+    /// Analyses a mesh synchronously (`POST /v1/analyses`): the verdict and the per-vertex fields.
+    pub async fn analyze(
+        &self,
+        mesh: Vec<u8>,
+        file_name: &str,
+        params: Option<&DesignParams>,
+    ) -> Result<SurfaceAnalysis, ClientError> {
+        let form = mesh_form(mesh, file_name, params)?;
+        json_of(
+            self.request(reqwest::Method::POST, "/v1/analyses")
+                .multipart(form)
+                .send()
+                .await?,
+        )
+        .await
     }
 
     pub async fn job(&self, id: Uuid) -> Result<Job, ClientError> {
@@ -140,6 +167,17 @@ impl Client {
         json_of(
             self.request(reqwest::Method::GET, "/v1/jobs")
                 .query(&query)
+                .send()
+                .await?,
+        )
+        .await
+    }
+
+    /// The job submitted with `idempotency_key`: a page of that one job, or an empty page.
+    pub async fn jobs_by_idempotency_key(&self, key: &str) -> Result<JobPage, ClientError> {
+        json_of(
+            self.request(reqwest::Method::GET, "/v1/jobs")
+                .query(&[("idempotency_key", key)])
                 .send()
                 .await?,
         )

@@ -196,3 +196,38 @@ pub struct Problem {
 pub struct Health {
     pub status: String,
 }
+
+/// The answer of `POST /v1/analyses`: the feasibility verdict of a surface and the per-vertex
+/// fields it rests on, so a viewer can colour the surface and say where it fails.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SurfaceAnalysis {
+    /// The scale ratio is within `scale_ratio_max` and, after repair, the mean curvature is
+    /// positive everywhere inside.
+    pub feasible: bool,
+    /// The verdict and its figures in a few lines, as `auxetic analyze` prints them.
+    pub summary: String,
+    /// `analysis.json`, as `auxetic analyze --out` writes it and as a failed job's
+    /// `error.report` carries it: `feasible`, `scale_ratio`, `scale` (with `ratio_max` and
+    /// where u is least and most), `curvature`, `repair`, `flattening`, `warnings`.
+    #[schema(value_type = Object)]
+    pub report: serde_json::Value,
+    pub surface: AnalysedSurface,
+}
+
+/// The repaired target surface of an analysis (the frame and units of a job's `target.obj`)
+/// with one value per vertex.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AnalysedSurface {
+    pub positions_mm: Vec<[f64; 3]>,
+    /// Triangles as vertex indices, counter-clockwise seen from the outward (inflated) side.
+    pub faces: Vec<[u64; 3]>,
+    /// Log conformal scale u per vertex: the flat sheet is e^u times the surface there, and
+    /// the scale ratio is exp(max u - min u).
+    pub log_scale: Vec<f64>,
+    /// Signed mean curvature of the repaired surface per millimetre; null on the boundary.
+    pub mean_curvature_per_mm: Vec<Option<f64>>,
+    /// Vertices the feasibility repair moved (the repaired region), ascending.
+    pub repaired_vertices: Vec<u64>,
+}

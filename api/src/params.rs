@@ -77,7 +77,7 @@ pub struct SolverParams {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub iterations_max_simulation: Option<u64>,
     /// Stop when the relative change of positions per iteration falls below this; 0 < t < 1.
-    #[schema(default = 1e-7)]
+    #[schema(default = 1e-7, exclusive_minimum = 0.0, exclusive_maximum = 1.0)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tolerance: Option<f64>,
     #[schema(default = 100.0)]
@@ -155,11 +155,11 @@ pub struct DesignParams {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub input_units: Option<InputUnits>,
     /// Extra factor applied after the unit conversion; positive.
-    #[schema(default = 1.0)]
+    #[schema(default = 1.0, exclusive_minimum = 0.0)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scale: Option<f64>,
     /// Largest admissible exp(max u - min u); greater than 1 and less than 2.
-    #[schema(default = 1.8)]
+    #[schema(default = 1.8, exclusive_minimum = 1.0, exclusive_maximum = 2.0)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scale_ratio_max: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
