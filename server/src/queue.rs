@@ -11,7 +11,7 @@
 //! writes (progress, completion, artifact rows) change nothing.
 
 use anyhow::Context;
-use sqlx::Row;
+use sqlx::{Any, Row, Transaction};
 
 use crate::db::{Backend, Db, now_ms};
 use crate::store::{self, ArtifactRow, JOB_COLUMNS, JobRow, append_event_in, begin_write};
@@ -172,114 +172,103 @@ pub async fn append_progress(
     Ok(Some(seq))
 }
 
-/// Ends the attempt with `outcome` in one fenced transaction (status, artifact rows, status event,
-/// webhook outbox entry). Answers false, writing nothing, when the attempt is stale.
-pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> anyhow::Result<bool> {
-    let now = now_ms();
-    let mut tx = begin_write(db).await?;
-    let row = sqlx::query("SELECT attempt, attempts_max FROM jobs WHERE id = $1 AND attempt = $2 AND status = 'running'")
-        .bind(&lease.job_id)
-        .bind(lease.attempt)
-        .fetch_optional(&mut *tx)
-        .await?;
-    let Some(row) = row else {
-        tx.rollback().await?;
-        return Ok(false);
+/// The job's state after an attempt ended with some outcome.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EndState {
+    pub status: api::JobStatus,
+    pub error: Option<api::JobError>,
+    /// The error's report as stored (the JSON text the solver wrote).
+    pub error_report: Option<String>,
+    /// When the job may be claimed again (for a job queued again).
+    pub run_after: i64,
+    /// Added to `attempts_max`: a released attempt does not count against the job.
+    pub attempts_max_extra: i64,
+}
+
+/// The state `outcome` leaves the job in, at `now`, for an attempt numbered `attempt` of
+/// `attempts_max`.
+pub fn end_state_of(outcome: &Outcome, attempt: i64, attempts_max: i64, now: i64) -> EndState {
+    let error = |code: &str, message: String| {
+        Some(api::JobError {
+            code: code.to_string(),
+            message,
+            report: None,
+        })
     };
-    let attempts_max: i64 = row.try_get("attempts_max")?;
-    let (status, error) = match outcome {
-        Outcome::Succeeded { .. } => (api::JobStatus::Succeeded, None),
+    let (status, error, error_report) = match outcome {
+        Outcome::Succeeded { .. } => (api::JobStatus::Succeeded, None, None),
         Outcome::Failed {
             code,
             message,
             report,
         } => (
             api::JobStatus::Failed,
-            Some((code.clone(), message.clone(), report.clone())),
+            Some(api::JobError {
+                code: code.clone(),
+                message: message.clone(),
+                report: report.as_deref().and_then(|r| serde_json::from_str(r).ok()),
+            }),
+            report.clone(),
         ),
         Outcome::Cancelled => (
             api::JobStatus::Cancelled,
-            Some((
-                "cancelled".to_string(),
-                "the job was cancelled".to_string(),
-                None,
-            )),
+            error("cancelled", "the job was cancelled".to_string()),
+            None,
         ),
-        Outcome::Retry { code, message, .. } if lease.attempt >= attempts_max => (
+        Outcome::Retry { code, message, .. } if attempt >= attempts_max => (
             api::JobStatus::Failed,
-            Some((
-                code.clone(),
-                format!("{message} (gave up after {} attempts)", lease.attempt),
-                None,
-            )),
+            error(
+                code,
+                format!("{message} (gave up after {attempt} attempts)"),
+            ),
+            None,
         ),
-        Outcome::Retry { code, message, .. } => (
-            api::JobStatus::Queued,
-            Some((code.clone(), message.clone(), None)),
-        ),
-        Outcome::Release => (api::JobStatus::Queued, None),
+        Outcome::Retry { code, message, .. } => {
+            (api::JobStatus::Queued, error(code, message.clone()), None)
+        }
+        Outcome::Release => (api::JobStatus::Queued, None, None),
     };
     let run_after = match outcome {
         Outcome::Retry { delay_ms, .. } => now + delay_ms,
         _ => now,
     };
-    let extra_attempt = i64::from(matches!(outcome, Outcome::Release));
-    let (code, message, report) = match &error {
-        Some((c, m, r)) => (Some(c.clone()), Some(m.clone()), r.clone()),
-        None => (None, None, None),
-    };
-    let finished_at = status.is_terminal().then_some(now);
-    let updated = sqlx::query(
-        "UPDATE jobs SET status = $1, lease_owner = NULL, lease_expires_at = NULL, run_after = $2, updated_at = $3, finished_at = $4, \
-         error_code = $5, error_message = $6, error_report = $7, attempts_max = attempts_max + $8 \
-         WHERE id = $9 AND attempt = $10 AND status = 'running'",
+    EndState {
+        status,
+        error,
+        error_report,
+        run_after,
+        attempts_max_extra: i64::from(matches!(outcome, Outcome::Release)),
+    }
+}
+
+/// Ends the attempt with `outcome` in one fenced transaction (status, artifact rows, status event,
+/// webhook outbox entry). Answers false, writing nothing, when the attempt is stale.
+pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> anyhow::Result<bool> {
+    let now = now_ms();
+    let mut tx = begin_write(db).await?;
+    let row = sqlx::query(
+        "SELECT attempts_max FROM jobs WHERE id = $1 AND attempt = $2 AND status = 'running'",
     )
-    .bind(status.name())
-    .bind(run_after)
-    .bind(now)
-    .bind(finished_at)
-    .bind(&code)
-    .bind(&message)
-    .bind(&report)
-    .bind(extra_attempt)
     .bind(&lease.job_id)
     .bind(lease.attempt)
-    .execute(&mut *tx)
-    .await?
-    .rows_affected();
-    if updated != 1 {
+    .fetch_optional(&mut *tx)
+    .await?;
+    let Some(row) = row else {
+        tx.rollback().await?;
+        return Ok(false);
+    };
+    let end = end_state_of(outcome, lease.attempt, row.try_get("attempts_max")?, now);
+    if !end_attempt_in(&mut tx, lease, &end, now).await? {
         tx.rollback().await?;
         return Ok(false);
     }
     if let Outcome::Succeeded { artifacts } = outcome {
-        sqlx::query("DELETE FROM artifacts WHERE job_id = $1")
-            .bind(&lease.job_id)
-            .execute(&mut *tx)
-            .await?;
-        for a in artifacts {
-            sqlx::query(
-                "INSERT INTO artifacts (job_id, name, attempt, media_type, size_bytes, sha256, storage_key) VALUES ($1, $2, $3, $4, $5, $6, $7)",
-            )
-            .bind(&lease.job_id)
-            .bind(&a.name)
-            .bind(lease.attempt)
-            .bind(&a.media_type)
-            .bind(a.size_bytes)
-            .bind(&a.sha256)
-            .bind(&a.storage_key)
-            .execute(&mut *tx)
-            .await?;
-        }
+        publish_artifacts_in(&mut tx, lease, artifacts).await?;
     }
-    let job_error = code.as_ref().map(|c| api::JobError {
-        code: c.clone(),
-        message: message.clone().unwrap_or_default(),
-        report: report.as_deref().and_then(|r| serde_json::from_str(r).ok()),
-    });
     let data = serde_json::to_string(&api::StatusEvent {
-        status,
+        status: end.status,
         attempt: lease.attempt as u32,
-        error: job_error,
+        error: end.error.clone(),
     })?;
     append_event_in(
         &mut tx,
@@ -290,11 +279,67 @@ pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> anyhow
         &data,
     )
     .await?;
-    if status.is_terminal() {
+    if end.status.is_terminal() {
         crate::webhooks::enqueue_in(&mut tx, &lease.tenant_id, &lease.job_id).await?;
     }
     tx.commit().await?;
     Ok(true)
+}
+
+/// Writes the end state to the job row while the attempt still holds it; answers whether it did.
+async fn end_attempt_in(
+    tx: &mut Transaction<'static, Any>,
+    lease: &Lease,
+    end: &EndState,
+    now: i64,
+) -> Result<bool, sqlx::Error> {
+    let finished_at = end.status.is_terminal().then_some(now);
+    let updated = sqlx::query(
+        "UPDATE jobs SET status = $1, lease_owner = NULL, lease_expires_at = NULL, run_after = $2, updated_at = $3, finished_at = $4, \
+         error_code = $5, error_message = $6, error_report = $7, attempts_max = attempts_max + $8 \
+         WHERE id = $9 AND attempt = $10 AND status = 'running'",
+    )
+    .bind(end.status.name())
+    .bind(end.run_after)
+    .bind(now)
+    .bind(finished_at)
+    .bind(end.error.as_ref().map(|e| e.code.clone()))
+    .bind(end.error.as_ref().map(|e| e.message.clone()))
+    .bind(&end.error_report)
+    .bind(end.attempts_max_extra)
+    .bind(&lease.job_id)
+    .bind(lease.attempt)
+    .execute(&mut **tx)
+    .await?
+    .rows_affected();
+    Ok(updated == 1)
+}
+
+/// Replaces the job's artifact rows by the attempt's.
+async fn publish_artifacts_in(
+    tx: &mut Transaction<'static, Any>,
+    lease: &Lease,
+    artifacts: &[ArtifactRow],
+) -> Result<(), sqlx::Error> {
+    sqlx::query("DELETE FROM artifacts WHERE job_id = $1")
+        .bind(&lease.job_id)
+        .execute(&mut **tx)
+        .await?;
+    for a in artifacts {
+        sqlx::query(
+            "INSERT INTO artifacts (job_id, name, attempt, media_type, size_bytes, sha256, storage_key) VALUES ($1, $2, $3, $4, $5, $6, $7)",
+        )
+        .bind(&lease.job_id)
+        .bind(&a.name)
+        .bind(lease.attempt)
+        .bind(&a.media_type)
+        .bind(a.size_bytes)
+        .bind(&a.sha256)
+        .bind(&a.storage_key)
+        .execute(&mut **tx)
+        .await?;
+    }
+    Ok(())
 }
 
 /// What the API's cancel request did.

@@ -15,7 +15,7 @@ use crate::hub::{Hub, Wake};
 use crate::metrics::Metrics;
 use crate::queue::{self, Claim, Heartbeat, Outcome};
 use crate::storage::{self, Storage};
-use crate::store::ArtifactRow;
+use crate::store::{ArtifactRow, JobRow};
 
 /// Worker settings.
 #[derive(Clone, Debug)]
@@ -107,26 +107,87 @@ async fn worker_loop(ctx: WorkerContext, worker_id: String, mut shutdown: watch:
 }
 
 /// Runs one attempt to its end; every write it makes is fenced by `claim.lease`.
-async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Receiver<bool>) {
+async fn run_attempt(ctx: &WorkerContext, claim: Claim, shutdown: watch::Receiver<bool>) {
     ctx.metrics.attempts_started.fetch_add(1, Ordering::Relaxed);
     tracing::info!("attempt started");
     let Claim { job, lease } = claim;
-    let outcome = match prepare(ctx, &job).await {
-        Ok(prepared) => prepared,
-        Err(outcome) => {
-            finish(ctx, &lease, outcome).await;
-            return;
+    let outcome = match prepared_input(ctx, &job).await {
+        Ok((mesh, params)) => {
+            match supervised_outcome(ctx, &job, &lease, mesh, params, shutdown).await {
+                Some(outcome) => outcome,
+                None => {
+                    ctx.metrics.attempts_lost.fetch_add(1, Ordering::Relaxed);
+                    return;
+                }
+            }
         }
+        Err(outcome) => outcome,
     };
-    let (mesh, params) = outcome;
+    finish(ctx, &lease, outcome).await;
+}
 
-    let cancel = Arc::new(AtomicBool::new(false));
-    let (progress_tx, mut progress_rx) = mpsc::unbounded_channel::<api::Progress>();
-    let file_name = job.mesh_file_name.clone();
+/// What the solver thread answers.
+type SolverResult = Result<solver::pipeline::Design, solver::pipeline::DesignError>;
+
+/// The flags one attempt's tasks share.
+#[derive(Clone, Default)]
+struct AttemptFlags {
+    /// Stops the solver at its next check (cancellation, lost lease, end of the grace period).
+    cancel: Arc<AtomicBool>,
+    /// The attempt no longer holds the job: write nothing more.
+    lost: Arc<AtomicBool>,
+}
+
+impl AttemptFlags {
+    fn lose(&self) {
+        self.lost.store(true, Ordering::Relaxed);
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+}
+
+/// Runs the solver beside the progress forwarder and the lease heartbeat and answers the outcome
+/// to finish with, or `None` when the lease was lost (another attempt owns the job).
+async fn supervised_outcome(
+    ctx: &WorkerContext,
+    job: &JobRow,
+    lease: &queue::Lease,
+    mesh: Bytes,
+    params: solver::params::DesignParams,
+    shutdown: watch::Receiver<bool>,
+) -> Option<Outcome> {
+    let flags = AttemptFlags::default();
+    let (progress_tx, progress_rx) = mpsc::unbounded_channel::<api::Progress>();
+    let solver = spawn_solver(
+        ctx,
+        mesh,
+        job.mesh_file_name.clone(),
+        params,
+        flags.cancel.clone(),
+        progress_tx,
+    );
+    // Progress forwarding runs beside the heartbeat so a slow database never stalls the solver.
+    let forwarder = spawn_progress_forwarder(ctx, lease, progress_rx, &flags);
+    let (result, released) = solver_result(ctx, lease, solver, &flags, shutdown).await;
+    let _ = forwarder.await;
+    if flags.lost.load(Ordering::Relaxed) {
+        return None;
+    }
+    Some(outcome_of(ctx, lease, result, released).await)
+}
+
+/// Starts the pipeline on a blocking thread; progress goes to `progress_tx`, throttled to the
+/// configured interval except at stage changes.
+fn spawn_solver(
+    ctx: &WorkerContext,
+    mesh: Bytes,
+    file_name: Option<String>,
+    params: solver::params::DesignParams,
+    cancel: Arc<AtomicBool>,
+    progress_tx: mpsc::UnboundedSender<api::Progress>,
+) -> tokio::task::JoinHandle<SolverResult> {
     let interval = Duration::from_millis(ctx.config.progress_interval_ms);
     let delay = Duration::from_millis(ctx.config.test_stage_delay_ms);
-    let solver_cancel = cancel.clone();
-    let mut solver = tokio::task::spawn_blocking(move || {
+    tokio::task::spawn_blocking(move || {
         let last: Mutex<Option<(solver::progress::Stage, Instant)>> = Mutex::new(None);
         let callback = |p: &solver::progress::Progress| {
             let Ok(mut last) = last.lock() else { return };
@@ -145,7 +206,7 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
                 });
             }
         };
-        let monitor = solver::progress::Monitor::new(&callback, &solver_cancel);
+        let monitor = solver::progress::Monitor::new(&callback, &cancel);
         if !delay.is_zero() {
             for step in 0..10 {
                 monitor.check()?;
@@ -159,34 +220,45 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
             }
         }
         solver::pipeline::design(&mesh, file_name.as_deref(), &params, &monitor)
-    });
+    })
+}
 
-    // Progress forwarding runs beside the heartbeat so a slow database never stalls the solver.
-    let lost = Arc::new(AtomicBool::new(false));
-    let forwarder = {
-        let db = ctx.db.clone();
-        let lease = lease.clone();
-        let lost = lost.clone();
-        let cancel = cancel.clone();
-        let hub = ctx.hub.clone();
-        let metrics = ctx.metrics.clone();
-        tokio::spawn(async move {
-            while let Some(p) = progress_rx.recv().await {
-                match queue::append_progress(&db, &lease, &p).await {
-                    Ok(Some(_)) => {
-                        metrics.progress_events.fetch_add(1, Ordering::Relaxed);
-                        hub.wake(Wake::Job(lease.job_id.clone()));
-                    }
-                    Ok(None) => {
-                        lost.store(true, Ordering::Relaxed);
-                        cancel.store(true, Ordering::Relaxed);
-                    }
-                    Err(e) => tracing::warn!(error = format!("{e:#}"), "writing progress failed"),
+/// Writes every progress report as a fenced event; a stale attempt loses the job.
+fn spawn_progress_forwarder(
+    ctx: &WorkerContext,
+    lease: &queue::Lease,
+    mut progress_rx: mpsc::UnboundedReceiver<api::Progress>,
+    flags: &AttemptFlags,
+) -> tokio::task::JoinHandle<()> {
+    let db = ctx.db.clone();
+    let lease = lease.clone();
+    let flags = flags.clone();
+    let hub = ctx.hub.clone();
+    let metrics = ctx.metrics.clone();
+    tokio::spawn(async move {
+        while let Some(p) = progress_rx.recv().await {
+            match queue::append_progress(&db, &lease, &p).await {
+                Ok(Some(_)) => {
+                    metrics.progress_events.fetch_add(1, Ordering::Relaxed);
+                    hub.wake(Wake::Job(lease.job_id.clone()));
                 }
+                Ok(None) => flags.lose(),
+                Err(e) => tracing::warn!(error = format!("{e:#}"), "writing progress failed"),
             }
-        })
-    };
+        }
+    })
+}
 
+/// The solver's result once its thread ends, heartbeating the lease meanwhile (which carries a
+/// cancellation request to the solver) and stopping it when the shutdown grace period is over.
+/// The flag says whether it was stopped for the shutdown (the job is then released, not cancelled).
+async fn solver_result(
+    ctx: &WorkerContext,
+    lease: &queue::Lease,
+    mut solver: tokio::task::JoinHandle<SolverResult>,
+    flags: &AttemptFlags,
+    mut shutdown: watch::Receiver<bool>,
+) -> (Result<SolverResult, tokio::task::JoinError>, bool) {
     let heartbeat_every = Duration::from_millis((ctx.config.lease_ms / 3).max(50) as u64);
     let mut ticker = tokio::time::interval(heartbeat_every);
     ticker.tick().await;
@@ -202,16 +274,15 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
         };
         tokio::select! {
             result = &mut solver => break result,
-            _ = ticker.tick() => match queue::heartbeat(&ctx.db, &lease, ctx.config.lease_ms).await {
+            _ = ticker.tick() => match queue::heartbeat(&ctx.db, lease, ctx.config.lease_ms).await {
                 Ok(Heartbeat::Held { cancel_requested }) => {
-                    if cancel_requested && !cancel.swap(true, Ordering::Relaxed) {
+                    if cancel_requested && !flags.cancel.swap(true, Ordering::Relaxed) {
                         tracing::info!("cancellation requested; stopping the solver");
                     }
                 }
                 Ok(Heartbeat::Lost) => {
                     tracing::warn!("lease lost to another worker; abandoning the attempt");
-                    lost.store(true, Ordering::Relaxed);
-                    cancel.store(true, Ordering::Relaxed);
+                    flags.lose();
                 }
                 Err(e) => tracing::warn!(error = format!("{e:#}"), "heartbeat failed"),
             },
@@ -224,23 +295,29 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
             _ = release_sleep => {
                 tracing::info!("grace period over; releasing the job to another worker");
                 released = true;
-                cancel.store(true, Ordering::Relaxed);
+                flags.cancel.store(true, Ordering::Relaxed);
                 release_at = Some(tokio::time::Instant::now() + Duration::from_secs(3600));
             }
         }
     };
-    let _ = forwarder.await;
-    if lost.load(Ordering::Relaxed) {
-        ctx.metrics.attempts_lost.fetch_add(1, Ordering::Relaxed);
-        return;
-    }
-    let outcome = match result {
-        Ok(Ok(design)) => match publish(ctx, &lease, design.artifacts).await {
+    (result, released)
+}
+
+/// The outcome of the solver's result: published artifacts, a failure, a cancellation, a
+/// release at shutdown or a retry.
+async fn outcome_of(
+    ctx: &WorkerContext,
+    lease: &queue::Lease,
+    result: Result<SolverResult, tokio::task::JoinError>,
+    released: bool,
+) -> Outcome {
+    match result {
+        Ok(Ok(design)) => match publish(ctx, lease, design.artifacts).await {
             Ok(artifacts) => Outcome::Succeeded { artifacts },
             Err(e) => Outcome::Retry {
                 code: "storage_error".into(),
                 message: format!("{e:#}"),
-                delay_ms: retry_delay(ctx, &lease),
+                delay_ms: retry_delay(ctx, lease),
             },
         },
         Ok(Err(solver::pipeline::DesignError::Cancelled(_))) if released => Outcome::Release,
@@ -255,11 +332,10 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, mut shutdown: watch::Rec
             Outcome::Retry {
                 code: "internal_error".into(),
                 message: "the solver failed unexpectedly".into(),
-                delay_ms: retry_delay(ctx, &lease),
+                delay_ms: retry_delay(ctx, lease),
             }
         }
-    };
-    finish(ctx, &lease, outcome).await;
+    }
 }
 
 /// The machine-readable figures behind a failure: for an infeasible surface the whole
@@ -280,10 +356,10 @@ fn retry_delay(ctx: &WorkerContext, lease: &queue::Lease) -> i64 {
     queue::backoff_ms(lease.attempt, ctx.config.retry_base_ms)
 }
 
-/// Loads the mesh and converts the parameters; an `Err` is the outcome to finish with.
-async fn prepare(
+/// The stored mesh and the solver parameters of a job; an `Err` is the outcome to finish with.
+async fn prepared_input(
     ctx: &WorkerContext,
-    job: &crate::store::JobRow,
+    job: &JobRow,
 ) -> Result<(Bytes, solver::params::DesignParams), Outcome> {
     let wire: api::DesignParams =
         serde_json::from_str(&job.params).map_err(|e| Outcome::Failed {

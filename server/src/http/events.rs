@@ -1,0 +1,142 @@
+//! The event stream of a job (`GET /v1/jobs/{id}/events`): server-sent events read from the
+//! job's event log after the client's last id, woken by the hub.
+
+use std::convert::Infallible;
+use std::time::Duration;
+
+use axum::Router;
+use axum::extract::{Path, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use futures::Stream;
+
+use super::jobs::load_job;
+use super::responses::{BadRequest, NotFound, Unauthorized};
+use super::{AppState, Auth};
+use crate::error::ApiError;
+use crate::hub::Wake;
+use crate::store::{self, Tenant};
+use crate::views::job_view;
+
+/// The event endpoint.
+pub fn router() -> Router<AppState> {
+    Router::new().route("/v1/jobs/{id}/events", get(job_events))
+}
+
+/// The OpenAPI paths of this module.
+#[derive(utoipa::OpenApi)]
+#[openapi(paths(job_events))]
+pub struct Doc;
+
+/// Server-sent events of a job: `status`, `progress` and a final `done`.
+///
+/// Every `status` and `progress` event carries the job's sequence number as `id:`; reconnect
+/// with `Last-Event-ID` to resume without loss or duplicates. `done` carries the terminal job
+/// and closes the stream.
+#[utoipa::path(
+    get, path = "/v1/jobs/{id}/events", tag = "jobs",
+    params(
+        ("id" = String, Path, description = "Job id"),
+        ("Last-Event-ID" = Option<String>, Header, description = "Resume after this sequence number"),
+    ),
+    responses(
+        (status = 200, description = "text/event-stream of status, progress and done events", content_type = "text/event-stream", body = String),
+        (status = 400, response = BadRequest),
+        (status = 401, response = Unauthorized),
+        (status = 404, response = NotFound),
+    )
+)]
+async fn job_events(
+    State(state): State<AppState>,
+    Auth(tenant): Auth,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let row = load_job(&state, &tenant, &id).await?;
+    let last_seq = last_event_id_of(&headers)?;
+    let stream = event_stream(state, tenant, row.id, last_seq);
+    Ok(Sse::new(stream)
+        .keep_alive(
+            KeepAlive::new()
+                .interval(Duration::from_secs(15))
+                .text("keep-alive"),
+        )
+        .into_response())
+}
+
+/// The sequence number of `Last-Event-ID`, 0 when absent.
+fn last_event_id_of(headers: &HeaderMap) -> Result<i64, ApiError> {
+    match headers.get("last-event-id") {
+        None => Ok(0),
+        Some(v) => v
+            .to_str()
+            .ok()
+            .and_then(|s| s.trim().parse::<i64>().ok())
+            .filter(|n| *n >= 0)
+            .ok_or_else(|| {
+                ApiError::field(
+                    StatusCode::BAD_REQUEST,
+                    "invalid_last_event_id",
+                    "Last-Event-ID",
+                    "Last-Event-ID must be a sequence number this stream sent",
+                )
+            }),
+    }
+}
+
+fn event_stream(
+    state: AppState,
+    tenant: Tenant,
+    job_id: String,
+    mut last_seq: i64,
+) -> impl Stream<Item = Result<Event, Infallible>> {
+    async_stream::stream! {
+        let mut wakes = state.hub.subscribe();
+        let mut shutdown = state.shutdown.clone();
+        loop {
+            if *shutdown.borrow() {
+                break;
+            }
+            // Read the job before its events: if it was terminal then, every event is already in the table.
+            let job = match store::job_by_id(&state.db, &tenant.id, &job_id).await {
+                Ok(Some(job)) => job,
+                Ok(None) => break,
+                Err(e) => { tracing::warn!(error = format!("{e:#}"), "event stream read failed"); break; }
+            };
+            let events = match store::events_after(&state.db, &job_id, last_seq, 500).await {
+                Ok(events) => events,
+                Err(e) => { tracing::warn!(error = format!("{e:#}"), "event stream read failed"); break; }
+            };
+            let got_events = !events.is_empty();
+            for e in events {
+                last_seq = e.seq;
+                yield Ok(Event::default().id(e.seq.to_string()).event(e.kind).data(e.data));
+            }
+            if got_events {
+                continue;
+            }
+            if api::JobStatus::from_name(&job.status).is_some_and(|s| s.is_terminal()) {
+                let artifacts = store::artifacts_of(&state.db, &job_id).await.unwrap_or_default();
+                let body = serde_json::to_string(&job_view(&job, &artifacts)).unwrap_or_default();
+                yield Ok(Event::default().event("done").data(body));
+                break;
+            }
+            let timeout = tokio::time::sleep(Duration::from_millis(state.limits.sse_poll_ms));
+            tokio::pin!(timeout);
+            loop {
+                tokio::select! {
+                    _ = &mut timeout => break,
+                    _ = shutdown.changed() => break,
+                    wake = wakes.recv() => match wake {
+                        Ok(Wake::Job(id)) if id == job_id => break,
+                        Ok(_) => continue,
+                        // Lagged: something was missed, so re-read.
+                        Err(_) => break,
+                    },
+                }
+            }
+        }
+    }
+}

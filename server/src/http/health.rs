@@ -1,0 +1,77 @@
+//! Health and metrics: `/livez`, `/readyz` and `/metrics`, open without an API key.
+
+use axum::extract::State;
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+
+use super::AppState;
+use super::responses::{InternalError, Unavailable};
+use crate::error::ApiError;
+use crate::store;
+
+/// The health and metrics endpoints.
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/livez", get(livez))
+        .route("/readyz", get(readyz))
+        .route("/metrics", get(metrics))
+}
+
+/// The OpenAPI paths of this module.
+#[derive(utoipa::OpenApi)]
+#[openapi(paths(livez, readyz, metrics))]
+pub struct Doc;
+
+/// Liveness: the process serves HTTP.
+#[utoipa::path(get, path = "/livez", tag = "health", responses((status = 200, description = "Alive", body = api::Health)))]
+async fn livez() -> Json<api::Health> {
+    Json(api::Health {
+        status: "ok".into(),
+    })
+}
+
+/// Readiness: the database and the object store answer.
+#[utoipa::path(get, path = "/readyz", tag = "health", responses(
+    (status = 200, description = "Ready", body = api::Health),
+    (status = 503, response = Unavailable),
+))]
+async fn readyz(State(state): State<AppState>) -> Result<Json<api::Health>, ApiError> {
+    let unavailable = |what: &str, e: anyhow::Error| {
+        tracing::warn!(error = format!("{e:#}"), "{what} not ready");
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "not_ready",
+            format!("the {what} does not answer"),
+        )
+    };
+    state
+        .db
+        .ping()
+        .await
+        .map_err(|e| unavailable("database", e))?;
+    state
+        .storage
+        .ping()
+        .await
+        .map_err(|e| unavailable("object store", e))?;
+    Ok(Json(api::Health {
+        status: "ready".into(),
+    }))
+}
+
+/// Prometheus metrics in the text exposition format.
+#[utoipa::path(get, path = "/metrics", tag = "health", responses(
+    (status = 200, description = "Prometheus text format", content_type = "text/plain", body = String),
+    (status = 500, response = InternalError),
+))]
+async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
+    let counts = store::job_counts(&state.db).await?;
+    let mut r = state.metrics.render(&counts).into_response();
+    r.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
+    );
+    Ok(r)
+}

@@ -1,0 +1,139 @@
+//! The multipart body of a job submission: which parts exist, their limits, and their reading.
+//!
+//! A new input part (for example a JSON stent description beside `mesh`) is one more arm in
+//! `read_submission` and one more field in `Submission` and `JobSubmission`.
+
+use axum::extract::Multipart;
+use axum::extract::multipart::{MultipartError, MultipartRejection};
+use axum::http::StatusCode;
+use bytes::Bytes;
+
+use super::Limits;
+use crate::error::ApiError;
+
+/// The multipart form of a submission, for the OpenAPI document.
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)]
+pub struct JobSubmission {
+    /// The surface: OBJ, STL (ascii or binary), PLY or glTF/GLB.
+    #[schema(value_type = String, format = Binary)]
+    mesh: Vec<u8>,
+    /// Design parameters as JSON; every field optional.
+    params: Option<api::DesignParams>,
+    /// http(s) URL that receives the signed terminal-state webhook.
+    webhook_url: Option<String>,
+}
+
+/// One submission read from the multipart body.
+pub struct Submission {
+    pub mesh: Bytes,
+    pub file_name: Option<String>,
+    /// The `params` part, absent when it was missing, empty or JSON `null`.
+    pub params_json: Option<Bytes>,
+    pub webhook_url: Option<String>,
+}
+
+/// Reads every part of the body, refusing unknown parts and a missing or empty mesh.
+pub async fn read_submission(
+    multipart: Result<Multipart, MultipartRejection>,
+    limits: &Limits,
+) -> Result<Submission, ApiError> {
+    let mut multipart = multipart.map_err(|e| {
+        ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "multipart_expected",
+            format!("send multipart/form-data with a `mesh` file part: {e}"),
+        )
+    })?;
+    let mut mesh: Option<(Bytes, Option<String>)> = None;
+    let mut params_json = None;
+    let mut webhook_url = None;
+    while let Some(field) = multipart.next_field().await.map_err(multipart_error)? {
+        let name = field.name().unwrap_or("").to_string();
+        match name.as_str() {
+            "mesh" => {
+                let file_name = field.file_name().map(str::to_string);
+                let bytes = field.bytes().await.map_err(multipart_error)?;
+                mesh = Some((checked_mesh_bytes(bytes, limits)?, file_name));
+            }
+            "params" => params_json = params_part(field.bytes().await.map_err(multipart_error)?),
+            "webhook_url" => webhook_url = Some(field.text().await.map_err(multipart_error)?),
+            other => return Err(unknown_part(other)),
+        }
+    }
+    let Some((mesh, file_name)) = mesh else {
+        return Err(ApiError::field(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "missing_mesh",
+            "mesh",
+            "the `mesh` file part is missing",
+        ));
+    };
+    if mesh.is_empty() {
+        return Err(ApiError::field(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "empty_mesh",
+            "mesh",
+            "the `mesh` file part is empty",
+        ));
+    }
+    Ok(Submission {
+        mesh,
+        file_name,
+        params_json,
+        webhook_url,
+    })
+}
+
+/// The mesh bytes when they are within the limit.
+fn checked_mesh_bytes(bytes: Bytes, limits: &Limits) -> Result<Bytes, ApiError> {
+    if bytes.len() > limits.mesh_bytes_max {
+        return Err(ApiError::field(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "mesh_too_large",
+            "mesh",
+            format!(
+                "the mesh has {} bytes; the limit is {}",
+                bytes.len(),
+                limits.mesh_bytes_max
+            ),
+        ));
+    }
+    Ok(bytes)
+}
+
+/// The `params` JSON, or none: JSON `null` and an empty part mean "no parameters", as the
+/// schema's nullable `params` says.
+fn params_part(bytes: Bytes) -> Option<Bytes> {
+    let text = String::from_utf8_lossy(&bytes);
+    let text = text.trim();
+    (!(text.is_empty() || text == "null")).then_some(bytes)
+}
+
+fn unknown_part(name: &str) -> ApiError {
+    ApiError::field(
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "unknown_part",
+        name,
+        format!(
+            "unknown multipart part {name:?}; the parts are `mesh` (file), `params` (JSON) and `webhook_url`"
+        ),
+    )
+}
+
+fn multipart_error(e: MultipartError) -> ApiError {
+    let status = e.status();
+    if status == StatusCode::PAYLOAD_TOO_LARGE {
+        ApiError::new(
+            status,
+            "payload_too_large",
+            format!("the request body is too large: {}", e.body_text()),
+        )
+    } else {
+        ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "invalid_multipart",
+            format!("the multipart body is malformed: {}", e.body_text()),
+        )
+    }
+}
