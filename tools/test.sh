@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Runs every test of the project on this machine: the Rust test suites (SQLite, PostgreSQL,
-# S3 via a local moto server, glTF validation) and schemathesis against the running API.
+# S3 via a local moto server, glTF validation), schemathesis against the running API and the
+# workbench page in headless chromium (selenium with chromedriver).
 # It installs the few tools the tests need from the package registries and starts the
 # services that are not already running.
 set -euo pipefail
@@ -11,7 +12,13 @@ log() { printf '\n== %s\n' "$*" >&2; }
 
 # --- tools -------------------------------------------------------------------------------
 log "tools"
-python3 -m pip install --quiet --disable-pip-version-check 'moto[server]>=5' 'schemathesis>=4' >&2
+python3 -m pip install --quiet --disable-pip-version-check 'moto[server]>=5' 'schemathesis>=4' \
+  'selenium==4.40.0' 'pytest>=8' 'pillow==12.0.0' >&2
+# Debian's chromium and its driver for the workbench's browser test.
+if ! command -v chromium >/dev/null || ! command -v chromedriver >/dev/null; then
+  apt-get update -qq >&2
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >&2
+fi
 if [ -f tools/gltf-validator/package.json ]; then
   (cd tools/gltf-validator && npm ci --silent --no-audit --no-fund >&2)
 fi
@@ -33,4 +40,7 @@ log "schemathesis"
 bin="${CARGO_TARGET_DIR:-$root/target}/debug/auxetic"
 [ -x "$bin" ] || cargo build -p server --bin auxetic
 AUXETIC_BIN="$bin" tools/schemathesis.sh || status=$?
+
+log "workbench in chromium"
+AUXETIC_BIN="$bin" python3 -m pytest -q -p no:cacheprovider tests/browser || status=$?
 exit $status

@@ -275,6 +275,22 @@ pub async fn claim_idempotency_key(
     })
 }
 
+/// The tenant's job that `key` was bound to, if any.
+pub async fn job_id_by_idempotency_key(
+    db: &Db,
+    tenant_id: &str,
+    key: &str,
+) -> anyhow::Result<Option<String>> {
+    let row = sqlx::query(
+        "SELECT job_id FROM idempotency_keys WHERE tenant_id = $1 AND key = $2 AND job_id IS NOT NULL",
+    )
+    .bind(tenant_id)
+    .bind(key)
+    .fetch_optional(&db.pool)
+    .await?;
+    Ok(row.map(|r| r.try_get("job_id")).transpose()?)
+}
+
 /// Frees a reserved key whose request was rejected, so the client can retry with a fixed body.
 pub async fn release_idempotency_key(db: &Db, tenant_id: &str, key: &str) -> anyhow::Result<()> {
     sqlx::query(

@@ -139,9 +139,10 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
         &[],
     );
     let client = &server.client;
-    // Wrong parameters, named by field. Sent raw so that unknown fields reach the server.
+    // Wrong parameters, named by field. Sent raw so that unknown fields reach the server. The
+    // synchronous analysis has the same limits and answers the same errors as a submission.
     let http = reqwest::Client::new();
-    let post = |params: &'static str, mesh: Vec<u8>| {
+    let post = |endpoint: &'static str, params: &'static str, mesh: Vec<u8>| {
         let form = reqwest::multipart::Form::new()
             .part(
                 "mesh",
@@ -151,61 +152,95 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
                 "params",
                 reqwest::multipart::Part::bytes(params.as_bytes().to_vec()),
             );
-        http.post(format!("{}/v1/jobs", server.base_url))
+        http.post(format!("{}{endpoint}", server.base_url))
             .bearer_auth(&server.key)
             .multipart(form)
             .send()
     };
-    for (params, field, status) in [
-        (r#"{"triangle_target": 200}"#, "triangle_target", 422),
-        (r#"{"fabrication": {"kerf": 1}}"#, "fabrication.kerf", 422),
-        (r#"{"scale_ratio_max": 2.5}"#, "scale_ratio_max", 422),
-        (r#"{"triangles_target": 900000}"#, "triangles_target", 422),
-        (r#"{"pre_open": "half"}"#, "pre_open", 422),
-    ] {
-        let response = post(params, dome_obj()).await.unwrap();
-        assert_eq!(response.status().as_u16(), status, "{params}");
+    for endpoint in ["/v1/jobs", "/v1/analyses"] {
+        for (params, mesh, field, status) in [
+            (
+                r#"{"triangle_target": 200}"#,
+                dome_obj(),
+                "triangle_target",
+                422,
+            ),
+            (
+                r#"{"fabrication": {"kerf": 1}}"#,
+                dome_obj(),
+                "fabrication.kerf",
+                422,
+            ),
+            (
+                r#"{"scale_ratio_max": 2.5}"#,
+                dome_obj(),
+                "scale_ratio_max",
+                422,
+            ),
+            (
+                r#"{"triangles_target": 900000}"#,
+                dome_obj(),
+                "triangles_target",
+                422,
+            ),
+            (r#"{"pre_open": "half"}"#, dome_obj(), "pre_open", 422),
+            ("{}", b"v 0 0 0\nf 1 1 1\n".to_vec(), "mesh", 422),
+        ] {
+            let response = post(endpoint, params, mesh).await.unwrap();
+            assert_eq!(response.status().as_u16(), status, "{endpoint} {params}");
+            assert_eq!(
+                response.headers()["content-type"],
+                "application/problem+json"
+            );
+            let p: api::Problem = response.json().await.unwrap();
+            assert_eq!(
+                p.field.as_deref(),
+                Some(field),
+                "{endpoint} {params}: {p:?}"
+            );
+            assert!(!p.code.is_empty());
+        }
+        // A dome cannot hang under gravity: refused at submission, not on a worker.
+        let bulging_up = post(endpoint, r#"{"deployment": "gravity"}"#, dome_obj())
+            .await
+            .unwrap();
+        assert_eq!(bulging_up.status().as_u16(), 422, "{endpoint}");
+        let p: api::Problem = bulging_up.json().await.unwrap();
+        assert_eq!(p.code, "not_hanging", "{endpoint}: {p:?}");
+        assert_eq!(p.field.as_deref(), Some("mesh"));
+
+        let big = post(endpoint, "{}", vec![b'#'; 200_000]).await.unwrap();
+        assert_eq!(big.status().as_u16(), 413, "{endpoint}");
+        assert_eq!(big.headers()["content-type"], "application/problem+json");
+
+        let no_mesh = http
+            .post(format!("{}{endpoint}", server.base_url))
+            .bearer_auth(&server.key)
+            .multipart(reqwest::multipart::Form::new().text("params", "{}"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(no_mesh.status().as_u16(), 422, "{endpoint}");
+        let not_multipart = http
+            .post(format!("{}{endpoint}", server.base_url))
+            .bearer_auth(&server.key)
+            .body("{}")
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(not_multipart.status().as_u16(), 415, "{endpoint}");
         assert_eq!(
-            response.headers()["content-type"],
+            not_multipart.headers()["content-type"],
             "application/problem+json"
         );
-        let p: api::Problem = response.json().await.unwrap();
-        assert_eq!(p.field.as_deref(), Some(field), "{params}: {p:?}");
-        assert!(!p.code.is_empty());
+        let anonymous = http
+            .post(format!("{}{endpoint}", server.base_url))
+            .multipart(reqwest::multipart::Form::new().text("params", "{}"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(anonymous.status().as_u16(), 401, "{endpoint}");
     }
-    // A dome cannot hang under gravity: refused at submission, not on a worker.
-    let bulging_up = post(r#"{"deployment": "gravity"}"#, dome_obj())
-        .await
-        .unwrap();
-    assert_eq!(bulging_up.status().as_u16(), 422);
-    let p: api::Problem = bulging_up.json().await.unwrap();
-    assert_eq!(p.code, "not_hanging", "{p:?}");
-    assert_eq!(p.field.as_deref(), Some("mesh"));
-
-    let big = post("{}", vec![b'#'; 200_000]).await.unwrap();
-    assert_eq!(big.status().as_u16(), 413);
-    assert_eq!(big.headers()["content-type"], "application/problem+json");
-
-    let no_mesh = http
-        .post(format!("{}/v1/jobs", server.base_url))
-        .bearer_auth(&server.key)
-        .multipart(reqwest::multipart::Form::new().text("params", "{}"))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(no_mesh.status().as_u16(), 422);
-    let not_multipart = http
-        .post(format!("{}/v1/jobs", server.base_url))
-        .bearer_auth(&server.key)
-        .body("{}")
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(not_multipart.status().as_u16(), 415);
-    assert_eq!(
-        not_multipart.headers()["content-type"],
-        "application/problem+json"
-    );
 
     // Routing and method errors are problem documents too.
     for (method, path, status) in [
@@ -470,5 +505,150 @@ async fn initial_key_file_is_private_and_restart_keeps_it() {
             .unwrap()
             .jobs
             .is_empty()
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_analysis_answers_the_verdict_with_its_per_vertex_fields() {
+    let server = Server::start(&["--workers", "0"], &[]);
+    let client = &server.client;
+    let dome = client.analyze(dome_obj(), "dome.obj", None).await.unwrap();
+    assert!(dome.feasible, "{}", dome.summary);
+    assert!(dome.summary.contains("verdict: feasible"));
+    let s = &dome.surface;
+    let n = s.positions_mm.len();
+    assert_eq!(dome.report["input"]["vertices"], n);
+    assert_eq!(s.log_scale.len(), n);
+    assert_eq!(s.mean_curvature_per_mm.len(), n);
+    assert!(s.faces.iter().flatten().all(|&v| (v as usize) < n));
+    let (lo, hi) = s
+        .log_scale
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &u| {
+            (lo.min(u), hi.max(u))
+        });
+    let ratio = dome.report["scale_ratio"].as_f64().unwrap();
+    assert!(((hi - lo).exp() - ratio).abs() < 1e-9 * ratio);
+    assert!(s.repaired_vertices.is_empty());
+    assert!(s.mean_curvature_per_mm.iter().flatten().all(|&h| h > 0.0));
+    // Nothing is stored: an analysis is not a job.
+    assert!(
+        client
+            .list_jobs(None, None, None)
+            .await
+            .unwrap()
+            .jobs
+            .is_empty()
+    );
+
+    // The hemisphere's sheet must grow twice as much at its pole as at its rim: infeasible,
+    // answered 200.
+    let hemisphere = client
+        .analyze(hemisphere_obj(), "hemisphere.obj", None)
+        .await
+        .unwrap();
+    assert!(!hemisphere.feasible);
+    assert_eq!(hemisphere.report["scale"]["feasible"], false);
+    let ratio = hemisphere.report["scale_ratio"].as_f64().unwrap();
+    assert!((ratio - 2.0).abs() < 0.05, "{ratio}");
+
+    let doc: serde_json::Value = reqwest::get(format!("{}/openapi.json", server.base_url))
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert!(doc["paths"]["/v1/analyses"]["post"].is_object());
+    assert!(doc["components"]["schemas"]["SurfaceAnalysis"].is_object());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_is_found_by_its_idempotency_key_within_its_tenant() {
+    let server = Server::start(&["--workers", "0"], &[]);
+    let client = &server.client;
+    let options = SubmitOptions {
+        idempotency_key: Some("find-me".into()),
+        ..SubmitOptions::default()
+    };
+    let job = client
+        .submit(dome_obj(), "dome.obj", Some(&small_params()), &options)
+        .await
+        .unwrap();
+    submit_dome(client).await;
+    let found = client.jobs_by_idempotency_key("find-me").await.unwrap();
+    assert_eq!(found.jobs.len(), 1);
+    assert_eq!(found.jobs[0].id, job.id);
+    assert!(found.next_page_token.is_none());
+    // An unknown key, and the key seen from another tenant, find nothing.
+    let other = api::Client::new(server.base_url.clone(), Some(server.key_for("other", &[])));
+    for (client, key) in [(client, "no-such-key"), (&other, "find-me")] {
+        let page = client.jobs_by_idempotency_key(key).await.unwrap();
+        assert!(page.jobs.is_empty(), "{key}");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_workbench_page_and_its_files_are_served_from_the_binary() {
+    let server = Server::start(&["--workers", "0"], &[]);
+    let http = reqwest::Client::new();
+    let get = |path: &str, etag: Option<&str>| {
+        let mut r = http.get(format!("{}{path}", server.base_url));
+        if let Some(tag) = etag {
+            r = r.header("if-none-match", tag);
+        }
+        r.send()
+    };
+    let page = get("/", None).await.unwrap();
+    assert_eq!(page.status().as_u16(), 200);
+    assert!(
+        page.headers()["content-type"]
+            .to_str()
+            .unwrap()
+            .starts_with("text/html")
+    );
+    let csp = page.headers()["content-security-policy"]
+        .to_str()
+        .unwrap()
+        .to_string();
+    assert!(
+        csp.contains("default-src 'none'") && csp.contains("connect-src 'self'"),
+        "{csp}"
+    );
+    assert!(page.text().await.unwrap().contains("/web/js/main.js"));
+
+    let module = get("/web/js/main.js", None).await.unwrap();
+    assert_eq!(module.status().as_u16(), 200);
+    assert!(
+        module.headers()["content-type"]
+            .to_str()
+            .unwrap()
+            .contains("javascript")
+    );
+    let etag = module.headers()["etag"].to_str().unwrap().to_string();
+    let again = get("/web/js/main.js", Some(&etag)).await.unwrap();
+    assert_eq!(again.status(), reqwest::StatusCode::NOT_MODIFIED);
+
+    // The vendored three.js is served byte for byte as the vendoring script recorded it.
+    let sums = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../server/web/vendor/three/SHA256SUMS"
+    ))
+    .unwrap();
+    for line in sums.lines() {
+        let (sum, name) = line.split_once("  ").unwrap();
+        let body = get(&format!("/web/vendor/three/{name}"), None)
+            .await
+            .unwrap()
+            .bytes()
+            .await
+            .unwrap();
+        assert_eq!(hex::encode(Sha256::digest(&body)), sum, "{name}");
+    }
+
+    let missing = get("/web/nope.js", None).await.unwrap();
+    assert_eq!(missing.status().as_u16(), 404);
+    assert_eq!(
+        missing.headers()["content-type"],
+        "application/problem+json"
     );
 }

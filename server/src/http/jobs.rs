@@ -176,25 +176,7 @@ fn checked_submission(
     state: &AppState,
     submission: Submission,
 ) -> Result<CheckedSubmission, ApiError> {
-    let wire = match &submission.params_json {
-        Some(json) => crate::params::parse_wire_params(json).map_err(invalid_params)?,
-        None => api::DesignParams::default(),
-    };
-    if let Some(n) = wire.triangles_target
-        && n > state.limits.triangles_max
-    {
-        return Err(ApiError::field(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "resolution_too_high",
-            "triangles_target",
-            format!(
-                "triangles_target is {n}; this server accepts at most {}",
-                state.limits.triangles_max
-            ),
-        ));
-    }
-    let params =
-        crate::params::solver_params(&wire, state.limits.faces_max).map_err(invalid_params)?;
+    let (wire, params) = checked_params(&submission, &state.limits)?;
     if let Some(url) = &submission.webhook_url {
         let ok = url::Url::parse(url)
             .is_ok_and(|u| matches!(u.scheme(), "http" | "https") && u.host().is_some());
@@ -215,6 +197,33 @@ fn checked_submission(
         params_json,
         mesh_sha256,
     })
+}
+
+/// The wire and solver parameters of a submission, within the server's limits. The analysis
+/// endpoint checks its parameters with this too.
+pub(super) fn checked_params(
+    submission: &Submission,
+    limits: &super::Limits,
+) -> Result<(api::DesignParams, solver::params::DesignParams), ApiError> {
+    let wire = match &submission.params_json {
+        Some(json) => crate::params::parse_wire_params(json).map_err(invalid_params)?,
+        None => api::DesignParams::default(),
+    };
+    if let Some(n) = wire.triangles_target
+        && n > limits.triangles_max
+    {
+        return Err(ApiError::field(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "resolution_too_high",
+            "triangles_target",
+            format!(
+                "triangles_target is {n}; this server accepts at most {}",
+                limits.triangles_max
+            ),
+        ));
+    }
+    let params = crate::params::solver_params(&wire, limits.faces_max).map_err(invalid_params)?;
+    Ok((wire, params))
 }
 
 fn invalid_params(e: crate::params::ParamError) -> ApiError {
@@ -348,19 +357,22 @@ async fn input_summary(
     })
     .await
     .map_err(|e| ApiError::Internal(anyhow::anyhow!("input check panicked: {e}")))?
-    .map_err(|e| {
-        let field = match &e {
-            solver::pipeline::DesignError::Params(p) => Some(p.field.to_string()),
-            _ => Some("mesh".to_string()),
-        };
-        ApiError::Client {
-            status: StatusCode::UNPROCESSABLE_ENTITY,
-            code: e.code(),
-            detail: e.to_string(),
-            field,
-            retry_after_s: None,
-        }
-    })
+    .map_err(rejected_input)
+}
+
+/// The solver's rejection of an input as a 422 naming the parameter, or else the mesh.
+pub(super) fn rejected_input(e: solver::pipeline::DesignError) -> ApiError {
+    let field = match &e {
+        solver::pipeline::DesignError::Params(p) => Some(p.field.to_string()),
+        _ => Some("mesh".to_string()),
+    };
+    ApiError::Client {
+        status: StatusCode::UNPROCESSABLE_ENTITY,
+        code: e.code(),
+        detail: e.to_string(),
+        field,
+        retry_after_s: None,
+    }
 }
 
 /// A job's status, progress, artifacts and error.
@@ -392,6 +404,8 @@ struct ListQuery {
     page_size: Option<String>,
     /// `next_page_token` of the previous page.
     page_token: Option<String>,
+    /// Only the job submitted with this `Idempotency-Key`: a page of that one job, or none.
+    idempotency_key: Option<String>,
 }
 
 /// A validated list query.
@@ -399,6 +413,7 @@ struct ListRequest {
     status: Option<api::JobStatus>,
     page_size: i64,
     cursor: Option<(i64, String)>,
+    idempotency_key: Option<String>,
 }
 
 fn page_token_of(row: &JobRow) -> String {
@@ -454,6 +469,7 @@ fn list_request_of(query: ListQuery) -> Result<ListRequest, ApiError> {
         status,
         page_size,
         cursor,
+        idempotency_key: query.idempotency_key,
     })
 }
 
@@ -476,14 +492,19 @@ async fn list_jobs(
     let Query(query) = query
         .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
     let request = list_request_of(query)?;
-    let mut rows = store::list_jobs(
-        &state.db,
-        &tenant.id,
-        request.status.map(|s| s.name()),
-        request.cursor,
-        request.page_size + 1,
-    )
-    .await?;
+    let mut rows = match &request.idempotency_key {
+        Some(key) => job_by_idempotency_key(&state, &tenant, key, request.status).await?,
+        None => {
+            store::list_jobs(
+                &state.db,
+                &tenant.id,
+                request.status.map(|s| s.name()),
+                request.cursor,
+                request.page_size + 1,
+            )
+            .await?
+        }
+    };
     let next_page_token = if rows.len() as i64 > request.page_size {
         rows.truncate(request.page_size as usize);
         rows.last().map(page_token_of)
@@ -500,6 +521,23 @@ async fn list_jobs(
         next_page_token,
     })
     .into_response())
+}
+
+/// The tenant's job bound to `key`, if it has `status` (when given): none or one row.
+async fn job_by_idempotency_key(
+    state: &AppState,
+    tenant: &Tenant,
+    key: &str,
+    status: Option<api::JobStatus>,
+) -> Result<Vec<JobRow>, ApiError> {
+    let Some(id) = store::job_id_by_idempotency_key(&state.db, &tenant.id, key).await? else {
+        return Ok(Vec::new());
+    };
+    let row = store::job_by_id(&state.db, &tenant.id, &id).await?;
+    Ok(row
+        .filter(|row| status.is_none_or(|s| row.status == s.name()))
+        .into_iter()
+        .collect())
 }
 
 /// Cancel a job: a queued job is cancelled at once, a running one stops at its worker's next heartbeat.

@@ -1,6 +1,7 @@
 //! The HTTP API: one module per resource, each with its own `router()`, merged here with the
 //! limits, the problem+json conversion of every plain error, tracing and request ids.
 
+pub mod analyses;
 pub mod artifacts;
 pub mod auth;
 pub mod events;
@@ -9,6 +10,7 @@ pub mod jobs;
 pub mod multipart;
 pub mod openapi;
 pub mod responses;
+pub mod web;
 
 use std::sync::Arc;
 
@@ -66,6 +68,8 @@ pub fn router(state: AppState) -> Router {
         .merge(artifacts::router())
         .merge(openapi::router())
         .merge(health::router())
+        .merge(analyses::router())
+        .merge(web::router())
         .fallback(fallback)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(body_limit))

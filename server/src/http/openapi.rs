@@ -52,6 +52,7 @@ pub fn document() -> utoipa::openapi::OpenApi {
         super::events::Doc::openapi(),
         super::artifacts::Doc::openapi(),
         super::health::Doc::openapi(),
+        super::analyses::Doc::openapi(),
     ] {
         doc.merge(paths);
     }

@@ -1,0 +1,320 @@
+"""The workbench in a real browser: Debian's chromium, headless, driven through chromedriver by
+selenium, against the real `auxetic` binary on a random port with its own data directory.
+
+tools/test.sh installs chromium, chromium-driver, selenium, pytest and Pillow and runs this file.
+`AUXETIC_BIN` names the binary (default: target/debug/auxetic); `WORKBENCH_SHOTS` a folder for
+the screenshots (default: target/browser).
+"""
+
+import io
+import json
+import math
+import os
+import re
+import subprocess
+import tempfile
+import threading
+import urllib.parse
+from pathlib import Path
+
+import pytest
+from PIL import Image
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.by import By
+from selenium.webdriver.support import expected_conditions as EC
+from selenium.webdriver.support.ui import Select, WebDriverWait
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(os.environ.get("AUXETIC_BIN", ROOT / "target" / "debug" / "auxetic"))
+SHOTS = Path(os.environ.get("WORKBENCH_SHOTS", ROOT / "target" / "browser"))
+CHROMIUM = "/usr/bin/chromium"
+CHROMEDRIVER = "/usr/bin/chromedriver"
+# The flags these machines need (root, no GPU, no network but loopback).
+CHROMIUM_FLAGS = [
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--use-angle=swiftshader",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-default-apps",
+    "--disable-extensions",
+    "--window-size=1280,1000",
+]
+
+
+def dome_obj(radius=50.0, height=15.0, rings=8):
+    """A paraboloid dome over a disk, triangulated in hexagonal rings (6k vertices in ring k)."""
+    points = [(0.0, 0.0)]
+    for k in range(1, rings + 1):
+        r = radius * k / rings
+        points += [(r * math.cos(2 * math.pi * i / (6 * k)), r * math.sin(2 * math.pi * i / (6 * k)))
+                   for i in range(6 * k)]
+    start = lambda k: 0 if k == 0 else 1 + 3 * k * (k - 1)  # first vertex of ring k
+    faces = []
+    for k in range(1, rings + 1):
+        n_outer, n_inner = 6 * k, max(6 * (k - 1), 1)
+        for i in range(n_outer):
+            # Each outer edge makes a triangle with the nearest inner vertex; the gaps between
+            # them are closed by triangles on the inner ring.
+            a, b = start(k) + i, start(k) + (i + 1) % n_outer
+            j = round(i * n_inner / n_outer) % n_inner
+            j_next = round((i + 1) * n_inner / n_outer) % n_inner
+            inner = start(k - 1) + j
+            faces.append((inner, a, b))
+            if k > 1 and j_next != j:
+                faces.append((inner, b, start(k - 1) + j_next))
+    lines = [f"v {x:.6f} {y:.6f} {height * (1 - (x * x + y * y) / radius ** 2):.6f}" for x, y in points]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    return "\n".join(lines) + "\n"
+
+
+class Server:
+    """`auxetic serve` on 127.0.0.1:0; its stderr is kept to check that no log holds the key."""
+
+    def __init__(self, data_dir):
+        # Short leases so a cancellation reaches the worker quickly; a short pause at every
+        # stage so a job is running long enough to be cancelled through the page.
+        env = dict(os.environ, AUXETIC_SSE_POLL_MS="100", AUXETIC_POLL_MS="100", AUXETIC_LEASE_MS="1500",
+                   AUXETIC_TEST_STAGE_DELAY_MS="400", RUST_LOG="info")
+        self.process = subprocess.Popen(
+            [str(BIN), "serve", "--listen", "127.0.0.1:0", "--data-dir", str(data_dir)],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True)
+        self.log = []
+        listening = threading.Event()
+
+        def read():
+            for line in self.process.stderr:
+                self.log.append(line)
+                m = re.search(r"auxetic: listening on (http://\S+)", line)
+                if m:
+                    self.url = m.group(1)
+                    listening.set()
+            listening.set()
+
+        threading.Thread(target=read, daemon=True).start()
+        if not listening.wait(60) or not hasattr(self, "url"):
+            raise RuntimeError("auxetic serve did not start:\n" + "".join(self.log))
+        # The first start prints the initial key once, by design; what follows must not.
+        self.startup_lines = len(self.log)
+        self.key = (Path(data_dir) / "initial-api-key").read_text().strip()
+
+    def stop(self):
+        self.process.terminate()
+        self.process.wait(30)
+
+
+@pytest.fixture(scope="module")
+def server():
+    with tempfile.TemporaryDirectory() as data:
+        s = Server(data)
+        yield s
+        s.stop()
+        assert s.key not in "".join(s.log[s.startup_lines:]), "the API key appears in the server's log"
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with tempfile.TemporaryDirectory() as profile:
+        options = webdriver.ChromeOptions()
+        options.binary_location = CHROMIUM
+        for flag in CHROMIUM_FLAGS + [f"--user-data-dir={profile}"]:
+            options.add_argument(flag)
+        options.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
+        driver = webdriver.Chrome(options=options, service=Service(CHROMEDRIVER))
+        driver.set_script_timeout(60)
+        yield driver
+        driver.quit()
+
+
+def wait(driver, seconds=30):
+    return WebDriverWait(driver, seconds)
+
+
+def visible(driver, css, seconds=30):
+    return wait(driver, seconds).until(EC.visibility_of_element_located((By.CSS_SELECTOR, css)))
+
+
+def area(driver, element):
+    """The screenshot pixels of one element, scrolled into view (device pixels; the ratio is 1
+    headless)."""
+    box = driver.execute_script(
+        "arguments[0].scrollIntoView({block: 'center'});"
+        "const r = arguments[0].getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom];", element)
+    image = Image.open(io.BytesIO(driver.get_screenshot_as_png())).convert("RGB")
+    return image.crop(tuple(round(v) for v in box))
+
+
+def assert_no_console_errors(driver):
+    """No error in the browser's log since the last look (reading the log empties it)."""
+    errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+    assert not errors, errors
+
+
+def distinct_colours(image):
+    return len(set(image.getdata()))
+
+
+def test_sign_in_check_submit_watch_and_inspect(server, browser, tmp_path):
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    d = browser
+    d.get(server.url + "/")
+    visible(d, "#api-key").send_keys(server.key)
+    d.find_element(By.CSS_SELECTOR, "#sign-in-form button[type=submit]").click()
+    visible(d, "#view-new")
+    triangles = visible(d, "#param-triangles_target")
+    # The key lives in this tab's sessionStorage only, never in the URL or the DOM.
+    assert server.key not in d.current_url
+    assert d.execute_script("return localStorage.length") == 0
+    assert d.execute_script("return sessionStorage.getItem('auxetic.api_key')") == server.key
+    assert server.key not in d.page_source
+
+    # The form carries the schema's default and range.
+    assert triangles.get_attribute("value") == "2000"
+    assert triangles.get_attribute("min") == "8"
+
+    mesh = tmp_path / "dome.obj"
+    mesh.write_text(dome_obj())
+    d.find_element(By.ID, "mesh-file").send_keys(str(mesh))
+    visible(d, "#file-chosen")
+
+    # A field error from the server's problem+json appears next to its field. The browser
+    # logs the deliberate 422 as a failed load; nothing else may be logged as an error.
+    assert_no_console_errors(d)
+    ratio = d.find_element(By.ID, "param-scale_ratio_max")
+    ratio.clear()
+    ratio.send_keys("2.5")
+    d.find_element(By.ID, "check").click()
+    error = visible(d, "#param-scale_ratio_max-error")
+    assert "scale_ratio_max" in error.text
+    for entry in d.get_log("browser"):
+        if entry["level"] == "SEVERE":
+            assert entry["source"] == "network" and "/v1/analyses" in entry["message"] \
+                and "422" in entry["message"], entry
+    d.find_element(By.ID, "reset-params").click()
+    triangles.clear()
+    triangles.send_keys("200")
+
+    # Feasibility before submitting: the verdict in words and the coloured surface.
+    d.find_element(By.ID, "check").click()
+    verdict = visible(d, "#verdict")
+    wait(d).until(lambda _: verdict.text.startswith("feasible, ratio "))
+    assert re.fullmatch(r"feasible, ratio \d\.\d\d of 1\.8", verdict.text), verdict.text
+    view = d.find_element(By.ID, "analysis-view")
+    assert distinct_colours(area(d, view)) > 50, "the analysis canvas looks blank"
+
+    d.find_element(By.ID, "submit").click()
+    wait(d).until(lambda _: re.search(r"#/jobs/[0-9a-f-]{36}$", d.current_url))
+    job_id = d.current_url.rsplit("/", 1)[1]
+    notice = d.find_element(By.ID, "notice").text
+    key = re.search(r"Idempotency-Key (\S+)\.", notice).group(1)
+    wait(d, 180).until(lambda _: d.find_element(By.ID, "job-status").text in ("succeeded", "failed", "cancelled"))
+    assert d.find_element(By.ID, "job-status").text == "succeeded", d.find_element(By.ID, "job-error").text
+    # Every stage reached the end of its bar; the optimisation reports iterations.
+    bars = d.find_elements(By.CSS_SELECTOR, "#stages progress")
+    assert len(bars) == 10 and all(float(b.get_attribute("value")) == 1.0 for b in bars)
+    assert d.find_element(By.CSS_SELECTOR, "#stages tr[data-stage=optimize_3d] td:nth-of-type(2)").text.isdigit()
+
+    # The result: the deployed linkage rendered, the pattern drawn, the report, the downloads.
+    visible(d, "#result")
+    wait(d).until(lambda _: d.find_element(By.ID, "deployed-legend").text != "")
+    deployed = d.find_element(By.ID, "deployed-view")
+    assert distinct_colours(area(d, deployed)) > 50, "the deployed canvas looks blank"
+    Select(d.find_element(By.ID, "colour-mode")).select_by_value("deviation")
+    assert "simulated deviation" in d.find_element(By.ID, "deployed-legend").text
+    # Scrubbing to the start of the deploy animation shows the flat rest state instead.
+    scrub = d.find_element(By.ID, "scrub")
+    deployed_pixels = area(d, deployed).tobytes()
+    d.execute_script("arguments[0].value = 0; arguments[0].dispatchEvent(new Event('input'))", scrub)
+    assert area(d, deployed).tobytes() != deployed_pixels
+    d.execute_script("arguments[0].value = 1; arguments[0].dispatchEvent(new Event('input'))", scrub)
+    assert area(d, deployed).tobytes() == deployed_pixels
+
+    pattern = d.find_element(By.ID, "pattern")
+    paths = d.find_elements(By.CSS_SELECTOR, "#pattern svg g#cut path")
+    assert paths, "the pattern has no cut paths"
+    shot = area(d, pattern)
+    dark = sum(1 for r, g, b in shot.getdata() if min(r, g, b) < 200)
+    assert dark > 100, f"the pattern shows {dark} non-white pixels"
+    # Hiding every layer leaves the pattern's area white.
+    for layer in ("cut", "score", "engrave"):
+        d.find_element(By.CSS_SELECTOR, f"[data-layer={layer}]").click()
+    hidden = area(d, pattern)
+    assert sum(1 for r, g, b in hidden.getdata() if min(r, g, b) < 200) < dark / 10
+    for layer in ("cut", "score", "engrave"):
+        d.find_element(By.CSS_SELECTOR, f"[data-layer={layer}]").click()
+
+    report = d.find_element(By.ID, "report-body")
+    assert "quality" in report.text and "timings s" in report.text
+    downloads = d.find_elements(By.CSS_SELECTOR, "#downloads button")
+    names = {b.text.removeprefix("Download ") for b in downloads}
+    assert {"deployed.glb", "pattern.svg", "pattern.dxf", "linkage.json", "report.json", "target.obj"} <= names
+
+    d.set_window_size(1280, 2600)
+    d.execute_script("window.scrollTo(0, 0)")
+    d.save_screenshot(str(SHOTS / "workbench-result.png"))
+    d.set_window_size(1280, 1000)
+
+    # A reload keeps the sign-in and the job page.
+    d.refresh()
+    wait(d, 60).until(lambda _: d.find_element(By.ID, "job-status").text == "succeeded")
+    visible(d, "#result")
+
+    # The job list: status filter and search by idempotency key.
+    d.get(server.url + "/#/jobs")
+    visible(d, f"a[href='#/jobs/{job_id}']")
+    Select(d.find_element(By.ID, "jobs-status")).select_by_value("failed")
+    visible(d, "#jobs-empty")
+    Select(d.find_element(By.ID, "jobs-status")).select_by_value("")
+    d.find_element(By.ID, "jobs-key").send_keys(key)
+    d.find_element(By.CSS_SELECTOR, "#jobs-filter button").click()
+    visible(d, f"a[href='#/jobs/{job_id}']")
+    assert len(d.find_elements(By.CSS_SELECTOR, "#jobs-table tbody tr")) == 1
+    d.find_element(By.ID, "jobs-key").clear()
+    d.find_element(By.ID, "jobs-key").send_keys("no-such-key")
+    d.find_element(By.CSS_SELECTOR, "#jobs-filter button").click()
+    visible(d, "#jobs-empty")
+
+    # Delete, confirmed in the dialog.
+    d.get(server.url + f"/#/jobs/{job_id}")
+    wait(d, 60).until(lambda _: d.find_element(By.ID, "job-status").text == "succeeded")
+    d.find_element(By.ID, "job-delete").click()
+    wait(d).until(EC.alert_is_present()).accept()
+    wait(d).until(lambda _: d.current_url.endswith("#/jobs"))
+    wait(d).until(lambda _: not d.find_elements(By.CSS_SELECTOR, f"a[href='#/jobs/{job_id}']"))
+
+    # Nothing went wrong in the console, and every request stayed on this machine.
+    assert_no_console_errors(d)
+    urls = []
+    for entry in d.get_log("performance"):
+        message = json.loads(entry["message"])["message"]
+        if message["method"] == "Network.requestWillBeSent":
+            urls.append(message["params"]["request"]["url"])
+    assert urls, "no request was logged"
+    for url in urls:
+        parts = urllib.parse.urlsplit(url)
+        # chrome: is the browser's own start page, served from inside the browser.
+        assert parts.scheme in ("blob", "data", "chrome") or parts.hostname == "127.0.0.1", url
+        assert server.key not in url
+
+
+def test_a_running_job_is_cancelled_from_its_page(server, browser, tmp_path):
+    d = browser
+    d.get(server.url + "/#/new")
+    visible(d, "#param-triangles_target").clear()
+    d.find_element(By.ID, "param-triangles_target").send_keys("200")
+    mesh = tmp_path / "dome.obj"
+    mesh.write_text(dome_obj())
+    d.find_element(By.ID, "mesh-file").send_keys(str(mesh))
+    d.find_element(By.ID, "submit").click()
+    wait(d).until(lambda _: re.search(r"#/jobs/[0-9a-f-]{36}$", d.current_url))
+    wait(d, 60).until(lambda _: d.find_element(By.ID, "job-status").text == "running")
+    d.find_element(By.ID, "job-cancel").click()
+    wait(d, 60).until(lambda _: d.find_element(By.ID, "job-status").text == "cancelled")
+    assert not d.find_element(By.ID, "job-cancel").is_enabled()
+    assert_no_console_errors(d)
