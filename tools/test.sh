@@ -41,6 +41,7 @@ bin="${CARGO_TARGET_DIR:-$root/target}/debug/auxetic"
 [ -x "$bin" ] || cargo build -p server --bin auxetic
 AUXETIC_BIN="$bin" tools/schemathesis.sh || status=$?
 
-log "workbench in chromium"
+log "workbench: event-stream reader (node), the page in chromium"
+node --test tests/browser/ || status=$?
 AUXETIC_BIN="$bin" python3 -m pytest -q -p no:cacheprovider tests/browser || status=$?
 exit $status
