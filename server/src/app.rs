@@ -56,6 +56,15 @@ pub struct ApiArgs {
     /// How often event streams re-read the database without a wake-up.
     #[arg(long, env = "AUXETIC_SSE_POLL_MS", default_value_t = 1000)]
     pub sse_poll_ms: u64,
+    /// TEST ONLY: every submission's input check waits this long first, so tests can hang up or
+    /// kill the process mid-check. Never set in production.
+    #[arg(
+        long,
+        env = "AUXETIC_TEST_CHECK_DELAY_MS",
+        default_value_t = 0,
+        hide = true
+    )]
+    pub test_check_delay_ms: u64,
 }
 
 /// Settings of the workers.
@@ -241,6 +250,7 @@ pub async fn serve(
             sse_poll_ms: api_args.sse_poll_ms.max(10),
         },
         shutdown: shutdown.clone(),
+        test_check_delay_ms: api_args.test_check_delay_ms,
     };
     let webhooks = tokio::spawn(crate::webhooks::run_delivery_loop(
         db.clone(),

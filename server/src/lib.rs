@@ -9,6 +9,7 @@ pub mod local;
 pub mod metrics;
 pub mod params;
 pub mod queue;
+pub mod retry;
 pub mod storage;
 pub mod store;
 pub mod views;

@@ -36,7 +36,7 @@ impl Metrics {
     }
 
     /// The Prometheus text format (version 0.0.4) of the counters and the given job gauges.
-    pub fn render(&self, job_counts: &[(String, i64)]) -> String {
+    pub fn render(&self, job_counts: &[(api::JobStatus, i64)]) -> String {
         let mut out = String::new();
         let get = |c: &AtomicU64| c.load(Ordering::Relaxed);
         let _ = writeln!(
@@ -112,7 +112,7 @@ impl Metrics {
         for status in api::JobStatus::ALL {
             let n = job_counts
                 .iter()
-                .find(|(s, _)| s == status.name())
+                .find(|(s, _)| *s == status)
                 .map_or(0, |(_, n)| *n);
             let _ = writeln!(out, "auxetic_jobs{{status=\"{}\"}} {n}", status.name());
         }

@@ -10,11 +10,13 @@
 //! expired and another worker claimed the job, the attempt number moved on and the stale worker's
 //! writes (progress, completion, artifact rows) change nothing.
 
-use anyhow::Context;
 use sqlx::{Any, Row, Transaction};
 
 use crate::db::{Backend, Db, now_ms};
-use crate::store::{self, ArtifactRow, JOB_COLUMNS, JobRow, append_event_in, begin_write};
+use crate::store::{
+    self, ArtifactRow, JOB_COLUMNS, JobRow, StoreError, append_event_in, append_status_event_in,
+    begin_write,
+};
 
 /// The right to work on one attempt of one job until `expires_at`.
 #[derive(Clone, Debug, PartialEq)]
@@ -64,19 +66,13 @@ pub enum Outcome {
     Release,
 }
 
-/// Retry delay after `attempt` failed: exponential from `base_ms`, capped at ten minutes.
-pub fn backoff_ms(attempt: i64, base_ms: i64) -> i64 {
-    let exponent = attempt.clamp(1, 20) - 1;
-    base_ms.saturating_mul(1i64 << exponent).min(600_000)
-}
-
 /// Claims the next runnable job (queued and due, or running with an expired lease and attempts
 /// left) for `worker_id`, starting a new attempt with a lease of `lease_ms`.
 pub async fn claim_next_job(
     db: &Db,
     worker_id: &str,
     lease_ms: i64,
-) -> anyhow::Result<Option<Claim>> {
+) -> Result<Option<Claim>, StoreError> {
     let now = now_ms();
     let pick = "SELECT id FROM jobs WHERE (status = 'queued' AND run_after <= $3) \
                 OR (status = 'running' AND lease_expires_at < $3 AND attempt < attempts_max AND cancel_requested = 0) \
@@ -87,7 +83,7 @@ pub async fn claim_next_job(
     };
     let sql = format!(
         "UPDATE jobs SET status = 'running', attempt = attempt + 1, lease_owner = $1, lease_expires_at = $2, \
-         started_at = COALESCE(started_at, $3), updated_at = $3 WHERE id = ({pick}{lock}) RETURNING {JOB_COLUMNS}"
+         progress = NULL, started_at = COALESCE(started_at, $3), updated_at = $3 WHERE id = ({pick}{lock}) RETURNING {JOB_COLUMNS}"
     );
     let mut tx = begin_write(db).await?;
     let row = sqlx::query(sqlx::AssertSqlSafe(sql))
@@ -101,12 +97,15 @@ pub async fn claim_next_job(
         return Ok(None);
     };
     let job = JobRow::from_row(&row)?;
-    let data = serde_json::to_string(&api::StatusEvent {
-        status: api::JobStatus::Running,
-        attempt: job.attempt as u32,
-        error: None,
-    })?;
-    append_event_in(&mut tx, db.backend, &job.id, job.attempt, "status", &data).await?;
+    append_status_event_in(
+        &mut tx,
+        db.backend,
+        &job.id,
+        job.attempt,
+        api::JobStatus::Running,
+        None,
+    )
+    .await?;
     tx.commit().await?;
     let lease = Lease {
         job_id: job.id.clone(),
@@ -118,7 +117,7 @@ pub async fn claim_next_job(
 }
 
 /// Renews the lease by `lease_ms` from now and reads the cancellation flag.
-pub async fn heartbeat(db: &Db, lease: &Lease, lease_ms: i64) -> anyhow::Result<Heartbeat> {
+pub async fn heartbeat(db: &Db, lease: &Lease, lease_ms: i64) -> Result<Heartbeat, StoreError> {
     let now = now_ms();
     let row = sqlx::query(
         "UPDATE jobs SET lease_expires_at = $1 WHERE id = $2 AND attempt = $3 AND status = 'running' RETURNING cancel_requested",
@@ -142,32 +141,32 @@ pub async fn append_progress(
     db: &Db,
     lease: &Lease,
     progress: &api::Progress,
-) -> anyhow::Result<Option<i64>> {
+) -> Result<Option<i64>, StoreError> {
     let data = serde_json::to_string(progress)?;
     let mut tx = begin_write(db).await?;
-    let row = sqlx::query(
-        "UPDATE jobs SET event_seq = event_seq + 1, progress = $1, updated_at = $2 WHERE id = $3 AND attempt = $4 AND status = 'running' RETURNING event_seq",
+    let held = sqlx::query(
+        "UPDATE jobs SET progress = $1, updated_at = $2 WHERE id = $3 AND attempt = $4 AND status = 'running'",
     )
     .bind(&data)
     .bind(now_ms())
     .bind(&lease.job_id)
     .bind(lease.attempt)
-    .fetch_optional(&mut *tx)
-    .await?;
-    let Some(row) = row else {
+    .execute(&mut *tx)
+    .await?
+    .rows_affected();
+    if held != 1 {
         tx.rollback().await?;
         return Ok(None);
-    };
-    let seq: i64 = row.try_get("event_seq")?;
-    sqlx::query("INSERT INTO job_events (job_id, seq, attempt, kind, data, created_at) VALUES ($1, $2, $3, 'progress', $4, $5)")
-        .bind(&lease.job_id)
-        .bind(seq)
-        .bind(lease.attempt)
-        .bind(&data)
-        .bind(now_ms())
-        .execute(&mut *tx)
-        .await?;
-    store::notify_in(&mut tx, db.backend, &lease.job_id).await?;
+    }
+    let seq = append_event_in(
+        &mut tx,
+        db.backend,
+        &lease.job_id,
+        lease.attempt,
+        "progress",
+        &data,
+    )
+    .await?;
     tx.commit().await?;
     Ok(Some(seq))
 }
@@ -243,7 +242,7 @@ pub fn end_state_of(outcome: &Outcome, attempt: i64, attempts_max: i64, now: i64
 
 /// Ends the attempt with `outcome` in one fenced transaction (status, artifact rows, status event,
 /// webhook outbox entry). Answers false, writing nothing, when the attempt is stale.
-pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> anyhow::Result<bool> {
+pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> Result<bool, StoreError> {
     let now = now_ms();
     let mut tx = begin_write(db).await?;
     let row = sqlx::query(
@@ -265,18 +264,13 @@ pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> anyhow
     if let Outcome::Succeeded { artifacts } = outcome {
         publish_artifacts_in(&mut tx, lease, artifacts).await?;
     }
-    let data = serde_json::to_string(&api::StatusEvent {
-        status: end.status,
-        attempt: lease.attempt as u32,
-        error: end.error.clone(),
-    })?;
-    append_event_in(
+    append_status_event_in(
         &mut tx,
         db.backend,
         &lease.job_id,
         lease.attempt,
-        "status",
-        &data,
+        end.status,
+        end.error.clone(),
     )
     .await?;
     if end.status.is_terminal() {
@@ -287,16 +281,18 @@ pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> anyhow
 }
 
 /// Writes the end state to the job row while the attempt still holds it; answers whether it did.
+/// The progress is cleared: it described the attempt that just ended, which is neither the
+/// finished job's state nor where the next attempt will be.
 async fn end_attempt_in(
     tx: &mut Transaction<'static, Any>,
     lease: &Lease,
     end: &EndState,
     now: i64,
-) -> Result<bool, sqlx::Error> {
+) -> Result<bool, StoreError> {
     let finished_at = end.status.is_terminal().then_some(now);
     let updated = sqlx::query(
         "UPDATE jobs SET status = $1, lease_owner = NULL, lease_expires_at = NULL, run_after = $2, updated_at = $3, finished_at = $4, \
-         error_code = $5, error_message = $6, error_report = $7, attempts_max = attempts_max + $8 \
+         error_code = $5, error_message = $6, error_report = $7, attempts_max = attempts_max + $8, progress = NULL \
          WHERE id = $9 AND attempt = $10 AND status = 'running'",
     )
     .bind(end.status.name())
@@ -320,7 +316,7 @@ async fn publish_artifacts_in(
     tx: &mut Transaction<'static, Any>,
     lease: &Lease,
     artifacts: &[ArtifactRow],
-) -> Result<(), sqlx::Error> {
+) -> Result<(), StoreError> {
     sqlx::query("DELETE FROM artifacts WHERE job_id = $1")
         .bind(&lease.job_id)
         .execute(&mut **tx)
@@ -355,21 +351,18 @@ pub enum CancelResult {
 }
 
 /// Cancels a queued job at once, or flags a running one for its worker.
-pub async fn cancel_job(db: &Db, tenant_id: &str, job_id: &str) -> anyhow::Result<CancelResult> {
+pub async fn cancel_job(
+    db: &Db,
+    tenant_id: &str,
+    job_id: &str,
+) -> Result<CancelResult, StoreError> {
     let now = now_ms();
     let mut tx = begin_write(db).await?;
-    let row = sqlx::query("SELECT status, attempt FROM jobs WHERE id = $1 AND tenant_id = $2")
-        .bind(job_id)
-        .bind(tenant_id)
-        .fetch_optional(&mut *tx)
-        .await?;
-    let Some(row) = row else {
+    let Some(job) = store::job_in(&mut *tx, tenant_id, job_id).await? else {
         return Ok(CancelResult::NotFound);
     };
-    let status: String = row.try_get("status")?;
-    let attempt: i64 = row.try_get("attempt")?;
-    let result = match status.as_str() {
-        "queued" => {
+    let result = match job.status {
+        api::JobStatus::Queued => {
             sqlx::query(
                 "UPDATE jobs SET status = 'cancelled', cancel_requested = 1, finished_at = $1, updated_at = $1, \
                  error_code = 'cancelled', error_message = 'the job was cancelled' WHERE id = $2 AND status = 'queued'",
@@ -378,20 +371,24 @@ pub async fn cancel_job(db: &Db, tenant_id: &str, job_id: &str) -> anyhow::Resul
             .bind(job_id)
             .execute(&mut *tx)
             .await?;
-            let data = serde_json::to_string(&api::StatusEvent {
-                status: api::JobStatus::Cancelled,
-                attempt: attempt as u32,
-                error: Some(api::JobError {
-                    code: "cancelled".into(),
-                    message: "the job was cancelled".into(),
-                    report: None,
-                }),
-            })?;
-            append_event_in(&mut tx, db.backend, job_id, attempt, "status", &data).await?;
+            let error = api::JobError {
+                code: "cancelled".into(),
+                message: "the job was cancelled".into(),
+                report: None,
+            };
+            append_status_event_in(
+                &mut tx,
+                db.backend,
+                job_id,
+                job.attempt,
+                api::JobStatus::Cancelled,
+                Some(error),
+            )
+            .await?;
             crate::webhooks::enqueue_in(&mut tx, tenant_id, job_id).await?;
             CancelResult::Cancelled
         }
-        "running" => {
+        api::JobStatus::Running => {
             sqlx::query("UPDATE jobs SET cancel_requested = 1, updated_at = $1 WHERE id = $2")
                 .bind(now)
                 .bind(job_id)
@@ -399,7 +396,9 @@ pub async fn cancel_job(db: &Db, tenant_id: &str, job_id: &str) -> anyhow::Resul
                 .await?;
             CancelResult::Requested
         }
-        _ => CancelResult::AlreadyTerminal,
+        api::JobStatus::Succeeded | api::JobStatus::Failed | api::JobStatus::Cancelled => {
+            CancelResult::AlreadyTerminal
+        }
     };
     tx.commit().await?;
     Ok(result)
@@ -407,7 +406,7 @@ pub async fn cancel_job(db: &Db, tenant_id: &str, job_id: &str) -> anyhow::Resul
 
 /// Ends running jobs whose lease expired and that must not run again: attempts used up (failed)
 /// or cancellation requested (cancelled). Answers how many it ended.
-pub async fn reap_expired_jobs(db: &Db) -> anyhow::Result<usize> {
+pub async fn reap_expired_jobs(db: &Db) -> Result<usize, StoreError> {
     let now = now_ms();
     let rows = sqlx::query(
         "SELECT id, tenant_id, attempt, cancel_requested FROM jobs WHERE status = 'running' AND lease_expires_at < $1 \
@@ -436,10 +435,7 @@ pub async fn reap_expired_jobs(db: &Db) -> anyhow::Result<usize> {
                 report: None,
             }
         };
-        if finish_attempt(db, &lease, &outcome)
-            .await
-            .context("reaping an expired job")?
-        {
+        if finish_attempt(db, &lease, &outcome).await? {
             reaped += 1;
         }
     }

@@ -1,15 +1,74 @@
 //! The tenant-scoped job store: tenants and API keys, jobs, the per-job event log and artifact rows.
 //!
 //! Every query that reads or changes a job takes the tenant id, so a job of another tenant is
-//! simply not found. Queue transitions (claim, heartbeat, completion) live in `queue`.
+//! simply not found. Rows are decoded into typed values here, once: the rest of the server sees
+//! an `api::JobStatus`, never the stored text. Queue transitions (claim, heartbeat, completion)
+//! live in `queue`.
 
-use anyhow::Context;
 use base64::Engine;
 use sha2::{Digest, Sha256};
-use sqlx::any::AnyRow;
-use sqlx::{Any, Row, Transaction};
+use sqlx::any::{AnyRow, AnyTypeInfo, AnyValueRef};
+use sqlx::{Any, Executor, Row, Transaction};
 
 use crate::db::{Backend, Db, now_ms};
+
+/// Why a store operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// The database could not run a statement, or a column did not decode.
+    #[error("database error: {0}")]
+    Database(sqlx::Error),
+    /// A job row holds a status this version does not know (written by a newer version, or by
+    /// hand): reported as such rather than read as some other status.
+    #[error("a stored job has the unknown status {0:?}")]
+    UnknownStatus(String),
+    /// A value could not be serialised for storage.
+    #[error("cannot serialise a stored value: {0}")]
+    Serialise(#[from] serde_json::Error),
+}
+
+impl From<sqlx::Error> for StoreError {
+    fn from(e: sqlx::Error) -> Self {
+        // The status decoder's own error comes back wrapped by the driver; unwrap it so callers
+        // can tell a bad row from a failing database.
+        if let sqlx::Error::ColumnDecode { source, .. } = &e
+            && let Some(UnknownStatus(name)) = source.downcast_ref::<UnknownStatus>()
+        {
+            return StoreError::UnknownStatus(name.clone());
+        }
+        StoreError::Database(e)
+    }
+}
+
+/// The decode error of a status column whose text names no [`api::JobStatus`].
+#[derive(Debug, thiserror::Error)]
+#[error("unknown job status {0:?}")]
+pub struct UnknownStatus(pub String);
+
+/// A job status as stored: its stable name in a TEXT column. Decoding an unknown name is an
+/// error ([`UnknownStatus`]), never a default.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StoredStatus(pub api::JobStatus);
+
+impl sqlx::Type<Any> for StoredStatus {
+    fn type_info() -> AnyTypeInfo {
+        <String as sqlx::Type<Any>>::type_info()
+    }
+
+    fn compatible(ty: &AnyTypeInfo) -> bool {
+        <String as sqlx::Type<Any>>::compatible(ty)
+    }
+}
+
+impl<'r> sqlx::Decode<'r, Any> for StoredStatus {
+    fn decode(value: AnyValueRef<'r>) -> Result<Self, sqlx::error::BoxDynError> {
+        let name = <String as sqlx::Decode<'r, Any>>::decode(value)?;
+        match api::JobStatus::from_name(&name) {
+            Some(status) => Ok(StoredStatus(status)),
+            None => Err(Box::new(UnknownStatus(name))),
+        }
+    }
+}
 
 /// A tenant as the HTTP layer sees it after authentication.
 #[derive(Clone, Debug)]
@@ -26,7 +85,7 @@ pub struct Tenant {
 pub struct JobRow {
     pub id: String,
     pub tenant_id: String,
-    pub status: String,
+    pub status: api::JobStatus,
     pub params: String,
     pub mesh_key: String,
     pub mesh_file_name: Option<String>,
@@ -41,6 +100,8 @@ pub struct JobRow {
     pub lease_owner: Option<String>,
     pub lease_expires_at: Option<i64>,
     pub cancel_requested: bool,
+    /// The running attempt's latest progress (JSON of `api::Progress`); none while queued and
+    /// once the job ended.
     pub progress: Option<String>,
     pub error_code: Option<String>,
     pub error_message: Option<String>,
@@ -59,11 +120,11 @@ pub const JOB_COLUMNS: &str = "id, tenant_id, status, params, mesh_key, mesh_fil
 impl JobRow {
     /// By hand rather than `sqlx::FromRow`: `cancel_requested` is an integer column on both
     /// databases (one schema for SQLite and PostgreSQL) and a `bool` here.
-    pub fn from_row(row: &AnyRow) -> Result<JobRow, sqlx::Error> {
+    pub fn from_row(row: &AnyRow) -> Result<JobRow, StoreError> {
         Ok(JobRow {
             id: row.try_get("id")?,
             tenant_id: row.try_get("tenant_id")?,
-            status: row.try_get("status")?,
+            status: row.try_get::<StoredStatus, _>("status")?.0,
             params: row.try_get("params")?,
             mesh_key: row.try_get("mesh_key")?,
             mesh_file_name: row.try_get("mesh_file_name")?,
@@ -127,17 +188,32 @@ pub struct NewJob {
     pub attempts_max: i64,
 }
 
-/// Outcome of claiming an idempotency key before a submission is processed.
+/// An `Idempotency-Key` and the hash of the request body it came with.
+#[derive(Clone, Copy, Debug)]
+pub struct IdempotencyKey<'a> {
+    pub key: &'a str,
+    pub request_sha256: &'a str,
+}
+
+/// What an idempotency key is already bound to.
 #[derive(Clone, Debug, PartialEq)]
-pub enum IdempotencyClaim {
-    /// The key is new and now reserved for this request.
-    Reserved,
-    /// The same request was already accepted as this job.
-    Existing(String),
+pub enum KeyBinding {
+    /// The same request was accepted as this job.
+    Job(String),
     /// The key was used with a different request body.
-    Mismatch,
-    /// The first request with this key is still being processed.
-    InFlight,
+    OtherRequest,
+}
+
+/// What a submission did.
+#[derive(Clone, Debug)]
+pub enum Submitted {
+    /// The job is queued.
+    Queued(Box<JobRow>),
+    /// The idempotency key was already bound (by an earlier or a concurrent request); nothing
+    /// was inserted.
+    Bound(KeyBinding),
+    /// The tenant already has `active` queued or running jobs, its limit; nothing was inserted.
+    TenantFull { active: i64 },
 }
 
 /// The hex sha256 of an API key, as stored. A fast hash suffices because keys carry 256 random
@@ -155,11 +231,11 @@ fn random_token(bytes: usize) -> String {
 
 /// Opens a write transaction: `BEGIN IMMEDIATE` on SQLite (take the single writer lock up front
 /// so a read-then-write transaction never fails to upgrade), a plain transaction on PostgreSQL.
-pub async fn begin_write(db: &Db) -> Result<Transaction<'static, Any>, sqlx::Error> {
-    match db.backend {
-        Backend::Sqlite => db.pool.begin_with("BEGIN IMMEDIATE").await,
-        Backend::Postgres => db.pool.begin().await,
-    }
+pub async fn begin_write(db: &Db) -> Result<Transaction<'static, Any>, StoreError> {
+    Ok(match db.backend {
+        Backend::Sqlite => db.pool.begin_with("BEGIN IMMEDIATE").await?,
+        Backend::Postgres => db.pool.begin().await?,
+    })
 }
 
 fn tenant_of(row: &AnyRow) -> Result<Tenant, sqlx::Error> {
@@ -172,7 +248,7 @@ fn tenant_of(row: &AnyRow) -> Result<Tenant, sqlx::Error> {
     })
 }
 
-pub async fn tenant_count(db: &Db) -> anyhow::Result<i64> {
+pub async fn tenant_count(db: &Db) -> Result<i64, StoreError> {
     let row = sqlx::query("SELECT COUNT(*) AS n FROM tenants")
         .fetch_one(&db.pool)
         .await?;
@@ -180,7 +256,7 @@ pub async fn tenant_count(db: &Db) -> anyhow::Result<i64> {
 }
 
 /// The tenant named `name`, created when missing.
-pub async fn ensure_tenant(db: &Db, name: &str) -> anyhow::Result<Tenant> {
+pub async fn ensure_tenant(db: &Db, name: &str) -> Result<Tenant, StoreError> {
     let id = uuid::Uuid::now_v7().to_string();
     let secret = format!(
         "whsec_{}",
@@ -203,7 +279,11 @@ pub async fn ensure_tenant(db: &Db, name: &str) -> anyhow::Result<Tenant> {
 }
 
 /// Sets a tenant's webhook URL (terminal job states are posted there unless the job names its own).
-pub async fn set_tenant_webhook(db: &Db, tenant_id: &str, url: Option<&str>) -> anyhow::Result<()> {
+pub async fn set_tenant_webhook(
+    db: &Db,
+    tenant_id: &str,
+    url: Option<&str>,
+) -> Result<(), StoreError> {
     sqlx::query("UPDATE tenants SET webhook_url = $1 WHERE id = $2")
         .bind(url)
         .bind(tenant_id)
@@ -214,7 +294,7 @@ pub async fn set_tenant_webhook(db: &Db, tenant_id: &str, url: Option<&str>) -> 
 
 /// Creates a new API key for the tenant named `name` (creating the tenant if needed) and answers
 /// the key; only its hash is stored.
-pub async fn create_api_key(db: &Db, tenant_name: &str) -> anyhow::Result<String> {
+pub async fn create_api_key(db: &Db, tenant_name: &str) -> Result<String, StoreError> {
     let tenant = ensure_tenant(db, tenant_name).await?;
     let key = format!("ak_{}", random_token(32));
     sqlx::query("INSERT INTO api_keys (key_hash, tenant_id, created_at) VALUES ($1, $2, $3)")
@@ -226,53 +306,39 @@ pub async fn create_api_key(db: &Db, tenant_name: &str) -> anyhow::Result<String
     Ok(key)
 }
 
-pub async fn tenant_by_key(db: &Db, key: &str) -> anyhow::Result<Option<Tenant>> {
+pub async fn tenant_by_key(db: &Db, key: &str) -> Result<Option<Tenant>, StoreError> {
     let row = sqlx::query(
         "SELECT t.id, t.name, t.webhook_url, t.webhook_secret, t.running_max FROM api_keys k JOIN tenants t ON t.id = k.tenant_id WHERE k.key_hash = $1",
     )
     .bind(key_hash(key))
     .fetch_optional(&db.pool)
     .await?;
-    row.as_ref()
-        .map(tenant_of)
-        .transpose()
-        .context("bad tenant row")
+    Ok(row.as_ref().map(tenant_of).transpose()?)
 }
 
-/// Reserves `key` for a request whose body hashes to `request_sha256`.
-pub async fn claim_idempotency_key(
-    db: &Db,
+/// What `key` of the tenant is bound to, if it is bound to a job: that job when the request
+/// hashes alike, else [`KeyBinding::OtherRequest`].
+pub async fn key_binding<'e>(
+    conn: impl Executor<'e, Database = Any>,
     tenant_id: &str,
-    key: &str,
-    request_sha256: &str,
-) -> anyhow::Result<IdempotencyClaim> {
-    let inserted = sqlx::query(
-        "INSERT INTO idempotency_keys (tenant_id, key, request_sha256, created_at) VALUES ($1, $2, $3, $4) ON CONFLICT (tenant_id, key) DO NOTHING",
-    )
-    .bind(tenant_id)
-    .bind(key)
-    .bind(request_sha256)
-    .bind(now_ms())
-    .execute(&db.pool)
-    .await?
-    .rows_affected();
-    if inserted == 1 {
-        return Ok(IdempotencyClaim::Reserved);
-    }
+    key: IdempotencyKey<'_>,
+) -> Result<Option<KeyBinding>, StoreError> {
     let row = sqlx::query(
-        "SELECT request_sha256, job_id FROM idempotency_keys WHERE tenant_id = $1 AND key = $2",
+        "SELECT request_sha256, job_id FROM idempotency_keys WHERE tenant_id = $1 AND key = $2 AND job_id IS NOT NULL",
     )
     .bind(tenant_id)
-    .bind(key)
-    .fetch_one(&db.pool)
+    .bind(key.key)
+    .fetch_optional(conn)
     .await?;
+    let Some(row) = row else {
+        return Ok(None);
+    };
     let stored: String = row.try_get("request_sha256")?;
-    let job_id: Option<String> = row.try_get("job_id")?;
-    Ok(match (stored == request_sha256, job_id) {
-        (false, _) => IdempotencyClaim::Mismatch,
-        (true, Some(id)) => IdempotencyClaim::Existing(id),
-        (true, None) => IdempotencyClaim::InFlight,
-    })
+    Ok(Some(if stored == key.request_sha256 {
+        KeyBinding::Job(row.try_get("job_id")?)
+    } else {
+        KeyBinding::OtherRequest
+    }))
 }
 
 /// The tenant's job that `key` was bound to, if any.
@@ -280,7 +346,7 @@ pub async fn job_id_by_idempotency_key(
     db: &Db,
     tenant_id: &str,
     key: &str,
-) -> anyhow::Result<Option<String>> {
+) -> Result<Option<String>, StoreError> {
     let row = sqlx::query(
         "SELECT job_id FROM idempotency_keys WHERE tenant_id = $1 AND key = $2 AND job_id IS NOT NULL",
     )
@@ -289,18 +355,6 @@ pub async fn job_id_by_idempotency_key(
     .fetch_optional(&db.pool)
     .await?;
     Ok(row.map(|r| r.try_get("job_id")).transpose()?)
-}
-
-/// Frees a reserved key whose request was rejected, so the client can retry with a fixed body.
-pub async fn release_idempotency_key(db: &Db, tenant_id: &str, key: &str) -> anyhow::Result<()> {
-    sqlx::query(
-        "DELETE FROM idempotency_keys WHERE tenant_id = $1 AND key = $2 AND job_id IS NULL",
-    )
-    .bind(tenant_id)
-    .bind(key)
-    .execute(&db.pool)
-    .await?;
-    Ok(())
 }
 
 /// Appends an event inside `tx` without fencing (callers fence by the status update they just
@@ -312,7 +366,7 @@ pub async fn append_event_in(
     attempt: i64,
     kind: &str,
     data: &str,
-) -> Result<i64, sqlx::Error> {
+) -> Result<i64, StoreError> {
     let row =
         sqlx::query("UPDATE jobs SET event_seq = event_seq + 1 WHERE id = $1 RETURNING event_seq")
             .bind(job_id)
@@ -332,13 +386,30 @@ pub async fn append_event_in(
     Ok(seq)
 }
 
+/// Appends the `status` event that says the job is now `status` (with its error) inside `tx`.
+pub async fn append_status_event_in(
+    tx: &mut Transaction<'static, Any>,
+    backend: Backend,
+    job_id: &str,
+    attempt: i64,
+    status: api::JobStatus,
+    error: Option<api::JobError>,
+) -> Result<i64, StoreError> {
+    let data = serde_json::to_string(&api::StatusEvent {
+        status,
+        attempt: attempt.clamp(0, u32::MAX as i64) as u32,
+        error,
+    })?;
+    append_event_in(tx, backend, job_id, attempt, "status", &data).await
+}
+
 /// On PostgreSQL, a NOTIFY (delivered at commit) that tells other processes the job's log grew.
 /// It is only a hint: readers always read the table after their last seen id.
 pub async fn notify_in(
     tx: &mut Transaction<'static, Any>,
     backend: Backend,
     job_id: &str,
-) -> Result<(), sqlx::Error> {
+) -> Result<(), StoreError> {
     if backend == Backend::Postgres {
         sqlx::query("SELECT 1 AS n FROM pg_notify('auxetic_events', $1)")
             .bind(job_id)
@@ -348,14 +419,56 @@ pub async fn notify_in(
     Ok(())
 }
 
-/// Inserts a queued job (and binds the idempotency key to it) in one transaction.
-pub async fn insert_job(
+/// Queues a job, binding its idempotency key to it, in one transaction that first takes the
+/// tenant's lock and then checks the key and the tenant's limit of `active_jobs_max` queued or
+/// running jobs. Nothing is written before the request has passed every check, so a request
+/// that dies on the way (a client that hangs up, a killed process) leaves no trace, and a retry
+/// with the same key starts afresh.
+pub async fn submit_job(
     db: &Db,
     job: &NewJob,
-    idempotency_key: Option<&str>,
-) -> anyhow::Result<JobRow> {
+    idempotency_key: Option<IdempotencyKey<'_>>,
+    active_jobs_max: i64,
+) -> Result<Submitted, StoreError> {
     let now = now_ms();
     let mut tx = begin_write(db).await?;
+    // SQLite's BEGIN IMMEDIATE already holds the one writer lock; on PostgreSQL the tenant's
+    // row lock makes the tenant's submissions take turns between the count and the insert.
+    if db.backend == Backend::Postgres {
+        sqlx::query("SELECT id FROM tenants WHERE id = $1 FOR UPDATE")
+            .bind(&job.tenant_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+    }
+    if let Some(key) = idempotency_key {
+        // A key row without a job is a claim left by an older version of the service, which
+        // claimed keys before the input check: no job was made, so it is taken over.
+        let bound = sqlx::query(
+            "INSERT INTO idempotency_keys (tenant_id, key, request_sha256, job_id, created_at) VALUES ($1, $2, $3, $4, $5) \
+             ON CONFLICT (tenant_id, key) DO UPDATE SET request_sha256 = excluded.request_sha256, job_id = excluded.job_id, \
+             created_at = excluded.created_at WHERE idempotency_keys.job_id IS NULL",
+        )
+        .bind(&job.tenant_id)
+        .bind(key.key)
+        .bind(key.request_sha256)
+        .bind(&job.id)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if bound == 0 {
+            let binding = key_binding(&mut *tx, &job.tenant_id, key).await?;
+            tx.rollback().await?;
+            return Ok(Submitted::Bound(
+                binding.unwrap_or(KeyBinding::OtherRequest),
+            ));
+        }
+    }
+    let active = active_job_count(&mut *tx, &job.tenant_id).await?;
+    if active >= active_jobs_max {
+        tx.rollback().await?;
+        return Ok(Submitted::TenantFull { active });
+    }
     sqlx::query(
         "INSERT INTO jobs (id, tenant_id, status, params, mesh_key, mesh_file_name, mesh_size, mesh_sha256, mesh_vertices, mesh_faces, \
          webhook_url, attempt, attempts_max, run_after, created_at, updated_at) \
@@ -375,76 +488,108 @@ pub async fn insert_job(
     .bind(now)
     .execute(&mut *tx)
     .await?;
-    let data = serde_json::to_string(&api::StatusEvent {
-        status: api::JobStatus::Queued,
-        attempt: 0,
-        error: None,
-    })?;
-    append_event_in(&mut tx, db.backend, &job.id, 0, "status", &data).await?;
-    if let Some(key) = idempotency_key {
-        sqlx::query("UPDATE idempotency_keys SET job_id = $1 WHERE tenant_id = $2 AND key = $3")
-            .bind(&job.id)
-            .bind(&job.tenant_id)
-            .bind(key)
-            .execute(&mut *tx)
-            .await?;
-    }
+    append_status_event_in(
+        &mut tx,
+        db.backend,
+        &job.id,
+        0,
+        api::JobStatus::Queued,
+        None,
+    )
+    .await?;
     if db.backend == Backend::Postgres {
         sqlx::query("SELECT 1 AS n FROM pg_notify('auxetic_jobs', $1)")
             .bind(&job.id)
             .execute(&mut *tx)
             .await?;
     }
-    tx.commit().await?;
-    job_by_id(db, &job.tenant_id, &job.id)
+    let row = job_in(&mut *tx, &job.tenant_id, &job.id)
         .await?
-        .context("inserted job vanished")
+        .ok_or(StoreError::Database(sqlx::Error::RowNotFound))?;
+    tx.commit().await?;
+    Ok(Submitted::Queued(Box::new(row)))
 }
 
-pub async fn job_by_id(db: &Db, tenant_id: &str, id: &str) -> anyhow::Result<Option<JobRow>> {
+/// The tenant's job `id`, read through `conn` (the pool, or a transaction's connection).
+pub async fn job_in<'e>(
+    conn: impl Executor<'e, Database = Any>,
+    tenant_id: &str,
+    id: &str,
+) -> Result<Option<JobRow>, StoreError> {
     let sql = format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = $1 AND tenant_id = $2");
     let row = sqlx::query(sqlx::AssertSqlSafe(sql))
         .bind(id)
         .bind(tenant_id)
-        .fetch_optional(&db.pool)
+        .fetch_optional(conn)
         .await?;
-    Ok(row.as_ref().map(JobRow::from_row).transpose()?)
+    row.as_ref().map(JobRow::from_row).transpose()
 }
 
-/// A page of the tenant's jobs, newest first, strictly after the cursor `(created_at, id)`.
+pub async fn job_by_id(db: &Db, tenant_id: &str, id: &str) -> Result<Option<JobRow>, StoreError> {
+    job_in(&db.pool, tenant_id, id).await
+}
+
+/// A page of the tenant's jobs with their artifact rows, newest first, strictly after the cursor
+/// `(created_at, id)`: one query (the page joined with its artifacts) whatever the page size.
 pub async fn list_jobs(
     db: &Db,
     tenant_id: &str,
-    status: Option<&str>,
+    status: Option<api::JobStatus>,
     after: Option<(i64, String)>,
     limit: i64,
-) -> anyhow::Result<Vec<JobRow>> {
+) -> Result<Vec<(JobRow, Vec<ArtifactRow>)>, StoreError> {
     let (cursor_ms, cursor_id) = after.unwrap_or((i64::MAX, String::new()));
     let has_cursor = cursor_ms != i64::MAX;
     let sql = format!(
-        "SELECT {JOB_COLUMNS} FROM jobs WHERE tenant_id = $1 AND ($2 = '' OR status = $2) \
-         AND ($3 = 0 OR created_at < $4 OR (created_at = $4 AND id < $5)) ORDER BY created_at DESC, id DESC LIMIT $6"
+        "SELECT j.*, a.name AS artifact_name, a.attempt AS artifact_attempt, a.media_type AS artifact_media_type, \
+         a.size_bytes AS artifact_size_bytes, a.sha256 AS artifact_sha256, a.storage_key AS artifact_storage_key \
+         FROM (SELECT {JOB_COLUMNS} FROM jobs WHERE tenant_id = $1 AND ($2 = '' OR status = $2) \
+         AND ($3 = 0 OR created_at < $4 OR (created_at = $4 AND id < $5)) ORDER BY created_at DESC, id DESC LIMIT $6) j \
+         LEFT JOIN artifacts a ON a.job_id = j.id ORDER BY j.created_at DESC, j.id DESC, a.name"
     );
     let rows = sqlx::query(sqlx::AssertSqlSafe(sql))
         .bind(tenant_id)
-        .bind(status.unwrap_or(""))
+        .bind(status.map_or("", api::JobStatus::name))
         .bind(has_cursor as i64)
         .bind(cursor_ms)
         .bind(cursor_id)
         .bind(limit)
         .fetch_all(&db.pool)
         .await?;
-    Ok(rows
-        .iter()
-        .map(JobRow::from_row)
-        .collect::<Result<_, _>>()?)
+    let mut page: Vec<(JobRow, Vec<ArtifactRow>)> = Vec::new();
+    for row in &rows {
+        let id: String = row.try_get("id")?;
+        if page.last().is_none_or(|(job, _)| job.id != id) {
+            page.push((JobRow::from_row(row)?, Vec::new()));
+        }
+        let name: Option<String> = row.try_get("artifact_name")?;
+        if let (Some(name), Some((_, artifacts))) = (name, page.last_mut()) {
+            artifacts.push(ArtifactRow {
+                name,
+                attempt: row.try_get("artifact_attempt")?,
+                media_type: row.try_get("artifact_media_type")?,
+                size_bytes: row.try_get("artifact_size_bytes")?,
+                sha256: row.try_get("artifact_sha256")?,
+                storage_key: row.try_get("artifact_storage_key")?,
+            });
+        }
+    }
+    Ok(page)
 }
 
-pub async fn artifacts_of(db: &Db, job_id: &str) -> anyhow::Result<Vec<ArtifactRow>> {
+/// The job's published artifact rows, read through `conn`, by name.
+pub async fn artifacts_in<'e>(
+    conn: impl Executor<'e, Database = Any>,
+    job_id: &str,
+) -> Result<Vec<ArtifactRow>, StoreError> {
     Ok(sqlx::query_as("SELECT name, attempt, media_type, size_bytes, sha256, storage_key FROM artifacts WHERE job_id = $1 ORDER BY name")
         .bind(job_id)
-        .fetch_all(&db.pool)
+        .fetch_all(conn)
         .await?)
+}
+
+pub async fn artifacts_of(db: &Db, job_id: &str) -> Result<Vec<ArtifactRow>, StoreError> {
+    artifacts_in(&db.pool, job_id).await
 }
 
 /// The events of a job after `after_seq`, oldest first.
@@ -453,7 +598,7 @@ pub async fn events_after(
     job_id: &str,
     after_seq: i64,
     limit: i64,
-) -> anyhow::Result<Vec<EventRow>> {
+) -> Result<Vec<EventRow>, StoreError> {
     Ok(sqlx::query_as("SELECT seq, attempt, kind, data FROM job_events WHERE job_id = $1 AND seq > $2 ORDER BY seq LIMIT $3")
         .bind(job_id)
         .bind(after_seq)
@@ -462,52 +607,52 @@ pub async fn events_after(
         .await?)
 }
 
-/// How many of the tenant's jobs are running now (for the per-tenant limit).
-pub async fn active_job_count(db: &Db, tenant_id: &str) -> anyhow::Result<i64> {
+/// How many of the tenant's jobs are queued or running (for the per-tenant limit).
+pub async fn active_job_count<'e>(
+    conn: impl Executor<'e, Database = Any>,
+    tenant_id: &str,
+) -> Result<i64, StoreError> {
     let row = sqlx::query(
         "SELECT COUNT(*) AS n FROM jobs WHERE tenant_id = $1 AND status IN ('queued', 'running')",
     )
     .bind(tenant_id)
-    .fetch_one(&db.pool)
+    .fetch_one(conn)
     .await?;
     Ok(row.try_get("n")?)
 }
 
 /// Jobs per status over all tenants (for `/metrics`).
-pub async fn job_counts(db: &Db) -> anyhow::Result<Vec<(String, i64)>> {
+pub async fn job_counts(db: &Db) -> Result<Vec<(api::JobStatus, i64)>, StoreError> {
     let rows =
         sqlx::query("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status ORDER BY status")
             .fetch_all(&db.pool)
             .await?;
     rows.iter()
-        .map(|r| Ok((r.try_get("status")?, r.try_get("n")?)))
+        .map(|r| Ok((r.try_get::<StoredStatus, _>("status")?.0, r.try_get("n")?)))
         .collect()
 }
 
 /// Removes a terminal or queued job with its events and artifact rows; answers the storage keys
 /// to delete (mesh and artifacts), or `None` when the job is running (it must be cancelled first).
-pub async fn delete_job(db: &Db, tenant_id: &str, id: &str) -> anyhow::Result<Option<Vec<String>>> {
+pub async fn delete_job(
+    db: &Db,
+    tenant_id: &str,
+    id: &str,
+) -> Result<Option<Vec<String>>, StoreError> {
     let mut tx = begin_write(db).await?;
-    let row = sqlx::query("SELECT status, mesh_key FROM jobs WHERE id = $1 AND tenant_id = $2")
-        .bind(id)
-        .bind(tenant_id)
-        .fetch_optional(&mut *tx)
-        .await?;
-    let Some(row) = row else {
+    let Some(job) = job_in(&mut *tx, tenant_id, id).await? else {
         return Ok(Some(Vec::new()));
     };
-    let status: String = row.try_get("status")?;
-    if status == "running" {
+    if job.status == api::JobStatus::Running {
         return Ok(None);
     }
-    let mut keys = vec![row.try_get::<String, _>("mesh_key")?];
-    let artifact_rows = sqlx::query("SELECT storage_key FROM artifacts WHERE job_id = $1")
-        .bind(id)
-        .fetch_all(&mut *tx)
-        .await?;
-    for r in &artifact_rows {
-        keys.push(r.try_get("storage_key")?);
-    }
+    let mut keys = vec![job.mesh_key];
+    keys.extend(
+        artifacts_in(&mut *tx, id)
+            .await?
+            .into_iter()
+            .map(|a| a.storage_key),
+    );
     sqlx::query("DELETE FROM artifacts WHERE job_id = $1")
         .bind(id)
         .execute(&mut *tx)

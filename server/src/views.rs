@@ -5,7 +5,7 @@ use crate::store::{ArtifactRow, JobRow};
 
 /// The wire job of a row and its published artifacts.
 pub fn job_view(row: &JobRow, artifacts: &[ArtifactRow]) -> api::Job {
-    let status = api::JobStatus::from_name(&row.status).unwrap_or(api::JobStatus::Failed);
+    let status = row.status;
     let error = row.error_code.as_ref().map(|code| api::JobError {
         code: code.clone(),
         message: row.error_message.clone().unwrap_or_default(),

@@ -6,17 +6,27 @@
 
 use std::time::Duration;
 
-use anyhow::Context;
 use base64::Engine;
 use hmac::{Hmac, KeyInit, Mac};
 use sha2::Sha256;
 use sqlx::{Any, Row, Transaction};
 
 use crate::db::{Db, now_ms};
-use crate::store::{ArtifactRow, JOB_COLUMNS, JobRow};
+use crate::store::{self, StoreError};
 
 /// Deliveries are attempted this many times before the row is left as undeliverable.
 pub const DELIVERY_ATTEMPTS_MAX: i64 = 12;
+
+/// Why one delivery did not reach its receiver.
+#[derive(Debug, thiserror::Error)]
+pub enum DeliveryError {
+    #[error("the tenant's webhook secret is not a base64 `whsec_` secret")]
+    Secret,
+    #[error("cannot reach the receiver: {0}")]
+    Request(#[from] reqwest::Error),
+    #[error("the receiver answered {0}")]
+    Status(reqwest::StatusCode),
+}
 
 /// Writes the outbox row for a job that just reached a terminal state, when the job or its
 /// tenant names a webhook URL. Runs inside the terminal transaction so the notification exists
@@ -25,17 +35,10 @@ pub async fn enqueue_in(
     tx: &mut Transaction<'static, Any>,
     tenant_id: &str,
     job_id: &str,
-) -> anyhow::Result<()> {
-    let sql = format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = $1 AND tenant_id = $2");
-    let Some(row) = sqlx::query(sqlx::AssertSqlSafe(sql))
-        .bind(job_id)
-        .bind(tenant_id)
-        .fetch_optional(&mut **tx)
-        .await?
-    else {
+) -> Result<(), StoreError> {
+    let Some(job) = store::job_in(&mut **tx, tenant_id, job_id).await? else {
         return Ok(());
     };
-    let job = JobRow::from_row(&row)?;
     let tenant_url: Option<String> = sqlx::query("SELECT webhook_url FROM tenants WHERE id = $1")
         .bind(tenant_id)
         .fetch_one(&mut **tx)
@@ -44,23 +47,7 @@ pub async fn enqueue_in(
     let Some(url) = job.webhook_url.clone().or(tenant_url) else {
         return Ok(());
     };
-    let artifact_rows = sqlx::query("SELECT name, attempt, media_type, size_bytes, sha256, storage_key FROM artifacts WHERE job_id = $1 ORDER BY name")
-        .bind(job_id)
-        .fetch_all(&mut **tx)
-        .await?;
-    let artifacts = artifact_rows
-        .iter()
-        .map(|r| {
-            Ok(ArtifactRow {
-                name: r.try_get("name")?,
-                attempt: r.try_get("attempt")?,
-                media_type: r.try_get("media_type")?,
-                size_bytes: r.try_get("size_bytes")?,
-                sha256: r.try_get("sha256")?,
-                storage_key: r.try_get("storage_key")?,
-            })
-        })
-        .collect::<Result<Vec<_>, sqlx::Error>>()?;
+    let artifacts = store::artifacts_in(&mut **tx, job_id).await?;
     let view = crate::views::job_view(&job, &artifacts);
     let now = now_ms();
     let body = serde_json::json!({
@@ -82,11 +69,17 @@ pub async fn enqueue_in(
 
 /// The `webhook-signature` value for a message: `v1,` and the base64 HMAC-SHA256 of
 /// `id.timestamp.body` keyed by the base64-decoded part of the `whsec_` secret.
-pub fn signature(secret: &str, id: &str, timestamp_s: i64, body: &str) -> anyhow::Result<String> {
+pub fn signature(
+    secret: &str,
+    id: &str,
+    timestamp_s: i64,
+    body: &str,
+) -> Result<String, DeliveryError> {
     let key = base64::engine::general_purpose::STANDARD
         .decode(secret.strip_prefix("whsec_").unwrap_or(secret))
-        .context("webhook secret is not base64")?;
-    let mut mac = <Hmac<Sha256> as KeyInit>::new_from_slice(&key).context("bad webhook key")?;
+        .map_err(|_| DeliveryError::Secret)?;
+    let mut mac =
+        <Hmac<Sha256> as KeyInit>::new_from_slice(&key).map_err(|_| DeliveryError::Secret)?;
     mac.update(format!("{id}.{timestamp_s}.{body}").as_bytes());
     Ok(format!(
         "v1,{}",
@@ -116,7 +109,7 @@ pub async fn run_delivery_loop(
 }
 
 /// One pass over the due outbox rows; answers how many were delivered.
-pub async fn deliver_due(db: &Db, http: &reqwest::Client) -> anyhow::Result<usize> {
+pub async fn deliver_due(db: &Db, http: &reqwest::Client) -> Result<usize, StoreError> {
     let now = now_ms();
     let rows = sqlx::query(
         "SELECT o.id, o.url, o.body, o.attempts, o.next_attempt_at, t.webhook_secret FROM webhook_outbox o JOIN tenants t ON t.id = o.tenant_id \
@@ -146,7 +139,7 @@ pub async fn deliver_due(db: &Db, http: &reqwest::Client) -> anyhow::Result<usiz
             continue;
         }
         let timestamp_s = now / 1000;
-        let result = async {
+        let result: Result<(), DeliveryError> = async {
             let response = http
                 .post(&url)
                 .header("content-type", "application/json")
@@ -159,11 +152,9 @@ pub async fn deliver_due(db: &Db, http: &reqwest::Client) -> anyhow::Result<usiz
                 .body(body.clone())
                 .send()
                 .await?;
-            anyhow::ensure!(
-                response.status().is_success(),
-                "receiver answered {}",
-                response.status()
-            );
+            if !response.status().is_success() {
+                return Err(DeliveryError::Status(response.status()));
+            }
             Ok(())
         }
         .await;
@@ -177,7 +168,7 @@ pub async fn deliver_due(db: &Db, http: &reqwest::Client) -> anyhow::Result<usiz
                 delivered += 1;
             }
             Err(e) => {
-                let delay = crate::queue::backoff_ms(attempts + 1, 5_000);
+                let delay = crate::retry::backoff_ms(attempts + 1, 5_000);
                 tracing::info!(webhook_id = %id, error = format!("{e:#}"), retry_in_ms = delay, "webhook delivery failed");
                 sqlx::query("UPDATE webhook_outbox SET attempts = attempts + 1, next_attempt_at = $1, last_error = $2 WHERE id = $3")
                     .bind(now_ms() + delay)

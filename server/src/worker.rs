@@ -353,7 +353,7 @@ fn failure_report(e: &solver::pipeline::DesignError) -> Option<String> {
 }
 
 fn retry_delay(ctx: &WorkerContext, lease: &queue::Lease) -> i64 {
-    queue::backoff_ms(lease.attempt, ctx.config.retry_base_ms)
+    crate::retry::backoff_ms(lease.attempt, ctx.config.retry_base_ms)
 }
 
 /// The stored mesh and the solver parameters of a job; an `Err` is the outcome to finish with.
@@ -380,7 +380,7 @@ async fn prepared_input(
         .map_err(|e| Outcome::Retry {
             code: "storage_error".into(),
             message: format!("{e:#}"),
-            delay_ms: queue::backoff_ms(job.attempt, ctx.config.retry_base_ms),
+            delay_ms: crate::retry::backoff_ms(job.attempt, ctx.config.retry_base_ms),
         })?;
     Ok((mesh, params))
 }

@@ -86,6 +86,10 @@ async fn submit_stream_and_download_every_artifact() {
 
     let fetched = client.job(job.id).await.unwrap();
     assert_eq!(fetched, done);
+    assert_eq!(
+        done.progress, None,
+        "a finished job shows no stale progress"
+    );
     let names: BTreeSet<&str> = done.artifacts.iter().map(|a| a.name.as_str()).collect();
     assert_eq!(
         names.len(),
@@ -124,8 +128,9 @@ async fn submit_stream_and_download_every_artifact() {
         .await
         .unwrap();
     assert_eq!(
-        page.jobs.iter().map(|j| j.id).collect::<Vec<_>>(),
-        vec![job.id]
+        page.jobs,
+        vec![done.clone()],
+        "the list shows the job as it is"
     );
 
     client.delete(job.id).await.unwrap();

@@ -23,7 +23,7 @@ impl FromRequestParts<AppState> for Auth {
         match store::tenant_by_key(&state.db, key).await {
             Ok(Some(tenant)) => Ok(Auth(tenant)),
             Ok(None) => Err(unauthorized("unknown API key")),
-            Err(e) => Err(ApiError::Internal(e).into_response()),
+            Err(e) => Err(ApiError::from(e).into_response()),
         }
     }
 }

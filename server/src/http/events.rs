@@ -117,7 +117,7 @@ fn event_stream(
             if got_events {
                 continue;
             }
-            if api::JobStatus::from_name(&job.status).is_some_and(|s| s.is_terminal()) {
+            if job.status.is_terminal() {
                 let artifacts = store::artifacts_of(&state.db, &job_id).await.unwrap_or_default();
                 let body = serde_json::to_string(&job_view(&job, &artifacts)).unwrap_or_default();
                 yield Ok(Event::default().event("done").data(body));

@@ -19,7 +19,7 @@ use crate::error::ApiError;
 use crate::hub::Wake;
 use crate::queue::{self, CancelResult};
 use crate::storage;
-use crate::store::{self, IdempotencyClaim, JobRow, NewJob, Tenant};
+use crate::store::{self, IdempotencyKey, JobRow, KeyBinding, NewJob, Submitted, Tenant};
 use crate::views::job_view;
 
 /// The job endpoints.
@@ -68,14 +68,13 @@ pub async fn job_response(
 /// the job is queued.
 #[utoipa::path(
     post, path = "/v1/jobs", tag = "jobs",
-    params(("Idempotency-Key" = Option<String>, Header, description = "Same key and body answer the same job; same key with another body: 422; while the first is in flight: 409.")),
+    params(("Idempotency-Key" = Option<String>, Header, description = "Same key and body answer the same job (also when the requests overlap); same key with another body: 422. A request that did not finish (the client hung up, the server stopped) leaves the key free.")),
     request_body(content = super::multipart::JobSubmission, content_type = "multipart/form-data", description = "`mesh` file part, optional `params` JSON part, optional `webhook_url` text part."),
     responses(
         (status = 202, description = "Queued (or the existing job for a repeated idempotency key)", body = api::Job,
             headers(("Location" = String, description = "The job's URL"))),
         (status = 400, response = BadRequest),
         (status = 401, response = Unauthorized),
-        (status = 409, response = Conflict),
         (status = 413, response = PayloadTooLarge),
         (status = 415, response = UnsupportedMediaType),
         (status = 422, response = Unprocessable),
@@ -117,37 +116,36 @@ async fn submission_response(
 ) -> Result<Response, ApiError> {
     let idempotency_key = idempotency_key_of(headers)?;
     let checked = checked_submission(state, read_submission(multipart, &state.limits).await?)?;
-    let Some(key) = idempotency_key else {
-        return queued_job_response(state, tenant, checked, None).await;
-    };
     let request_sha256 = request_sha256_of(&checked);
-    match store::claim_idempotency_key(&state.db, &tenant.id, &key, &request_sha256).await? {
-        IdempotencyClaim::Reserved => {}
-        IdempotencyClaim::Existing(job_id) => {
-            return replayed_job_response(state, tenant, &job_id).await;
-        }
-        IdempotencyClaim::Mismatch => {
-            return Err(ApiError::field(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "idempotency_key_reused",
-                "Idempotency-Key",
-                "this Idempotency-Key was used with a different request body",
-            ));
-        }
-        IdempotencyClaim::InFlight => {
-            return Err(ApiError::new(
-                StatusCode::CONFLICT,
-                "idempotency_key_in_flight",
-                "a request with this Idempotency-Key is still being processed; retry shortly",
-            )
-            .with_retry_after(1));
-        }
+    let key = idempotency_key.as_deref().map(|key| IdempotencyKey {
+        key,
+        request_sha256: &request_sha256,
+    });
+    // A repeated request is answered at once: its input passed the check the first time.
+    if let Some(key) = key
+        && let Some(binding) = store::key_binding(&state.db.pool, &tenant.id, key).await?
+    {
+        return bound_key_response(state, tenant, binding).await;
     }
-    let result = queued_job_response(state, tenant, checked, Some(&key)).await;
-    if result.is_err() {
-        store::release_idempotency_key(&state.db, &tenant.id, &key).await?;
+    queued_job_response(state, tenant, checked, key).await
+}
+
+/// The answer for an idempotency key that is already bound: the job it names, or 422 when it
+/// was used with another request.
+async fn bound_key_response(
+    state: &AppState,
+    tenant: &Tenant,
+    binding: KeyBinding,
+) -> Result<Response, ApiError> {
+    match binding {
+        KeyBinding::Job(job_id) => replayed_job_response(state, tenant, &job_id).await,
+        KeyBinding::OtherRequest => Err(ApiError::field(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "idempotency_key_reused",
+            "Idempotency-Key",
+            "this Idempotency-Key was used with a different request body",
+        )),
     }
-    result
 }
 
 /// The `Idempotency-Key` header: an empty key is the same as no key; any other value of up to
@@ -279,15 +277,24 @@ async fn replayed_job_response(
     Ok(r)
 }
 
-/// 202 with the newly queued job, after the tenant's limit and the solver's input check.
+/// 202 with the newly queued job, after the tenant's limit and the solver's input check. The
+/// job and its idempotency key are written together, in one transaction after the check.
 async fn queued_job_response(
     state: &AppState,
     tenant: &Tenant,
     checked: CheckedSubmission,
-    idempotency_key: Option<&str>,
+    idempotency_key: Option<IdempotencyKey<'_>>,
 ) -> Result<Response, ApiError> {
-    check_active_job_limit(state, tenant).await?;
-    let summary = input_summary(&checked).await?;
+    let active_max = tenant
+        .running_max
+        .unwrap_or(state.limits.tenant_active_jobs_max);
+    // Refuse early, before the costly check, when the tenant is full already; the insert counts
+    // again under the tenant's lock, which is what makes the limit hold.
+    let active = store::active_job_count(&state.db.pool, &tenant.id).await?;
+    if active >= active_max {
+        return Err(too_many_active_jobs(active, active_max));
+    }
+    let summary = input_summary(state, &checked).await?;
     let job_id = uuid::Uuid::now_v7().to_string();
     let CheckedSubmission {
         submission,
@@ -304,7 +311,7 @@ async fn queued_job_response(
         id: job_id.clone(),
         tenant_id: tenant.id.clone(),
         params: params_json,
-        mesh_key,
+        mesh_key: mesh_key.clone(),
         mesh_file_name: submission.file_name,
         mesh_size: submission.mesh.len() as i64,
         mesh_sha256,
@@ -313,7 +320,18 @@ async fn queued_job_response(
         webhook_url: submission.webhook_url,
         attempts_max: state.limits.attempts_max,
     };
-    let row = store::insert_job(&state.db, &new, idempotency_key).await?;
+    let submitted = store::submit_job(&state.db, &new, idempotency_key, active_max).await;
+    if !matches!(submitted, Ok(Submitted::Queued(_))) {
+        // No job names the stored mesh.
+        if let Err(e) = state.storage.delete(&mesh_key).await {
+            tracing::warn!(error = format!("{e:#}"), key = %mesh_key, "deleting an unused mesh failed");
+        }
+    }
+    let row = match submitted? {
+        Submitted::Queued(row) => *row,
+        Submitted::Bound(binding) => return bound_key_response(state, tenant, binding).await,
+        Submitted::TenantFull { active } => return Err(too_many_active_jobs(active, active_max)),
+    };
     state
         .metrics
         .jobs_submitted
@@ -327,28 +345,29 @@ async fn queued_job_response(
     Ok(r)
 }
 
-/// 429 when the tenant already has its limit of queued and running jobs.
-async fn check_active_job_limit(state: &AppState, tenant: &Tenant) -> Result<(), ApiError> {
-    let active_max = tenant
-        .running_max
-        .unwrap_or(state.limits.tenant_active_jobs_max);
-    let active = store::active_job_count(&state.db, &tenant.id).await?;
-    if active >= active_max {
-        return Err(ApiError::new(
-            StatusCode::TOO_MANY_REQUESTS,
-            "too_many_active_jobs",
-            format!("the tenant has {active} queued or running jobs; the limit is {active_max}"),
-        )
-        .with_retry_after(5));
-    }
-    Ok(())
+/// 429: the tenant has `active` queued or running jobs, its limit `active_max`.
+fn too_many_active_jobs(active: i64, active_max: i64) -> ApiError {
+    ApiError::new(
+        StatusCode::TOO_MANY_REQUESTS,
+        "too_many_active_jobs",
+        format!("the tenant has {active} queued or running jobs; the limit is {active_max}"),
+    )
+    .with_retry_after(5)
 }
 
 /// The solver's summary of the mesh (on a blocking thread), or the 422 that says why it cannot
 /// become a job.
 async fn input_summary(
+    state: &AppState,
     checked: &CheckedSubmission,
 ) -> Result<solver::pipeline::InputSummary, ApiError> {
+    tracing::info!(
+        mesh_bytes = checked.submission.mesh.len(),
+        "checking the submitted mesh"
+    );
+    if state.test_check_delay_ms > 0 {
+        tokio::time::sleep(std::time::Duration::from_millis(state.test_check_delay_ms)).await;
+    }
     let mesh = checked.submission.mesh.clone();
     let file_name = checked.submission.file_name.clone();
     let params = checked.params.clone();
@@ -498,7 +517,7 @@ async fn list_jobs(
             store::list_jobs(
                 &state.db,
                 &tenant.id,
-                request.status.map(|s| s.name()),
+                request.status,
                 request.cursor,
                 request.page_size + 1,
             )
@@ -507,37 +526,39 @@ async fn list_jobs(
     };
     let next_page_token = if rows.len() as i64 > request.page_size {
         rows.truncate(request.page_size as usize);
-        rows.last().map(page_token_of)
+        rows.last().map(|(row, _)| page_token_of(row))
     } else {
         None
     };
-    let mut jobs = Vec::with_capacity(rows.len());
-    for row in &rows {
-        let artifacts = store::artifacts_of(&state.db, &row.id).await?;
-        jobs.push(job_view(row, &artifacts));
-    }
     Ok(Json(api::JobPage {
-        jobs,
+        jobs: rows
+            .iter()
+            .map(|(row, artifacts)| job_view(row, artifacts))
+            .collect(),
         next_page_token,
     })
     .into_response())
 }
 
-/// The tenant's job bound to `key`, if it has `status` (when given): none or one row.
+/// The tenant's job bound to `key` with its artifacts, if it has `status` (when given): none or
+/// one row.
 async fn job_by_idempotency_key(
     state: &AppState,
     tenant: &Tenant,
     key: &str,
     status: Option<api::JobStatus>,
-) -> Result<Vec<JobRow>, ApiError> {
+) -> Result<Vec<(JobRow, Vec<store::ArtifactRow>)>, ApiError> {
     let Some(id) = store::job_id_by_idempotency_key(&state.db, &tenant.id, key).await? else {
         return Ok(Vec::new());
     };
-    let row = store::job_by_id(&state.db, &tenant.id, &id).await?;
-    Ok(row
-        .filter(|row| status.is_none_or(|s| row.status == s.name()))
-        .into_iter()
-        .collect())
+    let Some(row) = store::job_by_id(&state.db, &tenant.id, &id)
+        .await?
+        .filter(|row| status.is_none_or(|s| row.status == s))
+    else {
+        return Ok(Vec::new());
+    };
+    let artifacts = store::artifacts_of(&state.db, &id).await?;
+    Ok(vec![(row, artifacts)])
 }
 
 /// Cancel a job: a queued job is cancelled at once, a running one stops at its worker's next heartbeat.
@@ -566,13 +587,13 @@ async fn cancel_job(
         CancelResult::Cancelled | CancelResult::Requested => {
             job_response(&state, &row, StatusCode::ACCEPTED).await
         }
-        CancelResult::AlreadyTerminal if row.status == "cancelled" => {
+        CancelResult::AlreadyTerminal if row.status == api::JobStatus::Cancelled => {
             job_response(&state, &row, StatusCode::OK).await
         }
         CancelResult::AlreadyTerminal => Err(ApiError::new(
             StatusCode::CONFLICT,
             "job_finished",
-            format!("the job already {}", row.status),
+            format!("the job already {}", row.status.name()),
         )),
     }
 }

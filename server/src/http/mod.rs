@@ -56,6 +56,9 @@ pub struct AppState {
     pub limits: Limits,
     /// Becomes true when the process shuts down; open event streams end then.
     pub shutdown: tokio::sync::watch::Receiver<bool>,
+    /// Test only: the input check of a submission waits this long first, so that tests can hang
+    /// up or kill the process while a submission is being checked.
+    pub test_check_delay_ms: u64,
 }
 
 /// The router with every resource's routes, the limits and the error conversion.

@@ -173,6 +173,78 @@ async fn killed_worker_postgres() {
     }
 }
 
+/// An API process killed while it checks a submission leaves no job and no claim behind: a
+/// retry with the same idempotency key, to the restarted service, makes exactly one job.
+async fn api_killed_mid_check_leaves_the_key_free(database_url: Option<&str>) {
+    let dir = tempfile::tempdir().unwrap();
+    let mut args = vec![
+        "serve",
+        "--listen",
+        "127.0.0.1:0",
+        "--workers",
+        "0",
+        "--data-dir",
+        dir.path().to_str().unwrap(),
+    ];
+    if let Some(url) = database_url {
+        args.extend(["--database-url", url]);
+    }
+    let mut slow_env = fast_env();
+    slow_env.push(("AUXETIC_TEST_CHECK_DELAY_MS", "60000".into()));
+    let mut first = Process::start(&args, &slow_env);
+    let url = first.base_url();
+    let key = first.initial_key();
+    let options = SubmitOptions {
+        idempotency_key: Some("order-9".into()),
+        webhook_url: None,
+    };
+    let submit = |client: api::Client, options: SubmitOptions| async move {
+        client
+            .submit(dome_obj(), "dome.obj", Some(&small_params()), &options)
+            .await
+    };
+    let client = api::Client::new(url, Some(key.clone()));
+    let pending = tokio::spawn(submit(client, options.clone()));
+    eventually("the submission's input check", || {
+        first
+            .lines
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|l| l.contains("checking the submitted mesh"))
+    })
+    .await;
+    first.kill();
+    assert!(
+        pending.await.unwrap().is_err(),
+        "the killed server answered nothing"
+    );
+
+    let second = Process::start(&args, &fast_env());
+    let client = api::Client::new(second.base_url(), Some(key));
+    let job = submit(client.clone(), options.clone()).await.unwrap();
+    let replayed = submit(client.clone(), options).await.unwrap();
+    assert_eq!(replayed.id, job.id);
+    let page = client.list_jobs(None, None, None).await.unwrap();
+    assert_eq!(
+        page.jobs.iter().map(|j| j.id).collect::<Vec<_>>(),
+        vec![job.id],
+        "exactly one job"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn api_killed_mid_check_sqlite() {
+    api_killed_mid_check_leaves_the_key_free(None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn api_killed_mid_check_postgres() {
+    if let Some(url) = common::postgres_schema_url().await {
+        api_killed_mid_check_leaves_the_key_free(Some(&url)).await;
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_workers_sqlite() {
     two_workers_never_run_the_same_attempt(None).await;

@@ -1,5 +1,7 @@
 //! The server's integration tests, one module per area, linked as one binary (linking is what costs on two cores).
 
-mod cluster;
+#[macro_use]
 mod common;
+mod cluster;
 mod queue;
+mod submission;

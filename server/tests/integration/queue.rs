@@ -5,9 +5,10 @@
 
 use std::collections::BTreeSet;
 
+use api::JobStatus;
 use server::db::Db;
 use server::queue::{self, CancelResult, Heartbeat, Outcome};
-use server::store::{self, ArtifactRow, IdempotencyClaim, NewJob};
+use server::store::{self, ArtifactRow, IdempotencyKey, KeyBinding, NewJob, StoreError, Submitted};
 
 const LEASE_MS: i64 = 60_000;
 const EXPIRED_MS: i64 = -1_000;
@@ -16,9 +17,9 @@ async fn tenant(db: &Db, name: &str) -> String {
     store::ensure_tenant(db, name).await.unwrap().id
 }
 
-async fn new_job(db: &Db, tenant_id: &str, attempts_max: i64) -> String {
+fn job_of(tenant_id: &str, attempts_max: i64) -> NewJob {
     let id = uuid::Uuid::now_v7().to_string();
-    let job = NewJob {
+    NewJob {
         id: id.clone(),
         tenant_id: tenant_id.to_string(),
         params: "{}".into(),
@@ -30,12 +31,19 @@ async fn new_job(db: &Db, tenant_id: &str, attempts_max: i64) -> String {
         mesh_faces: 1,
         webhook_url: None,
         attempts_max,
-    };
-    store::insert_job(db, &job, None).await.unwrap();
-    id
+    }
 }
 
-async fn status_of(db: &Db, tenant_id: &str, id: &str) -> String {
+async fn new_job(db: &Db, tenant_id: &str, attempts_max: i64) -> String {
+    let job = job_of(tenant_id, attempts_max);
+    match store::submit_job(db, &job, None, i64::MAX).await.unwrap() {
+        Submitted::Queued(row) => assert_eq!(row.id, job.id),
+        other => panic!("not queued: {other:?}"),
+    }
+    job.id
+}
+
+async fn status_of(db: &Db, tenant_id: &str, id: &str) -> JobStatus {
     store::job_by_id(db, tenant_id, id)
         .await
         .unwrap()
@@ -70,7 +78,7 @@ async fn claim_is_exclusive_and_starts_attempt_one(db: Db) {
             .is_none(),
         "a leased job is not claimable"
     );
-    assert_eq!(status_of(&db, &t, &id).await, "running");
+    assert_eq!(status_of(&db, &t, &id).await, JobStatus::Running);
 }
 
 async fn concurrent_claimers_never_share_an_attempt(db: Db) {
@@ -188,7 +196,7 @@ async fn expired_lease_is_reclaimed_and_the_stale_attempt_is_fenced(db: Db) {
         published.iter().all(|a| a.attempt == 2),
         "exactly one attempt's artifacts are visible: {published:?}"
     );
-    assert_eq!(status_of(&db, &t, &id).await, "succeeded");
+    assert_eq!(status_of(&db, &t, &id).await, JobStatus::Succeeded);
     assert!(
         queue::claim_next_job(&db, "w", LEASE_MS)
             .await
@@ -254,7 +262,7 @@ async fn transient_failures_retry_with_backoff_up_to_the_cap(db: Db) {
         delay_ms: 60_000,
     };
     assert!(queue::finish_attempt(&db, &c1.lease, &later).await.unwrap());
-    assert_eq!(status_of(&db, &t, &id).await, "queued");
+    assert_eq!(status_of(&db, &t, &id).await, JobStatus::Queued);
     assert!(
         queue::claim_next_job(&db, "w", LEASE_MS)
             .await
@@ -276,9 +284,13 @@ async fn transient_failures_retry_with_backoff_up_to_the_cap(db: Db) {
     assert_eq!(c2.lease.attempt, 2);
     assert!(queue::finish_attempt(&db, &c2.lease, &later).await.unwrap());
     let row = store::job_by_id(&db, &t, &id).await.unwrap().unwrap();
-    assert_eq!(row.status, "failed", "the cap of two attempts is reached");
+    assert_eq!(
+        row.status,
+        JobStatus::Failed,
+        "the cap of two attempts is reached"
+    );
     assert_eq!(row.error_code.as_deref(), Some("storage_error"));
-    assert!(queue::backoff_ms(2, 100) > queue::backoff_ms(1, 100));
+    assert!(server::retry::backoff_ms(2, 100) > server::retry::backoff_ms(1, 100));
 }
 
 async fn bad_input_fails_at_once_without_retry(db: Db) {
@@ -295,7 +307,7 @@ async fn bad_input_fails_at_once_without_retry(db: Db) {
     };
     assert!(queue::finish_attempt(&db, &c.lease, &failed).await.unwrap());
     let row = store::job_by_id(&db, &t, &id).await.unwrap().unwrap();
-    assert_eq!(row.status, "failed");
+    assert_eq!(row.status, JobStatus::Failed);
     assert_eq!(row.error_code.as_deref(), Some("infeasible_surface"));
     let view = server::views::job_view(&row, &[]);
     assert_eq!(view.error.unwrap().report.unwrap()["scale_ratio"], 2.4);
@@ -320,7 +332,7 @@ async fn cancellation_of_queued_and_running_jobs(db: Db) {
         queue::cancel_job(&db, &t, &queued).await.unwrap(),
         CancelResult::Cancelled
     );
-    assert_eq!(status_of(&db, &t, &queued).await, "cancelled");
+    assert_eq!(status_of(&db, &t, &queued).await, JobStatus::Cancelled);
     assert!(
         queue::claim_next_job(&db, "w2", LEASE_MS)
             .await
@@ -344,7 +356,7 @@ async fn cancellation_of_queued_and_running_jobs(db: Db) {
             .await
             .unwrap()
     );
-    assert_eq!(status_of(&db, &t, &running).await, "cancelled");
+    assert_eq!(status_of(&db, &t, &running).await, JobStatus::Cancelled);
     assert_eq!(
         queue::cancel_job(&db, &t, &running).await.unwrap(),
         CancelResult::AlreadyTerminal
@@ -363,7 +375,7 @@ async fn released_jobs_run_again_without_losing_an_attempt(db: Db) {
             .await
             .unwrap()
     );
-    assert_eq!(status_of(&db, &t, &id).await, "queued");
+    assert_eq!(status_of(&db, &t, &id).await, JobStatus::Queued);
     let again = queue::claim_next_job(&db, "w2", LEASE_MS)
         .await
         .unwrap()
@@ -381,7 +393,7 @@ async fn released_jobs_run_again_without_losing_an_attempt(db: Db) {
     );
     assert_eq!(
         status_of(&db, &t, &id).await,
-        "failed",
+        JobStatus::Failed,
         "the release did not count, the retry did"
     );
 }
@@ -405,7 +417,7 @@ async fn dead_worker_without_attempts_left_is_reaped(db: Db) {
         .await
         .unwrap()
         .unwrap();
-    assert_eq!(row.status, "failed");
+    assert_eq!(row.status, JobStatus::Failed);
     assert_eq!(row.error_code.as_deref(), Some("worker_lost"));
 }
 
@@ -440,87 +452,278 @@ async fn listing_pages_newest_first(db: Db) {
     let mut seen = Vec::new();
     let mut cursor = None;
     loop {
-        let page = store::list_jobs(&db, &t, Some("queued"), cursor.clone(), 2)
+        let page = store::list_jobs(&db, &t, Some(JobStatus::Queued), cursor.clone(), 2)
             .await
             .unwrap();
         if page.is_empty() {
             break;
         }
-        cursor = page.last().map(|r| (r.created_at, r.id.clone()));
-        seen.extend(page.into_iter().map(|r| r.id));
+        cursor = page.last().map(|(r, _)| (r.created_at, r.id.clone()));
+        seen.extend(page.into_iter().map(|(r, _)| r.id));
     }
     ids.reverse();
     assert_eq!(seen, ids);
 }
 
-async fn idempotency_keys_distinguish_bodies_and_in_flight_requests(db: Db) {
+fn key<'a>(key: &'a str, request_sha256: &'a str) -> IdempotencyKey<'a> {
+    IdempotencyKey {
+        key,
+        request_sha256,
+    }
+}
+
+async fn idempotency_keys_bind_one_job_per_request(db: Db) {
     let t = tenant(&db, "a").await;
-    assert_eq!(
-        store::claim_idempotency_key(&db, &t, "k", "h1")
+    let first = job_of(&t, 1);
+    assert!(matches!(
+        store::submit_job(&db, &first, Some(key("k", "h1")), i64::MAX)
             .await
             .unwrap(),
-        IdempotencyClaim::Reserved
+        Submitted::Queued(_)
+    ));
+    let again = store::submit_job(&db, &job_of(&t, 1), Some(key("k", "h1")), i64::MAX)
+        .await
+        .unwrap();
+    assert!(
+        matches!(&again, Submitted::Bound(KeyBinding::Job(id)) if *id == first.id),
+        "the same request answers the first job: {again:?}"
+    );
+    let other = store::submit_job(&db, &job_of(&t, 1), Some(key("k", "h2")), i64::MAX)
+        .await
+        .unwrap();
+    assert!(
+        matches!(other, Submitted::Bound(KeyBinding::OtherRequest)),
+        "{other:?}"
     );
     assert_eq!(
-        store::claim_idempotency_key(&db, &t, "k", "h1")
+        store::key_binding(&db.pool, &t, key("k", "h1"))
             .await
             .unwrap(),
-        IdempotencyClaim::InFlight
+        Some(KeyBinding::Job(first.id.clone()))
     );
     assert_eq!(
-        store::claim_idempotency_key(&db, &t, "k", "h2")
+        store::key_binding(&db.pool, &t, key("free", "h1"))
             .await
             .unwrap(),
-        IdempotencyClaim::Mismatch
+        None
     );
-    let id = uuid::Uuid::now_v7().to_string();
-    let job = NewJob {
-        id: id.clone(),
-        tenant_id: t.clone(),
-        params: "{}".into(),
-        mesh_key: "m".into(),
-        mesh_file_name: None,
-        mesh_size: 1,
-        mesh_sha256: "00".into(),
-        mesh_vertices: 0,
-        mesh_faces: 0,
-        webhook_url: None,
-        attempts_max: 1,
-    };
-    store::insert_job(&db, &job, Some("k")).await.unwrap();
-    assert_eq!(
-        store::claim_idempotency_key(&db, &t, "k", "h1")
-            .await
-            .unwrap(),
-        IdempotencyClaim::Existing(id)
-    );
-    let other = tenant(&db, "b").await;
-    assert_eq!(
-        store::claim_idempotency_key(&db, &other, "k", "h2")
-            .await
-            .unwrap(),
-        IdempotencyClaim::Reserved,
+    let b = tenant(&db, "b").await;
+    assert!(
+        matches!(
+            store::submit_job(&db, &job_of(&b, 1), Some(key("k", "h2")), i64::MAX)
+                .await
+                .unwrap(),
+            Submitted::Queued(_)
+        ),
         "keys are per tenant"
+    );
+
+    // A claim without a job, as older versions left behind when a request died during the
+    // input check, is taken over by the next request with that key.
+    sqlx::query("INSERT INTO idempotency_keys (tenant_id, key, request_sha256, created_at) VALUES ($1, 'wedged', 'old', 0)")
+        .bind(&t)
+        .execute(&db.pool)
+        .await
+        .unwrap();
+    let retry = job_of(&t, 1);
+    assert!(matches!(
+        store::submit_job(&db, &retry, Some(key("wedged", "h3")), i64::MAX)
+            .await
+            .unwrap(),
+        Submitted::Queued(_)
+    ));
+    assert_eq!(
+        store::job_id_by_idempotency_key(&db, &t, "wedged")
+            .await
+            .unwrap(),
+        Some(retry.id)
+    );
+    let listed = store::list_jobs(&db, &t, None, None, 100).await.unwrap();
+    assert_eq!(listed.len(), 2, "one job per accepted request");
+}
+
+async fn concurrent_requests_with_one_key_make_one_job(db: Db) {
+    let t = tenant(&db, "a").await;
+    let mut tasks = Vec::new();
+    for _ in 0..8 {
+        let db = db.clone();
+        let job = job_of(&t, 1);
+        tasks.push(tokio::spawn(async move {
+            store::submit_job(&db, &job, Some(key("k", "h")), i64::MAX)
+                .await
+                .unwrap()
+        }));
+    }
+    let mut queued = Vec::new();
+    let mut bound = Vec::new();
+    for task in tasks {
+        match task.await.unwrap() {
+            Submitted::Queued(row) => queued.push(row.id),
+            Submitted::Bound(KeyBinding::Job(id)) => bound.push(id),
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    assert_eq!(queued.len(), 1, "exactly one request makes the job");
+    assert!(bound.iter().all(|id| *id == queued[0]), "{bound:?}");
+    assert_eq!(
+        store::list_jobs(&db, &t, None, None, 100)
+            .await
+            .unwrap()
+            .len(),
+        1
     );
 }
 
-/// Runs each behaviour against both backends.
-macro_rules! both_backends {
-    ($($name:ident),* $(,)?) => {$(
-        mod $name {
-            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-            async fn sqlite() {
-                let (db, _dir) = crate::common::sqlite_db().await;
-                super::$name(db).await;
+async fn the_tenant_limit_holds_under_concurrent_submissions(db: Db) {
+    let t = tenant(&db, "a").await;
+    let limit = 20;
+    let mut tasks = Vec::new();
+    for _ in 0..30 {
+        let db = db.clone();
+        let job = job_of(&t, 1);
+        tasks.push(tokio::spawn(async move {
+            store::submit_job(&db, &job, None, limit).await.unwrap()
+        }));
+    }
+    let (mut queued, mut full) = (0, 0);
+    for task in tasks {
+        match task.await.unwrap() {
+            Submitted::Queued(_) => queued += 1,
+            Submitted::TenantFull { active } => {
+                assert_eq!(active, limit);
+                full += 1;
             }
-            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-            async fn postgres() {
-                if let Some(db) = crate::common::postgres_db().await {
-                    super::$name(db).await;
-                }
-            }
+            other => panic!("unexpected {other:?}"),
         }
-    )*};
+    }
+    assert_eq!((queued, full), (limit, 10));
+    assert_eq!(store::active_job_count(&db.pool, &t).await.unwrap(), limit);
+    let other = tenant(&db, "b").await;
+    assert!(
+        matches!(
+            store::submit_job(&db, &job_of(&other, 1), None, limit)
+                .await
+                .unwrap(),
+            Submitted::Queued(_)
+        ),
+        "the limit is per tenant"
+    );
+}
+
+async fn an_unknown_stored_status_is_a_typed_error(db: Db) {
+    let t = tenant(&db, "a").await;
+    let id = new_job(&db, &t, 1).await;
+    sqlx::query("UPDATE jobs SET status = 'frozen' WHERE id = $1")
+        .bind(&id)
+        .execute(&db.pool)
+        .await
+        .unwrap();
+    let read = store::job_by_id(&db, &t, &id).await;
+    assert!(
+        matches!(&read, Err(StoreError::UnknownStatus(s)) if s == "frozen"),
+        "{read:?}"
+    );
+    assert!(matches!(
+        store::list_jobs(&db, &t, None, None, 10).await,
+        Err(StoreError::UnknownStatus(_))
+    ));
+}
+
+async fn progress_is_cleared_when_an_attempt_ends(db: Db) {
+    let t = tenant(&db, "a").await;
+    let id = new_job(&db, &t, 3).await;
+    let progress = |stage: &str| api::Progress {
+        stage: stage.into(),
+        fraction: 0.0,
+        iteration: None,
+        residual: None,
+    };
+    let view = |row: store::JobRow| server::views::job_view(&row, &[]);
+    let c1 = queue::claim_next_job(&db, "w", LEASE_MS)
+        .await
+        .unwrap()
+        .unwrap();
+    queue::append_progress(&db, &c1.lease, &progress("simulate"))
+        .await
+        .unwrap()
+        .unwrap();
+    let running = store::job_by_id(&db, &t, &id).await.unwrap().unwrap();
+    assert_eq!(
+        view(running).progress.map(|p| p.stage).as_deref(),
+        Some("simulate")
+    );
+    let retry = Outcome::Retry {
+        code: "storage_error".into(),
+        message: "down".into(),
+        delay_ms: 0,
+    };
+    assert!(queue::finish_attempt(&db, &c1.lease, &retry).await.unwrap());
+    let requeued = store::job_by_id(&db, &t, &id).await.unwrap().unwrap();
+    assert_eq!(requeued.status, JobStatus::Queued);
+    assert_eq!(
+        view(requeued).progress,
+        None,
+        "a re-queued job shows no stale stage"
+    );
+
+    let c2 = queue::claim_next_job(&db, "w", LEASE_MS)
+        .await
+        .unwrap()
+        .unwrap();
+    queue::append_progress(&db, &c2.lease, &progress("export"))
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(
+        queue::finish_attempt(&db, &c2.lease, &Outcome::Succeeded { artifacts: vec![] })
+            .await
+            .unwrap()
+    );
+    let done = store::job_by_id(&db, &t, &id).await.unwrap().unwrap();
+    assert_eq!(done.status, JobStatus::Succeeded);
+    assert_eq!(
+        view(done).progress,
+        None,
+        "a finished job shows no progress"
+    );
+    // The log still holds every progress event that was reported.
+    let events = store::events_after(&db, &id, 0, 100).await.unwrap();
+    assert_eq!(events.iter().filter(|e| e.kind == "progress").count(), 2);
+}
+
+async fn a_page_carries_each_job_with_its_own_artifacts(db: Db) {
+    let t = tenant(&db, "a").await;
+    for _ in 0..3 {
+        new_job(&db, &t, 1).await;
+    }
+    let names = ["deployed.glb", "pattern.svg", "report.json"];
+    for n in [2, 3] {
+        let c = queue::claim_next_job(&db, "w", LEASE_MS)
+            .await
+            .unwrap()
+            .unwrap();
+        let outcome = Outcome::Succeeded {
+            artifacts: names[..n].iter().map(|a| artifact(a, 1)).collect(),
+        };
+        assert!(
+            queue::finish_attempt(&db, &c.lease, &outcome)
+                .await
+                .unwrap()
+        );
+    }
+    let page = store::list_jobs(&db, &t, None, None, 10).await.unwrap();
+    assert_eq!(page.len(), 3, "one entry per job, however many artifacts");
+    for (row, artifacts) in &page {
+        assert_eq!(
+            *artifacts,
+            store::artifacts_of(&db, &row.id).await.unwrap(),
+            "the page's artifacts of {} are its own",
+            row.id
+        );
+    }
+    let mut counts: Vec<usize> = page.iter().map(|(_, a)| a.len()).collect();
+    counts.sort();
+    assert_eq!(counts, [0, 2, 3]);
 }
 
 both_backends!(
@@ -535,5 +738,10 @@ both_backends!(
     dead_worker_without_attempts_left_is_reaped,
     jobs_are_tenant_scoped,
     listing_pages_newest_first,
-    idempotency_keys_distinguish_bodies_and_in_flight_requests,
+    idempotency_keys_bind_one_job_per_request,
+    concurrent_requests_with_one_key_make_one_job,
+    the_tenant_limit_holds_under_concurrent_submissions,
+    an_unknown_stored_status_is_a_typed_error,
+    progress_is_cleared_when_an_attempt_ends,
+    a_page_carries_each_job_with_its_own_artifacts,
 );

@@ -61,3 +61,22 @@ pub async fn postgres_db() -> Option<Db> {
     db.migrate().await.unwrap();
     Some(db)
 }
+
+/// Runs each behaviour against both backends.
+macro_rules! both_backends {
+    ($($name:ident),* $(,)?) => {$(
+        mod $name {
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn sqlite() {
+                let (db, _dir) = crate::common::sqlite_db().await;
+                super::$name(db).await;
+            }
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn postgres() {
+                if let Some(db) = crate::common::postgres_db().await {
+                    super::$name(db).await;
+                }
+            }
+        }
+    )*};
+}
