@@ -7,7 +7,7 @@ use uuid::Uuid;
 
 use crate::{
     DesignParams, Job, JobEvent, JobPage, JobStatus, PROBLEM_MEDIA_TYPE, Problem, Progress,
-    StatusEvent, SurfaceAnalysis,
+    ReconnectEvent, StatusEvent, SurfaceAnalysis,
 };
 
 /// What can go wrong talking to the service.
@@ -251,13 +251,26 @@ impl Client {
         Ok(sse_events(response.bytes_stream()))
     }
 
-    /// Follows the event stream until the job is terminal and answers the terminal job.
+    /// Follows the event stream until the job is terminal and answers the terminal job. After a
+    /// `reconnect` event (the server shuts down) it waits the time the event names and resumes
+    /// after the last event it received.
     pub async fn wait(&self, id: Uuid) -> Result<Job, ClientError> {
-        let mut events = std::pin::pin!(self.events(id, None).await?);
-        while let Some(event) = events.next().await {
-            if let JobEvent::Done(job) = event? {
-                return Ok(*job);
+        let mut last_seq = None;
+        'stream: loop {
+            let mut events = std::pin::pin!(self.events(id, last_seq).await?);
+            while let Some(event) = events.next().await {
+                match event? {
+                    JobEvent::Done(job) => return Ok(*job),
+                    JobEvent::Status { seq, .. } | JobEvent::Progress { seq, .. } => {
+                        last_seq = Some(seq)
+                    }
+                    JobEvent::Reconnect(r) => {
+                        tokio::time::sleep(std::time::Duration::from_millis(r.retry_ms)).await;
+                        continue 'stream;
+                    }
+                }
             }
+            break;
         }
         // The stream ended without `done` (for example a proxy cut it): the status tells the truth.
         self.job(id).await
@@ -320,6 +333,9 @@ fn decode_event(raw: RawEvent) -> Result<Option<JobEvent>, ClientError> {
         Some("done") => Some(JobEvent::Done(Box::new(serde_json::from_str::<Job>(
             &raw.data,
         )?))),
+        Some("reconnect") => Some(JobEvent::Reconnect(serde_json::from_str::<ReconnectEvent>(
+            &raw.data,
+        )?)),
         _ => None,
     })
 }
@@ -346,7 +362,8 @@ fn sse_events(
                         }
                         match decode_event(raw) {
                             Ok(Some(event)) => {
-                                let done = matches!(event, JobEvent::Done(_));
+                                let done =
+                                    matches!(event, JobEvent::Done(_) | JobEvent::Reconnect(_));
                                 return Some((Ok(event), (bytes, buffer, current, done)));
                             }
                             Ok(None) => continue,

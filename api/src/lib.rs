@@ -161,6 +161,19 @@ pub struct StatusEvent {
     pub error: Option<JobError>,
 }
 
+/// The `data:` of a `reconnect` server-sent event: the server is shutting down and ends the
+/// stream before the job is done. Reconnect after `retry_ms` (through the load balancer, which
+/// no longer routes to this server) with `Last-Event-ID` set to the last id received; nothing is
+/// lost or repeated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ReconnectEvent {
+    /// Why the stream ends: `shutting_down`.
+    pub reason: String,
+    /// How long to wait before reconnecting, in milliseconds.
+    pub retry_ms: u64,
+}
+
 /// One server-sent event of `GET /v1/jobs/{id}/events`, decoded.
 #[derive(Clone, Debug, PartialEq)]
 pub enum JobEvent {
@@ -170,6 +183,9 @@ pub enum JobEvent {
     Progress { seq: u64, data: Progress },
     /// `event: done`: the terminal job; the stream ends after it.
     Done(Box<Job>),
+    /// `event: reconnect`: the server is shutting down; the stream ends after it, and the client
+    /// resumes elsewhere with `Last-Event-ID`.
+    Reconnect(ReconnectEvent),
 }
 
 /// An RFC 9457 problem document; every error the service answers has this body.

@@ -91,11 +91,16 @@ pub struct WorkerArgs {
     /// Shortest interval between two progress events of one job.
     #[arg(long, env = "AUXETIC_PROGRESS_INTERVAL_MS", default_value_t = 250)]
     pub progress_interval_ms: u64,
+    /// How often a running job's cancellation flag is read: a cancel request stops the solver
+    /// within about this long.
+    #[arg(long, env = "AUXETIC_CANCEL_POLL_MS", default_value_t = 250)]
+    pub cancel_poll_ms: u64,
     /// Webhook outbox poll interval.
     #[arg(long, env = "AUXETIC_WEBHOOK_POLL_MS", default_value_t = 1000)]
     pub webhook_poll_ms: u64,
-    /// TEST ONLY: slows every job down (ten sleeps of this length before the pipeline and one at
-    /// every stage change) so tests can cancel or kill a running job. Never set in production.
+    /// TEST ONLY: slows every job down (every stage, the wait before the pipeline included, lasts
+    /// at least this long after its first progress event) so tests can cancel, stop or kill a job
+    /// in a given stage. Never set in production.
     #[arg(
         long,
         env = "AUXETIC_TEST_STAGE_DELAY_MS",
@@ -177,6 +182,7 @@ fn worker_context(
             retry_base_ms: args.retry_base_ms.max(0),
             shutdown_grace: Duration::from_secs_f64(args.shutdown_grace_s.max(0.0)),
             progress_interval_ms: args.progress_interval_ms,
+            cancel_poll_ms: args.cancel_poll_ms.max(10),
             faces_max,
             test_stage_delay_ms: args.test_stage_delay_ms,
         },
@@ -270,15 +276,19 @@ pub async fn serve(
             shutdown.clone(),
         ))
     });
+    // The listener stays open until this process's workers have finished or handed back their
+    // jobs: meanwhile the API answers, `/readyz` says 503 so a load balancer drains the process,
+    // and event streams end with a `reconnect` event (http/health.rs, http/events.rs).
     let mut http_shutdown = shutdown.clone();
     axum::serve(listener, crate::http::router(state))
         .with_graceful_shutdown(async move {
             let _ = http_shutdown.wait_for(|v| *v).await;
+            if let Some(w) = workers {
+                let _ = w.await;
+            }
+            tracing::info!("workers stopped; closing the listener");
         })
         .await?;
-    if let Some(w) = workers {
-        let _ = w.await;
-    }
     let _ = webhooks.await;
     tracing::info!("stopped");
     Ok(())

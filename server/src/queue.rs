@@ -246,7 +246,7 @@ pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> Result
     let now = now_ms();
     let mut tx = begin_write(db).await?;
     let row = sqlx::query(
-        "SELECT attempts_max FROM jobs WHERE id = $1 AND attempt = $2 AND status = 'running'",
+        "SELECT attempts_max, cancel_requested FROM jobs WHERE id = $1 AND attempt = $2 AND status = 'running'",
     )
     .bind(&lease.job_id)
     .bind(lease.attempt)
@@ -255,6 +255,13 @@ pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> Result
     let Some(row) = row else {
         tx.rollback().await?;
         return Ok(false);
+    };
+    // A job the client cancelled never goes back to the queue, whatever else stopped the
+    // attempt (the shutdown's grace running out, a transient failure).
+    let cancel_requested = row.try_get::<i64, _>("cancel_requested")? != 0;
+    let outcome = match outcome {
+        Outcome::Release | Outcome::Retry { .. } if cancel_requested => &Outcome::Cancelled,
+        outcome => outcome,
     };
     let end = end_state_of(outcome, lease.attempt, row.try_get("attempts_max")?, now);
     if !end_attempt_in(&mut tx, lease, &end, now).await? {
@@ -344,7 +351,8 @@ pub enum CancelResult {
     NotFound,
     /// A queued job is now cancelled.
     Cancelled,
-    /// A running job is flagged; its worker stops the solver at its next heartbeat.
+    /// A running job is flagged; its worker reads the flag within its cancel poll interval and
+    /// stops the solver.
     Requested,
     /// Already terminal: nothing to do.
     AlreadyTerminal,

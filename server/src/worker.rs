@@ -15,7 +15,7 @@ use crate::hub::{Hub, Wake};
 use crate::metrics::Metrics;
 use crate::queue::{self, Claim, Heartbeat, Outcome};
 use crate::storage::{self, Storage};
-use crate::store::{ArtifactRow, JobRow};
+use crate::store::{self, ArtifactRow, JobRow};
 
 /// Worker settings.
 #[derive(Clone, Debug)]
@@ -31,9 +31,13 @@ pub struct WorkerConfig {
     pub shutdown_grace: Duration,
     /// Shortest interval between two progress events of one job (stage changes always pass).
     pub progress_interval_ms: u64,
+    /// How often a running attempt reads its job's cancellation flag, so that a cancel request
+    /// reaches the solver within this interval rather than at the next heartbeat.
+    pub cancel_poll_ms: u64,
     pub faces_max: usize,
-    /// Test only: sleep this long in each of ten steps before the pipeline and at every stage
-    /// change, so that tests can kill or cancel a job while it runs.
+    /// Test only: every stage, the queue wait before the pipeline (`read`) included, lasts at
+    /// least this long after its first progress event, so that tests can cancel, stop or kill a
+    /// job while a given stage runs. The pause ends early when the attempt is told to stop.
     pub test_stage_delay_ms: u64,
 }
 
@@ -134,6 +138,9 @@ type SolverResult = Result<solver::pipeline::Design, solver::pipeline::DesignErr
 struct AttemptFlags {
     /// Stops the solver at its next check (cancellation, lost lease, end of the grace period).
     cancel: Arc<AtomicBool>,
+    /// The client asked to cancel the job: a stopped run ends `cancelled`, even when the grace
+    /// period also ran out, since a cancelled job must not go back to the queue.
+    cancel_requested: Arc<AtomicBool>,
     /// The attempt no longer holds the job: write nothing more.
     lost: Arc<AtomicBool>,
 }
@@ -141,6 +148,14 @@ struct AttemptFlags {
 impl AttemptFlags {
     fn lose(&self) {
         self.lost.store(true, Ordering::Relaxed);
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+
+    /// Records the client's cancel request and stops the solver, once.
+    fn request_cancel(&self) {
+        if !self.cancel_requested.swap(true, Ordering::Relaxed) {
+            tracing::info!("cancellation requested; stopping the solver");
+        }
         self.cancel.store(true, Ordering::Relaxed);
     }
 }
@@ -172,7 +187,8 @@ async fn supervised_outcome(
     if flags.lost.load(Ordering::Relaxed) {
         return None;
     }
-    Some(outcome_of(ctx, lease, result, released).await)
+    let hand_back = released && !flags.cancel_requested.load(Ordering::Relaxed);
+    Some(outcome_of(ctx, lease, result, hand_back).await)
 }
 
 /// Starts the pipeline on a blocking thread; progress goes to `progress_tx`, throttled to the
@@ -190,37 +206,47 @@ fn spawn_solver(
     tokio::task::spawn_blocking(move || {
         let last: Mutex<Option<(solver::progress::Stage, Instant)>> = Mutex::new(None);
         let callback = |p: &solver::progress::Progress| {
-            let Ok(mut last) = last.lock() else { return };
-            let stage_changed = last.is_none_or(|(stage, _)| stage != p.stage);
-            let due = last.is_none_or(|(_, at)| at.elapsed() >= interval);
-            if stage_changed && !delay.is_zero() {
-                std::thread::sleep(delay);
-            }
-            if stage_changed || due {
-                *last = Some((p.stage, Instant::now()));
-                let _ = progress_tx.send(api::Progress {
-                    stage: p.stage.name().to_string(),
-                    fraction: p.fraction,
-                    iteration: p.iteration.map(|i| i as u64),
-                    residual: p.residual.filter(|r| r.is_finite()),
-                });
+            let stage_changed = {
+                let Ok(mut last) = last.lock() else { return };
+                let stage_changed = last.is_none_or(|(stage, _)| stage != p.stage);
+                let due = last.is_none_or(|(_, at)| at.elapsed() >= interval);
+                if stage_changed || due {
+                    *last = Some((p.stage, Instant::now()));
+                    let _ = progress_tx.send(api::Progress {
+                        stage: p.stage.name().to_string(),
+                        fraction: p.fraction,
+                        iteration: p.iteration.map(|i| i as u64),
+                        residual: p.residual.filter(|r| r.is_finite()),
+                    });
+                }
+                stage_changed
+            };
+            // The pause comes after the stage's first event, so a client that saw the event
+            // acts while that stage runs, and the stage's own next check sees the stop.
+            if stage_changed {
+                test_stage_pause(delay, &cancel);
             }
         };
         let monitor = solver::progress::Monitor::new(&callback, &cancel);
         if !delay.is_zero() {
-            for step in 0..10 {
-                monitor.check()?;
-                std::thread::sleep(delay);
-                monitor.report(
-                    solver::progress::Stage::Read,
-                    step as f64 / 10.0,
-                    Some(step),
-                    None,
-                );
-            }
+            monitor.report(solver::progress::Stage::Read, 0.0, None, None);
+            monitor.check()?;
         }
         solver::pipeline::design(&mesh, file_name.as_deref(), &params, &monitor)
     })
+}
+
+/// Test only: sleeps `delay` in short slices, returning early once `stop` is set so that the
+/// pause never delays a cancellation or a release.
+fn test_stage_pause(delay: Duration, stop: &AtomicBool) {
+    let until = Instant::now() + delay;
+    while !stop.load(Ordering::Relaxed) {
+        let left = until.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return;
+        }
+        std::thread::sleep(left.min(Duration::from_millis(10)));
+    }
 }
 
 /// Writes every progress report as a fenced event; a stale attempt loses the job.
@@ -249,9 +275,10 @@ fn spawn_progress_forwarder(
     })
 }
 
-/// The solver's result once its thread ends, heartbeating the lease meanwhile (which carries a
-/// cancellation request to the solver) and stopping it when the shutdown grace period is over.
-/// The flag says whether it was stopped for the shutdown (the job is then released, not cancelled).
+/// The solver's result once its thread ends. Meanwhile it reads the job's cancellation flag
+/// every `cancel_poll_ms` (so a cancel request stops the solver within that interval), renews
+/// the lease, and stops the solver when the shutdown grace period is over. The flag answered says
+/// whether it was stopped for the shutdown (the job is then handed back, not cancelled).
 async fn solver_result(
     ctx: &WorkerContext,
     lease: &queue::Lease,
@@ -260,12 +287,15 @@ async fn solver_result(
     mut shutdown: watch::Receiver<bool>,
 ) -> (Result<SolverResult, tokio::task::JoinError>, bool) {
     let heartbeat_every = Duration::from_millis((ctx.config.lease_ms / 3).max(50) as u64);
-    let mut ticker = tokio::time::interval(heartbeat_every);
-    ticker.tick().await;
+    let mut heartbeat = tokio::time::interval(heartbeat_every);
+    heartbeat.tick().await;
+    let mut cancel_poll =
+        tokio::time::interval(Duration::from_millis(ctx.config.cancel_poll_ms.max(10)));
+    cancel_poll.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut release_at: Option<tokio::time::Instant> = None;
     let mut released = false;
     let result = loop {
-        let release_deadline = release_at;
+        let release_deadline = release_at.filter(|_| !released);
         let release_sleep = async move {
             match release_deadline {
                 Some(at) => tokio::time::sleep_until(at).await,
@@ -274,10 +304,17 @@ async fn solver_result(
         };
         tokio::select! {
             result = &mut solver => break result,
-            _ = ticker.tick() => match queue::heartbeat(&ctx.db, lease, ctx.config.lease_ms).await {
+            _ = cancel_poll.tick(), if !flags.cancel_requested.load(Ordering::Relaxed) => {
+                match store::job_by_id(&ctx.db, &lease.tenant_id, &lease.job_id).await {
+                    Ok(Some(job)) if job.cancel_requested => flags.request_cancel(),
+                    Ok(_) => {}
+                    Err(e) => tracing::warn!(error = format!("{e:#}"), "reading the cancellation flag failed"),
+                }
+            }
+            _ = heartbeat.tick() => match queue::heartbeat(&ctx.db, lease, ctx.config.lease_ms).await {
                 Ok(Heartbeat::Held { cancel_requested }) => {
-                    if cancel_requested && !flags.cancel.swap(true, Ordering::Relaxed) {
-                        tracing::info!("cancellation requested; stopping the solver");
+                    if cancel_requested {
+                        flags.request_cancel();
                     }
                 }
                 Ok(Heartbeat::Lost) => {
@@ -293,10 +330,9 @@ async fn solver_result(
                 }
             }
             _ = release_sleep => {
-                tracing::info!("grace period over; releasing the job to another worker");
+                tracing::info!("grace period over; handing the job back to the queue");
                 released = true;
                 flags.cancel.store(true, Ordering::Relaxed);
-                release_at = Some(tokio::time::Instant::now() + Duration::from_secs(3600));
             }
         }
     };
@@ -304,12 +340,12 @@ async fn solver_result(
 }
 
 /// The outcome of the solver's result: published artifacts, a failure, a cancellation, a
-/// release at shutdown or a retry.
+/// hand-back at shutdown (`hand_back`: the grace period stopped the run) or a retry.
 async fn outcome_of(
     ctx: &WorkerContext,
     lease: &queue::Lease,
     result: Result<SolverResult, tokio::task::JoinError>,
-    released: bool,
+    hand_back: bool,
 ) -> Outcome {
     match result {
         Ok(Ok(design)) => match publish(ctx, lease, design.artifacts).await {
@@ -320,7 +356,7 @@ async fn outcome_of(
                 delay_ms: retry_delay(ctx, lease),
             },
         },
-        Ok(Err(solver::pipeline::DesignError::Cancelled(_))) if released => Outcome::Release,
+        Ok(Err(solver::pipeline::DesignError::Cancelled(_))) if hand_back => Outcome::Release,
         Ok(Err(solver::pipeline::DesignError::Cancelled(_))) => Outcome::Cancelled,
         Ok(Err(e)) => Outcome::Failed {
             code: e.code().to_string(),

@@ -124,12 +124,15 @@ impl Process {
 
     /// The initial API key the server printed on first start.
     pub fn initial_key(&self) -> String {
+        self.printed_key().expect("no initial key printed")
+    }
+
+    fn printed_key(&self) -> Option<String> {
         let lines = self.lines.lock().unwrap();
         lines
             .iter()
             .find_map(|l| l.strip_prefix("AUXETIC_API_KEY="))
             .map(str::to_string)
-            .expect("no initial key printed")
     }
 
     /// (job id, attempt) of every attempt this process started, read from its JSON logs.
@@ -155,11 +158,30 @@ impl Process {
 
     /// Sends SIGTERM and waits for a clean exit.
     pub fn terminate(&mut self) -> std::process::ExitStatus {
+        self.send_sigterm();
+        self.child.wait().unwrap()
+    }
+
+    /// Sends SIGTERM and returns at once: the process drains while the test watches it.
+    pub fn send_sigterm(&self) {
         let _ = Command::new("kill")
             .arg("-TERM")
             .arg(self.child.id().to_string())
             .status();
-        self.child.wait().unwrap()
+    }
+
+    /// The exit status once the process has ended, waiting at most `timeout`.
+    pub fn exit_status_within(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let start = std::time::Instant::now();
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return Some(status);
+            }
+            if start.elapsed() > timeout {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
     }
 }
 
@@ -213,7 +235,13 @@ impl Server {
         env.extend(extra_env.iter().cloned());
         let process = Process::start(&args, &env);
         let base_url = process.base_url();
-        let key = process.initial_key();
+        // A restart on the same data prints no key: the first start wrote it to the data dir.
+        let key = process.printed_key().unwrap_or_else(|| {
+            std::fs::read_to_string(data_dir.join("initial-api-key"))
+                .expect("no initial key printed or written")
+                .trim()
+                .to_string()
+        });
         let client = api::Client::new(base_url.clone(), Some(key.clone()));
         Server {
             process,

@@ -39,7 +39,7 @@ async fn all_events(
 fn seq_of(e: &JobEvent) -> u64 {
     match e {
         JobEvent::Status { seq, .. } | JobEvent::Progress { seq, .. } => *seq,
-        JobEvent::Done(_) => u64::MAX,
+        JobEvent::Done(_) | JobEvent::Reconnect(_) => u64::MAX,
     }
 }
 
@@ -365,7 +365,7 @@ async fn cancel_reaches_a_running_job() {
                 assert!(done.artifacts.is_empty());
                 break;
             }
-            JobEvent::Progress { .. } => {}
+            JobEvent::Progress { .. } | JobEvent::Reconnect(_) => {}
         }
     }
     assert_eq!(last_status, Some(JobStatus::Cancelled));

@@ -30,11 +30,13 @@ pub fn router() -> Router<AppState> {
 #[openapi(paths(job_events))]
 pub struct Doc;
 
-/// Server-sent events of a job: `status`, `progress` and a final `done`.
+/// Server-sent events of a job: `status`, `progress` and a final `done` or `reconnect`.
 ///
 /// Every `status` and `progress` event carries the job's sequence number as `id:`; reconnect
 /// with `Last-Event-ID` to resume without loss or duplicates. `done` carries the terminal job
-/// and closes the stream.
+/// and closes the stream. `reconnect` (data: `ReconnectEvent`, no `id:`) closes the stream when
+/// the server shuts down before the job is done: wait `retry_ms`, then reconnect (through the
+/// load balancer, which no longer routes here) with `Last-Event-ID`.
 #[utoipa::path(
     get, path = "/v1/jobs/{id}/events", tag = "jobs",
     params(
@@ -42,7 +44,7 @@ pub struct Doc;
         ("Last-Event-ID" = Option<String>, Header, description = "Resume after this sequence number"),
     ),
     responses(
-        (status = 200, description = "text/event-stream of status, progress and done events", content_type = "text/event-stream", body = String),
+        (status = 200, description = "text/event-stream of status, progress and done events, or reconnect when the server shuts down", content_type = "text/event-stream", body = String),
         (status = 400, response = BadRequest),
         (status = 401, response = Unauthorized),
         (status = 404, response = NotFound),
@@ -86,6 +88,24 @@ fn last_event_id_of(headers: &HeaderMap) -> Result<i64, ApiError> {
     }
 }
 
+/// How long a client should wait before it reconnects after a `reconnect` event: long enough
+/// for a load balancer to have seen this process's `/readyz` fail.
+const RECONNECT_RETRY_MS: u64 = 1000;
+
+/// The `reconnect` event that ends a stream when the process shuts down. It carries no `id:`,
+/// so the client's `Last-Event-ID` stays the last job event it received.
+fn reconnect_event() -> Event {
+    let data = serde_json::to_string(&api::ReconnectEvent {
+        reason: "shutting_down".into(),
+        retry_ms: RECONNECT_RETRY_MS,
+    })
+    .unwrap_or_default();
+    Event::default()
+        .event("reconnect")
+        .retry(Duration::from_millis(RECONNECT_RETRY_MS))
+        .data(data)
+}
+
 fn event_stream(
     state: AppState,
     tenant: Tenant,
@@ -97,6 +117,7 @@ fn event_stream(
         let mut shutdown = state.shutdown.clone();
         loop {
             if *shutdown.borrow() {
+                yield Ok(reconnect_event());
                 break;
             }
             // Read the job before its events: if it was terminal then, every event is already in the table.

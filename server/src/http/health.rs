@@ -32,12 +32,23 @@ async fn livez() -> Json<api::Health> {
     })
 }
 
-/// Readiness: the database and the object store answer.
+/// Readiness: the process is not shutting down, and the database and the object store answer.
+///
+/// From SIGTERM until the process exits it answers 503 (`shutting_down`) while the rest of the
+/// API keeps answering, so that a load balancer stops sending new requests before the listener
+/// closes.
 #[utoipa::path(get, path = "/readyz", tag = "health", responses(
     (status = 200, description = "Ready", body = api::Health),
     (status = 503, response = Unavailable),
 ))]
 async fn readyz(State(state): State<AppState>) -> Result<Json<api::Health>, ApiError> {
+    if *state.shutdown.borrow() {
+        return Err(ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "shutting_down",
+            "this process is shutting down; send requests to another one",
+        ));
+    }
     let unavailable = |what: &str, e: anyhow::Error| {
         tracing::warn!(error = format!("{e:#}"), "{what} not ready");
         ApiError::new(

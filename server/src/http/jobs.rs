@@ -561,7 +561,8 @@ async fn job_by_idempotency_key(
     Ok(vec![(row, artifacts)])
 }
 
-/// Cancel a job: a queued job is cancelled at once, a running one stops at its worker's next heartbeat.
+/// Cancel a job: a queued job is cancelled at once, a running one stops within about a second
+/// (its worker reads the flag every `--cancel-poll-ms`) and ends `cancelled`.
 #[utoipa::path(
     post, path = "/v1/jobs/{id}/cancel", tag = "jobs",
     params(("id" = String, Path, description = "Job id")),

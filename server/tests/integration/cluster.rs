@@ -100,6 +100,7 @@ async fn killed_worker_job_is_finished_by_another(database_url: Option<&str>) {
             JobEvent::Status { data, .. } => statuses.push((data.status, data.attempt)),
             JobEvent::Progress { .. } => {}
             JobEvent::Done(job) => break *job,
+            JobEvent::Reconnect(r) => panic!("the API process shut down: {r:?}"),
         }
     };
     assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");

@@ -3,5 +3,7 @@
 #[macro_use]
 mod common;
 mod cluster;
+mod faults;
+mod load;
 mod queue;
 mod submission;
