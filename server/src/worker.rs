@@ -187,8 +187,24 @@ async fn supervised_outcome(
     if flags.lost.load(Ordering::Relaxed) {
         return None;
     }
-    let hand_back = released && !flags.cancel_requested.load(Ordering::Relaxed);
-    Some(outcome_of(ctx, lease, result, hand_back).await)
+    let stopped = if flags.cancel_requested.load(Ordering::Relaxed) {
+        Stopped::Cancel
+    } else if released {
+        Stopped::HandBack
+    } else {
+        Stopped::No
+    };
+    Some(outcome_of(ctx, lease, result, stopped).await)
+}
+
+/// Whether this worker stopped the solver, and why.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Stopped {
+    No,
+    /// The client cancelled the job.
+    Cancel,
+    /// The shutdown's grace period ran out.
+    HandBack,
 }
 
 /// Starts the pipeline on a blocking thread; progress goes to `progress_tx`, throttled to the
@@ -340,12 +356,14 @@ async fn solver_result(
 }
 
 /// The outcome of the solver's result: published artifacts, a failure, a cancellation, a
-/// hand-back at shutdown (`hand_back`: the grace period stopped the run) or a retry.
+/// hand-back at shutdown or a retry. A run this worker stopped ends by why it was stopped,
+/// whichever error the stage that saw the stop answered: a stage's failure raised at the same
+/// moment would come again on the next attempt, and a cancelled job is wanted no more.
 async fn outcome_of(
     ctx: &WorkerContext,
     lease: &queue::Lease,
     result: Result<SolverResult, tokio::task::JoinError>,
-    hand_back: bool,
+    stopped: Stopped,
 ) -> Outcome {
     match result {
         Ok(Ok(design)) => match publish(ctx, lease, design.artifacts).await {
@@ -356,7 +374,8 @@ async fn outcome_of(
                 delay_ms: retry_delay(ctx, lease),
             },
         },
-        Ok(Err(solver::pipeline::DesignError::Cancelled(_))) if hand_back => Outcome::Release,
+        Ok(Err(_)) if stopped == Stopped::HandBack => Outcome::Release,
+        Ok(Err(_)) if stopped == Stopped::Cancel => Outcome::Cancelled,
         Ok(Err(solver::pipeline::DesignError::Cancelled(_))) => Outcome::Cancelled,
         Ok(Err(e)) => Outcome::Failed {
             code: e.code().to_string(),
