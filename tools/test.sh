@@ -31,9 +31,14 @@ if ! pg_isready -q -h 127.0.0.1 -p 5432 2>/dev/null; then
   for _ in $(seq 1 30); do pg_isready -q -h 127.0.0.1 -p 5432 && break; sleep 1; done
 fi
 
+# --- style: formatting and lints are part of the tests ------------------------------------
+log "cargo fmt --check, cargo clippy"
+status=0
+cargo fmt --all --check || status=$?
+cargo clippy --workspace --all-targets --quiet -- -D warnings || status=$?
+
 # --- tests -------------------------------------------------------------------------------
 log "cargo nextest"
-status=0
 tools/with-test-services.sh cargo nextest run --workspace --no-fail-fast --profile ci || status=$?
 
 log "schemathesis"

@@ -159,13 +159,15 @@ fn read_input(input: &Path) -> anyhow::Result<(Vec<u8>, Option<String>)> {
     ))
 }
 
-/// The input file's bytes and name and the solver parameters, or `None` (after saying why on
-/// stderr) when the parameters are invalid.
+/// What the pipeline reads: the input file's bytes, its name, and the solver parameters.
+type PipelineInput = (Vec<u8>, Option<String>, solver::params::DesignParams);
+
+/// The pipeline's input, or `None` (after saying why on stderr) when the parameters are invalid.
 fn pipeline_input(
     input: &Path,
     flags: &ParamFlags,
     faces_max: usize,
-) -> anyhow::Result<Option<(Vec<u8>, Option<String>, solver::params::DesignParams)>> {
+) -> anyhow::Result<Option<PipelineInput>> {
     let (bytes, name) = read_input(input)?;
     match crate::params::solver_params(&wire_params(flags)?, faces_max) {
         Ok(params) => Ok(Some((bytes, name, params))),

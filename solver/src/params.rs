@@ -364,14 +364,18 @@ mod tests {
 
     #[test]
     fn out_of_range_names_the_field() {
-        let mut p = DesignParams::default();
-        p.scale_ratio_max = 2.5;
+        let p = DesignParams {
+            scale_ratio_max: 2.5,
+            ..DesignParams::default()
+        };
         assert_eq!(p.validate().unwrap_err().field, "scale_ratio_max");
         let mut p = DesignParams::default();
         p.fabrication.colours.cut = "red".into();
         assert_eq!(p.validate().unwrap_err().field, "fabrication.colours.cut");
-        let mut p = DesignParams::default();
-        p.pre_open = f64::NAN;
+        let p = DesignParams {
+            pre_open: f64::NAN,
+            ..DesignParams::default()
+        };
         assert_eq!(p.validate().unwrap_err().field, "pre_open");
     }
 }

@@ -5,5 +5,6 @@ mod common;
 mod cluster;
 mod faults;
 mod load;
+mod migrations;
 mod queue;
 mod submission;

@@ -317,7 +317,7 @@ pub fn validated_mesh(
     for face in 0..mesh.n_faces() {
         let area = mesh.face_area(face);
         // Written so that a NaN area (overflowing coordinates) is rejected too.
-        if !(area > area_min) {
+        if area.is_nan() || area <= area_min {
             return Err(ValidationError::ZeroAreaFace {
                 face,
                 area,

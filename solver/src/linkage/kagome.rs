@@ -134,11 +134,10 @@ pub fn kagome_linkage(lattice: &Lattice) -> Result<Kagome, KagomeError> {
             // Around a: face (a, b, r) follows the edge, face (a, s, b) precedes it.
             let r = next_around(a, b);
             let s = prev_around(a, b);
-            if let (Some(r), Some(s)) = (r, s) {
-                if let (Some(next), Some(prev)) = (edge_index(&topo, a, r), edge_index(&topo, a, s))
-                {
-                    hinge_gaps.push([e, next, prev]);
-                }
+            if let (Some(r), Some(s)) = (r, s)
+                && let (Some(next), Some(prev)) = (edge_index(&topo, a, r), edge_index(&topo, a, s))
+            {
+                hinge_gaps.push([e, next, prev]);
             }
         }
     }

@@ -335,7 +335,7 @@ impl Grid {
 
     fn face_cell(&self, id: usize) -> (usize, usize, bool) {
         let cell = id / 2;
-        (cell % self.ni, cell / self.ni, id % 2 == 0)
+        (cell % self.ni, cell / self.ni, id.is_multiple_of(2))
     }
 
     /// Counter-clockwise corners of a face.
@@ -452,16 +452,13 @@ fn clean_manifold(grid: &Grid, keep: &mut [bool]) {
             }
         }
         let mut size = vec![0usize; keep.len()];
-        for id in 0..keep.len() {
-            if keep[id] {
-                let r = sets.root(id);
-                size[r] += 1;
-            }
+        for (id, _) in keep.iter().enumerate().filter(|(_, k)| **k) {
+            size[sets.root(id)] += 1;
         }
         let largest = (0..keep.len()).fold(0, |b, r| if size[r] > size[b] { r } else { b });
-        for id in 0..keep.len() {
-            if keep[id] && sets.root(id) != largest {
-                keep[id] = false;
+        for (id, k) in keep.iter_mut().enumerate() {
+            if *k && sets.root(id) != largest {
+                *k = false;
                 changed = true;
             }
         }

@@ -390,7 +390,7 @@ impl<'s> ProjectiveSolver<'s> {
                 let end = (first + BLOCK).min(n);
                 let base = cs.offsets[first];
                 let mut energy = 0.0;
-                for c in first..end {
+                for (c, hint) in hints.iter().enumerate().take(end).skip(first) {
                     let (o0, o1) = (cs.offsets[c], cs.offsets[c + 1]);
                     let slot = &mut out[(o0 - base) * dim..(o1 - base) * dim];
                     energy += cs.weights[c]
@@ -401,7 +401,7 @@ impl<'s> ProjectiveSolver<'s> {
                             x,
                             dim,
                             surface,
-                            &hints[c],
+                            hint,
                             slot,
                         );
                 }

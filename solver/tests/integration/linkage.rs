@@ -35,9 +35,9 @@ fn conformal_flattening(mesh: &TriMesh) -> Vec<DVec2> {
     // Unknowns: u of the free vertices, then v.
     let mut free_index = vec![usize::MAX; n];
     let mut n_free = 0;
-    for v in 0..n {
+    for (v, index) in free_index.iter_mut().enumerate() {
         if !pins.contains(&v) {
-            free_index[v] = n_free;
+            *index = n_free;
             n_free += 1;
         }
     }

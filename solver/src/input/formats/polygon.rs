@@ -50,7 +50,7 @@ pub(crate) fn triangulate_polygon(
     let size = (0..n)
         .map(|i| (point(i) - centre).length())
         .fold(0.0, f64::max);
-    if !(normal.length() > 0.0) || !size.is_finite() {
+    if normal.length().is_nan() || normal.length() <= 0.0 || !size.is_finite() {
         return Err(ReadError::BadPolygon {
             face,
             reason: "its corners are collinear or not finite".into(),
