@@ -376,7 +376,8 @@ async fn outcome_of(
         },
         Ok(Err(_)) if stopped == Stopped::HandBack => Outcome::Release,
         Ok(Err(_)) if stopped == Stopped::Cancel => Outcome::Cancelled,
-        Ok(Err(solver::pipeline::DesignError::Cancelled(_))) => Outcome::Cancelled,
+        // Every stage's cancellation arrives as the one `Cancelled`, whichever stage ran.
+        Ok(Err(e)) if e.is_cancelled() => Outcome::Cancelled,
         Ok(Err(e)) => Outcome::Failed {
             code: e.code().to_string(),
             message: e.to_string(),

@@ -5,11 +5,12 @@
 //! (orientation, repair, flattening, the scale verdict), `linkage` (lattice, lift, Kagome
 //! linkage, deployed and rest states), `simulation` (the deployment check) and `export`
 //! (artifacts), with `pipeline` running them as one function. `mesh` and `projective` are
-//! the shared machinery underneath; `params`, `progress` and `targets` are read by every
-//! stage; `corpus` holds the generated test surfaces.
+//! the shared machinery underneath; `params`, `progress`, `targets` and `error` are read by
+//! every stage; `corpus` holds the generated test surfaces.
 
 pub mod analysis;
 pub mod corpus;
+pub mod error;
 pub mod export;
 #[cfg(any(test, feature = "fixtures"))]
 pub mod fixtures;
@@ -27,4 +28,4 @@ pub use params::DesignParams;
 pub use pipeline::{
     Analysis, Artifact, Design, DesignError, InputSummary, analyze, check_input, design,
 };
-pub use progress::{Cancelled, Monitor, Progress, Stage};
+pub use progress::{Cancelled, Monitor, Progress, Stage, Stop};

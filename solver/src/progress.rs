@@ -45,10 +45,42 @@ pub struct Progress {
     pub residual: Option<f64>,
 }
 
-/// The run was cancelled through the monitor's flag.
+/// The run was cancelled through the monitor's flag: the one cancellation of every stage.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 #[error("cancelled")]
 pub struct Cancelled;
+
+/// Why a cancellable stage stopped short: its own typed failure, or the cancellation.
+///
+/// Stage errors carry no cancellation of their own, so a caller tells the two apart by this
+/// type alone, whichever stage ran.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum Stop<E> {
+    #[error(transparent)]
+    Failed(E),
+    #[error(transparent)]
+    Cancelled(#[from] Cancelled),
+}
+
+/// A stage's own failure type, so that `?` lifts it into `Stop` (a blanket conversion from
+/// every type would overlap the one from `Cancelled`).
+pub trait StageError {}
+
+impl<E: StageError> From<E> for Stop<E> {
+    fn from(e: E) -> Self {
+        Stop::Failed(e)
+    }
+}
+
+impl<E> Stop<E> {
+    /// The same stop with the failure converted, for a stage that runs another inside it.
+    pub fn map<F>(self, f: impl FnOnce(E) -> F) -> Stop<F> {
+        match self {
+            Stop::Failed(e) => Stop::Failed(f(e)),
+            Stop::Cancelled(c) => Stop::Cancelled(c),
+        }
+    }
+}
 
 /// What every stage receives: a progress sink and a cancellation flag.
 ///

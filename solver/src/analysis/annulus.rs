@@ -37,7 +37,7 @@ use crate::mesh::operators::{
     laplacian_times,
 };
 use crate::mesh::topology::{DisjointSets, NO_FACE, Topology};
-use crate::progress::{Cancelled, Monitor, Stage};
+use crate::progress::{Monitor, Stage, StageError, Stop};
 use faer::Mat;
 use faer::sparse::SparseColMat;
 use glam::{DVec2, DVec3};
@@ -94,9 +94,9 @@ pub enum PeriodicFlattenError {
     NoFlux,
     #[error(transparent)]
     Flatten(#[from] FlattenError),
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
 }
+
+impl StageError for PeriodicFlattenError {}
 
 /// Fails unless the surface is a topological annulus.
 pub fn require_annulus(topology: &Topology) -> Result<(), PeriodicFlattenError> {
@@ -445,7 +445,7 @@ pub fn periodic_flattening(
     topology: &Topology,
     ends: TubeEnds,
     monitor: &Monitor,
-) -> Result<PeriodicFlattening, PeriodicFlattenError> {
+) -> Result<PeriodicFlattening, Stop<PeriodicFlattenError>> {
     require_annulus(topology)?;
     monitor.report(Stage::Flatten, 0.0, None, None);
     let n = mesh.n_vertices();
@@ -458,9 +458,13 @@ pub fn periodic_flattening(
 
     let laplacian = cotan_laplacian(mesh);
     let system = interior_laplacian(mesh, topology);
-    let symbolic = system.symbolic_cholesky()?;
+    let symbolic = system
+        .symbolic_cholesky()
+        .map_err(PeriodicFlattenError::from)?;
     monitor.check()?;
-    let cholesky = system.numeric_cholesky(symbolic)?;
+    let cholesky = system
+        .numeric_cholesky(symbolic)
+        .map_err(PeriodicFlattenError::from)?;
     monitor.report(Stage::Flatten, 0.4, None, None);
 
     // phi: harmonic, 0 on the first rim and 1 on the second.
@@ -633,7 +637,7 @@ pub fn periodic_flattening(
         .collect();
     let period = turn.rotate(period);
     if positions.iter().any(|p| !p.is_finite()) || u.iter().any(|x| !x.is_finite()) {
-        return Err(FlattenError::NonFinite.into());
+        return Err(PeriodicFlattenError::from(FlattenError::NonFinite).into());
     }
     monitor.report(Stage::Flatten, 1.0, None, None);
     Ok(PeriodicFlattening {
@@ -761,7 +765,7 @@ mod tests {
         )
         .unwrap_err();
         assert!(
-            matches!(err, PeriodicFlattenError::NotAnAnnulus { .. }),
+            matches!(err, Stop::Failed(PeriodicFlattenError::NotAnAnnulus { .. })),
             "{err}"
         );
     }

@@ -19,7 +19,7 @@ use crate::mesh::operators::{
     NOT_IN_BLOCK, cotan_laplacian, cotan_laplacian_block, gaussian_curvature, laplacian_times,
 };
 use crate::mesh::topology::Topology;
-use crate::progress::{Cancelled, Monitor, Stage};
+use crate::progress::{Monitor, Stage, StageError, Stop};
 use faer::Mat;
 use faer::Side;
 use faer::linalg::solvers::Solve;
@@ -53,9 +53,9 @@ pub enum FlattenError {
         "the flattening produced non-finite coordinates; the mesh probably has degenerate triangles"
     )]
     NonFinite,
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
 }
+
+impl StageError for FlattenError {}
 
 /// The cotan Laplacian restricted to the interior vertices, the matrix of every Dirichlet
 /// problem on the disk, before factorisation.
@@ -183,7 +183,7 @@ pub fn boundary_first_flattening(
     mesh: &TriMesh,
     topology: &Topology,
     monitor: &Monitor,
-) -> Result<Flattening, FlattenError> {
+) -> Result<Flattening, Stop<FlattenError>> {
     require_disk(topology)?;
     monitor.report(Stage::Flatten, 0.0, None, None);
     let laplacian = cotan_laplacian(mesh);
@@ -204,7 +204,7 @@ pub fn flattening_with_factor(
     laplacian: &SparseColMat<usize, f64>,
     cholesky: &InteriorCholesky,
     monitor: &Monitor,
-) -> Result<Flattening, FlattenError> {
+) -> Result<Flattening, Stop<FlattenError>> {
     require_disk(topology)?;
     let n = mesh.n_vertices();
     let boundary_loop = topology.boundary_loops.first().cloned().unwrap_or_default();
@@ -246,7 +246,7 @@ pub fn flattening_with_factor(
     let positions: Vec<DVec2> = (0..n).map(|v| DVec2::new(xy[(v, 0)], xy[(v, 1)])).collect();
     let log_scale: Vec<f64> = (0..n).map(|v| u[(v, 0)]).collect();
     if positions.iter().any(|p| !p.is_finite()) || log_scale.iter().any(|x| !x.is_finite()) {
-        return Err(FlattenError::NonFinite);
+        return Err(FlattenError::NonFinite.into());
     }
     Ok(Flattening {
         positions,
@@ -455,7 +455,7 @@ mod tests {
         let monitor = Monitor::new(&|_| {}, &flag);
         let mesh = corpus::sphere_cap(1.0, 1.0, 4);
         let result = boundary_first_flattening(&mesh, &topology(&mesh).unwrap(), &monitor);
-        assert!(matches!(result, Err(FlattenError::Cancelled(_))));
+        assert!(matches!(result, Err(Stop::Cancelled(_))));
     }
 
     #[test]
@@ -464,7 +464,7 @@ mod tests {
         let result =
             boundary_first_flattening(&mesh, &topology(&mesh).unwrap(), &Monitor::silent());
         assert!(
-            matches!(result, Err(FlattenError::NotADisk { .. })),
+            matches!(result, Err(Stop::Failed(FlattenError::NotADisk { .. }))),
             "{result:?}"
         );
     }

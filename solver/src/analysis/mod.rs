@@ -8,17 +8,18 @@ pub mod repair;
 
 use crate::analysis::feasibility::{ScaleExtreme, ScaleVerdict, scale_verdict};
 use crate::analysis::flatten::{
-    FlattenError, Flattening, MapDistortion, boundary_first_flattening, map_distortion,
+    Flattening, MapDistortion, boundary_first_flattening, map_distortion,
 };
-use crate::analysis::orientation::{GravityError, hanging_check, oriented_mesh};
-use crate::analysis::repair::{RepairError, RepairReport, repaired_surface};
+use crate::analysis::orientation::{hanging_check, oriented_mesh};
+use crate::analysis::repair::{RepairReport, repaired_surface};
+use crate::error::DesignError;
 use crate::mesh::TriMesh;
 use crate::mesh::operators::{
     cotan_laplacian, gaussian_curvature, mean_curvature_signed, mixed_area_mass,
 };
-use crate::mesh::topology::{Topology, TopologyError};
+use crate::mesh::topology::Topology;
 use crate::params::{Deployment, DesignParams};
-use crate::progress::{Cancelled, Monitor, Stage};
+use crate::progress::{Monitor, Stage};
 use serde_json::{Value, json};
 use std::time::Instant;
 
@@ -74,38 +75,6 @@ pub struct AnalysisResult {
     pub warnings: Vec<String>,
 }
 
-/// Why part one could not produce an analysis.
-#[derive(Debug, thiserror::Error)]
-pub enum AnalysisError {
-    #[error("the surface could not be re-oriented: {0}")]
-    Orientation(#[from] TopologyError),
-    #[error(transparent)]
-    Gravity(#[from] GravityError),
-    #[error(transparent)]
-    Repair(#[from] RepairError),
-    #[error(transparent)]
-    Flatten(#[from] FlattenError),
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
-}
-
-impl AnalysisError {
-    /// Stable snake_case code for the API and the command line.
-    pub fn code(&self) -> &'static str {
-        match self {
-            AnalysisError::Orientation(_) => "invalid_topology",
-            AnalysisError::Gravity(GravityError::FacesUp { .. }) => "not_hanging",
-            AnalysisError::Gravity(GravityError::NotHeightField { .. }) => "not_a_height_field",
-            AnalysisError::Repair(RepairError::Cancelled(_))
-            | AnalysisError::Flatten(FlattenError::Cancelled(_))
-            | AnalysisError::Cancelled(_) => "cancelled",
-            AnalysisError::Repair(_) => "repair_failed",
-            AnalysisError::Flatten(FlattenError::NotADisk { .. }) => "unsupported_topology",
-            AnalysisError::Flatten(_) => "flattening_failed",
-        }
-    }
-}
-
 /// Curvature figures of `mesh` over its interior vertices.
 pub fn curvature_summary(mesh: &TriMesh, topology: &Topology) -> CurvatureSummary {
     let mass = mixed_area_mass(mesh);
@@ -149,7 +118,7 @@ pub fn analysis(
     topology: &Topology,
     params: &DesignParams,
     monitor: &Monitor,
-) -> Result<AnalysisResult, AnalysisError> {
+) -> Result<AnalysisResult, DesignError> {
     let mut timings = StageTimings::default();
     let mut warnings = Vec::new();
 

@@ -27,7 +27,7 @@ use crate::mesh::operators::{
 };
 use crate::mesh::topology::Topology;
 use crate::params::RepairParams;
-use crate::progress::{Cancelled, Monitor, Stage};
+use crate::progress::{Monitor, Stage, StageError, Stop};
 use faer::Mat;
 use faer::Side;
 use faer::linalg::solvers::Solve;
@@ -135,9 +135,9 @@ pub enum RepairError {
         "the mean curvature flow system could not be factored ({reason}); the mesh probably has degenerate triangles"
     )]
     Factorisation { reason: String },
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
 }
+
+impl StageError for RepairError {}
 
 fn factorisation_error(e: impl std::fmt::Debug) -> RepairError {
     RepairError::Factorisation {
@@ -270,7 +270,7 @@ pub fn repaired_surface(
     topology: &Topology,
     params: &RepairParams,
     monitor: &Monitor,
-) -> Result<Repaired, RepairError> {
+) -> Result<Repaired, Stop<RepairError>> {
     let n = mesh.n_vertices();
     let diagonal = mesh.bbox_diagonal();
     let epsilon_abs = if diagonal > 0.0 {
@@ -461,7 +461,7 @@ impl Correction<'_> {
         normals: &[DVec3],
         list: &[usize],
         monitor: &Monitor,
-    ) -> Result<Vec<Vec<(usize, f64)>>, RepairError> {
+    ) -> Result<Vec<Vec<(usize, f64)>>, Stop<RepairError>> {
         let mut columns = vec![Vec::new(); list.len()];
         let mut position_in_list = vec![usize::MAX; surface.n_vertices()];
         for (k, &v) in list.iter().enumerate() {
@@ -496,7 +496,7 @@ impl Correction<'_> {
         region: &mut [bool],
         steps_max: usize,
         monitor: &Monitor,
-    ) -> Result<(usize, RepairStop), RepairError> {
+    ) -> Result<(usize, RepairStop), Stop<RepairError>> {
         let n = surface.n_vertices();
         let mut damping = DAMPING_START;
         let mut steps = 0;

@@ -6,9 +6,10 @@ use crate::linkage::quality::{
 };
 use crate::mesh::closest_point::SurfaceIndex;
 use crate::params::SolverParams;
-use crate::progress::{Cancelled, Monitor, Stage};
+use crate::progress::{Monitor, Stage, StageError, Stop};
 use crate::projective::{
     ConstraintSet, Projection, ProjectiveSolver, SolveOptions, SolveReport, SolverError,
+    WrapsSolverError,
 };
 use crate::targets::{COCIRCULARITY_ERROR_MAX, SURFACE_DISTANCE_MAX};
 use glam::DVec3;
@@ -33,8 +34,6 @@ pub struct Optimize3dReport {
 pub enum Optimize3dError {
     #[error("the deployed-state solver failed: {0}")]
     Solver(SolverError),
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
     #[error("{got} initial positions for {expected} linkage vertices")]
     Positions { expected: usize, got: usize },
 }
@@ -54,13 +53,14 @@ pub fn deployed_positions(
     bbox_diagonal: f64,
     params: &SolverParams,
     monitor: &Monitor,
-) -> Result<(Vec<DVec3>, Optimize3dReport), Optimize3dError> {
+) -> Result<(Vec<DVec3>, Optimize3dReport), Stop<Optimize3dError>> {
     let n = kagome.n_vertices();
     if initial.len() != n {
         return Err(Optimize3dError::Positions {
             expected: n,
             got: initial.len(),
-        });
+        }
+        .into());
     }
     let mut cs = ConstraintSet::new();
     for o in &kagome.openings {
@@ -147,16 +147,15 @@ fn boosted_phase(
     factor: f64,
     options: &SolveOptions,
     monitor: &Monitor,
-) -> Result<SolveReport, SolverError> {
+) -> Result<SolveReport, Stop<SolverError>> {
     solver.reweight(|proj| if boosted(proj) { factor } else { 1.0 })?;
     solver.solve(x, options, monitor)
 }
 
-impl From<SolverError> for Optimize3dError {
-    fn from(e: SolverError) -> Self {
-        match e {
-            SolverError::Cancelled(c) => Optimize3dError::Cancelled(c),
-            other => Optimize3dError::Solver(other),
-        }
+impl StageError for Optimize3dError {}
+
+impl WrapsSolverError for Optimize3dError {
+    fn solver_failed(e: SolverError) -> Self {
+        Optimize3dError::Solver(e)
     }
 }

@@ -2,20 +2,20 @@
 
 use crate::analysis::annulus::PeriodicFlattening;
 use crate::linkage::Linkage;
-use crate::linkage::deployed::{Optimize3dError, Optimize3dReport, deployed_positions};
-use crate::linkage::kagome::{Kagome, KagomeError, kagome_linkage};
-use crate::linkage::lattice::{Lattice, LatticeError, triangle_lattice};
-use crate::linkage::lift::{FlatLocator, LiftError, lifted_points};
+use crate::error::DesignError;
+use crate::linkage::deployed::{Optimize3dReport, deployed_positions};
+use crate::linkage::kagome::{Kagome, kagome_linkage};
+use crate::linkage::lattice::{Lattice, triangle_lattice};
+use crate::linkage::lift::{FlatLocator, lifted_points};
 use crate::linkage::periodic::{
     Chirality, periodic_lattice, periodic_placement, quotient_kagome, unfolded_sheet,
 };
 use crate::linkage::quality::{coverage_spacings, mean_edge_length};
-use crate::linkage::quotient::QuotientError;
-use crate::linkage::rest::{Rest2dError, Rest2dReport, placed_rest_positions, rest_positions};
+use crate::linkage::rest::{Rest2dReport, placed_rest_positions, rest_positions};
 use crate::mesh::TriMesh;
 use crate::mesh::closest_point::SurfaceIndex;
 use crate::params::DesignParams;
-use crate::progress::{Cancelled, Monitor, Stage};
+use crate::progress::{Monitor, Stage};
 use glam::{DVec2, DVec3};
 use std::time::Instant;
 
@@ -131,24 +131,6 @@ pub struct PeriodicFigures {
     pub seam_gap_rest_max: f64,
 }
 
-#[derive(Debug, thiserror::Error)]
-pub enum LinkageError {
-    #[error("cannot use the flattening: {0}")]
-    Lift(#[from] LiftError),
-    #[error("cannot build the lattice: {0}")]
-    Lattice(#[from] LatticeError),
-    #[error("cannot build the linkage: {0}")]
-    Kagome(#[from] KagomeError),
-    #[error("cannot close the lattice around the tube: {0}")]
-    Quotient(#[from] QuotientError),
-    #[error("deployed state: {0}")]
-    Optimize3d(#[from] Optimize3dError),
-    #[error("rest state: {0}")]
-    Rest2d(#[from] Rest2dError),
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
-}
-
 /// Designs the linkage for `target` (in mm) given its flattening `flat` (one flat position
 /// per target vertex, same faces).
 pub fn linkage_design(
@@ -156,7 +138,7 @@ pub fn linkage_design(
     flat: &[DVec2],
     params: &DesignParams,
     monitor: &Monitor,
-) -> Result<LinkageDesign, LinkageError> {
+) -> Result<LinkageDesign, DesignError> {
     let mut timings = LinkageTimings::default();
     monitor.check()?;
     monitor.report(Stage::Lattice, 0.0, None, None);
@@ -281,7 +263,7 @@ pub fn periodic_linkage_design(
     flat: &PeriodicFlattening,
     params: &DesignParams,
     monitor: &Monitor,
-) -> Result<LinkageDesign, LinkageError> {
+) -> Result<LinkageDesign, DesignError> {
     let mut timings = LinkageTimings::default();
     monitor.check()?;
     monitor.report(Stage::Lattice, 0.0, None, None);

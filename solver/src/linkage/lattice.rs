@@ -3,7 +3,7 @@
 use crate::linkage::lift::FlatLocator;
 use crate::mesh::TriMesh;
 use crate::mesh::topology::{DisjointSets, topology};
-use crate::progress::{Cancelled, Monitor, Stage};
+use crate::progress::{Cancelled, Monitor, Stage, StageError, Stop};
 use glam::DVec2;
 use rstar::RTree;
 use rstar::primitives::Line;
@@ -33,9 +33,9 @@ pub enum LatticeError {
         "only {kept} lattice triangles fit inside the domain (at least {min} are needed); raise triangles_target"
     )]
     TooFew { kept: usize, min: usize },
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
 }
+
+impl StageError for LatticeError {}
 
 /// Fewest triangles accepted: below this there are no interior openings to optimise.
 const TRIANGLES_MIN: usize = 6;
@@ -50,12 +50,14 @@ pub fn triangle_lattice(
     triangles_target: usize,
     rotation_deg: f64,
     monitor: &Monitor,
-) -> Result<Lattice, LatticeError> {
+) -> Result<Lattice, Stop<LatticeError>> {
     if flat.len() != target.n_vertices() || flat.is_empty() {
-        return Err(crate::linkage::lift::LiftError::VertexCountMismatch {
-            flat: flat.len(),
-            target: target.n_vertices(),
-        }
+        return Err(LatticeError::from(
+            crate::linkage::lift::LiftError::VertexCountMismatch {
+                flat: flat.len(),
+                target: target.n_vertices(),
+            },
+        )
         .into());
     }
     let boundary = boundary_segments(target, flat)?;
@@ -66,7 +68,7 @@ pub fn triangle_lattice(
         .sum::<f64>()
         .abs();
     if !(area.is_finite() && area > 0.0) {
-        return Err(LatticeError::EmptyDomain);
+        return Err(LatticeError::EmptyDomain.into());
     }
     let (lo, hi) = flat
         .iter()
@@ -146,7 +148,8 @@ pub fn triangle_lattice(
         return Err(LatticeError::TooFew {
             kept: lattice.faces.len(),
             min: TRIANGLES_MIN,
-        });
+        }
+        .into());
     }
     Ok(lattice)
 }
@@ -214,7 +217,7 @@ fn lattice_at(
     rotation_deg: f64,
     offset: DVec2,
     monitor: &Monitor,
-) -> Result<Lattice, LatticeError> {
+) -> Result<Lattice, Cancelled> {
     let r = rotation_deg.to_radians();
     let e1 = DVec2::new(r.cos(), r.sin()) * spacing;
     let e2 = DVec2::new(

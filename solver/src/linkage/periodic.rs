@@ -15,7 +15,7 @@ use crate::linkage::quotient::{
     quotient_lattice,
 };
 use crate::linkage::rest::RestPlacement;
-use crate::progress::Monitor;
+use crate::progress::{Monitor, Stop};
 use glam::DVec2;
 use std::f64::consts::FRAC_PI_3;
 
@@ -192,7 +192,7 @@ pub fn periodic_lattice(
     triangles_target: usize,
     rotation_deg: f64,
     monitor: &Monitor,
-) -> Result<PeriodicLattice, QuotientError> {
+) -> Result<PeriodicLattice, Stop<QuotientError>> {
     let area_flat = flat_area(flat);
     // A lattice face has area (sqrt 3 / 4) h^2.
     let spacing_target = (4.0 * area_flat / (3f64.sqrt() * triangles_target.max(1) as f64)).sqrt();

@@ -16,7 +16,7 @@
 use crate::linkage::lattice::{Lattice, segments_touch};
 use crate::linkage::lift::FlatLocator;
 use crate::mesh::topology::DisjointSets;
-use crate::progress::{Cancelled, Monitor};
+use crate::progress::{Monitor, StageError, Stop};
 use glam::DVec2;
 use rstar::RTree;
 use rstar::primitives::Line;
@@ -193,9 +193,9 @@ pub enum QuotientError {
     NonManifold { a: usize, b: usize, faces: usize },
     #[error("no lattice triangle fits inside the domain; raise triangles_target")]
     Empty,
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
 }
+
+impl StageError for QuotientError {}
 
 /// How many transitions, composed, may be needed to bring a node outside the domain back in:
 /// one for a tube (across its one cut), more near a cone where several cuts meet.
@@ -268,7 +268,7 @@ pub fn quotient_lattice(
     domain: &QuotientDomain,
     frame: LatticeFrame,
     monitor: &Monitor,
-) -> Result<QuotientLattice, QuotientError> {
+) -> Result<QuotientLattice, Stop<QuotientError>> {
     let mut group: Vec<LatticeTransition> = Vec::new();
     for g in &domain.transitions {
         for h in [*g, g.inverse()] {
@@ -401,7 +401,7 @@ pub fn quotient_lattice(
         out.face_up.push(face_up[f]);
     }
     if out.faces.is_empty() {
-        return Err(QuotientError::Empty);
+        return Err(QuotientError::Empty.into());
     }
     Ok(out)
 }

@@ -4,9 +4,10 @@ use crate::linkage::kagome::{Kagome, TriangleOfPair};
 use crate::linkage::lattice::Lattice;
 use crate::linkage::quality::{mirrored_triangles, overlapping_pairs, rest_edge_error};
 use crate::params::SolverParams;
-use crate::progress::{Cancelled, Monitor, Stage};
+use crate::progress::{Monitor, Stage, StageError, Stop};
 use crate::projective::{
     ConstraintSet, Projection, ProjectiveSolver, SolveOptions, SolveReport, SolverError,
+    WrapsSolverError,
 };
 use crate::targets::REST_EDGE_ERROR_MAX;
 use glam::{DVec2, DVec3};
@@ -42,8 +43,6 @@ pub enum Rest2dError {
     ScaleRange { side_min: f64, side_max: f64 },
     #[error("the rest-state solver failed: {0}")]
     Solver(SolverError),
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
     #[error("{got} deployed positions for {expected} linkage vertices")]
     Positions { expected: usize, got: usize },
 }
@@ -163,7 +162,7 @@ pub fn rest_positions(
     pre_open: f64,
     params: &SolverParams,
     monitor: &Monitor,
-) -> Result<(Vec<DVec2>, Rest2dReport), Rest2dError> {
+) -> Result<(Vec<DVec2>, Rest2dReport), Stop<Rest2dError>> {
     let placement = RestPlacement::of_lattice(lattice);
     placed_rest_positions(kagome, &placement, deployed, pre_open, params, monitor)
 }
@@ -179,13 +178,14 @@ pub fn placed_rest_positions(
     pre_open: f64,
     params: &SolverParams,
     monitor: &Monitor,
-) -> Result<(Vec<DVec2>, Rest2dReport), Rest2dError> {
+) -> Result<(Vec<DVec2>, Rest2dReport), Stop<Rest2dError>> {
     let n = kagome.n_vertices();
     if deployed.len() != n {
         return Err(Rest2dError::Positions {
             expected: n,
             got: deployed.len(),
-        });
+        }
+        .into());
     }
     let (guess, spacing, side_min, side_max) =
         rest_initial_guess(kagome, placement, deployed, pre_open)?;
@@ -319,11 +319,10 @@ fn placed_figures(
     )
 }
 
-impl From<SolverError> for Rest2dError {
-    fn from(e: SolverError) -> Self {
-        match e {
-            SolverError::Cancelled(c) => Rest2dError::Cancelled(c),
-            other => Rest2dError::Solver(other),
-        }
+impl StageError for Rest2dError {}
+
+impl WrapsSolverError for Rest2dError {
+    fn solver_failed(e: SolverError) -> Self {
+        Rest2dError::Solver(e)
     }
 }

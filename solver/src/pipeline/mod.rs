@@ -1,26 +1,27 @@
 //! The whole pipeline as one function: input bytes and parameters in, artifacts and report out.
 
 use crate::analysis::orientation::{hanging_check, oriented_mesh};
-use crate::analysis::{AnalysisError, AnalysisResult, analysis};
+use crate::analysis::{AnalysisResult, analysis};
 use crate::export::dxf::dxf_of_pattern;
 use crate::export::svg::svg_of_pattern;
-use crate::export::{ExportError, FabricationSummary, cut_pattern, deployed_glb_bytes, summary_of};
+use crate::export::{FabricationSummary, cut_pattern, deployed_glb_bytes, summary_of};
 use crate::input::formats::obj_bytes;
-use crate::input::validate::{InputError, ValidMesh, ValidationLimits, valid_mesh_from_bytes};
-use crate::linkage::design::{LinkageDesign, LinkageError, linkage_design};
+use crate::input::validate::{ValidMesh, ValidationLimits, valid_mesh_from_bytes};
+use crate::linkage::design::{LinkageDesign, linkage_design};
 use crate::linkage::linkage_json_bytes;
 use crate::mesh::closest_point::SurfaceIndex;
 use crate::mesh::operators::{cotan_laplacian, mean_curvature_signed, mixed_area_mass};
-use crate::params::{Deployment, DesignParams, ParamError};
-use crate::progress::Stage;
-use crate::progress::{Cancelled, Monitor};
-use crate::simulation::{Simulation, SimulationError, simulation};
+use crate::params::{Deployment, DesignParams};
+use crate::progress::{Monitor, Stage};
+use crate::simulation::{Simulation, simulation};
 use crate::targets::{
     COCIRCULARITY_ERROR_MAX, DEVIATION_MAX, EQUILATERAL_ERROR_MAX, REST_EDGE_ERROR_MAX,
     SURFACE_DISTANCE_MAX,
 };
 use glam::DVec3;
 use std::time::Instant;
+
+pub use crate::error::DesignError;
 
 /// One output file of a design; `name` is part of the API (for example `pattern.svg`).
 #[derive(Clone, Debug, PartialEq)]
@@ -34,46 +35,6 @@ pub struct Artifact {
 #[derive(Clone, Debug)]
 pub struct Design {
     pub artifacts: Vec<Artifact>,
-}
-
-/// Why a design could not be produced. `code` gives the stable machine-readable name.
-#[derive(Debug, thiserror::Error)]
-pub enum DesignError {
-    #[error(transparent)]
-    Params(#[from] ParamError),
-    #[error(transparent)]
-    Input(#[from] InputError),
-    #[error(transparent)]
-    Analysis(#[from] AnalysisError),
-    #[error(transparent)]
-    Linkage(#[from] LinkageError),
-    #[error(transparent)]
-    Simulation(#[from] SimulationError),
-    #[error("fabrication output: {0}")]
-    Export(#[from] ExportError),
-    /// The surface cannot be realised by the linkage; the analysis says why and where.
-    #[error("{}", .0.summary)]
-    Infeasible(Box<Analysis>),
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
-}
-
-impl DesignError {
-    /// Stable snake_case code for the API and the command line's JSON output.
-    pub fn code(&self) -> &'static str {
-        match self {
-            DesignError::Params(_) => "invalid_parameters",
-            DesignError::Input(e) => e.code(),
-            DesignError::Analysis(e) => e.code(),
-            DesignError::Infeasible(_) => "infeasible_surface",
-            DesignError::Linkage(LinkageError::Cancelled(_)) => "cancelled",
-            DesignError::Linkage(_) => "linkage_failed",
-            DesignError::Simulation(SimulationError::Cancelled(_)) => "cancelled",
-            DesignError::Simulation(_) => "simulation_failed",
-            DesignError::Export(_) => "fabrication_failed",
-            DesignError::Cancelled(_) => "cancelled",
-        }
-    }
 }
 
 /// What submission-time checking learned about an input: enough to accept or reject a job
@@ -104,9 +65,8 @@ pub fn check_input(
     if params.deployment == Deployment::Gravity {
         // Orienting costs about as much as validating; it lets a surface that cannot hang be
         // refused at submission instead of failing on a worker.
-        let oriented = oriented_mesh(&valid.mesh, &valid.topology, params.orientation)
-            .map_err(AnalysisError::from)?;
-        hanging_check(&oriented.mesh).map_err(AnalysisError::from)?;
+        let oriented = oriented_mesh(&valid.mesh, &valid.topology, params.orientation)?;
+        hanging_check(&oriented.mesh)?;
     }
     Ok(InputSummary {
         n_vertices: valid.mesh.n_vertices(),

@@ -9,7 +9,7 @@
 //! back-substitution for all coordinates.
 
 use crate::mesh::closest_point::SurfaceIndex;
-use crate::progress::{Cancelled, Monitor, Stage};
+use crate::progress::{Monitor, Stage, StageError, Stop};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
@@ -68,8 +68,26 @@ pub enum SolverError {
     NonFinite { index: usize },
     #[error("the global matrix could not be factored ({reason}); some points may be unconstrained")]
     Factorization { reason: String },
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
+}
+
+impl StageError for SolverError {}
+
+/// A stage whose own error carries a failure of the projective solver it runs, so that `?`
+/// lifts the solver's stop into the stage's (a cancellation stays a cancellation).
+pub trait WrapsSolverError: StageError {
+    fn solver_failed(e: SolverError) -> Self;
+}
+
+impl<E: WrapsSolverError> From<SolverError> for Stop<E> {
+    fn from(e: SolverError) -> Self {
+        Stop::Failed(E::solver_failed(e))
+    }
+}
+
+impl<E: WrapsSolverError> From<Stop<SolverError>> for Stop<E> {
+    fn from(stop: Stop<SolverError>) -> Self {
+        stop.map(E::solver_failed)
+    }
 }
 
 /// A list of constraints over points of one dimension, stored flat (vertex indices by offsets).
@@ -457,17 +475,18 @@ impl<'s> ProjectiveSolver<'s> {
         x: &mut [f64],
         options: &SolveOptions,
         monitor: &Monitor,
-    ) -> Result<SolveReport, SolverError> {
+    ) -> Result<SolveReport, Stop<SolverError>> {
         let expected = self.n_points * self.dim;
         if x.len() != expected {
             return Err(SolverError::PositionsLength {
                 expected,
                 got: x.len(),
                 n_points: self.n_points,
-            });
+            }
+            .into());
         }
         if let Some(index) = x.iter().position(|v| !v.is_finite()) {
-            return Err(SolverError::NonFinite { index });
+            return Err(SolverError::NonFinite { index }.into());
         }
         let scale = bbox_diagonal(x, self.dim).max(f64::MIN_POSITIVE);
         let m = options.anderson_history;

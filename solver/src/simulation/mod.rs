@@ -15,8 +15,10 @@
 use crate::linkage::Linkage;
 use crate::mesh::closest_point::SurfaceIndex;
 use crate::params::Deployment;
-use crate::progress::{Cancelled, Monitor, Stage};
-use crate::projective::{ConstraintSet, Projection, ProjectiveSolver, SolveOptions, SolverError};
+use crate::progress::{Monitor, Stage, StageError, Stop};
+use crate::projective::{
+    ConstraintSet, Projection, ProjectiveSolver, SolveOptions, SolverError, WrapsSolverError,
+};
 use glam::DVec3;
 
 /// Weight of every edge-length constraint; the other weights are relative to it.
@@ -133,16 +135,13 @@ pub enum SimulationError {
     Scale(f64),
     #[error("deployment simulation: {0}")]
     Solver(SolverError),
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
 }
 
-impl From<SolverError> for SimulationError {
-    fn from(e: SolverError) -> Self {
-        match e {
-            SolverError::Cancelled(c) => SimulationError::Cancelled(c),
-            e => SimulationError::Solver(e),
-        }
+impl StageError for SimulationError {}
+
+impl WrapsSolverError for SimulationError {
+    fn solver_failed(e: SolverError) -> Self {
+        SimulationError::Solver(e)
     }
 }
 
@@ -257,13 +256,13 @@ pub fn simulation(
     diagonal: f64,
     steps_max: usize,
     monitor: &Monitor,
-) -> Result<Simulation, SimulationError> {
+) -> Result<Simulation, Stop<SimulationError>> {
     let n = linkage.n_vertices();
     if linkage.vertices_rest.len() != n {
         return Err(SimulationError::Mismatch {
             rest: linkage.vertices_rest.len(),
             deployed: n,
-        });
+        }.into());
     }
     if let Some((triangle, &vertex)) = linkage
         .triangles
@@ -275,13 +274,13 @@ pub fn simulation(
             triangle,
             vertex,
             n,
-        });
+        }.into());
     }
     if linkage.anchors.is_empty() {
-        return Err(SimulationError::NoAnchors);
+        return Err(SimulationError::NoAnchors.into());
     }
     if !(diagonal.is_finite() && diagonal > 0.0) {
-        return Err(SimulationError::Scale(diagonal));
+        return Err(SimulationError::Scale(diagonal).into());
     }
     monitor.check()?;
     monitor.report(Stage::Simulate, 0.0, None, None);

@@ -422,4 +422,49 @@ fn cancellation_stops_the_pipeline() {
     let monitor = Monitor::new(&ignore, &cancel);
     let e = design(&dome_obj(), Some("dome.obj"), &small_params(), &monitor).unwrap_err();
     assert_eq!(e.code(), "cancelled");
+    assert!(e.is_cancelled());
+}
+
+/// A cancellation raised while any stage runs reaches the caller as the one cancellation,
+/// and the stage that saw it stops: no later stage reports progress.
+#[test]
+fn a_cancel_in_every_stage_is_the_cancellation_at_the_boundary() {
+    use solver::progress::{Progress, Stage};
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let input = dome_obj();
+    let params = small_params();
+    for stage in [
+        Stage::Validate,
+        Stage::Orient,
+        Stage::Repair,
+        Stage::Flatten,
+        Stage::Lattice,
+        Stage::Optimize3d,
+        Stage::Optimize2d,
+        Stage::Simulate,
+        Stage::Export,
+    ] {
+        let cancel = AtomicBool::new(false);
+        let after_cancel: Mutex<Vec<Stage>> = Mutex::new(Vec::new());
+        let callback = |p: &Progress| {
+            if cancel.load(Ordering::Relaxed) {
+                after_cancel.lock().unwrap().push(p.stage);
+            } else if p.stage == stage {
+                cancel.store(true, Ordering::Relaxed);
+            }
+        };
+        let monitor = Monitor::new(&callback, &cancel);
+        let e = design(&input, Some("dome.obj"), &params, &monitor)
+            .expect_err(&format!("a cancel in {} must stop the design", stage.name()));
+        assert!(e.is_cancelled(), "{}: {e} ({})", stage.name(), e.code());
+        assert_eq!(e.code(), "cancelled", "{}", stage.name());
+        let later: Vec<Stage> = after_cancel
+            .into_inner()
+            .unwrap()
+            .into_iter()
+            .filter(|&s| s != stage)
+            .collect();
+        assert!(later.is_empty(), "{}: then {later:?}", stage.name());
+    }
 }

@@ -10,7 +10,7 @@ use solver::linkage::rest::rest_positions;
 use solver::mesh::TriMesh;
 use solver::mesh::closest_point::SurfaceIndex;
 use solver::params::{Deployment, DesignParams};
-use solver::progress::Monitor;
+use solver::progress::{Monitor, Stop};
 use solver::simulation::{Simulation, SimulationError, simulation};
 use solver::targets::{DEVIATION_MAX, REST_EDGE_ERROR_MAX};
 use std::sync::atomic::AtomicBool;
@@ -220,7 +220,7 @@ fn cancellation_and_bad_linkages_are_typed_errors() {
     let monitor = Monitor::new(&ignore, &cancel);
     assert!(matches!(
         simulation(&linkage, &surface, diagonal, 10, &monitor),
-        Err(SimulationError::Cancelled(_))
+        Err(Stop::Cancelled(_))
     ));
     let unanchored = Linkage {
         anchors: Vec::new(),
@@ -228,7 +228,7 @@ fn cancellation_and_bad_linkages_are_typed_errors() {
     };
     assert!(matches!(
         simulation(&unanchored, &surface, diagonal, 10, &Monitor::silent()),
-        Err(SimulationError::NoAnchors)
+        Err(Stop::Failed(SimulationError::NoAnchors))
     ));
     let short = Linkage {
         vertices_rest: linkage.vertices_rest[1..].to_vec(),
@@ -236,11 +236,11 @@ fn cancellation_and_bad_linkages_are_typed_errors() {
     };
     assert!(matches!(
         simulation(&short, &surface, diagonal, 10, &Monitor::silent()),
-        Err(SimulationError::Mismatch { .. })
+        Err(Stop::Failed(SimulationError::Mismatch { .. }))
     ));
     assert!(matches!(
         simulation(&linkage, &surface, f64::NAN, 10, &Monitor::silent()),
-        Err(SimulationError::Scale(_))
+        Err(Stop::Failed(SimulationError::Scale(_)))
     ));
     // A step cap too small for equilibrium is a reported result, not an error.
     let capped = simulation(&linkage, &surface, diagonal, 3, &Monitor::silent()).unwrap();

@@ -1,0 +1,104 @@
+//! The pipeline's one error: a variant per way a stage fails, each carrying its data, and the cancellation.
+
+use crate::analysis::flatten::FlattenError;
+use crate::analysis::orientation::GravityError;
+use crate::analysis::repair::RepairError;
+use crate::export::ExportError;
+use crate::input::validate::InputError;
+use crate::linkage::deployed::Optimize3dError;
+use crate::linkage::kagome::KagomeError;
+use crate::linkage::lattice::LatticeError;
+use crate::linkage::lift::LiftError;
+use crate::linkage::quotient::QuotientError;
+use crate::linkage::rest::Rest2dError;
+use crate::mesh::topology::TopologyError;
+use crate::params::ParamError;
+use crate::pipeline::Analysis;
+use crate::progress::{Cancelled, Stop};
+use crate::simulation::SimulationError;
+
+/// Why a design could not be produced. `code` gives the stable machine-readable name and
+/// `is_cancelled` tells a cancellation from a failure, whichever stage was running.
+#[derive(Debug, thiserror::Error)]
+pub enum DesignError {
+    #[error(transparent)]
+    Params(#[from] ParamError),
+    /// The bytes could not be read as a mesh, or the mesh is not one the pipeline takes.
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error("the surface could not be re-oriented: {0}")]
+    Orientation(#[from] TopologyError),
+    /// Gravity deployment on a surface that does not hang below its support.
+    #[error(transparent)]
+    Gravity(#[from] GravityError),
+    #[error(transparent)]
+    Repair(#[from] RepairError),
+    #[error(transparent)]
+    Flatten(#[from] FlattenError),
+    /// The surface cannot be realised by the linkage; the analysis says why and where.
+    #[error("{}", .0.summary)]
+    Infeasible(Box<Analysis>),
+    #[error("cannot use the flattening: {0}")]
+    Lift(#[from] LiftError),
+    #[error("cannot build the lattice: {0}")]
+    Lattice(#[from] LatticeError),
+    #[error("cannot build the linkage: {0}")]
+    Kagome(#[from] KagomeError),
+    #[error("cannot close the lattice around the tube: {0}")]
+    Quotient(#[from] QuotientError),
+    #[error("deployed state: {0}")]
+    Optimize3d(#[from] Optimize3dError),
+    #[error("rest state: {0}")]
+    Rest2d(#[from] Rest2dError),
+    #[error(transparent)]
+    Simulation(#[from] SimulationError),
+    #[error("fabrication output: {0}")]
+    Export(#[from] ExportError),
+    /// The monitor's flag was set; the stage that saw it stopped at its next check.
+    #[error(transparent)]
+    Cancelled(#[from] Cancelled),
+}
+
+/// A stage's stop becomes its failure's variant, or the one cancellation.
+impl<E> From<Stop<E>> for DesignError
+where
+    DesignError: From<E>,
+{
+    fn from(stop: Stop<E>) -> Self {
+        match stop {
+            Stop::Failed(e) => e.into(),
+            Stop::Cancelled(c) => DesignError::Cancelled(c),
+        }
+    }
+}
+
+impl DesignError {
+    /// Stable snake_case code for the API and the command line's JSON output.
+    pub fn code(&self) -> &'static str {
+        match self {
+            DesignError::Params(_) => "invalid_parameters",
+            DesignError::Input(e) => e.code(),
+            DesignError::Orientation(_) => "invalid_topology",
+            DesignError::Gravity(GravityError::FacesUp { .. }) => "not_hanging",
+            DesignError::Gravity(GravityError::NotHeightField { .. }) => "not_a_height_field",
+            DesignError::Repair(_) => "repair_failed",
+            DesignError::Flatten(FlattenError::NotADisk { .. }) => "unsupported_topology",
+            DesignError::Flatten(_) => "flattening_failed",
+            DesignError::Infeasible(_) => "infeasible_surface",
+            DesignError::Lift(_)
+            | DesignError::Lattice(_)
+            | DesignError::Kagome(_)
+            | DesignError::Quotient(_)
+            | DesignError::Optimize3d(_)
+            | DesignError::Rest2d(_) => "linkage_failed",
+            DesignError::Simulation(_) => "simulation_failed",
+            DesignError::Export(_) => "fabrication_failed",
+            DesignError::Cancelled(_) => "cancelled",
+        }
+    }
+
+    /// True when the run stopped because it was cancelled, not because a stage failed.
+    pub fn is_cancelled(&self) -> bool {
+        matches!(self, DesignError::Cancelled(_))
+    }
+}
