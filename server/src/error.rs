@@ -75,8 +75,8 @@ impl From<crate::store::StoreError> for ApiError {
     }
 }
 
-impl From<object_store::Error> for ApiError {
-    fn from(e: object_store::Error) -> Self {
+impl From<crate::storage::StorageError> for ApiError {
+    fn from(e: crate::storage::StorageError) -> Self {
         ApiError::Internal(e.into())
     }
 }

@@ -447,7 +447,7 @@ async fn publish(
     ctx: &WorkerContext,
     lease: &queue::Lease,
     artifacts: Vec<solver::pipeline::Artifact>,
-) -> anyhow::Result<Vec<ArtifactRow>> {
+) -> Result<Vec<ArtifactRow>, storage::StorageError> {
     let mut rows = Vec::with_capacity(artifacts.len());
     for a in artifacts {
         let key = storage::artifact_key(&lease.tenant_id, &lease.job_id, lease.attempt, a.name);

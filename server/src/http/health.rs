@@ -49,7 +49,7 @@ async fn readyz(State(state): State<AppState>) -> Result<Json<api::Health>, ApiE
             "this process is shutting down; send requests to another one",
         ));
     }
-    let unavailable = |what: &str, e: anyhow::Error| {
+    let unavailable = |what: &str, e: &dyn std::fmt::Display| {
         tracing::warn!(error = format!("{e:#}"), "{what} not ready");
         ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
@@ -61,12 +61,12 @@ async fn readyz(State(state): State<AppState>) -> Result<Json<api::Health>, ApiE
         .db
         .ping()
         .await
-        .map_err(|e| unavailable("database", e))?;
+        .map_err(|e| unavailable("database", &e))?;
     state
         .storage
         .ping()
         .await
-        .map_err(|e| unavailable("object store", e))?;
+        .map_err(|e| unavailable("object store", &e))?;
     Ok(Json(api::Health {
         status: "ready".into(),
     }))
