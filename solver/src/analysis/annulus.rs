@@ -518,10 +518,10 @@ pub fn periodic_flattening(
         end,
     );
     let (Some(sigma_first), Some(sigma_last)) = (first2, last2) else {
-        return Err(PeriodicFlattenError::CutSides { vertex: end });
+        return Err(PeriodicFlattenError::CutSides { vertex: end }.into());
     };
     if sigma_first == sigma_last {
-        return Err(PeriodicFlattenError::CutSides { vertex: end });
+        return Err(PeriodicFlattenError::CutSides { vertex: end }.into());
     }
     let target2 = (sigma_last - sigma_first) * period;
     let mut angle = 0.0;

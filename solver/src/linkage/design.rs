@@ -1,8 +1,8 @@
 //! Lattice, lift, Kagome linkage, deployed-state and rest-state optimisation as one function, with timings and quality figures.
 
 use crate::analysis::annulus::PeriodicFlattening;
-use crate::linkage::Linkage;
 use crate::error::DesignError;
+use crate::linkage::Linkage;
 use crate::linkage::deployed::{Optimize3dReport, deployed_positions};
 use crate::linkage::kagome::{Kagome, kagome_linkage};
 use crate::linkage::lattice::{Lattice, triangle_lattice};

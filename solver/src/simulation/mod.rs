@@ -262,7 +262,8 @@ pub fn simulation(
         return Err(SimulationError::Mismatch {
             rest: linkage.vertices_rest.len(),
             deployed: n,
-        }.into());
+        }
+        .into());
     }
     if let Some((triangle, &vertex)) = linkage
         .triangles
@@ -274,7 +275,8 @@ pub fn simulation(
             triangle,
             vertex,
             n,
-        }.into());
+        }
+        .into());
     }
     if linkage.anchors.is_empty() {
         return Err(SimulationError::NoAnchors.into());

@@ -455,8 +455,10 @@ fn a_cancel_in_every_stage_is_the_cancellation_at_the_boundary() {
             }
         };
         let monitor = Monitor::new(&callback, &cancel);
-        let e = design(&input, Some("dome.obj"), &params, &monitor)
-            .expect_err(&format!("a cancel in {} must stop the design", stage.name()));
+        let e = design(&input, Some("dome.obj"), &params, &monitor).expect_err(&format!(
+            "a cancel in {} must stop the design",
+            stage.name()
+        ));
         assert!(e.is_cancelled(), "{}: {e} ({})", stage.name(), e.code());
         assert_eq!(e.code(), "cancelled", "{}", stage.name());
         let later: Vec<Stage> = after_cancel
