@@ -52,13 +52,13 @@ pub fn triangle_lattice(
     monitor: &Monitor,
 ) -> Result<Lattice, Stop<LatticeError>> {
     if flat.len() != target.n_vertices() || flat.is_empty() {
-        return Err(LatticeError::from(
-            crate::linkage::lift::LiftError::VertexCountMismatch {
+        return Err(
+            LatticeError::from(crate::linkage::lift::LiftError::VertexCountMismatch {
                 flat: flat.len(),
                 target: target.n_vertices(),
-            },
-        )
-        .into());
+            })
+            .into(),
+        );
     }
     let boundary = boundary_segments(target, flat)?;
     let area: f64 = target
