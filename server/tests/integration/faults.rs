@@ -148,34 +148,9 @@ async fn cancel_in_every_stage_postgres() {
 async fn cancel_inside_a_long_simulation() {
     let server = Server::start(&[], &[]);
     let client = &server.client;
-    let params = api::DesignParams {
-        triangles_target: Some(2000),
-        ..small_params()
-    };
-    let job = client
-        .submit(
-            e2e::dome_obj(),
-            "dome.obj",
-            Some(&params),
-            &api::SubmitOptions::default(),
-        )
-        .await
-        .unwrap();
+    let job = submit_long_dome(client).await;
     let mut stream = std::pin::pin!(client.events(job.id, None).await.unwrap());
-    // Past the simulation's first event and into its steps.
-    until_stage(&mut stream, "simulate").await;
-    loop {
-        match next_event(&mut stream).await {
-            Some(JobEvent::Progress { data, .. })
-                if data.stage == "simulate" && data.iteration.is_some() =>
-            {
-                break;
-            }
-            Some(JobEvent::Done(job)) => panic!("the simulation ended too soon: {job:?}"),
-            Some(_) => {}
-            None => panic!("the stream ended"),
-        }
-    }
+    until_simulating(&mut stream).await;
     let asked = Instant::now();
     client.cancel(job.id).await.unwrap();
     let (done, _) = until_done(&mut stream).await;

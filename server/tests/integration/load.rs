@@ -68,15 +68,15 @@ async fn concurrent_submissions_all_succeed() {
 
 /// 16 jobs (4 running, 12 queued), each cancelled twice at once: every job ends `cancelled`
 /// without artifacts, promptly, and can then be deleted.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_cancel_storm_cancels_every_job() {
+async fn a_cancel_storm_cancels_every_job(database_url: Option<&str>) {
     const JOBS: usize = 16;
     const RUNNING: usize = 4;
     let workers = RUNNING.to_string();
-    let server = Server::start(
-        &["--workers", &workers],
-        &[("AUXETIC_TEST_STAGE_DELAY_MS", "1000".into())],
-    );
+    let mut args = vec!["--workers", workers.as_str()];
+    if let Some(url) = database_url {
+        args.extend(["--database-url", url]);
+    }
+    let server = Server::start(&args, &[("AUXETIC_TEST_STAGE_DELAY_MS", "1000".into())]);
     let client = &server.client;
     let mut jobs = Vec::new();
     for _ in 0..JOBS {
@@ -137,6 +137,18 @@ async fn a_cancel_storm_cancels_every_job() {
         2 * JOBS,
         ms(slowest)
     );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancel_storm_cancels_every_job_sqlite() {
+    a_cancel_storm_cancels_every_job(None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancel_storm_cancels_every_job_postgres() {
+    if let Some(url) = crate::common::postgres_schema_url().await {
+        a_cancel_storm_cancels_every_job(Some(&url)).await;
+    }
 }
 
 /// The events of one stream as (id, kind, data) until `done`.
