@@ -112,6 +112,17 @@ pub struct JobError {
     pub report: Option<serde_json::Value>,
 }
 
+/// What the deployment check of a finished design proved: `verified` is true only when it
+/// found a stable equilibrium within 0.001 of the bbox diagonal of the designed shape;
+/// otherwise `warning` says what is missing (the same words as in `report.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Verification {
+    pub verified: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warning: Option<String>,
+}
+
 /// A design job.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -137,6 +148,9 @@ pub struct Job {
     pub webhook_url: Option<String>,
     /// The artifacts of the one attempt that completed; empty until the job has succeeded.
     pub artifacts: Vec<ArtifactInfo>,
+    /// Present once the job has succeeded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub verification: Option<Verification>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<JobError>,
 }

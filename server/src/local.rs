@@ -251,10 +251,12 @@ pub fn design(
         Ok(design) => {
             write_artifacts(out, &design.artifacts)?;
             let names: Vec<&str> = design.artifacts.iter().map(|a| a.name).collect();
+            let v = &design.verification;
             if flags.json {
                 println!(
                     "{}",
-                    serde_json::json!({"type": "result", "out": out.display().to_string(), "artifacts": names})
+                    serde_json::json!({"type": "result", "out": out.display().to_string(), "artifacts": names,
+                        "verified": v.verified, "warning": v.warning})
                 );
             } else {
                 eprintln!(
@@ -263,6 +265,9 @@ pub fn design(
                     out.display(),
                     names.join(", ")
                 );
+                if let Some(w) = &v.warning {
+                    eprintln!("auxetic: {w}");
+                }
             }
             Ok(Exit::Ok)
         }

@@ -46,8 +46,12 @@ pub enum Heartbeat {
 /// How an attempt ended.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Outcome {
-    /// Publish these artifact rows (already uploaded under the attempt's keys).
-    Succeeded { artifacts: Vec<ArtifactRow> },
+    /// Publish these artifact rows (already uploaded under the attempt's keys) and the
+    /// design's verification (`api::Verification` as JSON).
+    Succeeded {
+        artifacts: Vec<ArtifactRow>,
+        verification: Option<String>,
+    },
     /// A terminal failure (bad input, infeasible surface): never retried.
     Failed {
         code: String,
@@ -268,8 +272,17 @@ pub async fn finish_attempt(db: &Db, lease: &Lease, outcome: &Outcome) -> Result
         tx.rollback().await?;
         return Ok(false);
     }
-    if let Outcome::Succeeded { artifacts } = outcome {
+    if let Outcome::Succeeded {
+        artifacts,
+        verification,
+    } = outcome
+    {
         publish_artifacts_in(&mut tx, lease, artifacts).await?;
+        sqlx::query("UPDATE jobs SET verification = $1 WHERE id = $2")
+            .bind(verification)
+            .bind(&lease.job_id)
+            .execute(&mut *tx)
+            .await?;
     }
     append_status_event_in(
         &mut tx,

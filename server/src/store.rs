@@ -106,6 +106,8 @@ pub struct JobRow {
     pub error_code: Option<String>,
     pub error_message: Option<String>,
     pub error_report: Option<String>,
+    /// `api::Verification` as JSON, once the job has succeeded.
+    pub verification: Option<String>,
     pub event_seq: i64,
     pub created_at: i64,
     pub updated_at: i64,
@@ -115,7 +117,7 @@ pub struct JobRow {
 
 pub const JOB_COLUMNS: &str = "id, tenant_id, status, params, mesh_key, mesh_file_name, mesh_size, mesh_sha256, mesh_vertices, mesh_faces, \
      webhook_url, attempt, attempts_max, run_after, lease_owner, lease_expires_at, cancel_requested, progress, error_code, \
-     error_message, error_report, event_seq, created_at, updated_at, started_at, finished_at";
+     error_message, error_report, verification, event_seq, created_at, updated_at, started_at, finished_at";
 
 impl JobRow {
     /// By hand rather than `sqlx::FromRow`: `cancel_requested` is an integer column on both
@@ -143,6 +145,7 @@ impl JobRow {
             error_code: row.try_get("error_code")?,
             error_message: row.try_get("error_message")?,
             error_report: row.try_get("error_report")?,
+            verification: row.try_get("verification")?,
             event_seq: row.try_get("event_seq")?,
             created_at: row.try_get("created_at")?,
             updated_at: row.try_get("updated_at")?,

@@ -50,6 +50,13 @@ pub fn job_view(row: &JobRow, artifacts: &[ArtifactRow]) -> api::Job {
         } else {
             Vec::new()
         },
+        verification: if status == api::JobStatus::Succeeded {
+            row.verification
+                .as_deref()
+                .and_then(|v| serde_json::from_str(v).ok())
+        } else {
+            None
+        },
         error: if status == api::JobStatus::Queued || status == api::JobStatus::Running {
             None
         } else {

@@ -367,7 +367,14 @@ async fn outcome_of(
 ) -> Outcome {
     match result {
         Ok(Ok(design)) => match publish(ctx, lease, design.artifacts).await {
-            Ok(artifacts) => Outcome::Succeeded { artifacts },
+            Ok(artifacts) => Outcome::Succeeded {
+                artifacts,
+                verification: serde_json::to_string(&api::Verification {
+                    verified: design.verification.verified,
+                    warning: design.verification.warning,
+                })
+                .ok(),
+            },
             Err(e) => Outcome::Retry {
                 code: "storage_error".into(),
                 message: format!("{e:#}"),

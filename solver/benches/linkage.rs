@@ -76,7 +76,7 @@ fn main() {
     }
     println!();
     println!(
-        "{:>8} {:>9} {:>8} {:>11} {:>6} {:>6} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>6} {:>6} {:>9} {:>9}",
+        "{:>8} {:>9} {:>8} {:>11} {:>6} {:>6} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>6} {:>8} {:>6} {:>6} {:>9} {:>9} {:>9}",
         "target",
         "triangles",
         "total_s",
@@ -91,7 +91,10 @@ fn main() {
         "rest_edge",
         "overlaps",
         "steps",
+        "sim_s",
         "equil",
+        "stable",
+        "resid",
         "sim_dev",
         "sim_dist"
     );
@@ -224,7 +227,7 @@ fn run_one_size(n: usize) {
     let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
     let u = |v: &Value| v.as_u64().map_or("-".to_string(), |n| n.to_string());
     println!(
-        "summary {:>8} {:>9} {:>8.2} {:>11.3} {:>6} {:>6} {:>8.1} {:>8.2e} {:>9.2e} {:>9.2e} {:>9.2} {:>9.2e} {:>9} {:>6} {:>6} {:>9.2e} {:>9.2e}",
+        "summary {:>8} {:>9} {:>8.2} {:>11.3} {:>6} {:>6} {:>8.1} {:>8.2e} {:>9.2e} {:>9.2e} {:>9.2} {:>9.2e} {:>9} {:>6} {:>8.2} {:>6} {:>6} {:>9.2e} {:>9.2e} {:>9.2e}",
         n,
         u(&q["triangles"]),
         total,
@@ -239,7 +242,10 @@ fn run_one_size(n: usize) {
         f(&q["rest_edge_error"]),
         u(&q["overlapping_pairs"]),
         u(&sim["steps"]),
+        f(&t["simulate"]),
         sim["converged"],
+        sim["stability"]["stable"],
+        f(&sim["residual_relative"]),
         f(&sim["deviation_max"]),
         f(&sim["target_distance_max"])
     );

@@ -155,6 +155,7 @@ async fn expired_lease_is_reclaimed_and_the_stale_attempt_is_fenced(db: Db) {
     );
     let stale = Outcome::Succeeded {
         artifacts: vec![artifact("report.json", 1)],
+        verification: None,
     };
     assert!(
         !queue::finish_attempt(&db, &dead.lease, &stale)
@@ -175,8 +176,13 @@ async fn expired_lease_is_reclaimed_and_the_stale_attempt_is_fenced(db: Db) {
             .unwrap()
             .is_some()
     );
+    let verification = api::Verification {
+        verified: false,
+        warning: Some("NOT VERIFIED: no equilibrium".into()),
+    };
     let done = Outcome::Succeeded {
         artifacts: vec![artifact("report.json", 2), artifact("pattern.svg", 2)],
+        verification: serde_json::to_string(&verification).ok(),
     };
     assert!(
         queue::finish_attempt(&db, &live.lease, &done)
@@ -197,6 +203,10 @@ async fn expired_lease_is_reclaimed_and_the_stale_attempt_is_fenced(db: Db) {
         "exactly one attempt's artifacts are visible: {published:?}"
     );
     assert_eq!(status_of(&db, &t, &id).await, JobStatus::Succeeded);
+    // The job's status view says what the deployment check proved.
+    let row = store::job_by_id(&db, &t, &id).await.unwrap().unwrap();
+    let view = server::views::job_view(&row, &published);
+    assert_eq!(view.verification, Some(verification));
     assert!(
         queue::claim_next_job(&db, "w", LEASE_MS)
             .await
@@ -226,9 +236,16 @@ async fn event_log_has_contiguous_sequence_and_attempts(db: Db) {
             .unwrap();
     }
     assert!(
-        queue::finish_attempt(&db, &c.lease, &Outcome::Succeeded { artifacts: vec![] })
-            .await
-            .unwrap()
+        queue::finish_attempt(
+            &db,
+            &c.lease,
+            &Outcome::Succeeded {
+                artifacts: vec![],
+                verification: None,
+            }
+        )
+        .await
+        .unwrap()
     );
     let events = store::events_after(&db, &id, 0, 100).await.unwrap();
     let seqs: Vec<i64> = events.iter().map(|e| e.seq).collect();

@@ -31,10 +31,61 @@ pub struct Artifact {
     pub bytes: Vec<u8>,
 }
 
-/// A finished design: every artifact, `report.json` among them.
+/// A finished design: every artifact, `report.json` among them, and what its deployment
+/// check proved.
 #[derive(Clone, Debug)]
 pub struct Design {
     pub artifacts: Vec<Artifact>,
+    pub verification: Verification,
+}
+
+/// Whether the deployment check proved the design (`report.json` `verified`), and if not,
+/// the warning that says why; for a job's status, so an unverified design is never taken
+/// for a verified one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Verification {
+    pub verified: bool,
+    pub warning: Option<String>,
+}
+
+/// The verdict of a deployment check, or of its absence.
+fn verification_of(simulated: Option<&Simulation>) -> Verification {
+    let warning = match simulated {
+        Some(sim) if !sim.converged => Some(format!(
+            "NOT VERIFIED: the deployment check found no equilibrium ({} after {} Newton steps, \
+             force residual {:.1e} of the load); its figures describe the last step",
+            sim.stopped.replace('_', " "),
+            sim.start_steps + sim.steps,
+            sim.residual_relative
+        )),
+        Some(sim) if !sim.stability.as_ref().is_some_and(|s| s.stable) => Some(format!(
+            "NOT VERIFIED: the deployment check found an unstable equilibrium (smallest \
+             eigenvalue of its Hessian {:.3e} of the load's stiffness): the sheet would not \
+             hold this shape",
+            sim.stability
+                .as_ref()
+                .map_or(f64::NAN, |s| s.eigenvalue_min_relative)
+        )),
+        Some(sim) if sim.deviation_max > DEVIATION_MAX => Some(format!(
+            "NOT VERIFIED: the simulated deployment deviates from the designed shape by {:.5} \
+             of the bbox diagonal (limit {DEVIATION_MAX}), most at vertex {} (designed at \
+             {:?} mm, settles at {:?} mm)",
+            sim.deviation_max,
+            sim.worst_vertex,
+            sim.worst_designed.to_array(),
+            sim.worst_equilibrium.to_array()
+        )),
+        Some(_) => None,
+        None => Some(
+            "NOT VERIFIED: the deployment check was skipped (`solver.iterations_max_simulation` \
+             = 0)"
+                .into(),
+        ),
+    };
+    Verification {
+        verified: warning.is_none(),
+        warning,
+    }
 }
 
 /// What submission-time checking learned about an input: enough to accept or reject a job
@@ -356,6 +407,7 @@ pub fn design(
     report_bytes.push(b'\n');
     monitor.report(Stage::Export, 1.0, None, None);
     Ok(Design {
+        verification: verification_of(simulated.as_ref()),
         artifacts: vec![
             Artifact {
                 name: "linkage.json",
@@ -444,26 +496,12 @@ fn design_report(
             ));
         }
     }
-    match simulated {
-        Some(sim) if !sim.converged => warnings.push(format!(
-            "the deployment simulation stopped at its {} ({} steps) before equilibrium; its \
-             figures describe the last step",
-            sim.stopped.replace('_', " "),
-            sim.steps
-        )),
-        Some(sim) if sim.deviation_max > DEVIATION_MAX => warnings.push(format!(
-            "the simulated deployment deviates from the designed shape by {:.5} of the bbox \
-             diagonal (limit {DEVIATION_MAX})",
-            sim.deviation_max
-        )),
-        Some(_) => {}
-        None => warnings.push(
-            "the deployment simulation was skipped (`solver.iterations_max_simulation` = 0)".into(),
-        ),
-    }
+    let verification = verification_of(simulated);
+    warnings.extend(verification.warning.clone());
     let t = &analysis.timings;
     let lt = &linkage.timings;
     serde_json::json!({
+        "verified": verification.verified,
         "feasible": analysis.feasible,
         "scale_ratio": analysis.scale.ratio,
         "triangles": linkage.linkage.triangles.len(),

@@ -1,120 +1,167 @@
-//! Deployment simulation: projective dynamics of the rigid rest-state triangles under inflation or gravity, from a perturbed start to equilibrium.
+//! Deployment check: the static equilibrium of the rigid rest-state triangles under inflation or gravity, solved by damped Newton from a start away from the design, with its stability.
 //!
 //! Following the paper's "Verification by Simulation", each triangle keeps its rest edge
-//! lengths (three distance constraints), hinges are the shared vertices, and the anchors are
-//! held at their deployed positions (the support frame). Projective dynamics (Bouaziz et al.
-//! 2014) adds the momentum term m / h^2 |x - s|^2 with the inertial prediction
-//! s = q + (1 - damping)(q - q_prev) + h^2 M^-1 f as one closeness constraint per vertex, so
-//! the same local/global solver and its once-factored matrix serve every time step.
+//! lengths, hinges are the shared vertices, and the anchors are held at their deployed
+//! positions (the support frame). The triangles are rigid through stiff edge springs
+//! (`sheet`); the load is the pressure on every triangle (p times its vector area, a third to
+//! each corner) or the weight of its area. The deployed state under load is where the spring
+//! forces balance the load: the force residual, not a kinetic energy, decides convergence.
 //!
-//! The run starts away from the answer (the deployed state pulled halfway towards the best-fit
-//! plane of the anchors, then made rigid again by one zero-load step), deploys under a larger
-//! load for speed, then settles under a small measuring load until the kinetic energy is below
-//! a tolerance. The figures compare that equilibrium with the optimised deployed state.
+//! Each Newton step is one numeric Cholesky factorisation on the symbolic analysis made once.
+//! The Newton matrix leaves out what can make it indefinite (compressed edges' geometric
+//! stiffness and the pressure's derivative, see `sheet::Curvature`) and adds a damping shift
+//! mu M (M the lumped areas) that shrinks after every full step and grows when the line
+//! search has to cut one; a step solves (K + mu M) dx = -r, which is one backward-Euler step
+//! of the sheet moving through a viscous medium with time step 1 / mu. So the iterates are
+//! the path of an overdamped deployment, which is what the `deploy` animation shows. Load
+//! continuation would not give a path here: a rigid-triangle mechanism is in equilibrium
+//! under no load in every rigid configuration, and the equilibrium's shape does not depend on
+//! the load's size, so there is no family of equilibria to follow from the start.
+//!
+//! The start is the deployed state pulled halfway towards the best-fit plane of the anchors,
+//! made rigid again by Newton on the springs alone (the same matrix, no load). Stability is
+//! the definiteness of the exact Hessian at the equilibrium (`stability`).
+
+mod sheet;
+mod stability;
 
 use crate::linkage::Linkage;
 use crate::mesh::closest_point::SurfaceIndex;
 use crate::params::Deployment;
-use crate::progress::{Monitor, Stage, StageError, Stop};
-use crate::projective::{
-    ConstraintSet, Projection, ProjectiveSolver, SolveOptions, SolverError, WrapsSolverError,
-};
+use crate::progress::{Cancelled, Monitor, Stage, StageError, Stop};
+use crate::targets::DEVIATION_MAX;
 use glam::DVec3;
+pub use sheet::SheetError;
+use sheet::{Curvature, Load, Sheet};
+pub use stability::Stability;
 
-/// Weight of every edge-length constraint; the other weights are relative to it.
-const EDGE_WEIGHT: f64 = 1.0;
-/// Momentum weight m / h^2 of a vertex of average mass, relative to `EDGE_WEIGHT`. Smaller is
-/// a longer time step: fewer steps to equilibrium but harder inner solves. Measured on a 60
-/// degree cap (600 triangles): 1e-2 needs thousands of steps, 1e-4 and 1e-5 about a hundred,
-/// with the same equilibrium. Shrinking it in proportion to the vertex count was worse on
-/// the same cap at 2k and 8k triangles: 215 and 814 steps instead of 109 and 505, and two
-/// to five times the deviation, from runs that stopped in a slow creep.
-const INERTIA_RATIO: f64 = 1e-4;
-/// Anchors are the support frame; their closeness weight makes them practically immovable
-/// while keeping the matrix well conditioned.
-const ANCHOR_WEIGHT: f64 = 1e4;
-/// Fraction of the velocity lost per step.
-const DAMPING: f64 = 0.3;
-/// The load is expressed as the edge strain it causes at equilibrium (pressure p gives the
-/// membrane tension T ~ p R / 2, so strain ~ p R / (2 w) with R the bbox diagonal): the
-/// deploy phase moves quickly, the settle phase measures with a nearly inextensible sheet.
-const LOAD_STRAIN_DEPLOY: f64 = 1e-3;
-const LOAD_STRAIN_SETTLE: f64 = 1e-5;
-/// The kinetic energy is measured against the load: the sum of m |v|^2 over the sum of
-/// m |f / m|^2 (the energy of one free step under the load), so it is scale free and its
-/// square root estimates the force imbalance over the load (divided by the damping). The
-/// deploy phase ends below `SETTLE_KINETIC_ENERGY`; equilibrium is below the tolerance,
-/// where the remaining imbalance is about 0.03% of the load. On the 60 degree cap at 8k
-/// triangles a tolerance of 1e-7 moved the deviation from 3.50e-5 to 3.55e-5 of the bbox
-/// diagonal, for 65% more steps (831 instead of 505).
-const SETTLE_KINETIC_ENERGY: f64 = 1e-4;
-const KINETIC_ENERGY_TOLERANCE: f64 = 1e-6;
-/// Local/global iterations per time step, and their stopping tolerance. Too few (5) let the
-/// kinetic energy fall below its tolerance while the state still creeps, and the reported
-/// equilibrium is then off by several times the true deviation.
-const INNER_ITERATIONS_MAX: usize = 20;
-const INNER_TOLERANCE: f64 = 1e-11;
-/// Work cap in vertex-iterations (vertices times local/global iterations, 0.3 to 0.7
-/// microseconds each on one core in the benchmark): the 60 degree cap needed 318 steps at 2k
-/// triangles and 242 at 8k (at most 6.3e7 vertex-iterations there, start-up solve included),
-/// but larger linkages need more than the cap allows; they stop here, deterministically
-/// (about 46 s at 100k triangles), and report that they did not reach equilibrium.
-/// `solver.iterations_max_simulation` = 0 skips the simulation.
-const VERTEX_ITERATIONS_MAX: f64 = 7e7;
+/// The load is sized by the edge strain it causes at equilibrium: the membrane tension of a
+/// cap of radius R under pressure p is about p R / 2, which an edge of length h carries as a
+/// force of about p R h / 2, and with unit axial stiffness the force is the strain. So
+/// p = 2 strain / (R h), with R the bbox diagonal. The shape of a rigid-triangle equilibrium
+/// does not depend on the load's size; a small strain keeps the springs' own give (the sheet
+/// stretching by about this strain) well below the figures measured.
+const LOAD_STRAIN: f64 = 1e-6;
+/// Converged when the force residual on the free vertices is below this fraction of the load
+/// on them (Euclidean norms over all free coordinates).
+const RESIDUAL_TOLERANCE: f64 = 1e-8;
+/// The start is rigid again when no edge is strained more than this (a tenth of the strain
+/// the load causes).
+const START_STRAIN_MAX: f64 = 0.1 * LOAD_STRAIN;
+/// The start is the deployed state moved this fraction of the way to the anchors' plane.
+const START_PULL: f64 = 0.5;
+/// The damping shift starts at the geometric stiffness scale of the load (strain over edge
+/// length), may shrink to this fraction of it, and grows by `SHIFT_FACTOR` after a cut step.
+const SHIFT_MIN_RATIO: f64 = 1e-8;
+const SHIFT_FACTOR: f64 = 4.0;
+/// Step halvings in the line search before the step is taken as it is, and factorisations
+/// with a growing shift before the matrix is given up as indefinite.
+const HALVINGS_MAX: usize = 30;
+const REFACTOR_MAX: usize = 20;
 /// Frames kept for the animation (evenly spaced over the run, first and last included).
 const FRAMES_MAX: usize = 48;
 
-/// What a simulation run found. Not reaching equilibrium within the step cap is reported
-/// through `converged`, not as an error.
+/// What the deployment check found. Not reaching equilibrium, or an unstable one, is a
+/// finding reported through `converged`, `stopped` and `stability`, not an error.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Simulation {
     pub load: Deployment,
     pub converged: bool,
-    /// Why the run ended: "equilibrium", "step_cap" or "work_cap".
+    /// Why the run ended: "equilibrium", "step_cap" (the `steps_max` safety net) or
+    /// "no_descent" (no step lowered the energy: no equilibrium near the path).
     pub stopped: &'static str,
-    /// Time steps run, and local/global iterations over all of them.
+    /// Newton steps under load, and those that made the start rigid; each is one
+    /// factorisation unless the shift had to grow (`factorisations` counts all).
     pub steps: usize,
-    pub iterations: usize,
-    /// Kinetic energy of the last step over the energy of one free step under the load.
-    pub kinetic_energy_relative: f64,
-    pub kinetic_energy_tolerance: f64,
+    pub start_steps: usize,
+    pub factorisations: usize,
+    /// Force residual on the free vertices over the load on them, and its tolerance.
+    pub residual_relative: f64,
+    pub residual_tolerance: f64,
+    /// Stability of the equilibrium; `None` when the run did not converge.
+    pub stability: Option<Stability>,
     /// Largest and mean vertex distance between equilibrium and optimised deployed state,
     /// over the bbox diagonal of the target (the paper's figure; its worst case is 0.0018).
     pub deviation_max: f64,
     pub deviation_mean: f64,
+    /// The vertex with the largest deviation, its designed position and its equilibrium.
+    pub worst_vertex: usize,
+    pub worst_designed: DVec3,
+    pub worst_equilibrium: DVec3,
     /// Distance of the equilibrium's vertices to the target surface, over the bbox diagonal.
     pub target_distance_max: f64,
     pub target_distance_mean: f64,
-    /// Largest relative edge-length change at equilibrium (the sheet's stretch under load).
+    /// Largest relative edge-length change at equilibrium (the springs' give under load).
     pub edge_strain_max: f64,
     /// Largest distance of the start from the deployed state, over the bbox diagonal: how far
     /// from the answer the run began.
     pub start_deviation_max: f64,
     pub equilibrium: Vec<DVec3>,
-    /// Vertex positions at evenly spaced steps, start and equilibrium included.
+    /// Vertex positions along the run, start and equilibrium included.
     pub frames: Vec<Vec<DVec3>>,
 }
 
 impl Simulation {
-    /// The figures for `report.json` (positions are not part of the report).
+    /// The check proved the design: an equilibrium was found, it is stable, and it lies
+    /// within `DEVIATION_MAX` of the designed shape.
+    pub fn verified(&self) -> bool {
+        self.converged
+            && self.stability.as_ref().is_some_and(|s| s.stable)
+            && self.deviation_max <= DEVIATION_MAX
+    }
+
+    /// The figures for `report.json` (positions other than the worst vertex's are not part
+    /// of the report).
     pub fn to_json(&self) -> serde_json::Value {
+        let stability = self
+            .stability
+            .as_ref()
+            .map_or(serde_json::Value::Null, |s| {
+                serde_json::json!({
+                    "stable": s.stable,
+                    "eigenvalue_min": finite_or_null(s.eigenvalue_min),
+                    "eigenvalue_min_relative": finite_or_null(s.eigenvalue_min_relative),
+                    "lanczos_steps": s.lanczos_steps,
+                })
+            });
         serde_json::json!({
             "run": true,
+            "method": "static equilibrium: damped Newton on stiff edge springs",
+            "start": format!(
+                "the deployed state pulled {START_PULL} of the way to the anchors' best-fit \
+                 plane, made rigid"
+            ),
             "load": self.load.name(),
+            "verified": self.verified(),
             "converged": self.converged,
             "stopped": self.stopped,
             "steps": self.steps,
-            "iterations": self.iterations,
-            "kinetic_energy_relative": self.kinetic_energy_relative,
-            "kinetic_energy_tolerance": self.kinetic_energy_tolerance,
+            "start_steps": self.start_steps,
+            "factorisations": self.factorisations,
+            "residual_relative": self.residual_relative,
+            "residual_tolerance": self.residual_tolerance,
+            "stability": stability,
             "deviation_max": self.deviation_max,
             "deviation_mean": self.deviation_mean,
+            "worst_vertex": {
+                "index": self.worst_vertex,
+                "designed_mm": self.worst_designed.to_array(),
+                "equilibrium_mm": self.worst_equilibrium.to_array(),
+            },
             "target_distance_max": self.target_distance_max,
             "target_distance_mean": self.target_distance_mean,
             "edge_strain_max": self.edge_strain_max,
             "start_deviation_max": self.start_deviation_max,
             "frames": self.frames.len(),
         })
+    }
+}
+
+fn finite_or_null(v: f64) -> serde_json::Value {
+    if v.is_finite() {
+        v.into()
+    } else {
+        serde_json::Value::Null
     }
 }
 
@@ -134,16 +181,10 @@ pub enum SimulationError {
     #[error("the bounding-box diagonal {0} is not a positive finite length")]
     Scale(f64),
     #[error("deployment simulation: {0}")]
-    Solver(SolverError),
+    Sheet(#[from] SheetError),
 }
 
 impl StageError for SimulationError {}
-
-impl WrapsSolverError for SimulationError {
-    fn solver_failed(e: SolverError) -> Self {
-        SimulationError::Solver(e)
-    }
-}
 
 /// Keeps at most `FRAMES_MAX` evenly spaced frames without knowing the run's length: when
 /// full, every other frame is dropped and the stride doubles.
@@ -160,7 +201,7 @@ impl FrameLog {
         }
     }
 
-    fn offer(&mut self, step: usize, x: &[f64]) {
+    fn offer(&mut self, step: usize, x: &[DVec3]) {
         if !step.is_multiple_of(self.stride) {
             return;
         }
@@ -172,25 +213,15 @@ impl FrameLog {
                 return;
             }
         }
-        self.frames.push((step, points(x)));
+        self.frames.push((step, x.to_vec()));
     }
 
-    fn finish(mut self, step: usize, x: &[f64]) -> Vec<Vec<DVec3>> {
+    fn finish(mut self, step: usize, x: &[DVec3]) -> Vec<Vec<DVec3>> {
         if self.frames.last().is_none_or(|(s, _)| *s != step) {
-            self.frames.push((step, points(x)));
+            self.frames.push((step, x.to_vec()));
         }
         self.frames.into_iter().map(|(_, f)| f).collect()
     }
-}
-
-fn points(x: &[f64]) -> Vec<DVec3> {
-    x.chunks_exact(3)
-        .map(|c| DVec3::new(c[0], c[1], c[2]))
-        .collect()
-}
-
-fn flat(points: &[DVec3]) -> Vec<f64> {
-    points.iter().flat_map(|p| p.to_array()).collect()
 }
 
 /// The centroid of `pts` and the unit normal of the plane that fits them best in the least
@@ -219,37 +250,159 @@ fn best_fit_plane(pts: &[DVec3]) -> (DVec3, DVec3) {
     (c, normal.normalize())
 }
 
-/// Unit load direction per vertex times the load per unit area, accumulated from the faces:
-/// pressure along each triangle's normal (its counter-clockwise side, the outward side of the
-/// design) or gravity along -z, a third of each triangle's area to each corner.
-fn load_forces(
-    load: Deployment,
-    triangles: &[[usize; 3]],
-    rest_areas: &[f64],
-    x: &[f64],
-    per_area: f64,
-    forces: &mut [DVec3],
-) {
-    forces.iter_mut().for_each(|f| *f = DVec3::ZERO);
-    let p = |v: usize| DVec3::new(x[3 * v], x[3 * v + 1], x[3 * v + 2]);
-    for (t, tri) in triangles.iter().enumerate() {
-        let f = match load {
-            Deployment::Inflation => {
-                let n = (p(tri[1]) - p(tri[0])).cross(p(tri[2]) - p(tri[0]));
-                // |n| / 2 is the current area; a rigid triangle keeps its rest area.
-                n.normalize_or_zero() * (per_area * rest_areas[t] / 3.0)
+/// What one Newton phase is after.
+#[derive(Clone, Copy)]
+enum Goal {
+    /// No edge strained more than `START_STRAIN_MAX` (no load).
+    Rigid,
+    /// Force residual below `RESIDUAL_TOLERANCE` of the load.
+    Equilibrium,
+}
+
+/// How a Newton phase ended.
+#[derive(Clone, Copy)]
+struct PhaseEnd {
+    reached: bool,
+    stopped: &'static str,
+    steps: usize,
+    residual_relative: f64,
+}
+
+/// State shared by the phases of one run.
+struct Run<'m, 'a> {
+    sheet: Sheet,
+    monitor: &'m Monitor<'a>,
+    steps_max: usize,
+    steps_total: usize,
+    factorisations: usize,
+    /// The geometric stiffness scale of the load (strain over edge length): the damping
+    /// shift's unit.
+    stiffness_unit: f64,
+}
+
+impl Run<'_, '_> {
+    /// Damped Newton with an Armijo line search on the energy with the load frozen at the
+    /// step's start, from `x` (updated in place) until `goal` or a cap. Every iterate is
+    /// offered to `frames`.
+    fn newton(
+        &mut self,
+        x: &mut Vec<DVec3>,
+        load: &Load,
+        goal: Goal,
+        frames: &mut Option<&mut FrameLog>,
+    ) -> Result<PhaseEnd, Cancelled> {
+        let n = self.sheet.n_vertices;
+        let dim = self.sheet.n_unknowns();
+        let mut forces = vec![DVec3::ZERO; n];
+        let mut residual = vec![0.0; dim];
+        let mut free_load = vec![0.0; dim];
+        let mut trial = x.clone();
+        let mut step = vec![0.0; dim];
+        let mut shift = self.stiffness_unit;
+        let shift_min = SHIFT_MIN_RATIO * self.stiffness_unit;
+        let mut steps = 0;
+        loop {
+            self.monitor.check()?;
+            self.sheet.load_forces(x, load, &mut forces);
+            self.sheet.residual(x, &forces, &mut residual);
+            self.sheet.free_part(&forces, &mut free_load);
+            let residual_norm = norm(&residual);
+            let load_norm = norm(&free_load);
+            let residual_relative = residual_norm / load_norm.max(f64::MIN_POSITIVE);
+            let reached = match goal {
+                Goal::Rigid => self.sheet.strain_max(x) <= START_STRAIN_MAX,
+                Goal::Equilibrium => residual_relative <= RESIDUAL_TOLERANCE,
+            };
+            let end = |stopped, steps| PhaseEnd {
+                reached,
+                stopped,
+                steps,
+                residual_relative,
+            };
+            if reached {
+                return Ok(end("equilibrium", steps));
             }
-            Deployment::Gravity => DVec3::new(0.0, 0.0, -per_area * rest_areas[t] / 3.0),
-        };
-        for &v in tri {
-            forces[v] += f;
+            if self.steps_total >= self.steps_max {
+                return Ok(end("step_cap", steps));
+            }
+            self.monitor.report(
+                Stage::Simulate,
+                self.steps_total as f64 / self.steps_max as f64,
+                Some(self.steps_total),
+                Some(residual_relative),
+            );
+
+            // The Newton matrix, with the shift grown until it factors.
+            let mut factored = false;
+            for _ in 0..REFACTOR_MAX {
+                self.sheet.assemble(x, load, Curvature::Newton, shift);
+                self.factorisations += 1;
+                if self.sheet.factor() {
+                    factored = true;
+                    break;
+                }
+                shift *= 10.0 * SHIFT_FACTOR;
+            }
+            if !factored {
+                return Ok(end("no_descent", steps));
+            }
+            step.iter_mut().zip(&residual).for_each(|(s, r)| *s = -r);
+            self.sheet.solve(&mut step);
+            let slope: f64 = dot(&residual, &step);
+            let load_along = dot(&free_load, &step);
+            steps += 1;
+            self.steps_total += 1;
+
+            // Armijo on the frozen-load energy; a full step that lowers the force residual is
+            // taken too, because near equilibrium the energy change is below rounding.
+            let mut alpha = 1.0;
+            let mut accepted = false;
+            for halving in 0..=HALVINGS_MAX {
+                self.sheet.moved(x, &step, alpha, &mut trial);
+                let change = self.sheet.spring_energy_change(x, &trial) - alpha * load_along;
+                if change <= 1e-4 * alpha * slope {
+                    accepted = true;
+                    break;
+                }
+                if halving == 0 {
+                    self.sheet.load_forces(&trial, load, &mut forces);
+                    let mut r = vec![0.0; dim];
+                    self.sheet.residual(&trial, &forces, &mut r);
+                    if norm(&r) < residual_norm {
+                        accepted = true;
+                        break;
+                    }
+                }
+                alpha *= 0.5;
+            }
+            if !accepted {
+                return Ok(end("no_descent", steps));
+            }
+            std::mem::swap(x, &mut trial);
+            shift = if alpha == 1.0 {
+                (shift / SHIFT_FACTOR).max(shift_min)
+            } else {
+                shift * SHIFT_FACTOR
+            };
+            if let Some(f) = frames.as_deref_mut() {
+                f.offer(self.steps_total, x);
+            }
         }
     }
 }
 
-/// Simulates the deployment of `linkage` under its own load (`linkage.deployment`) and
-/// compares the equilibrium with `linkage.vertices_deployed`. `target` is the target surface
-/// and `diagonal` its bbox diagonal; `steps_max` caps the time steps.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn norm(a: &[f64]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// Finds the equilibrium of `linkage` under its own load (`linkage.deployment`) from a start
+/// away from the design, and compares it with `linkage.vertices_deployed`. `target` is the
+/// target surface and `diagonal` its bbox diagonal; `steps_max` caps the Newton steps of the
+/// whole run (a safety net, reported as `stopped: "step_cap"`).
 pub fn simulation(
     linkage: &Linkage,
     target: &SurfaceIndex,
@@ -287,213 +440,98 @@ pub fn simulation(
     monitor.check()?;
     monitor.report(Stage::Simulate, 0.0, None, None);
     let deployed = &linkage.vertices_deployed;
-    let rest = &linkage.vertices_rest;
+    let sheet = Sheet::new(linkage).map_err(SimulationError::from)?;
+    let edge_mean = sheet.edge_length_mean().max(f64::MIN_POSITIVE);
+    let load = Load {
+        deployment: linkage.deployment,
+        per_area: 2.0 * LOAD_STRAIN / (diagonal * edge_mean),
+    };
+    let no_load = Load {
+        per_area: 0.0,
+        ..load
+    };
+    let mut run = Run {
+        sheet,
+        monitor,
+        steps_max,
+        steps_total: 0,
+        factorisations: 0,
+        stiffness_unit: LOAD_STRAIN / edge_mean,
+    };
+
+    // The start: pulled towards the anchors' plane, then made rigid again.
     let mut is_anchor = vec![false; n];
     for &a in &linkage.anchors {
         is_anchor[a] = true;
     }
-
-    // Lumped masses from the rest areas (a rigid triangle keeps its area).
-    let rest_areas: Vec<f64> = linkage
-        .triangles
-        .iter()
-        .map(|t| {
-            0.5 * (rest[t[1]] - rest[t[0]])
-                .perp_dot(rest[t[2]] - rest[t[0]])
-                .abs()
-        })
-        .collect();
-    let mut mass = vec![0.0; n];
-    for (t, tri) in linkage.triangles.iter().enumerate() {
-        for &v in tri {
-            mass[v] += rest_areas[t] / 3.0;
-        }
-    }
-    let mass_mean = mass.iter().sum::<f64>() / n.max(1) as f64;
-    let momentum: Vec<f64> = mass
-        .iter()
-        .map(|m| INERTIA_RATIO * EDGE_WEIGHT * (m / mass_mean).max(1e-6))
-        .collect();
-
-    let mut cs = ConstraintSet::new();
-    let mut edges = Vec::with_capacity(3 * linkage.triangles.len());
-    for tri in &linkage.triangles {
-        for k in 0..3 {
-            let (a, b) = (tri[k], tri[(k + 1) % 3]);
-            let length = (rest[a] - rest[b]).length();
-            cs.push(Projection::Distance { length }, EDGE_WEIGHT, &[a, b]);
-            edges.push((a, b, length));
-        }
-    }
-    for v in 0..n {
-        let weight = if is_anchor[v] {
-            ANCHOR_WEIGHT
-        } else {
-            momentum[v]
-        };
-        cs.push(
-            Projection::Closeness {
-                target: deployed[v],
-            },
-            weight,
-            &[v],
-        );
-    }
-    let mut solver = ProjectiveSolver::new(3, n, cs, None)?;
-    let quiet = monitor.quiet();
-    let inner = SolveOptions {
-        iterations_max: INNER_ITERATIONS_MAX,
-        tolerance: INNER_TOLERANCE,
-        anderson_history: 5,
-        stage: Stage::Simulate,
-    };
-
-    // The start: pulled halfway towards the anchors' plane, then one zero-load step with the
-    // pulled state as the prediction makes it rigid again (the closest rigid configuration).
     let anchor_points: Vec<DVec3> = linkage.anchors.iter().map(|&a| deployed[a]).collect();
     let (centre, normal) = best_fit_plane(&anchor_points);
-    let pulled: Vec<DVec3> = deployed
+    let mut x: Vec<DVec3> = deployed
         .iter()
         .enumerate()
         .map(|(v, &p)| {
             if is_anchor[v] {
                 p
             } else {
-                p - normal * (0.5 * (p - centre).dot(normal))
+                p - normal * (START_PULL * (p - centre).dot(normal))
             }
         })
         .collect();
-    let mut q = flat(&pulled);
-    solver.retarget_closeness(&q);
-    let rigid_again = SolveOptions {
-        iterations_max: 20 * INNER_ITERATIONS_MAX,
-        ..inner
-    };
-    let report = solver.solve(&mut q, &rigid_again, &quiet)?;
-    let mut iterations = report.iterations;
-    let start_deviation_max = points(&q)
+    let start = run.newton(&mut x, &no_load, Goal::Rigid, &mut None)?;
+    let start_deviation_max = x
         .iter()
         .zip(deployed)
         .map(|(a, b)| (*a - *b).length())
         .fold(0.0, f64::max)
         / diagonal;
 
-    let ke_tolerance = KINETIC_ENERGY_TOLERANCE;
-    let mut q_prev = q.clone();
-    let mut s = vec![0.0; 3 * n];
-    let mut x = vec![0.0; 3 * n];
-    let mut forces = vec![DVec3::ZERO; n];
     let mut frames = FrameLog::new();
-    frames.offer(0, &q);
-    let mut settling = false;
-    let mut converged = false;
-    let mut ke_relative = f64::INFINITY;
-    let mut steps = 0;
-    let mut stopped = "step_cap";
-    for step in 1..=steps_max {
-        if (iterations * n) as f64 > VERTEX_ITERATIONS_MAX {
-            stopped = "work_cap";
-            break;
-        }
-        monitor.check()?;
-        let strain = if settling {
-            LOAD_STRAIN_SETTLE
-        } else {
-            LOAD_STRAIN_DEPLOY
-        };
-        let per_area = 2.0 * strain * EDGE_WEIGHT / diagonal;
-        load_forces(
-            linkage.deployment,
-            &linkage.triangles,
-            &rest_areas,
-            &q,
-            per_area,
-            &mut forces,
-        );
-        for v in 0..n {
-            for k in 0..3 {
-                let i = 3 * v + k;
-                s[i] = if is_anchor[v] {
-                    deployed[v][k]
-                } else {
-                    q[i] + (1.0 - DAMPING) * (q[i] - q_prev[i]) + forces[v][k] / momentum[v]
-                };
-            }
-        }
-        solver.retarget_closeness(&s);
-        // Start the inner solve from the force-free prediction: at equilibrium that is the
-        // answer itself, so a solve that stops early cannot shift the equilibrium it finds.
-        for i in 0..3 * n {
-            x[i] = q[i] + (1.0 - DAMPING) * (q[i] - q_prev[i]);
-        }
-        let report = solver.solve(&mut x, &inner, &quiet)?;
-        iterations += report.iterations;
-        let mut ke = 0.0;
-        let mut free = 0.0;
-        for v in 0..n {
-            if !is_anchor[v] {
-                free += forces[v].length_squared() / momentum[v];
-            }
-            let d = DVec3::new(
-                x[3 * v] - q[3 * v],
-                x[3 * v + 1] - q[3 * v + 1],
-                x[3 * v + 2] - q[3 * v + 2],
-            );
-            ke += momentum[v] * d.length_squared();
-        }
-        ke_relative = ke / free.max(f64::MIN_POSITIVE);
-        std::mem::swap(&mut q_prev, &mut q);
-        q.copy_from_slice(&x);
-        steps = step;
-        frames.offer(step, &q);
-        monitor.report(
-            Stage::Simulate,
-            step as f64 / steps_max as f64,
-            Some(step),
-            Some(ke_relative),
-        );
-        if !settling && ke_relative < SETTLE_KINETIC_ENERGY && step > 1 {
-            settling = true;
-        } else if settling && ke_relative < ke_tolerance {
-            converged = true;
-            stopped = "equilibrium";
-            break;
-        }
-    }
+    frames.offer(run.steps_total, &x);
+    let end = if start.reached {
+        run.newton(&mut x, &load, Goal::Equilibrium, &mut Some(&mut frames))?
+    } else {
+        start
+    };
+    let converged = end.reached && start.reached;
+    let stability = converged.then(|| stability::stability(&mut run.sheet, &x, &load));
 
-    let equilibrium = points(&q);
-    let deviations: Vec<f64> = equilibrium
+    let deviations: Vec<f64> = x
         .iter()
         .zip(deployed)
         .map(|(a, b)| (*a - *b).length() / diagonal)
         .collect();
-    let distances: Vec<f64> = equilibrium
-        .iter()
-        .map(|&p| target.distance(p) / diagonal)
-        .collect();
-    let edge_strain_max = edges
-        .iter()
-        .filter(|(_, _, l)| *l > 0.0)
-        .map(|&(a, b, l)| ((equilibrium[a] - equilibrium[b]).length() - l).abs() / l)
-        .fold(0.0, f64::max);
+    let worst_vertex = (0..n)
+        .max_by(|&a, &b| deviations[a].total_cmp(&deviations[b]))
+        .unwrap_or(0);
+    let distances: Vec<f64> = x.iter().map(|&p| target.distance(p) / diagonal).collect();
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
-    monitor.report(Stage::Simulate, 1.0, Some(steps), Some(ke_relative));
+    monitor.report(
+        Stage::Simulate,
+        1.0,
+        Some(run.steps_total),
+        Some(end.residual_relative),
+    );
     Ok(Simulation {
         load: linkage.deployment,
         converged,
-        stopped,
-        steps,
-        iterations,
-        kinetic_energy_relative: ke_relative,
-        kinetic_energy_tolerance: ke_tolerance,
+        stopped: end.stopped,
+        steps: if start.reached { end.steps } else { 0 },
+        start_steps: start.steps,
+        factorisations: run.factorisations,
+        residual_relative: end.residual_relative,
+        residual_tolerance: RESIDUAL_TOLERANCE,
+        stability,
         deviation_max: max(&deviations),
         deviation_mean: mean(&deviations),
+        worst_vertex,
+        worst_designed: deployed.get(worst_vertex).copied().unwrap_or_default(),
+        worst_equilibrium: x.get(worst_vertex).copied().unwrap_or_default(),
         target_distance_max: max(&distances),
         target_distance_mean: mean(&distances),
-        edge_strain_max,
+        edge_strain_max: run.sheet.strain_max(&x),
         start_deviation_max,
-        frames: frames.finish(steps, &q),
-        equilibrium,
+        frames: frames.finish(run.steps_total, &x),
+        equilibrium: x,
     })
 }

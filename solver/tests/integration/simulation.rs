@@ -46,9 +46,16 @@ fn assert_equilibrium(name: &str, sim: &Simulation) {
     assert!(sim.converged, "{name}: no equilibrium: {figures}");
     assert_eq!(sim.stopped, "equilibrium");
     assert!(
-        sim.kinetic_energy_relative < sim.kinetic_energy_tolerance,
+        sim.residual_relative <= sim.residual_tolerance,
         "{name}: {figures}"
     );
+    let stability = sim
+        .stability
+        .as_ref()
+        .expect("a converged run reports stability");
+    assert!(stability.stable, "{name}: unstable: {figures}");
+    assert!(stability.eigenvalue_min > 0.0, "{name}: {figures}");
+    assert!(sim.verified(), "{name}: {figures}");
     assert!(
         sim.start_deviation_max > 10.0 * DEVIATION_MAX,
         "{name}: the run must start away from the answer: {figures}"
@@ -58,11 +65,13 @@ fn assert_equilibrium(name: &str, sim: &Simulation) {
         "{name}: equilibrium too far from the design: {figures}"
     );
     assert!(sim.deviation_mean <= sim.deviation_max);
+    let worst = (sim.equilibrium[sim.worst_vertex] - sim.worst_designed).length();
+    assert!(worst > 0.0 && sim.worst_equilibrium == sim.equilibrium[sim.worst_vertex]);
     assert!(
         sim.target_distance_max <= DEVIATION_MAX,
         "{name}: {figures}"
     );
-    // The measuring load stretches the sheet by about a millionth.
+    // The load stretches the sheet by about a millionth.
     assert!(sim.edge_strain_max < 1e-5, "{name}: {figures}");
     assert!(sim.frames.len() >= 3, "{name}: {figures}");
     assert_eq!(sim.frames.last(), Some(&sim.equilibrium));
@@ -185,6 +194,8 @@ fn a_linkage_with_one_opening_not_cocircular_is_caught() {
     };
 
     let sim = simulated(&mesh, &wrong);
+    assert!(sim.converged, "{}", sim.to_json());
+    assert!(!sim.verified());
     assert!(
         sim.deviation_max > DEVIATION_MAX,
         "the wrong linkage must fail the check: {}",
@@ -196,13 +207,11 @@ fn a_linkage_with_one_opening_not_cocircular_is_caught() {
         after < closed,
         "co-circularity {closed} before, {after} after"
     );
-    // ... and the largest deviation is at the dent, not somewhere else.
-    let worst = (0..wrong.n_vertices())
-        .max_by(|&a, &b| {
-            let d = |v: usize| (sim.equilibrium[v] - wrong.vertices_deployed[v]).length();
-            d(a).total_cmp(&d(b))
-        })
-        .unwrap();
+    // ... and the check says where: the worst vertex it reports is at the dent.
+    let worst = sim.worst_vertex;
+    let d = |v: usize| (sim.equilibrium[v] - wrong.vertices_deployed[v]).length();
+    assert!((0..wrong.n_vertices()).all(|v| d(v) <= d(worst)));
+    assert_eq!(sim.worst_designed, wrong.vertices_deployed[worst]);
     let from_dent = (deployed[worst] - deployed[opening[0]]).length();
     assert!(
         from_dent < 3.0 * mean_edge,
@@ -244,6 +253,7 @@ fn cancellation_and_bad_linkages_are_typed_errors() {
     ));
     // A step cap too small for equilibrium is a reported result, not an error.
     let capped = simulation(&linkage, &surface, diagonal, 3, &Monitor::silent()).unwrap();
-    assert!(!capped.converged && capped.steps == 3);
+    assert!(!capped.converged && capped.start_steps + capped.steps == 3);
     assert_eq!(capped.stopped, "step_cap");
+    assert!(capped.stability.is_none() && !capped.verified());
 }
