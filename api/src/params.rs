@@ -72,8 +72,8 @@ pub struct SolverParams {
     #[schema(default = 600, minimum = 1, maximum = 100000)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub iterations_max_2d: Option<u64>,
-    /// Time steps of the deployment simulation; 0 skips it (it is the slowest stage of large designs).
-    #[schema(default = 4000, minimum = 0, maximum = 100000)]
+    /// Newton steps of the deployment check, a safety net (a check normally reaches equilibrium in tens); 0 skips it, and the design is then reported unverified.
+    #[schema(default = 400, minimum = 0, maximum = 100000)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub iterations_max_simulation: Option<u64>,
     /// Stop when the relative change of positions per iteration falls below this; 0 < t < 1.

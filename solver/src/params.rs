@@ -82,7 +82,8 @@ impl Default for RepairParams {
 pub struct SolverParams {
     pub iterations_max_3d: usize,
     pub iterations_max_2d: usize,
-    /// Time steps of the deployment simulation; 0 skips it.
+    /// Newton steps of the deployment check, a safety net (it normally reaches equilibrium
+    /// in tens); 0 skips it, and the design is then reported unverified.
     pub iterations_max_simulation: usize,
     /// Stop when the relative change of positions per iteration falls below this.
     pub tolerance: f64,
@@ -97,7 +98,7 @@ impl Default for SolverParams {
         Self {
             iterations_max_3d: 600,
             iterations_max_2d: 600,
-            iterations_max_simulation: 4000,
+            iterations_max_simulation: 400,
             tolerance: 1e-7,
             weight_expand: 100.0,
             weight_equilateral: 100.0,

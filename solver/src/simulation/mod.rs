@@ -7,9 +7,10 @@
 //! each corner) or the weight of its area. The deployed state under load is where the spring
 //! forces balance the load: the force residual, not a kinetic energy, decides convergence.
 //!
-//! Each Newton step is one numeric Cholesky factorisation on the symbolic analysis made once.
-//! The Newton matrix leaves out what can make it indefinite (compressed edges' geometric
-//! stiffness and the pressure's derivative, see `sheet::Curvature`) and adds a damping shift
+//! Each Newton step is one numeric Cholesky factorisation on the symbolic analysis made once:
+//! of the exact Hessian where that is positive definite, else of a Newton matrix without what
+//! makes it indefinite (compressed edges' geometric stiffness and the pressure's derivative,
+//! see `sheet::Curvature`, one more factorisation); both carry a damping shift
 //! mu M (M the lumped areas) that shrinks after every full step and grows when the line
 //! search has to cut one; a step solves (K + mu M) dx = -r, which is one backward-Euler step
 //! of the sheet moving through a viscous medium with time step 1 / mu. So the iterates are
@@ -42,9 +43,20 @@ pub use stability::Stability;
 /// does not depend on the load's size; a small strain keeps the springs' own give (the sheet
 /// stretching by about this strain) well below the figures measured.
 const LOAD_STRAIN: f64 = 1e-6;
+/// Load continuation, downwards: the sheet first deploys under a load that strains it by
+/// 1e-3, then the load shrinks by tenfold stages to `LOAD_STRAIN`, each stage starting next
+/// to its answer (they differ by the springs' give). A Newton step along the mechanism leaves
+/// the rigid configurations to second order, and the springs then cut the step to where the
+/// stretch costs no more than the load gains, a length that grows with the square root of
+/// the load's strain: under the final load alone the deployment creeps over hundreds of
+/// steps (measured: 425 on the 60 degree cap at 600 triangles).
+const CONTINUATION_STRAINS: [f64; 4] = [1e-3, 1e-4, 1e-5, LOAD_STRAIN];
+/// Residual of the intermediate stages, relative to their load: near enough for the next
+/// stage to start next to its answer.
+const STAGE_TOLERANCE: f64 = 1e-3;
 /// Converged when the force residual on the free vertices is below this fraction of the load
 /// on them (Euclidean norms over all free coordinates).
-const RESIDUAL_TOLERANCE: f64 = 1e-8;
+const RESIDUAL_TOLERANCE: f64 = 1e-6;
 /// The start is rigid again when no edge is strained more than this (a tenth of the strain
 /// the load causes).
 const START_STRAIN_MAX: f64 = 0.1 * LOAD_STRAIN;
@@ -255,8 +267,8 @@ fn best_fit_plane(pts: &[DVec3]) -> (DVec3, DVec3) {
 enum Goal {
     /// No edge strained more than `START_STRAIN_MAX` (no load).
     Rigid,
-    /// Force residual below `RESIDUAL_TOLERANCE` of the load.
-    Equilibrium,
+    /// Force residual below this fraction of the load.
+    Equilibrium(f64),
 }
 
 /// How a Newton phase ended.
@@ -311,7 +323,7 @@ impl Run<'_, '_> {
             let residual_relative = residual_norm / load_norm.max(f64::MIN_POSITIVE);
             let reached = match goal {
                 Goal::Rigid => self.sheet.strain_max(x) <= START_STRAIN_MAX,
-                Goal::Equilibrium => residual_relative <= RESIDUAL_TOLERANCE,
+                Goal::Equilibrium(tolerance) => residual_relative <= tolerance,
             };
             let end = |stopped, steps| PhaseEnd {
                 reached,
@@ -332,14 +344,17 @@ impl Run<'_, '_> {
                 Some(residual_relative),
             );
 
-            // The Newton matrix, with the shift grown until it factors.
+            // The exact Hessian where it is definite (quadratic convergence), else the Newton
+            // matrix without its indefinite parts, with the shift grown until it factors.
             let mut factored = false;
-            for _ in 0..REFACTOR_MAX {
-                self.sheet.assemble(x, load, Curvature::Newton, shift);
-                self.factorisations += 1;
-                if self.sheet.factor() {
-                    factored = true;
-                    break;
+            'shifts: for _ in 0..REFACTOR_MAX {
+                for curvature in [Curvature::Exact, Curvature::Newton] {
+                    self.sheet.assemble(x, load, curvature, shift);
+                    self.factorisations += 1;
+                    if self.sheet.factor() {
+                        factored = true;
+                        break 'shifts;
+                    }
                 }
                 shift *= 10.0 * SHIFT_FACTOR;
             }
@@ -487,11 +502,34 @@ pub fn simulation(
 
     let mut frames = FrameLog::new();
     frames.offer(run.steps_total, &x);
-    let end = if start.reached {
-        run.newton(&mut x, &load, Goal::Equilibrium, &mut Some(&mut frames))?
-    } else {
-        start
-    };
+    let mut end = start;
+    if start.reached {
+        let mut steps = 0;
+        for (k, strain) in CONTINUATION_STRAINS.into_iter().enumerate() {
+            let last = k + 1 == CONTINUATION_STRAINS.len();
+            let stage = Load {
+                per_area: load.per_area * strain / LOAD_STRAIN,
+                ..load
+            };
+            run.stiffness_unit = strain / edge_mean;
+            let tolerance = if last {
+                RESIDUAL_TOLERANCE
+            } else {
+                STAGE_TOLERANCE
+            };
+            end = run.newton(
+                &mut x,
+                &stage,
+                Goal::Equilibrium(tolerance),
+                &mut Some(&mut frames),
+            )?;
+            steps += end.steps;
+            if !end.reached {
+                break;
+            }
+        }
+        end.steps = steps;
+    }
     let converged = end.reached && start.reached;
     let stability = converged.then(|| stability::stability(&mut run.sheet, &x, &load));
 

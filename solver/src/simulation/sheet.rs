@@ -24,11 +24,12 @@ const FIXED: usize = usize::MAX;
 /// Which second derivatives go into the matrix.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum Curvature {
-    /// The Newton matrix: compressed edges lose their (negative) geometric stiffness and the
-    /// load's derivative is left out, so the matrix is positive semi-definite and a positive
-    /// shift makes it definite. Near equilibrium the load's derivative is of relative size
-    /// h / R (edge length over radius) against the tension's geometric stiffness, so the
-    /// steps still converge nearly quadratically.
+    /// The Newton matrix where the exact one is not definite: compressed edges lose their
+    /// (negative) geometric stiffness and the load's derivative is left out, so the matrix is
+    /// positive semi-definite and a positive shift makes it definite. The load's derivative
+    /// is of relative size h / R (edge length over radius) against the tension's geometric
+    /// stiffness, so leaving it out costs little; compressed edges cost more (linear
+    /// convergence where they matter).
     Newton,
     /// The whole symmetric Hessian: every geometric term and the symmetric part of the load's
     /// derivative. Its definiteness is the stability of an equilibrium.
