@@ -98,7 +98,8 @@ fn largest_eigenvalue_of_inverse(sheet: &mut Sheet) -> (f64, usize) {
         }
         alpha.push(a);
         let norm = dot(&w, &w).sqrt();
-        if !(norm > 1e-14 * a.abs()) {
+        // An invariant subspace (or a NaN) ends the recurrence: its eigenvalues are exact.
+        if norm.is_nan() || norm <= 1e-14 * a.abs() {
             break;
         }
         beta.push(norm);
@@ -107,8 +108,8 @@ fn largest_eigenvalue_of_inverse(sheet: &mut Sheet) -> (f64, usize) {
     }
     let k = alpha.len();
     let mut t = faer::Mat::<f64>::zeros(k, k);
-    for i in 0..k {
-        t[(i, i)] = alpha[i];
+    for (i, &a) in alpha.iter().enumerate() {
+        t[(i, i)] = a;
         if i + 1 < k {
             t[(i + 1, i)] = beta[i];
             t[(i, i + 1)] = beta[i];

@@ -104,8 +104,12 @@ fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
     assert_eq!(simulation["run"], true);
     assert_eq!(simulation["load"], "inflation");
     assert_eq!(simulation["converged"], true, "{simulation}");
+    assert_eq!(simulation["stability"]["stable"], true, "{simulation}");
     assert!(simulation["deviation_max"].as_f64().unwrap() <= solver::targets::DEVIATION_MAX);
     assert!(simulation["frames"].as_u64().unwrap() >= 3);
+    // A proven design says so at the top, and so does its verification.
+    assert_eq!(report["verified"], true);
+    assert!(d.verification.verified && d.verification.warning.is_none());
     assert!(report["timings_s"]["simulate"].as_f64().unwrap() > 0.0);
 
     // The GLB is valid and its `deploy` animation runs through the simulation's frames.
@@ -163,12 +167,17 @@ fn the_simulation_can_be_skipped_and_says_so() {
     let d = design(&dome_obj(), Some("dome.obj"), &params, &Monitor::silent()).unwrap();
     let report = report_of(&d);
     assert_eq!(report["simulation"]["run"], false);
+    // An unchecked design is never reported as verified.
+    assert_eq!(report["verified"], false);
+    assert!(!d.verification.verified);
+    let warning = d.verification.warning.as_deref().unwrap();
+    assert!(warning.starts_with("NOT VERIFIED") && warning.contains("skipped"));
     assert!(
         report["warnings"]
             .as_array()
             .unwrap()
             .iter()
-            .any(|w| w.as_str().unwrap().contains("simulation was skipped"))
+            .any(|w| w.as_str() == Some(warning))
     );
     gltf_validator::assert_valid(artifact(&d, "deployed.glb"), "unsimulated.glb");
 }
