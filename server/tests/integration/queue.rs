@@ -692,9 +692,16 @@ async fn progress_is_cleared_when_an_attempt_ends(db: Db) {
         .unwrap()
         .unwrap();
     assert!(
-        queue::finish_attempt(&db, &c2.lease, &Outcome::Succeeded { artifacts: vec![] })
-            .await
-            .unwrap()
+        queue::finish_attempt(
+            &db,
+            &c2.lease,
+            &Outcome::Succeeded {
+                artifacts: vec![],
+                verification: None,
+            }
+        )
+        .await
+        .unwrap()
     );
     let done = store::job_by_id(&db, &t, &id).await.unwrap().unwrap();
     assert_eq!(done.status, JobStatus::Succeeded);
@@ -721,6 +728,7 @@ async fn a_page_carries_each_job_with_its_own_artifacts(db: Db) {
             .unwrap();
         let outcome = Outcome::Succeeded {
             artifacts: names[..n].iter().map(|a| artifact(a, 1)).collect(),
+            verification: None,
         };
         assert!(
             queue::finish_attempt(&db, &c.lease, &outcome)
