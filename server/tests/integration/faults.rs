@@ -224,20 +224,23 @@ async fn until_reconnect(
     );
 }
 
-/// SIGTERM while a real simulation runs, with a grace of 2 s that ends inside it. During the
+/// SIGTERM while the simulation stage runs, with a grace of 2 s that ends inside it. During the
 /// grace the API answers, `/readyz` says 503, and event streams (open or new) end with
 /// `reconnect`; then the job is handed back: `queued`, no error, the attempt not counted.
+/// The static equilibrium check finishes a 2000-triangle design well inside 2 s, so the test
+/// stage delay holds the stage open past the grace; the stop at the grace's end cuts it short.
 async fn sigterm_during_simulate_hands_the_job_back(database_url: Option<&str>) {
     let dir = tempfile::tempdir().unwrap();
     let mut args = vec!["--shutdown-grace-s", "2"];
     if let Some(url) = database_url {
         args.extend(["--database-url", url]);
     }
-    let mut server = Server::start_in(dir.path(), &args, &[]);
+    let delay = [("AUXETIC_TEST_STAGE_DELAY_MS", "4000".to_string())];
+    let mut server = Server::start_in(dir.path(), &args, &delay);
     let client = server.client.clone();
     let job = submit_long_dome(&client).await;
     let mut open = std::pin::pin!(client.events(job.id, None).await.unwrap());
-    until_simulating(&mut open).await;
+    until_stage(&mut open, "simulate").await;
 
     server.process.send_sigterm();
     let signalled = Instant::now();
