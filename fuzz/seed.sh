@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Builds the seed corpora of the cargo-fuzz targets in fuzz/corpus/<target>/: the valid files of
-# every format that the property tests mutate (written by an ignored test in
+# every format that the property tests mutate (written by a test in
 # solver/tests/integration/never_panics.rs), the small shared OBJ meshes whole and the large ones cut to
 # their first lines, so that the fuzzer starts from real files without megabytes of corpus.
 set -euo pipefail
@@ -9,7 +9,7 @@ corpus="$root/fuzz/corpus"
 meshes="$root/solver/tests/data/meshes"
 mkdir -p "$corpus"/{read_obj,read_stl,read_ply,read_gltf,read_glb}
 SEED_DIR="$corpus" cargo test --manifest-path "$root/Cargo.toml" -p solver --test integration \
-    never_panics::write_fuzz_seed_corpora -- --ignored --exact
+    never_panics::write_fuzz_seed_corpora -- --exact
 for mesh in "$meshes"/*.obj; do
     name="$(basename "$mesh" .obj)"
     if [ "$(wc -c <"$mesh")" -le 8000 ]; then

@@ -226,30 +226,36 @@ element face 1\nproperty list uint uint vertex_indices\nend_header\n0 0 0\n1 0 0
     );
 }
 
-/// Writes `seed_files()` into the per-target corpus folders under `$SEED_DIR` for the cargo-fuzz
-/// targets in `fuzz/` (run by `fuzz/seed.sh`), so the fuzzer starts from the same valid files.
+/// Writes `seed_files()` into the per-target corpus folders for the cargo-fuzz targets in `fuzz/`,
+/// so the fuzzer starts from the same valid files: under `$SEED_DIR` when `fuzz/seed.sh` sets it,
+/// else into a temporary folder. Either way each written seed must read as a mesh with its
+/// target's reader, since a seed its target refuses would start the fuzzer from nothing.
 #[test]
-#[ignore = "writes files; run by fuzz/seed.sh"]
 fn write_fuzz_seed_corpora() {
-    let Ok(dir) = std::env::var("SEED_DIR") else {
-        return;
-    };
+    let scratch = std::env::temp_dir().join(format!("auxetic-seeds-{}", std::process::id()));
+    let dir = std::env::var("SEED_DIR").unwrap_or_else(|_| scratch.display().to_string());
     let targets = [
-        "read_obj",
-        "read_obj",
-        "read_stl",
-        "read_stl",
-        "read_ply",
-        "read_ply",
-        "read_ply",
-        "read_glb",
-        "read_gltf",
+        ("read_obj", MeshFormat::Obj),
+        ("read_obj", MeshFormat::Obj),
+        ("read_stl", MeshFormat::Stl),
+        ("read_stl", MeshFormat::Stl),
+        ("read_ply", MeshFormat::Ply),
+        ("read_ply", MeshFormat::Ply),
+        ("read_ply", MeshFormat::Ply),
+        ("read_glb", MeshFormat::Glb),
+        ("read_gltf", MeshFormat::Gltf),
     ];
-    for (k, (bytes, target)) in seed_files().iter().zip(targets).enumerate() {
+    for (k, (bytes, (target, format))) in seed_files().iter().zip(targets).enumerate() {
         let folder = format!("{dir}/{target}");
         std::fs::create_dir_all(&folder).unwrap();
-        std::fs::write(format!("{folder}/generated_{k}"), bytes).unwrap();
+        let path = format!("{folder}/generated_{k}");
+        std::fs::write(&path, bytes).unwrap();
+        let written = std::fs::read(&path).unwrap();
+        if let Err(e) = read_mesh(&written, format) {
+            panic!("seed {k} for {target} does not read: {e}");
+        }
     }
+    let _ = std::fs::remove_dir_all(&scratch);
 }
 
 /// Inputs found by fuzzing (cargo fuzz, `fuzz/`), kept as regression tests.
