@@ -42,6 +42,12 @@ pub fn small_params() -> api::DesignParams {
 }
 
 /// Submits the small dome with `small_params` and no options.
+/// Asserts that the client's tenant has no jobs (none left behind, or none ever stored).
+pub async fn assert_no_jobs(client: &api::Client) {
+    let jobs = client.list_jobs(None, None, None).await.unwrap().jobs;
+    assert!(jobs.is_empty(), "the tenant still has {} jobs", jobs.len());
+}
+
 pub async fn submit_dome(client: &api::Client) -> api::Job {
     client
         .submit(

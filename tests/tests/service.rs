@@ -503,14 +503,7 @@ async fn initial_key_file_is_private_and_restart_keeps_it() {
             .all(|l| !l.starts_with("AUXETIC_API_KEY="))
     );
     let client = api::Client::new(url, Some(first.key.clone()));
-    assert!(
-        client
-            .list_jobs(None, None, None)
-            .await
-            .unwrap()
-            .jobs
-            .is_empty()
-    );
+    e2e::assert_no_jobs(&client).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -537,14 +530,7 @@ async fn an_analysis_answers_the_verdict_with_its_per_vertex_fields() {
     assert!(s.repaired_vertices.is_empty());
     assert!(s.mean_curvature_per_mm.iter().flatten().all(|&h| h > 0.0));
     // Nothing is stored: an analysis is not a job.
-    assert!(
-        client
-            .list_jobs(None, None, None)
-            .await
-            .unwrap()
-            .jobs
-            .is_empty()
-    );
+    e2e::assert_no_jobs(&client).await;
 
     // The hemisphere's sheet must grow twice as much at its pole as at its rim: infeasible,
     // answered 200.
