@@ -530,7 +530,7 @@ async fn an_analysis_answers_the_verdict_with_its_per_vertex_fields() {
     assert!(s.repaired_vertices.is_empty());
     assert!(s.mean_curvature_per_mm.iter().flatten().all(|&h| h > 0.0));
     // Nothing is stored: an analysis is not a job.
-    e2e::assert_no_jobs(&client).await;
+    e2e::assert_no_jobs(client).await;
 
     // The hemisphere's sheet must grow twice as much at its pole as at its rim: infeasible,
     // answered 200.

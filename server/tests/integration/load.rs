@@ -124,7 +124,7 @@ async fn a_cancel_storm_cancels_every_job(database_url: Option<&str>) {
     for job in &jobs {
         client.delete(job.id).await.unwrap();
     }
-    e2e::assert_no_jobs(&client).await;
+    e2e::assert_no_jobs(client).await;
     eprintln!(
         "cancel storm: {} cancels of {JOBS} jobs ({RUNNING} running), every job cancelled {} ms after the storm began",
         2 * JOBS,
