@@ -437,8 +437,10 @@ pub async fn submit_job(
     let mut tx = begin_write(db).await?;
     // SQLite's BEGIN IMMEDIATE already holds the one writer lock; on PostgreSQL the tenant's
     // row lock makes the tenant's submissions take turns between the count and the insert.
+    // `NO KEY UPDATE` is the FOR UPDATE that leaves foreign-key checks alone, so a worker
+    // writing the tenant's webhook outbox row meanwhile does not wait for it.
     if db.backend == Backend::Postgres {
-        sqlx::query("SELECT id FROM tenants WHERE id = $1 FOR UPDATE")
+        sqlx::query("SELECT id FROM tenants WHERE id = $1 FOR NO KEY UPDATE")
             .bind(&job.tenant_id)
             .fetch_optional(&mut *tx)
             .await?;
