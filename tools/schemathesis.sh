@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Fuzzes the OpenAPI document of a freshly started `auxetic serve` with schemathesis.
+# Fuzzes the OpenAPI document of a freshly started `auxetic serve` with schemathesis, with two
+# finished fixture jobs as the `{id}` of the job endpoints.
 #
 # Usage: tools/schemathesis.sh            (builds the binary if AUXETIC_BIN is unset)
 # Env:   AUXETIC_BIN        path of the auxetic binary (default: $CARGO_TARGET_DIR or target, debug)
@@ -43,6 +44,49 @@ for _ in $(seq 1 300); do
     sleep 0.1
 done
 key=$(tr -d '\n' <"$data_dir/initial-api-key")
+api="http://127.0.0.1:$port"
+
+# Fixture jobs, so that the job endpoints are tested on real jobs and not only on 404s: one
+# finished job for status, events, artifacts (every name it lists) and cancel, and another for
+# DELETE, which would take the first one away from the operations that run after it.
+python3 "$root/tests/browser/dome.py" >"$data_dir/dome.obj"
+submit() {
+    curl -fsS -H "Authorization: Bearer $key" -F "mesh=@$data_dir/dome.obj" \
+        -F 'params={"triangles_target": 200};type=application/json' "$api/v1/jobs" |
+        python3 -c 'import json, sys; print(json.load(sys.stdin)["id"])'
+}
+wait_for_success() {
+    for _ in $(seq 1 600); do
+        status=$(curl -fsS -H "Authorization: Bearer $key" "$api/v1/jobs/$1" |
+            python3 -c 'import json, sys; print(json.load(sys.stdin)["status"])')
+        case "$status" in
+            succeeded) return 0 ;;
+            failed | cancelled) echo "schemathesis.sh: fixture job $1 $status" >&2; exit 1 ;;
+        esac
+        sleep 0.5
+    done
+    echo "schemathesis.sh: fixture job $1 did not finish in 300 s" >&2
+    exit 1
+}
+job=$(submit)
+doomed_job=$(submit)
+wait_for_success "$job"
+wait_for_success "$doomed_job"
+artifacts=$(curl -fsS -H "Authorization: Bearer $key" "$api/v1/jobs/$job" |
+    python3 -c 'import json, sys; print(", ".join(json.dumps(a["name"]) for a in json.load(sys.stdin)["artifacts"]))')
+cat >"$data_dir/schemathesis.toml" <<TOML
+[parameters]
+"path.id" = "$job"
+"path.name" = { dictionary = "artifacts" }
+
+[dictionaries.artifacts]
+values = [$artifacts]
+
+[[operations]]
+include-method = "DELETE"
+include-path = "/v1/jobs/{id}"
+parameters = { "path.id" = "$doomed_job" }
+TOML
 
 # positive_data_acceptance is excluded: it expects every schema-valid request to succeed, but
 # a schema cannot say "a page token this server issued", "a reachable webhook URL" or "bytes
@@ -50,8 +94,8 @@ key=$(tr -d '\n' <"$data_dir/initial-api-key")
 # other check (server errors, schema conformance of responses, status codes, content types,
 # negative data rejection, auth) runs.
 status=0
-schemathesis run "http://127.0.0.1:$port/openapi.json" \
-    --url "http://127.0.0.1:$port" \
+schemathesis --config-file "$data_dir/schemathesis.toml" run "$api/openapi.json" \
+    --url "$api" \
     --checks all \
     --exclude-checks positive_data_acceptance \
     --seed "$seed" \

@@ -144,8 +144,9 @@ pub struct DesignParams {
     #[schema(default = "auto")]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub orientation: Option<Orientation>,
-    /// Number of rigid linkage triangles wanted (resolution).
-    #[schema(default = 2000, minimum = 8, maximum = 1000000)]
+    /// Number of rigid linkage triangles wanted (resolution). The largest value is the
+    /// server's limit (`--triangles-max`), which the served document states as `maximum`.
+    #[schema(default = 2000, minimum = 8)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub triangles_target: Option<u64>,
     #[schema(default = 0.0, minimum = -360.0, maximum = 360.0)]
@@ -154,8 +155,10 @@ pub struct DesignParams {
     #[schema(default = "mm")]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub input_units: Option<InputUnits>,
-    /// Extra factor applied after the unit conversion; positive.
-    #[schema(default = 1.0, exclusive_minimum = 0.0)]
+    /// Extra factor applied after the unit conversion. One coordinate unit (input_units times
+    /// scale) must stand for 0.001 mm to 1e6 mm (a kilometre): with mm, scale 0.001 to 1e6;
+    /// with m, 1e-6 to 1000.
+    #[schema(default = 1.0, minimum = 1e-6, maximum = 1e6)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scale: Option<f64>,
     /// Largest admissible exp(max u - min u); greater than 1 and less than 2.

@@ -2,7 +2,6 @@
 //! commands.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
@@ -12,9 +11,9 @@ use tokio::sync::watch;
 use crate::db::Db;
 use crate::http::{AppState, Limits};
 use crate::hub::Hub;
-use crate::metrics::Metrics;
 use crate::storage::Storage;
 use crate::store;
+use crate::webhook_url::WebhookPolicy;
 use crate::worker::{WorkerConfig, WorkerContext};
 
 /// Where state lives: database and object storage.
@@ -47,8 +46,8 @@ pub struct ApiArgs {
     /// Largest mesh part in bytes.
     #[arg(long, env = "AUXETIC_MESH_BYTES_MAX", default_value_t = 48 * 1024 * 1024)]
     pub mesh_bytes_max: usize,
-    /// Largest `triangles_target` accepted.
-    #[arg(long, env = "AUXETIC_TRIANGLES_MAX", default_value_t = 200_000)]
+    /// Largest `triangles_target` accepted (the OpenAPI document states it as the maximum).
+    #[arg(long, env = "AUXETIC_TRIANGLES_MAX", default_value_t = crate::http::TRIANGLES_MAX_DEFAULT)]
     pub triangles_max: u64,
     /// Queued plus running jobs per tenant.
     #[arg(long, env = "AUXETIC_TENANT_ACTIVE_JOBS_MAX", default_value_t = 20)]
@@ -67,7 +66,52 @@ pub struct ApiArgs {
     pub test_check_delay_ms: u64,
 }
 
-/// Settings of the workers.
+/// Where webhooks may be delivered.
+#[derive(Args, Clone, Copy, Debug)]
+pub struct WebhookArgs {
+    /// Let webhook URLs point at loopback, private, link-local and other non-public addresses,
+    /// for self-hosted set-ups whose receivers share the machine or its network. Off by
+    /// default: a tenant could otherwise make the service call its neighbours.
+    #[arg(long, env = "AUXETIC_WEBHOOK_ALLOW_PRIVATE_NETWORKS")]
+    pub webhook_allow_private_networks: bool,
+}
+
+impl WebhookArgs {
+    pub fn policy(&self) -> WebhookPolicy {
+        WebhookPolicy {
+            allow_private_networks: self.webhook_allow_private_networks,
+        }
+    }
+}
+
+/// Where the process's Prometheus metrics are served.
+#[derive(Args, Clone, Debug)]
+pub struct MetricsArgs {
+    /// Address of a separate listener for `GET /metrics` (Prometheus text format), for the
+    /// operators' network: it counts every tenant together, so it is never on the API's
+    /// listener. Unset: no metrics are kept.
+    #[arg(long, env = "AUXETIC_METRICS_ADDR")]
+    pub metrics_addr: Option<String>,
+}
+
+impl MetricsArgs {
+    /// Starts the metrics listener when an address is set.
+    async fn spawn(
+        &self,
+        db: &Db,
+        shutdown: &watch::Receiver<bool>,
+    ) -> anyhow::Result<Option<tokio::task::JoinHandle<()>>> {
+        match self.metrics_addr.as_deref().filter(|a| !a.is_empty()) {
+            Some(addr) => Ok(Some(
+                crate::metrics::spawn_listener(addr, db.clone(), shutdown.clone()).await?,
+            )),
+            None => Ok(None),
+        }
+    }
+}
+
+/// Settings of the workers (and of what runs beside them in every `serve` and `worker`
+/// process: webhook delivery and metrics).
 #[derive(Args, Clone, Debug)]
 pub struct WorkerArgs {
     /// Jobs run at once by this process.
@@ -98,16 +142,34 @@ pub struct WorkerArgs {
     /// Webhook outbox poll interval.
     #[arg(long, env = "AUXETIC_WEBHOOK_POLL_MS", default_value_t = 1000)]
     pub webhook_poll_ms: u64,
+    #[command(flatten)]
+    pub webhooks: WebhookArgs,
+    #[command(flatten)]
+    pub metrics: MetricsArgs,
     /// TEST ONLY: slows every job down (every stage, the wait before the pipeline included, lasts
     /// at least this long after its first progress event) so tests can cancel, stop or kill a job
     /// in a given stage. Never set in production.
+    /// An empty value (`AUXETIC_TEST_STAGE_DELAY_MS=`) is the same as unset.
     #[arg(
         long,
         env = "AUXETIC_TEST_STAGE_DELAY_MS",
         default_value_t = 0,
+        value_parser = millis_or_zero_when_empty,
         hide = true
     )]
     pub test_stage_delay_ms: u64,
+}
+
+/// Milliseconds, with an empty value meaning none: shells and compose files often set a
+/// variable to nothing to switch it off.
+fn millis_or_zero_when_empty(value: &str) -> Result<u64, String> {
+    let value = value.trim();
+    if value.is_empty() {
+        return Ok(0);
+    }
+    value
+        .parse()
+        .map_err(|e| format!("expected milliseconds as a whole number, got {value:?}: {e}"))
 }
 
 /// Opens the database (migrating it) and the object store.
@@ -165,7 +227,6 @@ fn worker_context(
     db: &Db,
     storage: &Storage,
     hub: &Hub,
-    metrics: &Arc<Metrics>,
     args: &WorkerArgs,
     faces_max: usize,
 ) -> WorkerContext {
@@ -174,7 +235,6 @@ fn worker_context(
         db: db.clone(),
         storage: storage.clone(),
         hub: hub.clone(),
-        metrics: metrics.clone(),
         config: WorkerConfig {
             concurrency: args.workers,
             lease_ms: args.lease_ms.max(100),
@@ -232,8 +292,8 @@ pub async fn serve(
     bootstrap_tenant(&db, &storage, &store_args.data_dir).await?;
     let hub = Hub::new();
     hub.spawn_listener(&db);
-    let metrics = Arc::new(Metrics::default());
     let shutdown = shutdown_signal();
+    let metrics = worker_args.metrics.spawn(&db, &shutdown).await?;
     let listener = tokio::net::TcpListener::bind(&api_args.listen)
         .await
         .with_context(|| format!("cannot listen on {}", api_args.listen))?;
@@ -245,22 +305,26 @@ pub async fn serve(
         db: db.clone(),
         storage: storage.clone(),
         hub: hub.clone(),
-        metrics: metrics.clone(),
         limits: Limits {
             body_bytes_max: api_args.body_bytes_max,
             mesh_bytes_max: api_args.mesh_bytes_max,
             faces_max: store_args.faces_max,
-            triangles_max: api_args.triangles_max,
+            // Beyond the solver's own range the limit would be a promise no job could keep.
+            triangles_max: api_args
+                .triangles_max
+                .min(solver::params::TRIANGLES_TARGET_MAX as u64),
             tenant_active_jobs_max: api_args.tenant_active_jobs_max,
             attempts_max: worker_args.attempts_max.max(1),
             sse_poll_ms: api_args.sse_poll_ms.max(10),
         },
+        webhook_policy: worker_args.webhooks.policy(),
         shutdown: shutdown.clone(),
         test_check_delay_ms: api_args.test_check_delay_ms,
     };
     let webhooks = tokio::spawn(crate::webhooks::run_delivery_loop(
         db.clone(),
         Duration::from_millis(worker_args.webhook_poll_ms),
+        worker_args.webhooks.policy(),
         shutdown.clone(),
     ));
     let workers = (worker_args.workers > 0).then(|| {
@@ -269,7 +333,6 @@ pub async fn serve(
                 &db,
                 &storage,
                 &hub,
-                &metrics,
                 &worker_args,
                 store_args.faces_max,
             ),
@@ -290,6 +353,9 @@ pub async fn serve(
         })
         .await?;
     let _ = webhooks.await;
+    if let Some(m) = metrics {
+        let _ = m.await;
+    }
     tracing::info!("stopped");
     Ok(())
 }
@@ -299,11 +365,12 @@ pub async fn work(store_args: StoreArgs, worker_args: WorkerArgs) -> anyhow::Res
     let (db, storage) = open_stores(&store_args).await?;
     let hub = Hub::new();
     hub.spawn_listener(&db);
-    let metrics = Arc::new(Metrics::default());
     let shutdown = shutdown_signal();
+    let metrics = worker_args.metrics.spawn(&db, &shutdown).await?;
     let webhooks = tokio::spawn(crate::webhooks::run_delivery_loop(
         db.clone(),
         Duration::from_millis(worker_args.webhook_poll_ms),
+        worker_args.webhooks.policy(),
         shutdown.clone(),
     ));
     tracing::info!(workers = worker_args.workers, "worker started");
@@ -312,7 +379,6 @@ pub async fn work(store_args: StoreArgs, worker_args: WorkerArgs) -> anyhow::Res
             &db,
             &storage,
             &hub,
-            &metrics,
             &worker_args,
             store_args.faces_max,
         ),
@@ -320,6 +386,9 @@ pub async fn work(store_args: StoreArgs, worker_args: WorkerArgs) -> anyhow::Res
     )
     .await;
     let _ = webhooks.await;
+    if let Some(m) = metrics {
+        let _ = m.await;
+    }
     tracing::info!("stopped");
     Ok(())
 }
@@ -339,12 +408,17 @@ pub async fn create_key(store_args: StoreArgs, tenant: &str) -> anyhow::Result<(
     Ok(())
 }
 
-/// `auxetic tenants webhook --tenant NAME [--url URL]`: prints the tenant's signing secret.
+/// `auxetic tenants webhook --tenant NAME [--url URL]`: prints the tenant's signing secret. The
+/// URL is held to the same policy as a job's.
 pub async fn set_webhook(
     store_args: StoreArgs,
     tenant: &str,
     url: Option<&str>,
+    policy: WebhookPolicy,
 ) -> anyhow::Result<()> {
+    if let Some(url) = url {
+        crate::webhook_url::resolved_checked_url(url, policy).await?;
+    }
     let (db, _) = open_stores(&store_args).await?;
     let t = store::ensure_tenant(&db, tenant).await?;
     store::set_tenant_webhook(&db, &t.id, url).await?;

@@ -54,7 +54,15 @@ impl Db {
                     Ok(())
                 })
             }),
-            Backend::Postgres => options.max_connections(16),
+            Backend::Postgres => options.max_connections(16).after_connect(|conn, _| {
+                Box::pin(async move {
+                    // Idempotent DDL (the migrator's own `CREATE TABLE IF NOT EXISTS` on every
+                    // start) makes the server send "already exists, skipping" notices, which
+                    // sqlx logs; warnings and errors still come through.
+                    conn.execute("SET client_min_messages = warning").await?;
+                    Ok(())
+                })
+            }),
         };
         let pool = options
             .connect(url)

@@ -13,5 +13,6 @@ pub mod retry;
 pub mod storage;
 pub mod store;
 pub mod views;
+pub mod webhook_url;
 pub mod webhooks;
 pub mod worker;

@@ -162,7 +162,8 @@ fn read_input(input: &Path) -> anyhow::Result<(Vec<u8>, Option<String>)> {
 /// What the pipeline reads: the input file's bytes, its name, and the solver parameters.
 type PipelineInput = (Vec<u8>, Option<String>, solver::params::DesignParams);
 
-/// The pipeline's input, or `None` (after saying why on stderr) when the parameters are invalid.
+/// The pipeline's input, or `None` (after saying why on stderr, or as an `error` line with
+/// `--json`) when the parameters are invalid.
 fn pipeline_input(
     input: &Path,
     flags: &ParamFlags,
@@ -172,7 +173,15 @@ fn pipeline_input(
     match crate::params::solver_params(&wire_params(flags)?, faces_max) {
         Ok(params) => Ok(Some((bytes, name, params))),
         Err(e) => {
-            eprintln!("auxetic: {e}");
+            // The same `error` line as a pipeline error, so `--json` readers see every refusal.
+            if flags.json {
+                println!(
+                    "{}",
+                    serde_json::json!({"type": "error", "code": "invalid_parameters", "field": e.field, "message": e.to_string()})
+                );
+            } else {
+                eprintln!("auxetic: {e}");
+            }
             Ok(None)
         }
     }

@@ -5,7 +5,7 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
-use server::app::{ApiArgs, StoreArgs, WorkerArgs};
+use server::app::{ApiArgs, StoreArgs, WebhookArgs, WorkerArgs};
 use server::local::ParamFlags;
 
 #[derive(Parser)]
@@ -95,6 +95,8 @@ enum TenantsCommand {
         url: Option<String>,
         #[command(flatten)]
         store: StoreArgs,
+        #[command(flatten)]
+        webhooks: WebhookArgs,
     },
 }
 
@@ -150,8 +152,22 @@ fn main() -> std::process::ExitCode {
                             command: KeysCommand::Create { tenant, store },
                         } => server::app::create_key(store, &tenant).await,
                         Command::Tenants {
-                            command: TenantsCommand::Webhook { tenant, url, store },
-                        } => server::app::set_webhook(store, &tenant, url.as_deref()).await,
+                            command:
+                                TenantsCommand::Webhook {
+                                    tenant,
+                                    url,
+                                    store,
+                                    webhooks,
+                                },
+                        } => {
+                            server::app::set_webhook(
+                                store,
+                                &tenant,
+                                url.as_deref(),
+                                webhooks.policy(),
+                            )
+                            .await
+                        }
                         Command::Analyze { .. } | Command::Design { .. } => Ok(()),
                     }
                 })

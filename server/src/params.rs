@@ -144,13 +144,28 @@ pub fn solver_params(
     Ok(p)
 }
 
-/// Parses a JSON parameter document strictly: unknown fields and wrong types name the field.
+/// Parses a JSON parameter document strictly: unknown fields and wrong types name the field; a
+/// document that is not JSON, or not a JSON object, is blamed on `params` as a whole.
 pub fn parse_wire_params(json: &[u8]) -> Result<api::DesignParams, ParamError> {
+    let whole = |reason: String| ParamError {
+        field: "params".into(),
+        reason,
+    };
+    // serde would read a JSON array as the struct's fields in order, and blame "[0]".
+    if json.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
+        return Err(whole(match serde_json::from_slice::<serde_json::Value>(json) {
+            Ok(value) => format!("is not a JSON object (it is {})", json_kind(&value)),
+            Err(e) => format!("is not valid JSON: {e}"),
+        }));
+    }
     let mut de = serde_json::Deserializer::from_slice(json);
     serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
         let message = inner.to_string();
+        if inner.is_syntax() || inner.is_eof() {
+            return whole(format!("is not valid JSON: {message}"));
+        }
         // serde names an unknown field in its message; serde_path_to_error may or may not
         // have put it at the end of the path already.
         let field = match (
@@ -164,7 +179,7 @@ pub fn parse_wire_params(json: &[u8]) -> Result<api::DesignParams, ParamError> {
                 prefix.to_string()
             }
             (Some(name), prefix) => format!("{prefix}.{name}"),
-            (None, ".") => "params".to_string(),
+            (None, "." | "?") => "params".to_string(),
             (None, prefix) => prefix.to_string(),
         };
         ParamError {
@@ -172,6 +187,18 @@ pub fn parse_wire_params(json: &[u8]) -> Result<api::DesignParams, ParamError> {
             reason: message,
         }
     })
+}
+
+/// What a JSON value is, for messages: "an array", "a string", ...
+fn json_kind(value: &serde_json::Value) -> &'static str {
+    match value {
+        serde_json::Value::Null => "null",
+        serde_json::Value::Bool(_) => "a boolean",
+        serde_json::Value::Number(_) => "a number",
+        serde_json::Value::String(_) => "a string",
+        serde_json::Value::Array(_) => "an array",
+        serde_json::Value::Object(_) => "an object",
+    }
 }
 
 #[cfg(test)]
@@ -226,10 +253,39 @@ mod tests {
                 .field,
             "pre_open"
         );
+        let wire = parse_wire_params(br#"{"scale":1e308}"#).unwrap();
+        assert_eq!(solver_params(&wire, 10).unwrap_err().field, "scale");
         let wire = parse_wire_params(br#"{"scale_ratio_max":2.5}"#).unwrap();
         assert_eq!(
             solver_params(&wire, 10).unwrap_err().field,
             "scale_ratio_max"
+        );
+    }
+
+    #[test]
+    fn documents_that_are_not_json_objects_blame_params() {
+        for (doc, says) in [
+            (&br#"{"triangles_target": 3"#[..], "is not valid JSON"),
+            (b"{nope}", "is not valid JSON"),
+            (b"not json", "is not valid JSON"),
+            (b"[1, 2]", "is not a JSON object (it is an array)"),
+            (b"  \"dome\"", "is not a JSON object (it is a string)"),
+            (b"42", "is not a JSON object (it is a number)"),
+        ] {
+            let e = parse_wire_params(doc).unwrap_err();
+            assert_eq!(e.field, "params", "{e}");
+            assert!(e.reason.starts_with(says), "{e}");
+            assert_eq!(
+                e.to_string(),
+                format!("parameter `params` {}", e.reason)
+            );
+        }
+        // A type error inside a valid object still names its field.
+        assert_eq!(
+            parse_wire_params(br#"{"solver": {"tolerance": []}}"#)
+                .unwrap_err()
+                .field,
+            "solver.tolerance"
         );
     }
 }

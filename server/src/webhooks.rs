@@ -13,6 +13,7 @@ use sqlx::{Any, Row, Transaction};
 
 use crate::db::{Db, now_ms};
 use crate::store::{self, StoreError};
+use crate::webhook_url::{PublicOnlyResolver, WebhookPolicy, WebhookUrlError, checked_url};
 
 /// Deliveries are attempted this many times before the row is left as undeliverable.
 pub const DELIVERY_ATTEMPTS_MAX: i64 = 12;
@@ -26,6 +27,21 @@ pub enum DeliveryError {
     Request(#[from] reqwest::Error),
     #[error("the receiver answered {0}")]
     Status(reqwest::StatusCode),
+    #[error(transparent)]
+    Refused(#[from] WebhookUrlError),
+}
+
+/// An error with every source after it, for the outbox's `last_error`: a refused address is
+/// the source of the source of a reqwest error.
+fn with_sources(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
 }
 
 /// Writes the outbox row for a job that just reached a terminal state, when the job or its
@@ -87,18 +103,30 @@ pub fn signature(
     ))
 }
 
+/// The client deliveries are made with: no redirects (a receiver could redirect to an address
+/// the policy refuses) and no proxy (the resolver must see the names it connects to); unless
+/// private networks are allowed, host names resolve through `PublicOnlyResolver`.
+pub fn delivery_client(policy: WebhookPolicy) -> reqwest::Client {
+    let mut builder = reqwest::Client::builder()
+        .timeout(Duration::from_secs(10))
+        .redirect(reqwest::redirect::Policy::none())
+        .no_proxy();
+    if !policy.allow_private_networks {
+        builder = builder.dns_resolver(std::sync::Arc::new(PublicOnlyResolver));
+    }
+    builder.build().unwrap_or_default()
+}
+
 /// Delivers due outbox rows until `shutdown` fires; never blocks a worker (it is its own task).
 pub async fn run_delivery_loop(
     db: Db,
     poll: Duration,
+    policy: WebhookPolicy,
     mut shutdown: tokio::sync::watch::Receiver<bool>,
 ) {
-    let http = reqwest::Client::builder()
-        .timeout(Duration::from_secs(10))
-        .build()
-        .unwrap_or_default();
+    let http = delivery_client(policy);
     loop {
-        if let Err(e) = deliver_due(&db, &http).await {
+        if let Err(e) = deliver_due(&db, &http, policy).await {
             tracing::warn!(error = format!("{e:#}"), "webhook delivery pass failed");
         }
         tokio::select! {
@@ -108,8 +136,13 @@ pub async fn run_delivery_loop(
     }
 }
 
-/// One pass over the due outbox rows; answers how many were delivered.
-pub async fn deliver_due(db: &Db, http: &reqwest::Client) -> Result<usize, StoreError> {
+/// One pass over the due outbox rows; answers how many were delivered. A URL the policy refuses
+/// (a literal address; names are refused by the client's resolver) is not called.
+pub async fn deliver_due(
+    db: &Db,
+    http: &reqwest::Client,
+    policy: WebhookPolicy,
+) -> Result<usize, StoreError> {
     let now = now_ms();
     let rows = sqlx::query(
         "SELECT o.id, o.url, o.body, o.attempts, o.next_attempt_at, t.webhook_secret FROM webhook_outbox o JOIN tenants t ON t.id = o.tenant_id \
@@ -140,6 +173,7 @@ pub async fn deliver_due(db: &Db, http: &reqwest::Client) -> Result<usize, Store
         }
         let timestamp_s = now / 1000;
         let result: Result<(), DeliveryError> = async {
+            checked_url(&url, policy)?;
             let response = http
                 .post(&url)
                 .header("content-type", "application/json")
@@ -169,10 +203,11 @@ pub async fn deliver_due(db: &Db, http: &reqwest::Client) -> Result<usize, Store
             }
             Err(e) => {
                 let delay = crate::retry::backoff_ms(attempts + 1, 5_000);
-                tracing::info!(webhook_id = %id, error = format!("{e:#}"), retry_in_ms = delay, "webhook delivery failed");
+                let error = with_sources(&e);
+                tracing::info!(webhook_id = %id, error = %error, retry_in_ms = delay, "webhook delivery failed");
                 sqlx::query("UPDATE webhook_outbox SET attempts = attempts + 1, next_attempt_at = $1, last_error = $2 WHERE id = $3")
                     .bind(now_ms() + delay)
-                    .bind(format!("{e:#}"))
+                    .bind(error)
                     .bind(&id)
                     .execute(&db.pool)
                     .await?;

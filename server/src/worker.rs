@@ -12,7 +12,7 @@ use tracing::Instrument;
 
 use crate::db::Db;
 use crate::hub::{Hub, Wake};
-use crate::metrics::Metrics;
+use crate::metrics;
 use crate::queue::{self, Claim, Heartbeat, Outcome};
 use crate::storage::{self, Storage};
 use crate::store::{self, ArtifactRow, JobRow};
@@ -47,7 +47,6 @@ pub struct WorkerContext {
     pub db: Db,
     pub storage: Storage,
     pub hub: Hub,
-    pub metrics: Arc<Metrics>,
     pub config: WorkerConfig,
     /// Prefix of the worker ids of this process (host and process id).
     pub process_id: String,
@@ -112,7 +111,8 @@ async fn worker_loop(ctx: WorkerContext, worker_id: String, mut shutdown: watch:
 
 /// Runs one attempt to its end; every write it makes is fenced by `claim.lease`.
 async fn run_attempt(ctx: &WorkerContext, claim: Claim, shutdown: watch::Receiver<bool>) {
-    ctx.metrics.attempts_started.fetch_add(1, Ordering::Relaxed);
+    let started = Instant::now();
+    metrics::count(metrics::ATTEMPTS_STARTED);
     tracing::info!("attempt started");
     let Claim { job, lease } = claim;
     let outcome = match prepared_input(ctx, &job).await {
@@ -120,14 +120,22 @@ async fn run_attempt(ctx: &WorkerContext, claim: Claim, shutdown: watch::Receive
             match supervised_outcome(ctx, &job, &lease, mesh, params, shutdown).await {
                 Some(outcome) => outcome,
                 None => {
-                    ctx.metrics.attempts_lost.fetch_add(1, Ordering::Relaxed);
+                    metrics::count(metrics::ATTEMPTS_LOST);
+                    record_attempt_duration(started, "lost");
                     return;
                 }
             }
         }
         Err(outcome) => outcome,
     };
+    let outcome_name = outcome_name(&outcome);
     finish(ctx, &lease, outcome).await;
+    record_attempt_duration(started, outcome_name);
+}
+
+fn record_attempt_duration(started: Instant, outcome: &'static str) {
+    ::metrics::histogram!(metrics::ATTEMPT_DURATION, "outcome" => outcome)
+        .record(started.elapsed().as_secs_f64());
 }
 
 /// What the solver thread answers.
@@ -276,12 +284,11 @@ fn spawn_progress_forwarder(
     let lease = lease.clone();
     let flags = flags.clone();
     let hub = ctx.hub.clone();
-    let metrics = ctx.metrics.clone();
     tokio::spawn(async move {
         while let Some(p) = progress_rx.recv().await {
             match queue::append_progress(&db, &lease, &p).await {
                 Ok(Some(_)) => {
-                    metrics.progress_events.fetch_add(1, Ordering::Relaxed);
+                    metrics::count(metrics::PROGRESS_EVENTS);
                     hub.wake(Wake::Job(lease.job_id.clone()));
                 }
                 Ok(None) => flags.lose(),
@@ -289,6 +296,26 @@ fn spawn_progress_forwarder(
             }
         }
     })
+}
+
+/// Records the stage times of a finished design, as the solver measured them (`timings_s` of
+/// `report.json`): its own clocks around each stage, free of the progress throttle.
+fn record_stage_durations(artifacts: &[solver::pipeline::Artifact]) {
+    let Some(report) = artifacts.iter().find(|a| a.name == "report.json") else {
+        return;
+    };
+    let Ok(report) = serde_json::from_slice::<serde_json::Value>(&report.bytes) else {
+        return;
+    };
+    let Some(timings) = report["timings_s"].as_object() else {
+        return;
+    };
+    for (stage, seconds) in timings {
+        if let Some(seconds) = seconds.as_f64() {
+            ::metrics::histogram!(metrics::STAGE_DURATION, "stage" => stage.clone())
+                .record(seconds);
+        }
+    }
 }
 
 /// The solver's result once its thread ends. Meanwhile it reads the job's cancellation flag
@@ -366,21 +393,24 @@ async fn outcome_of(
     stopped: Stopped,
 ) -> Outcome {
     match result {
-        Ok(Ok(design)) => match publish(ctx, lease, design.artifacts).await {
-            Ok(artifacts) => Outcome::Succeeded {
-                artifacts,
-                verification: serde_json::to_string(&api::Verification {
-                    verified: design.verification.verified,
-                    warning: design.verification.warning,
-                })
-                .ok(),
-            },
-            Err(e) => Outcome::Retry {
-                code: "storage_error".into(),
-                message: format!("{e:#}"),
-                delay_ms: retry_delay(ctx, lease),
-            },
-        },
+        Ok(Ok(design)) => {
+            record_stage_durations(&design.artifacts);
+            match publish(ctx, lease, design.artifacts).await {
+                Ok(artifacts) => Outcome::Succeeded {
+                    artifacts,
+                    verification: serde_json::to_string(&api::Verification {
+                        verified: design.verification.verified,
+                        warning: design.verification.warning,
+                    })
+                    .ok(),
+                },
+                Err(e) => Outcome::Retry {
+                    code: "storage_error".into(),
+                    message: format!("{e:#}"),
+                    delay_ms: retry_delay(ctx, lease),
+                },
+            }
+        }
         Ok(Err(_)) if stopped == Stopped::HandBack => Outcome::Release,
         Ok(Err(_)) if stopped == Stopped::Cancel => Outcome::Cancelled,
         // Every stage's cancellation arrives as the one `Cancelled`, whichever stage ran.
@@ -475,14 +505,14 @@ async fn publish(
 
 async fn finish(ctx: &WorkerContext, lease: &queue::Lease, outcome: Outcome) {
     let counter = match &outcome {
-        Outcome::Succeeded { .. } => &ctx.metrics.attempts_succeeded,
-        Outcome::Failed { .. } => &ctx.metrics.attempts_failed,
-        Outcome::Cancelled => &ctx.metrics.attempts_cancelled,
-        Outcome::Retry { .. } | Outcome::Release => &ctx.metrics.attempts_retried,
+        Outcome::Succeeded { .. } => metrics::ATTEMPTS_SUCCEEDED,
+        Outcome::Failed { .. } => metrics::ATTEMPTS_FAILED,
+        Outcome::Cancelled => metrics::ATTEMPTS_CANCELLED,
+        Outcome::Retry { .. } | Outcome::Release => metrics::ATTEMPTS_RETRIED,
     };
     match queue::finish_attempt(&ctx.db, lease, &outcome).await {
         Ok(true) => {
-            counter.fetch_add(1, Ordering::Relaxed);
+            metrics::count(counter);
             tracing::info!(outcome = outcome_name(&outcome), "attempt finished");
             ctx.hub.wake(Wake::Job(lease.job_id.clone()));
             if matches!(outcome, Outcome::Retry { .. } | Outcome::Release) {
@@ -490,7 +520,7 @@ async fn finish(ctx: &WorkerContext, lease: &queue::Lease, outcome: Outcome) {
             }
         }
         Ok(false) => {
-            ctx.metrics.attempts_lost.fetch_add(1, Ordering::Relaxed);
+            metrics::count(metrics::ATTEMPTS_LOST);
             tracing::warn!("the attempt was stale at completion; its results are discarded");
         }
         // The lease runs out and another worker re-runs the job: nothing is lost.

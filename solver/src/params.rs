@@ -40,6 +40,16 @@ pub enum InputUnits {
 }
 
 impl InputUnits {
+    /// The unit's name as the parameters spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            InputUnits::Millimetres => "mm",
+            InputUnits::Centimetres => "cm",
+            InputUnits::Metres => "m",
+            InputUnits::Inches => "in",
+        }
+    }
+
     pub fn millimetres_per_unit(self) -> f64 {
         match self {
             InputUnits::Millimetres => 1.0,
@@ -226,6 +236,14 @@ fn finite_in(value: f64, lo: f64, hi: f64, field: &'static str) -> Result<(), Pa
 pub const TRIANGLES_TARGET_MIN: usize = 8;
 pub const TRIANGLES_TARGET_MAX: usize = 1_000_000;
 
+/// Smallest length one input coordinate unit may stand for (`input_units` times `scale`): a
+/// micrometre. Below it every fabricated feature is far under the hinge width, and at extremes
+/// like 1e-300 the areas underflow and the factorisations fail.
+pub const MILLIMETRES_PER_UNIT_MIN: f64 = 1e-3;
+/// Largest length one input coordinate unit may stand for: a kilometre, larger than any sheet
+/// that is cut, and far from the overflow that factors like 1e308 cause.
+pub const MILLIMETRES_PER_UNIT_MAX: f64 = 1e6;
+
 impl DesignParams {
     /// Millimetres per input coordinate unit.
     pub fn millimetres_per_unit(&self) -> f64 {
@@ -250,9 +268,22 @@ impl DesignParams {
             360.0,
             "lattice_rotation_deg",
         )?;
-        require(self.scale.is_finite() && self.scale > 0.0, "scale", || {
-            format!("must be a positive number, got {}", self.scale)
-        })?;
+        let mm_per_unit = self.millimetres_per_unit();
+        require(
+            self.scale.is_finite()
+                && (MILLIMETRES_PER_UNIT_MIN..=MILLIMETRES_PER_UNIT_MAX).contains(&mm_per_unit),
+            "scale",
+            || {
+                format!(
+                    "must make one coordinate unit between {MILLIMETRES_PER_UNIT_MIN:e} mm and \
+                     {MILLIMETRES_PER_UNIT_MAX:e} mm (with input_units {}, scale from {:e} to {:e}), got {}",
+                    self.input_units.name(),
+                    MILLIMETRES_PER_UNIT_MIN / self.input_units.millimetres_per_unit(),
+                    MILLIMETRES_PER_UNIT_MAX / self.input_units.millimetres_per_unit(),
+                    self.scale
+                )
+            },
+        )?;
         require(
             self.scale_ratio_max.is_finite()
                 && self.scale_ratio_max > 1.0
@@ -378,5 +409,38 @@ mod tests {
             ..DesignParams::default()
         };
         assert_eq!(p.validate().unwrap_err().field, "pre_open");
+    }
+
+    #[test]
+    fn scale_is_bounded_in_millimetres_per_unit() {
+        for scale in [1e308, 1e-300, 0.0, -1.0, f64::INFINITY, f64::NAN, 1e-4, 2e6] {
+            let p = DesignParams {
+                scale,
+                ..DesignParams::default()
+            };
+            let e = p.validate().unwrap_err();
+            assert_eq!(e.field, "scale", "scale {scale}");
+            assert!(e.reason.contains("mm"), "{}", e.reason);
+        }
+        for scale in [1e-3, 1.0, 1e6] {
+            let p = DesignParams {
+                scale,
+                ..DesignParams::default()
+            };
+            p.validate().unwrap();
+        }
+        // The bound is on the length of a unit: metres allow a thousand times less scale.
+        let metres = DesignParams {
+            input_units: InputUnits::Metres,
+            scale: 1e6,
+            ..DesignParams::default()
+        };
+        assert_eq!(metres.validate().unwrap_err().field, "scale");
+        let metres = DesignParams {
+            input_units: InputUnits::Metres,
+            scale: 1e-6,
+            ..DesignParams::default()
+        };
+        metres.validate().unwrap();
     }
 }

@@ -8,7 +8,6 @@ the screenshots (default: target/browser).
 
 import io
 import json
-import math
 import os
 import re
 import subprocess
@@ -24,6 +23,8 @@ from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.common.by import By
 from selenium.webdriver.support import expected_conditions as EC
 from selenium.webdriver.support.ui import Select, WebDriverWait
+
+from dome import dome_obj
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("AUXETIC_BIN", ROOT / "target" / "debug" / "auxetic"))
@@ -46,32 +47,6 @@ CHROMIUM_FLAGS = [
     "--disable-extensions",
     "--window-size=1280,1000",
 ]
-
-
-def dome_obj(radius=50.0, height=15.0, rings=8):
-    """A paraboloid dome over a disk, triangulated in hexagonal rings (6k vertices in ring k)."""
-    points = [(0.0, 0.0)]
-    for k in range(1, rings + 1):
-        r = radius * k / rings
-        points += [(r * math.cos(2 * math.pi * i / (6 * k)), r * math.sin(2 * math.pi * i / (6 * k)))
-                   for i in range(6 * k)]
-    start = lambda k: 0 if k == 0 else 1 + 3 * k * (k - 1)  # first vertex of ring k
-    faces = []
-    for k in range(1, rings + 1):
-        n_outer, n_inner = 6 * k, max(6 * (k - 1), 1)
-        for i in range(n_outer):
-            # Each outer edge makes a triangle with the nearest inner vertex; the gaps between
-            # them are closed by triangles on the inner ring.
-            a, b = start(k) + i, start(k) + (i + 1) % n_outer
-            j = round(i * n_inner / n_outer) % n_inner
-            j_next = round((i + 1) * n_inner / n_outer) % n_inner
-            inner = start(k - 1) + j
-            faces.append((inner, a, b))
-            if k > 1 and j_next != j:
-                faces.append((inner, b, start(k - 1) + j_next))
-    lines = [f"v {x:.6f} {y:.6f} {height * (1 - (x * x + y * y) / radius ** 2):.6f}" for x, y in points]
-    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
-    return "\n".join(lines) + "\n"
 
 
 class Server:

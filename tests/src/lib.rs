@@ -128,6 +128,16 @@ impl Process {
             })
     }
 
+    /// `http://ADDR/metrics` of a server started with `--metrics-addr` (it prints that
+    /// address before it listens for the API, so call this after `base_url`).
+    pub fn metrics_url(&self) -> Option<String> {
+        let lines = self.lines.lock().unwrap();
+        lines
+            .iter()
+            .find_map(|l| l.strip_prefix("auxetic: metrics on "))
+            .map(|url| format!("{}/metrics", url.trim()))
+    }
+
     /// The initial API key the server printed on first start.
     pub fn initial_key(&self) -> String {
         self.printed_key().expect("no initial key printed")

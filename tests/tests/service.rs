@@ -189,6 +189,10 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
                 422,
             ),
             (r#"{"pre_open": "half"}"#, dome_obj(), "pre_open", 422),
+            (r#"{"scale": 1e308}"#, dome_obj(), "scale", 422),
+            (r#"{"scale": 1e-300}"#, dome_obj(), "scale", 422),
+            ("[2000, 0.5]", dome_obj(), "params", 422),
+            (r#"{"triangles_target": 2000"#, dome_obj(), "params", 422),
             ("{}", b"v 0 0 0\nf 1 1 1\n".to_vec(), "mesh", 422),
         ] {
             let response = post(endpoint, params, mesh).await.unwrap();
@@ -213,6 +217,67 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
         let p: api::Problem = bulging_up.json().await.unwrap();
         assert_eq!(p.code, "not_hanging", "{endpoint}: {p:?}");
         assert_eq!(p.field.as_deref(), Some("mesh"));
+
+        // Parameters that are not a JSON object say so, not "?" or "[0]".
+        let array: api::Problem = post(endpoint, "[1]", dome_obj())
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        assert!(
+            array
+                .detail
+                .as_deref()
+                .is_some_and(|d| d.contains("params` is not a JSON object")),
+            "{endpoint}: {array:?}"
+        );
+
+        // A finite but overflowing coordinate is named as such, with its vertex.
+        let mut mesh = solver::corpus::paraboloid_dome(50.0, 15.0, 8);
+        mesh.positions[7].x = 1e308;
+        let huge = solver::input::formats::obj_bytes(&mesh.positions, &mesh.faces);
+        let overflow: api::Problem = post(endpoint, "{}", huge)
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        assert_eq!(overflow.code, "coordinate_overflow", "{endpoint}: {overflow:?}");
+        assert_eq!(overflow.field.as_deref(), Some("mesh"));
+        assert!(
+            overflow.detail.as_deref().is_some_and(|d| d.contains("vertex 7")),
+            "{overflow:?}"
+        );
+
+        // A repeated part is refused and named, whichever part it is.
+        for twice in ["mesh", "params"] {
+            let mut form = reqwest::multipart::Form::new()
+                .part(
+                    "mesh",
+                    reqwest::multipart::Part::bytes(dome_obj()).file_name("dome.obj"),
+                )
+                .text("params", "{}");
+            form = if twice == "mesh" {
+                form.part(
+                    "mesh",
+                    reqwest::multipart::Part::bytes(dome_obj()).file_name("dome.obj"),
+                )
+            } else {
+                form.text("params", r#"{"triangles_target": 100}"#)
+            };
+            let r = http
+                .post(format!("{}{endpoint}", server.base_url))
+                .bearer_auth(&server.key)
+                .multipart(form)
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status().as_u16(), 422, "{endpoint} {twice}");
+            let p: api::Problem = r.json().await.unwrap();
+            assert_eq!(p.code, "duplicate_part", "{endpoint}: {p:?}");
+            assert_eq!(p.field.as_deref(), Some(twice));
+        }
 
         let big = post(endpoint, "{}", vec![b'#'; 200_000]).await.unwrap();
         assert_eq!(big.status().as_u16(), 413, "{endpoint}");
@@ -419,7 +484,10 @@ async fn tenants_are_isolated_and_keys_required() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn health_openapi_and_metrics_answer() {
-    let server = Server::start(&[], &[]);
+    let server = Server::start(
+        &["--metrics-addr", "127.0.0.1:0", "--triangles-max", "5000"],
+        &[],
+    );
     let http = reqwest::Client::new();
     for path in ["/livez", "/readyz"] {
         assert_eq!(
@@ -450,20 +518,106 @@ async fn health_openapi_and_metrics_answer() {
     ] {
         assert!(doc["paths"][path].is_object(), "{path} is documented");
     }
-    assert!(
-        doc["components"]["schemas"]["DesignParams"]["properties"]["triangles_target"]["default"]
-            .is_number()
+    let triangles = &doc["components"]["schemas"]["DesignParams"]["properties"]["triangles_target"];
+    assert!(triangles["default"].is_number());
+    assert_eq!(
+        triangles["maximum"], 5000,
+        "the document states this server's limit"
     );
-    let metrics = http
+    // The artifact media types and the event stream's payload are described, not bare bytes.
+    let artifact = &doc["paths"]["/v1/jobs/{id}/artifacts/{name}"]["get"]["responses"]["200"]["content"];
+    for media in [
+        "image/svg+xml",
+        "application/dxf",
+        "model/gltf-binary",
+        "model/obj",
+        "application/json",
+    ] {
+        assert!(artifact[media].is_object(), "{media}: {artifact}");
+    }
+    let events = &doc["paths"]["/v1/jobs/{id}/events"]["get"]["responses"]["200"]["content"]["text/event-stream"]["schema"];
+    assert_eq!(
+        events["$ref"], "#/components/schemas/JobStreamEvent",
+        "{events}"
+    );
+    assert!(doc["components"]["schemas"]["JobStreamEventData"].is_object());
+    assert!(doc["paths"]["/metrics"].is_null(), "metrics are not on the API");
+
+    // The limit the document states is the one the server enforces.
+    let client = &server.client;
+    let submit = |n: u64| {
+        let params = DesignParams {
+            triangles_target: Some(n),
+            ..DesignParams::default()
+        };
+        async move {
+            client
+                .submit(dome_obj(), "dome.obj", Some(&params), &SubmitOptions::default())
+                .await
+        }
+    };
+    assert_eq!(
+        problem(submit(5001).await.unwrap_err()).field.as_deref(),
+        Some("triangles_target")
+    );
+    let job = submit(5000).await.unwrap();
+    server.client.cancel(job.id).await.unwrap();
+    let small = submit_dome(&server.client).await;
+    let small = server.client.wait(small.id).await.unwrap();
+    assert_eq!(small.status, JobStatus::Succeeded, "{small:?}");
+
+    // /metrics is not on the API's listener, only on its own.
+    let on_api = http
         .get(format!("{}/metrics", server.base_url))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(on_api.status(), 404);
+    let metrics_url = server.process.metrics_url().expect("a metrics listener");
+    let metrics = http
+        .get(&metrics_url)
         .send()
         .await
         .unwrap()
         .text()
         .await
         .unwrap();
-    assert!(metrics.contains("# TYPE auxetic_http_requests_total counter"));
-    assert!(metrics.contains("auxetic_jobs{status=\"queued\"}"));
+    for line in [
+        "# TYPE auxetic_http_requests_total counter",
+        "# TYPE auxetic_http_request_duration_seconds histogram",
+        "# TYPE auxetic_queue_depth gauge",
+        "auxetic_jobs{status=\"queued\"}",
+        "auxetic_jobs_submitted_total 2",
+        "auxetic_jobs_rejected_total 1",
+        "auxetic_attempt_duration_seconds_count{outcome=\"succeeded\"} 1",
+    ] {
+        assert!(metrics.contains(line), "{line} in\n{metrics}");
+    }
+    assert!(
+        metrics.contains(
+            "auxetic_http_request_duration_seconds_count{method=\"POST\",route=\"/v1/jobs\",status=\"202\"} 2"
+        ),
+        "{metrics}"
+    );
+    // Every stage of the finished job was timed once, by the solver's clocks (the cancelled
+    // job has no report, so no stage times).
+    for stage in [
+        "orient",
+        "flatten",
+        "optimize_3d",
+        "optimize_2d",
+        "simulate",
+        "export",
+    ] {
+        let prefix = format!("auxetic_job_stage_duration_seconds_count{{stage=\"{stage}\"}} ");
+        let count: u64 = metrics
+            .lines()
+            .find_map(|l| l.strip_prefix(prefix.as_str()))
+            .unwrap_or_else(|| panic!("{prefix} in\n{metrics}"))
+            .parse()
+            .unwrap();
+        assert_eq!(count, 1, "{stage}");
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -45,7 +45,14 @@ fn etag_matches(headers: &HeaderMap, etag: &str) -> bool {
         ("If-None-Match" = Option<String>, Header, description = "ETag of a copy the client has"),
     ),
     responses(
-        (status = 200, description = "The file", content_type = "application/octet-stream", body = Vec<u8>,
+        (status = 200, description = "The file, with the media type its job lists: `pattern.svg` image/svg+xml, `pattern.dxf` application/dxf, `deployed.glb` model/gltf-binary, `target.obj` model/obj, `linkage.json` and `report.json` application/json",
+            content(
+                (Vec<u8> = "image/svg+xml"),
+                (Vec<u8> = "application/dxf"),
+                (Vec<u8> = "model/gltf-binary"),
+                (Vec<u8> = "model/obj"),
+                (serde_json::Value = "application/json"),
+            ),
             headers(("ETag" = String, description = "Quoted sha256 of the bytes"))),
         (status = 304, description = "The client's copy is current"),
         (status = 401, response = Unauthorized),

@@ -30,6 +30,47 @@ pub fn router() -> Router<AppState> {
 #[openapi(paths(job_events))]
 pub struct Doc;
 
+/// One server-sent event of a job's stream, by its fields. On the wire it is the lines
+/// `id: 17`, `event: progress` and `data: {...}` followed by an empty line; comment lines
+/// (`: keep-alive`) come every 15 s.
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)]
+pub struct JobStreamEvent {
+    /// The job's event sequence number, on `status` and `progress`: send it back as
+    /// `Last-Event-ID` to resume after it.
+    id: Option<u64>,
+    event: JobStreamEventKind,
+    /// The JSON text of the `data:` line: a `StatusEvent` for `status`, a `Progress` for
+    /// `progress`, the terminal `Job` for `done`, a `ReconnectEvent` for `reconnect`.
+    data: JobStreamEventData,
+}
+
+/// The `event:` field of a job's server-sent event.
+#[derive(utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[allow(dead_code)]
+pub enum JobStreamEventKind {
+    /// The job's status changed (queued, running, a terminal state), with its attempt.
+    Status,
+    /// A stage's progress: stage, fraction, iteration and residual.
+    Progress,
+    /// The job is terminal; the stream ends after this event.
+    Done,
+    /// The server shuts down; the stream ends after this event: reconnect with `Last-Event-ID`.
+    Reconnect,
+}
+
+/// The `data:` of a job's server-sent event, by its `event:`.
+#[derive(utoipa::ToSchema)]
+#[serde(untagged)]
+#[allow(dead_code)]
+pub enum JobStreamEventData {
+    Status(api::StatusEvent),
+    Progress(api::Progress),
+    Done(api::Job),
+    Reconnect(api::ReconnectEvent),
+}
+
 /// Server-sent events of a job: `status`, `progress` and a final `done` or `reconnect`.
 ///
 /// Every `status` and `progress` event carries the job's sequence number as `id:`; reconnect
@@ -44,7 +85,7 @@ pub struct Doc;
         ("Last-Event-ID" = Option<String>, Header, description = "Resume after this sequence number"),
     ),
     responses(
-        (status = 200, description = "text/event-stream of status, progress and done events, or reconnect when the server shuts down", content_type = "text/event-stream", body = String),
+        (status = 200, description = "A text/event-stream of status, progress and done events, or reconnect when the server shuts down: each event is `id:` (its sequence number, on status and progress), `event:` and one `data:` line of JSON, described by `JobStreamEvent`", content_type = "text/event-stream", body = JobStreamEvent),
         (status = 400, response = BadRequest),
         (status = 401, response = Unauthorized),
         (status = 404, response = NotFound),

@@ -1,27 +1,25 @@
-//! Health and metrics: `/livez`, `/readyz` and `/metrics`, open without an API key.
+//! Health: `/livez` and `/readyz`, open without an API key. (`/metrics` has a listener of its
+//! own: `crate::metrics`.)
 
 use axum::extract::State;
-use axum::http::{HeaderValue, StatusCode, header};
-use axum::response::{IntoResponse, Response};
+use axum::http::StatusCode;
 use axum::routing::get;
 use axum::{Json, Router};
 
 use super::AppState;
-use super::responses::{InternalError, Unavailable};
+use super::responses::Unavailable;
 use crate::error::ApiError;
-use crate::store;
 
-/// The health and metrics endpoints.
+/// The health endpoints.
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/livez", get(livez))
         .route("/readyz", get(readyz))
-        .route("/metrics", get(metrics))
 }
 
 /// The OpenAPI paths of this module.
 #[derive(utoipa::OpenApi)]
-#[openapi(paths(livez, readyz, metrics))]
+#[openapi(paths(livez, readyz))]
 pub struct Doc;
 
 /// Liveness: the process serves HTTP.
@@ -70,19 +68,4 @@ async fn readyz(State(state): State<AppState>) -> Result<Json<api::Health>, ApiE
     Ok(Json(api::Health {
         status: "ready".into(),
     }))
-}
-
-/// Prometheus metrics in the text exposition format.
-#[utoipa::path(get, path = "/metrics", tag = "health", responses(
-    (status = 200, description = "Prometheus text format", content_type = "text/plain", body = String),
-    (status = 500, response = InternalError),
-))]
-async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
-    let counts = store::job_counts(&state.db).await?;
-    let mut r = state.metrics.render(&counts).into_response();
-    r.headers_mut().insert(
-        header::CONTENT_TYPE,
-        HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
-    );
-    Ok(r)
 }

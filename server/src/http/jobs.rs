@@ -89,10 +89,7 @@ async fn create_job(
 ) -> Result<Response, ApiError> {
     let result = submission_response(&state, &tenant, &headers, multipart).await;
     if result.is_err() {
-        state
-            .metrics
-            .jobs_rejected
-            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        crate::metrics::count(crate::metrics::JOBS_REJECTED);
     }
     result
 }
@@ -115,7 +112,8 @@ async fn submission_response(
     multipart: Result<Multipart, MultipartRejection>,
 ) -> Result<Response, ApiError> {
     let idempotency_key = idempotency_key_of(headers)?;
-    let checked = checked_submission(state, read_submission(multipart, &state.limits).await?)?;
+    let checked =
+        checked_submission(state, read_submission(multipart, &state.limits).await?).await?;
     let request_sha256 = request_sha256_of(&checked);
     let key = idempotency_key.as_deref().map(|key| IdempotencyKey {
         key,
@@ -169,23 +167,24 @@ fn idempotency_key_of(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
     }
 }
 
-/// The submission with its parameters parsed and converted, its limits and webhook URL checked.
-fn checked_submission(
+/// The submission with its parameters parsed and converted, its limits and webhook URL checked
+/// (form, length, and a host on a network the policy allows).
+async fn checked_submission(
     state: &AppState,
     submission: Submission,
 ) -> Result<CheckedSubmission, ApiError> {
     let (wire, params) = checked_params(&submission, &state.limits)?;
     if let Some(url) = &submission.webhook_url {
-        let ok = url::Url::parse(url)
-            .is_ok_and(|u| matches!(u.scheme(), "http" | "https") && u.host().is_some());
-        if !ok {
-            return Err(ApiError::field(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "invalid_webhook_url",
-                "webhook_url",
-                "webhook_url must be an http or https URL",
-            ));
-        }
+        crate::webhook_url::resolved_checked_url(url, state.webhook_policy)
+            .await
+            .map_err(|e| {
+                ApiError::field(
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                    e.code(),
+                    "webhook_url",
+                    e.to_string(),
+                )
+            })?;
     }
     let params_json = serde_json::to_string(&wire).map_err(|e| ApiError::Internal(e.into()))?;
     let mesh_sha256 = hex::encode(Sha256::digest(&submission.mesh));
@@ -332,10 +331,7 @@ async fn queued_job_response(
         Submitted::Bound(binding) => return bound_key_response(state, tenant, binding).await,
         Submitted::TenantFull { active } => return Err(too_many_active_jobs(active, active_max)),
     };
-    state
-        .metrics
-        .jobs_submitted
-        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    crate::metrics::count(crate::metrics::JOBS_SUBMITTED);
     state.hub.wake(Wake::Queued);
     state.hub.wake(Wake::Job(job_id.clone()));
     tracing::info!(job_id = %job_id, tenant = %tenant.name, "job queued");

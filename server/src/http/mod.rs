@@ -12,8 +12,6 @@ pub mod openapi;
 pub mod responses;
 pub mod web;
 
-use std::sync::Arc;
-
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{HeaderValue, StatusCode, header};
@@ -22,10 +20,13 @@ use axum::response::Response;
 use crate::db::Db;
 use crate::error::{ApiError, code_of_status, problem, problem_response};
 use crate::hub::Hub;
-use crate::metrics::Metrics;
 use crate::storage::Storage;
 
 pub use auth::Auth;
+
+/// The default largest `triangles_target` of the service: the solver accepts up to
+/// `solver::params::TRIANGLES_TARGET_MAX` locally, but a shared service keeps jobs to minutes.
+pub const TRIANGLES_MAX_DEFAULT: u64 = 200_000;
 
 /// Limits of the API, each answering problem+json when exceeded.
 #[derive(Clone, Debug)]
@@ -52,8 +53,9 @@ pub struct AppState {
     pub db: Db,
     pub storage: Storage,
     pub hub: Hub,
-    pub metrics: Arc<Metrics>,
     pub limits: Limits,
+    /// Which networks webhook URLs may point at.
+    pub webhook_policy: crate::webhook_url::WebhookPolicy,
     /// Becomes true when the process shuts down; open event streams end then.
     pub shutdown: tokio::sync::watch::Receiver<bool>,
     /// Test only: the input check of a submission waits this long first, so that tests can hang
@@ -64,7 +66,6 @@ pub struct AppState {
 /// The router with every resource's routes, the limits and the error conversion.
 pub fn router(state: AppState) -> Router {
     let body_limit = state.limits.body_bytes_max;
-    let counters = state.metrics.clone();
     Router::new()
         .merge(jobs::router())
         .merge(events::router())
@@ -73,17 +74,15 @@ pub fn router(state: AppState) -> Router {
         .merge(health::router())
         .merge(analyses::router())
         .merge(web::router())
+        .route_layer(axum::middleware::from_fn(crate::metrics::observe_request))
         .fallback(fallback)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(body_limit))
         .layer(tower_http::limit::RequestBodyLimitLayer::new(body_limit.saturating_add(64 * 1024)))
-        .layer(axum::middleware::map_response(move |r: Response| {
-            let counters = counters.clone();
-            async move {
-                let r = problem_for_plain_errors(r);
-                counters.count_status(r.status().as_u16());
-                r
-            }
+        .layer(axum::middleware::map_response(|r: Response| async move {
+            let r = problem_for_plain_errors(r);
+            crate::metrics::count_response(r.status().as_u16());
+            r
         }))
         .layer(
             tower_http::trace::TraceLayer::new_for_http().make_span_with(|req: &axum::http::Request<_>| {

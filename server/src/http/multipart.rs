@@ -20,7 +20,9 @@ pub struct JobSubmission {
     mesh: Vec<u8>,
     /// Design parameters as JSON; every field optional.
     params: Option<api::DesignParams>,
-    /// http(s) URL that receives the signed terminal-state webhook.
+    /// http(s) URL, at most 2048 bytes, that receives the signed terminal-state webhook; it must
+    /// point at a public address unless the server allows private networks. A delivery is tried
+    /// up to 12 times (5 s, doubling, to 10 minutes) until a 2xx answer.
     webhook_url: Option<String>,
 }
 
@@ -33,7 +35,7 @@ pub struct Submission {
     pub webhook_url: Option<String>,
 }
 
-/// Reads every part of the body, refusing unknown parts and a missing or empty mesh.
+/// Reads every part of the body, refusing unknown and repeated parts and a missing or empty mesh.
 pub async fn read_submission(
     multipart: Result<Multipart, MultipartRejection>,
     limits: &Limits,
@@ -48,8 +50,14 @@ pub async fn read_submission(
     let mut mesh: Option<(Bytes, Option<String>)> = None;
     let mut params_json = None;
     let mut webhook_url = None;
+    let mut seen: Vec<String> = Vec::new();
     while let Some(field) = multipart.next_field().await.map_err(multipart_error)? {
         let name = field.name().unwrap_or("").to_string();
+        // A repeated part would otherwise silently replace the first one.
+        if seen.contains(&name) {
+            return Err(duplicate_part(&name));
+        }
+        seen.push(name.clone());
         match name.as_str() {
             "mesh" => {
                 let file_name = field.file_name().map(str::to_string);
@@ -118,6 +126,15 @@ fn unknown_part(name: &str) -> ApiError {
         format!(
             "unknown multipart part {name:?}; the parts are `mesh` (file), `params` (JSON) and `webhook_url`"
         ),
+    )
+}
+
+fn duplicate_part(name: &str) -> ApiError {
+    ApiError::field(
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "duplicate_part",
+        name,
+        format!("the multipart part {name:?} appears more than once; send each part once"),
     )
 }
 

@@ -1,6 +1,7 @@
 //! The OpenAPI 3.1 document (`GET /openapi.json`): every resource module's paths merged with the
 //! shared schemas, the shared problem responses and the bearer scheme.
 
+use axum::extract::State;
 use axum::http::{HeaderValue, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -43,8 +44,8 @@ impl utoipa::Modify for BearerAuth {
     }
 }
 
-/// The whole document: the root with every resource's paths. Health, metrics and the document
-/// itself are open; every /v1 endpoint needs the key.
+/// The whole document: the root with every resource's paths. Health and the document itself are
+/// open; every /v1 endpoint needs the key. (`/metrics` is on its own listener, not here.)
 pub fn document() -> utoipa::openapi::OpenApi {
     let mut doc = Root::openapi();
     for paths in [
@@ -71,8 +72,25 @@ pub fn document() -> utoipa::openapi::OpenApi {
     doc
 }
 
-async fn openapi_json() -> Response {
-    let mut r = Json(document()).into_response();
+/// The document as served: `document()` with the limits of this server written into the
+/// schemas, so that the document and the checks agree whatever the configuration.
+pub fn served_document(limits: &super::Limits) -> serde_json::Value {
+    let mut doc = serde_json::to_value(document()).unwrap_or_default();
+    if let Some(triangles) = doc.pointer_mut(
+        "/components/schemas/DesignParams/properties/triangles_target",
+    ) {
+        triangles["maximum"] = limits.triangles_max.into();
+    }
+    if let Some(url) =
+        doc.pointer_mut("/components/schemas/JobSubmission/properties/webhook_url")
+    {
+        url["maxLength"] = crate::webhook_url::WEBHOOK_URL_BYTES_MAX.into();
+    }
+    doc
+}
+
+async fn openapi_json(State(state): State<AppState>) -> Response {
+    let mut r = Json(served_document(&state.limits)).into_response();
     r.headers_mut()
         .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
     r

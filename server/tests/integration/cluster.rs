@@ -374,7 +374,8 @@ async fn webhooks_are_signed_and_retried() {
     let hook_url = format!("http://{}/hook", listener.local_addr().unwrap());
     tokio::spawn(async move { axum::serve(listener, app).await.unwrap() });
 
-    let server = e2e::Server::start(&[], &[]);
+    // The receiver is on loopback: this set-up opts in to private networks.
+    let server = e2e::Server::start(&["--webhook-allow-private-networks"], &[]);
     let secret_out = std::process::Command::new(e2e::auxetic_bin())
         .args([
             "tenants",
@@ -421,4 +422,172 @@ async fn webhooks_are_signed_and_retried() {
         assert_eq!(payload["type"], "job.succeeded");
         assert_eq!(payload["data"]["id"], job.id.to_string());
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn keys_create_on_an_existing_postgres_database_is_quiet() {
+    let Some(url) = common::postgres_schema_url().await else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    // The second run finds the migration table already there: no server notice may reach stderr.
+    for run in 0..2 {
+        let out = std::process::Command::new(e2e::auxetic_bin())
+            .args(["keys", "create", "--tenant", "quiet", "--database-url", &url])
+            .arg("--data-dir")
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "run {run}: {stderr}");
+        assert!(String::from_utf8_lossy(&out.stdout).starts_with("ak_"));
+        assert!(!stderr.contains("already exists"), "run {run}: {stderr}");
+        assert!(!stderr.contains("_sqlx_migrations"), "run {run}: {stderr}");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_empty_stage_delay_is_the_same_as_unset() {
+    let server = e2e::Server::start(&[], &[("AUXETIC_TEST_STAGE_DELAY_MS", String::new())]);
+    let job = submit_dome(&server.client).await;
+    let done = server.client.wait(job.id).await.unwrap();
+    assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
+}
+
+/// A loopback receiver that counts the requests it gets.
+async fn counting_receiver() -> (String, std::sync::Arc<std::sync::atomic::AtomicUsize>) {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let count = Arc::new(AtomicUsize::new(0));
+    let seen = count.clone();
+    let app = axum::Router::new().route(
+        "/hook",
+        axum::routing::post(move || {
+            seen.fetch_add(1, Ordering::SeqCst);
+            async { axum::http::StatusCode::NO_CONTENT }
+        }),
+    );
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let port = listener.local_addr().unwrap().port();
+    tokio::spawn(async move { axum::serve(listener, app).await.unwrap() });
+    (format!("{port}"), count)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn webhooks_to_private_networks_are_refused_by_default() {
+    let server = e2e::Server::start(&[], &[]);
+    for url in [
+        "http://127.0.0.1:9/hook".to_string(),
+        "http://[::1]:9/hook".into(),
+        "http://169.254.169.254/latest/meta-data".into(),
+        "http://10.0.0.8/hook".into(),
+        "http://localhost:9/hook".into(),
+    ] {
+        let options = SubmitOptions {
+            idempotency_key: None,
+            webhook_url: Some(url.clone()),
+        };
+        let e = server
+            .client
+            .submit(dome_obj(), "dome.obj", Some(&small_params()), &options)
+            .await
+            .unwrap_err();
+        let api::ClientError::Problem(p) = e else {
+            panic!("{url}: expected a problem, got {e:?}")
+        };
+        assert_eq!(p.status, 422, "{url}");
+        assert_eq!(p.code, "webhook_url_not_public", "{url}: {p:?}");
+        assert_eq!(p.field.as_deref(), Some("webhook_url"));
+    }
+    let long = SubmitOptions {
+        idempotency_key: None,
+        webhook_url: Some(format!("https://example.com/{}", "a".repeat(3000))),
+    };
+    let api::ClientError::Problem(p) = server
+        .client
+        .submit(dome_obj(), "dome.obj", Some(&small_params()), &long)
+        .await
+        .unwrap_err()
+    else {
+        panic!("expected a problem")
+    };
+    assert_eq!(p.code, "webhook_url_too_long", "{p:?}");
+
+    // The tenant-wide URL is held to the same policy, and the opt-in lifts it.
+    let set = |url: &str, opt_in: bool| {
+        let mut command = std::process::Command::new(e2e::auxetic_bin());
+        command
+            .args(["tenants", "webhook", "--tenant", "default", "--url", url])
+            .arg("--data-dir")
+            .arg(&server.data_dir);
+        if opt_in {
+            command.arg("--webhook-allow-private-networks");
+        }
+        command.output().unwrap()
+    };
+    let refused = set("http://127.0.0.1:9/hook", false);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("public addresses only"));
+    assert!(set("http://127.0.0.1:9/hook", true).status.success());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn delivery_refuses_a_name_that_resolves_to_a_private_address() {
+    use server::webhook_url::WebhookPolicy;
+    use std::sync::atomic::Ordering;
+    // The machine's host name resolves to loopback (through /etc/hosts), as a rebound name
+    // would: accepted when it was stored (say it resolved elsewhere then), it must still not be
+    // called at delivery.
+    let name = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .unwrap()
+        .trim()
+        .to_string();
+    let resolves_to_loopback = tokio::net::lookup_host((name.as_str(), 80))
+        .await
+        .is_ok_and(|mut a| a.any(|a| a.ip().is_loopback()));
+    assert!(
+        resolves_to_loopback,
+        "this test needs the host name {name} to resolve to loopback, as on Debian and in containers"
+    );
+    let (port, received) = counting_receiver().await;
+    let (db, _dir) = common::sqlite_db().await;
+    let tenant = server::store::ensure_tenant(&db, "hooks").await.unwrap();
+    let url = format!("http://{name}:{port}/hook");
+    sqlx::query("INSERT INTO webhook_outbox (id, tenant_id, job_id, url, body, attempts, next_attempt_at, created_at) VALUES ('msg_1', $1, 'job', $2, '{}', 0, 0, 0)")
+        .bind(&tenant.id)
+        .bind(&url)
+        .execute(&db.pool)
+        .await
+        .unwrap();
+    let strict = WebhookPolicy::default();
+    let delivered = server::webhooks::deliver_due(&db, &server::webhooks::delivery_client(strict), strict)
+        .await
+        .unwrap();
+    assert_eq!(delivered, 0);
+    assert_eq!(received.load(Ordering::SeqCst), 0, "the receiver was not called");
+    let last_error: Option<String> =
+        sqlx::query_scalar("SELECT last_error FROM webhook_outbox WHERE id = 'msg_1'")
+            .fetch_one(&db.pool)
+            .await
+            .unwrap();
+    assert!(
+        last_error
+            .as_deref()
+            .is_some_and(|e| e.contains("public addresses only")),
+        "{last_error:?}"
+    );
+
+    // With the opt-in the same row is delivered (made due again first).
+    sqlx::query("UPDATE webhook_outbox SET next_attempt_at = 0 WHERE id = 'msg_1'")
+        .execute(&db.pool)
+        .await
+        .unwrap();
+    let open = WebhookPolicy {
+        allow_private_networks: true,
+    };
+    let delivered = server::webhooks::deliver_due(&db, &server::webhooks::delivery_client(open), open)
+        .await
+        .unwrap();
+    assert_eq!(delivered, 1);
+    assert_eq!(received.load(Ordering::SeqCst), 1);
 }

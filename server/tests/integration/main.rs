@@ -1,5 +1,6 @@
 //! The server's integration tests, one module per area, linked as one binary (linking is what costs on two cores).
 
+mod cli;
 #[macro_use]
 mod common;
 mod cluster;

@@ -15,6 +15,11 @@ use crate::mesh::topology::{
 /// diagonal: far below any triangle a fabricated linkage could resolve, far above rounding.
 const ZERO_AREA_RELATIVE: f64 = 1e-14;
 
+/// Largest coordinate magnitude accepted, in input units. Squared lengths and areas of
+/// coordinates near 1e154 overflow to infinity, and even the largest unit length the
+/// parameters allow (a kilometre) keeps coordinates up to this bound far from that.
+pub const COORDINATE_ABS_MAX: f64 = 1e12;
+
 /// Limits on what the service accepts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ValidationLimits {
@@ -138,6 +143,16 @@ pub enum ValidationError {
         y: f64,
         z: f64,
     },
+    #[error(
+        "vertex {vertex} has a coordinate too large to compute with ({x:e}, {y:e}, {z:e}); lengths and areas of coordinates beyond {limit:e} overflow: rescale the mesh"
+    )]
+    CoordinateOverflow {
+        vertex: usize,
+        x: f64,
+        y: f64,
+        z: f64,
+        limit: f64,
+    },
     #[error("face {face} uses vertex {vertex} more than once; remove the degenerate face")]
     RepeatedVertexInFace { face: usize, vertex: usize },
     #[error(
@@ -201,6 +216,7 @@ impl ValidationError {
             ValidationError::TooManyFaces { .. } => "too_many_faces",
             ValidationError::IndexOutOfRange { .. } => "index_out_of_range",
             ValidationError::NonFiniteCoordinate { .. } => "non_finite_coordinate",
+            ValidationError::CoordinateOverflow { .. } => "coordinate_overflow",
             ValidationError::RepeatedVertexInFace { .. } => "degenerate_face",
             ValidationError::ZeroAreaFace { .. } => "zero_area_face",
             ValidationError::DuplicateFace { .. } => "duplicate_face",
@@ -308,6 +324,19 @@ pub fn validated_mesh(
             x: p.x,
             y: p.y,
             z: p.z,
+        });
+    }
+    if let Some((k, p)) = positions
+        .iter()
+        .enumerate()
+        .find(|(_, p)| p.abs().max_element() > COORDINATE_ABS_MAX)
+    {
+        return Err(ValidationError::CoordinateOverflow {
+            vertex: original[k],
+            x: p.x,
+            y: p.y,
+            z: p.z,
+            limit: COORDINATE_ABS_MAX,
         });
     }
     let mut mesh = TriMesh::new(positions, faces);

@@ -388,6 +388,30 @@ fn validation_error_non_finite_coordinate() {
 }
 
 #[test]
+fn validation_error_coordinate_overflow_names_the_vertex() {
+    // 1e308 is finite, but every squared length through it is infinite: the error must say
+    // so, not report a zero-area face with an infinite bounding box.
+    for huge in [1e308, -1e200, 1e13] {
+        let mut mesh = triangle_fan();
+        mesh.positions[3].z = huge;
+        let err = validate(mesh).unwrap_err();
+        assert!(
+            matches!(err, ValidationError::CoordinateOverflow { vertex: 3, z, .. } if z == huge),
+            "{err}"
+        );
+        assert_eq!(err.code(), "coordinate_overflow");
+        assert!(err.to_string().contains("vertex 3"), "{err}");
+        assert!(!err.to_string().contains("inf"), "{err}");
+    }
+    // Large but computable coordinates pass: the whole fan moved far from the origin.
+    let mut mesh = triangle_fan();
+    for p in &mut mesh.positions {
+        p.x += 1e9;
+    }
+    validate(mesh).unwrap();
+}
+
+#[test]
 fn validation_error_degenerate_faces() {
     let mut mesh = triangle_fan();
     mesh.faces[2][2] = mesh.faces[2][0];
@@ -625,6 +649,14 @@ fn every_error_has_a_distinct_code() {
             x: 0.0,
             y: 0.0,
             z: 0.0,
+        }
+        .code(),
+        ValidationError::CoordinateOverflow {
+            vertex: 0,
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            limit: 0.0,
         }
         .code(),
         ValidationError::RepeatedVertexInFace { face: 0, vertex: 0 }.code(),
