@@ -329,13 +329,7 @@ pub async fn serve(
     ));
     let workers = (worker_args.workers > 0).then(|| {
         tokio::spawn(crate::worker::run_workers(
-            worker_context(
-                &db,
-                &storage,
-                &hub,
-                &worker_args,
-                store_args.faces_max,
-            ),
+            worker_context(&db, &storage, &hub, &worker_args, store_args.faces_max),
             shutdown.clone(),
         ))
     });
@@ -375,13 +369,7 @@ pub async fn work(store_args: StoreArgs, worker_args: WorkerArgs) -> anyhow::Res
     ));
     tracing::info!(workers = worker_args.workers, "worker started");
     crate::worker::run_workers(
-        worker_context(
-            &db,
-            &storage,
-            &hub,
-            &worker_args,
-            store_args.faces_max,
-        ),
+        worker_context(&db, &storage, &hub, &worker_args, store_args.faces_max),
         shutdown,
     )
     .await;

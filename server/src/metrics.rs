@@ -44,8 +44,7 @@ pub const JOBS: &str = "auxetic_jobs";
 
 /// Histogram buckets in seconds: requests take milliseconds, stages and attempts up to minutes.
 const BUCKETS_S: [f64; 16] = [
-    0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0,
-    300.0,
+    0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 300.0,
 ];
 
 static HANDLE: OnceLock<PrometheusHandle> = OnceLock::new();
@@ -185,9 +184,7 @@ pub async fn spawn_listener(
             handle.run_upkeep();
         }
     });
-    let app = Router::new()
-        .route("/metrics", get(scrape))
-        .with_state(db);
+    let app = Router::new().route("/metrics", get(scrape)).with_state(db);
     Ok(tokio::spawn(async move {
         let stopped = async move {
             let _ = shutdown.wait_for(|v| *v).await;

@@ -153,10 +153,12 @@ pub fn parse_wire_params(json: &[u8]) -> Result<api::DesignParams, ParamError> {
     };
     // serde would read a JSON array as the struct's fields in order, and blame "[0]".
     if json.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
-        return Err(whole(match serde_json::from_slice::<serde_json::Value>(json) {
-            Ok(value) => format!("is not a JSON object (it is {})", json_kind(&value)),
-            Err(e) => format!("is not valid JSON: {e}"),
-        }));
+        return Err(whole(
+            match serde_json::from_slice::<serde_json::Value>(json) {
+                Ok(value) => format!("is not a JSON object (it is {})", json_kind(&value)),
+                Err(e) => format!("is not valid JSON: {e}"),
+            },
+        ));
     }
     let mut de = serde_json::Deserializer::from_slice(json);
     serde_path_to_error::deserialize(&mut de).map_err(|e| {
@@ -275,10 +277,7 @@ mod tests {
             let e = parse_wire_params(doc).unwrap_err();
             assert_eq!(e.field, "params", "{e}");
             assert!(e.reason.starts_with(says), "{e}");
-            assert_eq!(
-                e.to_string(),
-                format!("parameter `params` {}", e.reason)
-            );
+            assert_eq!(e.to_string(), format!("parameter `params` {}", e.reason));
         }
         // A type error inside a valid object still names its field.
         assert_eq!(

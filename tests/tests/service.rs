@@ -243,10 +243,16 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
             .json()
             .await
             .unwrap();
-        assert_eq!(overflow.code, "coordinate_overflow", "{endpoint}: {overflow:?}");
+        assert_eq!(
+            overflow.code, "coordinate_overflow",
+            "{endpoint}: {overflow:?}"
+        );
         assert_eq!(overflow.field.as_deref(), Some("mesh"));
         assert!(
-            overflow.detail.as_deref().is_some_and(|d| d.contains("vertex 7")),
+            overflow
+                .detail
+                .as_deref()
+                .is_some_and(|d| d.contains("vertex 7")),
             "{overflow:?}"
         );
 
@@ -525,7 +531,8 @@ async fn health_openapi_and_metrics_answer() {
         "the document states this server's limit"
     );
     // The artifact media types and the event stream's payload are described, not bare bytes.
-    let artifact = &doc["paths"]["/v1/jobs/{id}/artifacts/{name}"]["get"]["responses"]["200"]["content"];
+    let artifact =
+        &doc["paths"]["/v1/jobs/{id}/artifacts/{name}"]["get"]["responses"]["200"]["content"];
     for media in [
         "image/svg+xml",
         "application/dxf",
@@ -535,13 +542,17 @@ async fn health_openapi_and_metrics_answer() {
     ] {
         assert!(artifact[media].is_object(), "{media}: {artifact}");
     }
-    let events = &doc["paths"]["/v1/jobs/{id}/events"]["get"]["responses"]["200"]["content"]["text/event-stream"]["schema"];
+    let events = &doc["paths"]["/v1/jobs/{id}/events"]["get"]["responses"]["200"]["content"]["text/event-stream"]
+        ["schema"];
     assert_eq!(
         events["$ref"], "#/components/schemas/JobStreamEvent",
         "{events}"
     );
     assert!(doc["components"]["schemas"]["JobStreamEventData"].is_object());
-    assert!(doc["paths"]["/metrics"].is_null(), "metrics are not on the API");
+    assert!(
+        doc["paths"]["/metrics"].is_null(),
+        "metrics are not on the API"
+    );
 
     // The limit the document states is the one the server enforces.
     let client = &server.client;
@@ -552,7 +563,12 @@ async fn health_openapi_and_metrics_answer() {
         };
         async move {
             client
-                .submit(dome_obj(), "dome.obj", Some(&params), &SubmitOptions::default())
+                .submit(
+                    dome_obj(),
+                    "dome.obj",
+                    Some(&params),
+                    &SubmitOptions::default(),
+                )
                 .await
         }
     };

@@ -76,14 +76,12 @@ pub fn document() -> utoipa::openapi::OpenApi {
 /// schemas, so that the document and the checks agree whatever the configuration.
 pub fn served_document(limits: &super::Limits) -> serde_json::Value {
     let mut doc = serde_json::to_value(document()).unwrap_or_default();
-    if let Some(triangles) = doc.pointer_mut(
-        "/components/schemas/DesignParams/properties/triangles_target",
-    ) {
+    if let Some(triangles) =
+        doc.pointer_mut("/components/schemas/DesignParams/properties/triangles_target")
+    {
         triangles["maximum"] = limits.triangles_max.into();
     }
-    if let Some(url) =
-        doc.pointer_mut("/components/schemas/JobSubmission/properties/webhook_url")
-    {
+    if let Some(url) = doc.pointer_mut("/components/schemas/JobSubmission/properties/webhook_url") {
         url["maxLength"] = crate::webhook_url::WEBHOOK_URL_BYTES_MAX.into();
     }
     doc

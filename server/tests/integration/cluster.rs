@@ -433,7 +433,14 @@ async fn keys_create_on_an_existing_postgres_database_is_quiet() {
     // The second run finds the migration table already there: no server notice may reach stderr.
     for run in 0..2 {
         let out = std::process::Command::new(e2e::auxetic_bin())
-            .args(["keys", "create", "--tenant", "quiet", "--database-url", &url])
+            .args([
+                "keys",
+                "create",
+                "--tenant",
+                "quiet",
+                "--database-url",
+                &url,
+            ])
             .arg("--data-dir")
             .arg(dir.path())
             .output()
@@ -560,11 +567,16 @@ async fn delivery_refuses_a_name_that_resolves_to_a_private_address() {
         .await
         .unwrap();
     let strict = WebhookPolicy::default();
-    let delivered = server::webhooks::deliver_due(&db, &server::webhooks::delivery_client(strict), strict)
-        .await
-        .unwrap();
+    let delivered =
+        server::webhooks::deliver_due(&db, &server::webhooks::delivery_client(strict), strict)
+            .await
+            .unwrap();
     assert_eq!(delivered, 0);
-    assert_eq!(received.load(Ordering::SeqCst), 0, "the receiver was not called");
+    assert_eq!(
+        received.load(Ordering::SeqCst),
+        0,
+        "the receiver was not called"
+    );
     let last_error: Option<String> =
         sqlx::query_scalar("SELECT last_error FROM webhook_outbox WHERE id = 'msg_1'")
             .fetch_one(&db.pool)
@@ -585,9 +597,10 @@ async fn delivery_refuses_a_name_that_resolves_to_a_private_address() {
     let open = WebhookPolicy {
         allow_private_networks: true,
     };
-    let delivered = server::webhooks::deliver_due(&db, &server::webhooks::delivery_client(open), open)
-        .await
-        .unwrap();
+    let delivered =
+        server::webhooks::deliver_due(&db, &server::webhooks::delivery_client(open), open)
+            .await
+            .unwrap();
     assert_eq!(delivered, 1);
     assert_eq!(received.load(Ordering::SeqCst), 1);
 }
