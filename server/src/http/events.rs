@@ -67,7 +67,7 @@ pub enum JobStreamEventKind {
 pub enum JobStreamEventData {
     Status(api::StatusEvent),
     Progress(api::Progress),
-    Done(api::Job),
+    Done(Box<api::Job>),
     Reconnect(api::ReconnectEvent),
 }
 

@@ -2,7 +2,6 @@
 //! its input check leaves its idempotency key free, and the per-tenant limit holds under
 //! concurrent submissions.
 
-use std::sync::Arc;
 use std::time::Duration;
 
 use axum::body::Body;
@@ -27,7 +26,7 @@ async fn api(
         db,
         storage: server::storage::Storage::open(None, dir).unwrap(),
         hub: server::hub::Hub::new(),
-        metrics: Arc::default(),
+        webhook_policy: server::webhook_url::WebhookPolicy::default(),
         limits: Limits {
             body_bytes_max: 1 << 24,
             mesh_bytes_max: 1 << 23,
