@@ -1,5 +1,4 @@
-//! `auxetic analyze` and `auxetic design`: the pipeline run locally on one file, with progress on a
-//! terminal or as JSON lines.
+//! `auxetic analyze`, `design` and `example`: the pipeline run locally on one file, with progress on a terminal or as JSON lines, and the built-in corpus written out.
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -289,4 +288,53 @@ pub fn design(
             Ok(exit_for(&e))
         }
     }
+}
+
+/// `auxetic example NAME [--triangulation clean|cad] [-o FILE]` and `auxetic example --list`.
+/// An unknown name is bad input (exit 2) and lists the names.
+pub fn example(
+    name: Option<&str>,
+    list: bool,
+    triangulation: &str,
+    out: Option<&Path>,
+) -> anyhow::Result<Exit> {
+    use solver::corpus::{Triangulation, surfaces};
+    if list {
+        let mut stdout = std::io::stdout().lock();
+        for s in surfaces() {
+            writeln!(
+                stdout,
+                "{:<22} {} [{}; {}]",
+                s.name,
+                s.description,
+                s.deployment.name(),
+                s.verdict.name()
+            )?;
+        }
+        return Ok(Exit::Ok);
+    }
+    let kind = match triangulation {
+        "cad" => Triangulation::CadLike,
+        _ => Triangulation::Clean,
+    };
+    let Some(surface) = name.and_then(solver::corpus::surface) else {
+        let names: Vec<&str> = surfaces().iter().map(|s| s.name).collect();
+        eprintln!(
+            "auxetic: no corpus surface is called `{}`; the corpus has {}",
+            name.unwrap_or_default(),
+            names.join(", ")
+        );
+        return Ok(Exit::BadInput);
+    };
+    let bytes = surface.obj_bytes(kind);
+    match out {
+        Some(path) => std::fs::write(path, &bytes)
+            .with_context(|| format!("cannot write {}", path.display()))?,
+        None => {
+            let mut stdout = std::io::stdout().lock();
+            stdout.write_all(&bytes)?;
+            stdout.flush()?;
+        }
+    }
+    Ok(Exit::Ok)
 }

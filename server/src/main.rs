@@ -1,5 +1,5 @@
 //! The `auxetic` binary: the design service (`serve`, `worker`, `migrate`, `keys`, `tenants`) and
-//! the local pipeline (`analyze`, `design`).
+//! the local pipeline (`analyze`, `design`, `example`).
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -61,6 +61,21 @@ enum Command {
         params: ParamFlags,
         #[arg(long, env = "AUXETIC_FACES_MAX", default_value_t = 2_000_000)]
         faces_max: usize,
+    },
+    /// Write a surface of the built-in corpus as OBJ (mm), or list them with --list.
+    Example {
+        /// The surface's name (see --list).
+        #[arg(required_unless_present = "list")]
+        name: Option<String>,
+        /// Name every corpus surface with a one-line description.
+        #[arg(long)]
+        list: bool,
+        /// clean (uniform triangles) or cad (graded density, slivers and fans, as CAD tools export).
+        #[arg(long, default_value = "clean", value_parser = ["clean", "cad"])]
+        triangulation: String,
+        /// Write to this file instead of stdout.
+        #[arg(short, long)]
+        out: Option<PathBuf>,
     },
     /// Run the whole pipeline locally and write the artifacts.
     Design {
@@ -136,6 +151,13 @@ fn main() -> std::process::ExitCode {
             params,
             faces_max,
         } => server::local::design(&input, &out, &params, faces_max).map(|e| e.code()),
+        Command::Example {
+            name,
+            list,
+            triangulation,
+            out,
+        } => server::local::example(name.as_deref(), list, &triangulation, out.as_deref())
+            .map(|e| e.code()),
         command => tokio::runtime::Builder::new_multi_thread()
             .enable_all()
             .build()
@@ -168,7 +190,9 @@ fn main() -> std::process::ExitCode {
                             )
                             .await
                         }
-                        Command::Analyze { .. } | Command::Design { .. } => Ok(()),
+                        Command::Analyze { .. }
+                        | Command::Design { .. }
+                        | Command::Example { .. } => Ok(()),
                     }
                 })
                 .map(|()| 0)

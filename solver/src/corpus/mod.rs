@@ -1,7 +1,13 @@
-//! Analytic test surfaces generated in code (disks, sphere caps, paraboloids, saddles, cylinders, bumps), where exact answers are known.
+//! Surfaces generated in code: analytic ones where exact answers are known (disks, sphere caps, paraboloids, saddles, cylinders, bumps) and the realistic named corpus (`realistic`).
+
+mod domain;
+mod membrane;
+pub mod realistic;
 
 use crate::mesh::TriMesh;
+pub use domain::Triangulation;
 use glam::{DVec2, DVec3};
+pub use realistic::{Surface, Verdict, surface, surfaces};
 use std::f64::consts::PI;
 
 /// A triangulated unit disk of `rings` concentric rings (ring k has 6k vertices), so the

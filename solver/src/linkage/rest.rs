@@ -37,14 +37,84 @@ pub struct Rest2dReport {
 
 #[derive(Debug, thiserror::Error)]
 pub enum Rest2dError {
-    #[error(
-        "the deployed triangles range from side {side_min} to {side_max}, more than the factor 2 the linkage can expand; lower scale_ratio_max or add cones"
-    )]
-    ScaleRange { side_min: f64, side_max: f64 },
+    #[error("{0}")]
+    ScaleRange(Box<SizeRange>),
     #[error("the rest-state solver failed: {0}")]
     Solver(SolverError),
     #[error("{got} deployed positions for {expected} linkage vertices")]
     Positions { expected: usize, got: usize },
+}
+
+/// One deployed triangle named in an error: its index, mean side and where it is.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TriangleAt {
+    pub triangle: usize,
+    pub side_mm: f64,
+    /// Centroid of the deployed triangle, on (or near) the target surface.
+    pub centroid_mm: DVec3,
+    /// The target surface's vertex nearest to the centroid, when the caller knows the target.
+    pub surface_vertex: Option<usize>,
+}
+
+impl std::fmt::Display for TriangleAt {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let c = self.centroid_mm;
+        write!(
+            f,
+            "{:.3} mm (triangle {} at ({:.1}, {:.1}, {:.1}) mm",
+            self.side_mm, self.triangle, c.x, c.y, c.z
+        )?;
+        if let Some(v) = self.surface_vertex {
+            write!(f, ", near surface vertex {v}")?;
+        }
+        write!(f, ")")
+    }
+}
+
+/// The deployed triangles' sizes span more than the linkage can realise: the smallest and the
+/// largest, and what the surface itself asks for.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SizeRange {
+    pub smallest: TriangleAt,
+    pub largest: TriangleAt,
+    /// The surface's conformal scale ratio and the limit it was checked against, when the
+    /// caller knows them: they tell whether the spread comes from the surface or the solver.
+    pub scale_ratio: Option<(f64, f64)>,
+}
+
+impl SizeRange {
+    /// Largest over smallest deployed side.
+    pub fn factor(&self) -> f64 {
+        self.largest.side_mm / self.smallest.side_mm
+    }
+}
+
+impl std::fmt::Display for SizeRange {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the deployed triangles' sides range from {} to {}, a factor {:.2}, more than the \
+             factor 2 between a fully closed and a fully open linkage",
+            self.smallest,
+            self.largest,
+            self.factor()
+        )?;
+        match self.scale_ratio {
+            // The analysis has already refused surfaces above the limit, and the limit is
+            // below 2, so a spread beyond 2 never comes from the surface's own scale: fewer
+            // cones or a lower limit cannot be the remedy.
+            Some((ratio, ratio_max)) => write!(
+                f,
+                "; the surface's conformal scale varies only by a factor {ratio:.3} (limit \
+                 {ratio_max}), so the spread is not the surface's but the deployed-state \
+                 optimisation's, which let triangles there depart from their conformal size. \
+                 Lowering `scale_ratio_max` or adding cones would not change it; no parameter \
+                 is known to fix it reliably (a finer lattice, a higher `triangles_target`, \
+                 avoids it on some surfaces): please report it with the mesh and parameters"
+            ),
+            None => Ok(()),
+        }
+    }
 }
 
 /// Mean deployed side of every triangle.
@@ -110,10 +180,32 @@ pub fn rest_initial_guess(
     pre_open: f64,
 ) -> Result<(Vec<DVec2>, f64, f64, f64), Rest2dError> {
     let sides = triangle_sides(kagome, deployed);
-    let side_min = sides.iter().copied().fold(f64::INFINITY, f64::min);
-    let side_max = sides.iter().copied().fold(0.0, f64::max);
+    let (mut smallest, mut largest) = (0usize, 0usize);
+    for (f, &s) in sides.iter().enumerate() {
+        // A NaN side is taken as the smallest, so it is reported.
+        if s.is_nan() || s < sides[smallest] {
+            smallest = f;
+        }
+        if s > sides[largest] {
+            largest = f;
+        }
+    }
+    let side_min = sides.get(smallest).copied().unwrap_or(0.0);
+    let side_max = sides.get(largest).copied().unwrap_or(0.0);
     if !(side_min > 0.0 && side_max <= 2.0 * side_min) {
-        return Err(Rest2dError::ScaleRange { side_min, side_max });
+        let at = |f: usize| TriangleAt {
+            triangle: f,
+            side_mm: sides.get(f).copied().unwrap_or(0.0),
+            centroid_mm: kagome.triangles.get(f).map_or(DVec3::ZERO, |t| {
+                (deployed[t[0]] + deployed[t[1]] + deployed[t[2]]) / 3.0
+            }),
+            surface_vertex: None,
+        };
+        return Err(Rest2dError::ScaleRange(Box::new(SizeRange {
+            smallest: at(smallest),
+            largest: at(largest),
+            scale_ratio: None,
+        })));
     }
     let spacing = side_max + pre_open.clamp(0.0, 1.0) * (2.0 * side_min - side_max);
     let scale = spacing / placement.lattice_spacing;

@@ -9,6 +9,7 @@ use crate::input::formats::obj_bytes;
 use crate::input::validate::{ValidMesh, ValidationLimits, valid_mesh_from_bytes};
 use crate::linkage::design::{LinkageDesign, linkage_design};
 use crate::linkage::linkage_json_bytes;
+use crate::linkage::rest::Rest2dError;
 use crate::mesh::closest_point::SurfaceIndex;
 use crate::mesh::operators::{cotan_laplacian, mean_curvature_signed, mixed_area_mass};
 use crate::params::{Deployment, DesignParams};
@@ -356,7 +357,8 @@ pub fn design(
         &analysis.flattening.positions,
         params,
         monitor,
-    )?;
+    )
+    .map_err(|e| located_on_surface(e, &analysis))?;
 
     let clock = Instant::now();
     let diagonal = analysis.mesh.bbox_diagonal();
@@ -441,6 +443,31 @@ pub fn design(
             },
         ],
     })
+}
+
+/// A linkage error with what only the pipeline knows added: for a deployed size range the
+/// linkage cannot realise, the surface's own scale ratio (which tells whether the surface or
+/// the solver is to blame) and the target vertices nearest to the triangles it names.
+fn located_on_surface(e: LinkageError, analysis: &AnalysisResult) -> LinkageError {
+    match e {
+        LinkageError::Rest2d(Rest2dError::ScaleRange(mut range)) => {
+            range.scale_ratio = Some((analysis.scale.ratio, analysis.scale.ratio_max));
+            for at in [&mut range.smallest, &mut range.largest] {
+                at.surface_vertex = nearest_vertex(&analysis.mesh.positions, at.centroid_mm);
+            }
+            LinkageError::Rest2d(Rest2dError::ScaleRange(range))
+        }
+        other => other,
+    }
+}
+
+/// Index of the position nearest to `p` (the first of equals); None for no positions.
+fn nearest_vertex(positions: &[DVec3], p: DVec3) -> Option<usize> {
+    positions
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.distance_squared(p).total_cmp(&b.1.distance_squared(p)))
+        .map(|(v, _)| v)
 }
 
 /// `report.json`: the fixed top-level keys of DESIGN.md section 3, then every figure.

@@ -1,0 +1,148 @@
+//! The realistic corpus through the pipeline: each surface's verdict in both triangulations, and errors that name the stage, the figure and the place.
+
+use glam::DVec3;
+use serde_json::Value;
+use solver::corpus::{Surface, Triangulation, Verdict, surfaces};
+use solver::params::DesignParams;
+use solver::pipeline::analyze;
+use solver::progress::Monitor;
+
+fn params_for(surface: &Surface) -> DesignParams {
+    DesignParams {
+        deployment: surface.deployment,
+        ..DesignParams::default()
+    }
+}
+
+fn analysis_json(surface: &Surface, kind: Triangulation) -> (bool, Value) {
+    let obj = surface.obj_bytes(kind);
+    let a = analyze(
+        &obj,
+        Some("corpus.obj"),
+        &params_for(surface),
+        &Monitor::silent(),
+    )
+    .unwrap_or_else(|e| panic!("{} {kind:?}: {e}", surface.name));
+    let report = a
+        .artifacts
+        .iter()
+        .find(|x| x.name == "analysis.json")
+        .map(|x| serde_json::from_slice(&x.bytes).unwrap())
+        .unwrap();
+    (a.feasible, report)
+}
+
+/// Every surface in its clean triangulation is feasible at the default parameters, and the
+/// repair moves vertices exactly on the surfaces that need it. The CAD-like triangulations
+/// are analysed too (no error), but today the repair chases their slivers' curvature noise
+/// on surfaces that need none, and one of them ends infeasible: the corpus benchmark prints
+/// those verdicts rather than this test asserting them.
+#[test]
+fn every_corpus_surface_gets_its_verdict_in_its_clean_triangulation() {
+    let mut failures = Vec::new();
+    for s in surfaces() {
+        for kind in Triangulation::ALL {
+            let (feasible, report) = analysis_json(&s, kind);
+            let moved = report["repair"]["vertices_moved"].as_u64().unwrap_or(0);
+            let line = format!(
+                "{} {}: feasible {feasible}, {moved} vertices repaired, scale ratio {}, expected {}",
+                s.name,
+                kind.name(),
+                report["scale"]["ratio"],
+                s.verdict.name()
+            );
+            println!("{line}");
+            let repaired = moved > 0;
+            if kind == Triangulation::Clean
+                && (!feasible || repaired != (s.verdict == Verdict::NeedsRepair))
+            {
+                failures.push(line);
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The OBJ of a corpus surface reads back as the same mesh, and names itself in its header.
+#[test]
+fn corpus_obj_files_read_back_as_the_same_mesh() {
+    let s = solver::corpus::surface("shell_l_shaped").unwrap();
+    for kind in Triangulation::ALL {
+        let obj = s.obj_bytes(kind);
+        let text = String::from_utf8(obj.clone()).unwrap();
+        assert!(text.starts_with("# auxetic example shell_l_shaped"));
+        let valid = solver::input::validate::valid_mesh_from_bytes(
+            &obj,
+            Some("x.obj"),
+            &Default::default(),
+        )
+        .unwrap();
+        let mesh = s.mesh(kind);
+        assert_eq!(valid.mesh.faces, mesh.faces);
+        let max_diff = valid
+            .mesh
+            .positions
+            .iter()
+            .zip(&mesh.positions)
+            .map(|(a, b): (&DVec3, &DVec3)| (*a - *b).length())
+            .fold(0.0, f64::max);
+        assert_eq!(max_diff, 0.0);
+    }
+}
+
+/// A deployed state whose sizes span more than a factor 2 stops the rest state with both
+/// extreme triangles named and located, and with a known surface scale ratio within the limit
+/// it blames the solver, not the surface: it never advises cones or a lower limit.
+#[test]
+fn a_deployed_size_range_names_its_extreme_triangles_and_no_false_remedy() {
+    use solver::linkage::kagome::kagome_linkage;
+    use solver::linkage::lattice::triangle_lattice;
+    use solver::linkage::lift::{FlatLocator, lifted_points};
+    use solver::linkage::rest::{Rest2dError, rest_positions};
+
+    let mesh = solver::corpus::flat_disk(50.0, 12);
+    let flat: Vec<glam::DVec2> = mesh.positions.iter().map(|p| p.truncate()).collect();
+    let locator = FlatLocator::new(&mesh, &flat).unwrap();
+    let lattice = triangle_lattice(&mesh, &flat, &locator, 300, 0.0, &Monitor::silent()).unwrap();
+    let kagome = kagome_linkage(&lattice).unwrap();
+    // Stretch the half x > 20 mm threefold away from the line x = 20: its triangles grow.
+    let deployed: Vec<DVec3> = lifted_points(&mesh, &locator, &kagome.vertex_flat)
+        .unwrap()
+        .into_iter()
+        .map(|p| {
+            if p.x > 20.0 {
+                DVec3::new(20.0 + 3.0 * (p.x - 20.0), 3.0 * p.y, p.z)
+            } else {
+                p
+            }
+        })
+        .collect();
+    let Err(Rest2dError::ScaleRange(mut range)) = rest_positions(
+        &kagome,
+        &lattice,
+        &deployed,
+        0.5,
+        &DesignParams::default().solver,
+        &Monitor::silent(),
+    ) else {
+        panic!("a size range of about 3 must stop the rest state");
+    };
+    assert!(range.factor() > 2.0, "{}", range.factor());
+    assert!(range.largest.centroid_mm.x > 20.0, "{:?}", range.largest);
+    assert!(range.smallest.centroid_mm.x < 20.0, "{:?}", range.smallest);
+    let plain = range.to_string();
+    for figure in [
+        format!("{:.3} mm", range.smallest.side_mm),
+        format!("{:.3} mm", range.largest.side_mm),
+        format!("triangle {}", range.largest.triangle),
+        format!("factor {:.2}", range.factor()),
+    ] {
+        assert!(plain.contains(&figure), "{figure} missing from: {plain}");
+    }
+    range.scale_ratio = Some((1.33, 1.8));
+    range.largest.surface_vertex = Some(17);
+    let blamed = range.to_string();
+    assert!(blamed.contains("1.330") && blamed.contains("near surface vertex 17"));
+    assert!(blamed.contains("would not change"), "{blamed}");
+    assert!(!blamed.contains("add cones") && !blamed.contains("lower scale_ratio_max"));
+}
