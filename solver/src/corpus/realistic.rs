@@ -383,7 +383,7 @@ pub fn surfaces() -> Vec<Surface> {
             name: "bump_offset",
             description: "low dome on a 110 by 80 mm ellipse with a high bump off its centre",
             deployment: Deployment::Inflation,
-            verdict: Verdict::Feasible,
+            verdict: Verdict::NeedsRepair,
             shape: Shape::Disk { point: offset_bump },
             layout: Layout::Polar {
                 gap: 0.0,
