@@ -448,14 +448,14 @@ pub fn design(
 /// A linkage error with what only the pipeline knows added: for a deployed size range the
 /// linkage cannot realise, the surface's own scale ratio (which tells whether the surface or
 /// the solver is to blame) and the target vertices nearest to the triangles it names.
-fn located_on_surface(e: LinkageError, analysis: &AnalysisResult) -> LinkageError {
+fn located_on_surface(e: DesignError, analysis: &AnalysisResult) -> DesignError {
     match e {
-        LinkageError::Rest2d(Rest2dError::ScaleRange(mut range)) => {
+        DesignError::Rest2d(Rest2dError::ScaleRange(mut range)) => {
             range.scale_ratio = Some((analysis.scale.ratio, analysis.scale.ratio_max));
             for at in [&mut range.smallest, &mut range.largest] {
                 at.surface_vertex = nearest_vertex(&analysis.mesh.positions, at.centroid_mm);
             }
-            LinkageError::Rest2d(Rest2dError::ScaleRange(range))
+            DesignError::Rest2d(Rest2dError::ScaleRange(range))
         }
         other => other,
     }

@@ -99,6 +99,7 @@ fn a_deployed_size_range_names_its_extreme_triangles_and_no_false_remedy() {
     use solver::linkage::lattice::triangle_lattice;
     use solver::linkage::lift::{FlatLocator, lifted_points};
     use solver::linkage::rest::{Rest2dError, rest_positions};
+    use solver::progress::Stop;
 
     let mesh = solver::corpus::flat_disk(50.0, 12);
     let flat: Vec<glam::DVec2> = mesh.positions.iter().map(|p| p.truncate()).collect();
@@ -117,7 +118,7 @@ fn a_deployed_size_range_names_its_extreme_triangles_and_no_false_remedy() {
             }
         })
         .collect();
-    let Err(Rest2dError::ScaleRange(mut range)) = rest_positions(
+    let Err(Stop::Failed(Rest2dError::ScaleRange(mut range))) = rest_positions(
         &kagome,
         &lattice,
         &deployed,
