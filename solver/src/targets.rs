@@ -25,3 +25,9 @@ pub const REST_EDGE_ERROR_MAX: f64 = 0.0005;
 /// the bounding-box diagonal: DESIGN.md section 5, "within 0.001" (the paper's worst case is
 /// 0.0018).
 pub const DEVIATION_MAX: f64 = 1e-3;
+
+/// Largest ratio (or inverse ratio) of a deployed triangle's side to the side the conformal
+/// map gives it (`linkage::sizes`): issue 9, "within a few percent of 1". The linkage's
+/// expansion range is spent on the conformal scale ratio, so a deployed state that strays
+/// further leaves the rest state less room than the analysis promised.
+pub const SIZE_RATIO_MAX: f64 = 1.05;

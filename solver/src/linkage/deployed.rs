@@ -36,10 +36,13 @@ pub enum Optimize3dError {
     Solver(SolverError),
     #[error("{got} initial positions for {expected} linkage vertices")]
     Positions { expected: usize, got: usize },
+    #[error("{got} conformal sides for {expected} linkage triangles")]
+    Sides { expected: usize, got: usize },
 }
 
 /// Runs equation 2 (co-circular, coplanar openings; equilateral triangles; vertices on the
-/// surface) from `initial` and returns the deployed positions.
+/// surface) with a size term (each triangle's side near `conformal_sides`, one per triangle)
+/// from `initial` and returns the deployed positions.
 ///
 /// With the paper's weights 100 / 100 / 1 the surface term is soft: the solution sits off the
 /// surface by the discretisation error of the other two terms. When that exceeds
@@ -49,6 +52,7 @@ pub enum Optimize3dError {
 pub fn deployed_positions(
     kagome: &Kagome,
     initial: &[DVec3],
+    conformal_sides: &[f64],
     surface: &SurfaceIndex,
     bbox_diagonal: f64,
     params: &SolverParams,
@@ -62,6 +66,12 @@ pub fn deployed_positions(
         }
         .into());
     }
+    if conformal_sides.len() != kagome.triangles.len() {
+        return Err(Optimize3dError::Sides {
+            expected: kagome.triangles.len(),
+            got: conformal_sides.len(),
+        });
+    }
     let mut cs = ConstraintSet::new();
     for o in &kagome.openings {
         cs.push(Projection::Circle, params.weight_expand, o);
@@ -71,6 +81,24 @@ pub fn deployed_positions(
         cs.push(
             Projection::Equilateral {
                 normal: (b - a).cross(c - a),
+            },
+            params.weight_equilateral,
+            t,
+        );
+    }
+    // Equation 2 leaves two families of motions free. Every triangle may scale, and the
+    // "breathing" mode that grows the up triangles and shrinks the down ones keeps every
+    // opening co-circular (an equiangular hexagon with alternating sides is cyclic); near the
+    // rim, triangles whose corners no opening holds scale freely too. Where the other terms
+    // cannot all be met (coarse lattices on curved or repaired regions) their residual flows
+    // into these motions and sizes run away, up triangles and down triangles in opposite
+    // directions. The size term holds each triangle to the side the conformal map gives it,
+    // which the paper's terms agree with up to the discretisation error, so it chooses among
+    // the free motions without fighting the others.
+    for (t, &side) in kagome.triangles.iter().zip(conformal_sides) {
+        cs.push(
+            Projection::Spread {
+                radius: side / 3f64.sqrt(),
             },
             params.weight_equilateral,
             t,

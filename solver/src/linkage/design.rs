@@ -12,6 +12,7 @@ use crate::linkage::periodic::{
 };
 use crate::linkage::quality::{coverage_spacings, mean_edge_length};
 use crate::linkage::rest::{Rest2dReport, placed_rest_positions, rest_positions};
+use crate::linkage::sizes::{SizeRatios, conformal_sides, lattice_face_corners, size_ratios};
 use crate::mesh::TriMesh;
 use crate::mesh::closest_point::SurfaceIndex;
 use crate::params::DesignParams;
@@ -61,6 +62,8 @@ pub struct LinkageQuality {
     pub iterations_2d: usize,
     pub converged_2d: bool,
     pub energy_2d: f64,
+    /// Deployed side of every triangle over its conformal side (`linkage::sizes`).
+    pub sizes: SizeRatios,
 }
 
 impl LinkageQuality {
@@ -96,6 +99,7 @@ impl LinkageQuality {
             "iterations_2d": self.iterations_2d,
             "converged_2d": self.converged_2d,
             "energy_2d": num(self.energy_2d),
+            "size_ratio": self.sizes.to_json(),
         })
     }
 }
@@ -109,6 +113,8 @@ pub struct LinkageDesign {
     pub optimize_3d: Optimize3dReport,
     pub rest_2d: Rest2dReport,
     pub quality: LinkageQuality,
+    /// The side the conformal map gives each triangle, in mm (`linkage::sizes`).
+    pub conformal_sides: Vec<f64>,
     /// How the lattice closes around a tube; None for a disk.
     pub periodic: Option<PeriodicFigures>,
 }
@@ -132,10 +138,12 @@ pub struct PeriodicFigures {
 }
 
 /// Designs the linkage for `target` (in mm) given its flattening `flat` (one flat position
-/// per target vertex, same faces).
+/// per target vertex, same faces) and the flattening's log conformal scale per vertex (flat
+/// length = e^u surface length).
 pub fn linkage_design(
     target: &TriMesh,
     flat: &[DVec2],
+    log_scale: &[f64],
     params: &DesignParams,
     monitor: &Monitor,
 ) -> Result<LinkageDesign, DesignError> {
@@ -153,6 +161,13 @@ pub fn linkage_design(
         monitor,
     )?;
     let kagome = kagome_linkage(&lattice)?;
+    let conformal = conformal_sides(
+        target,
+        &locator,
+        &lattice_face_corners(&lattice),
+        lattice.spacing,
+        log_scale,
+    );
     timings.lattice_s = start.elapsed().as_secs_f64();
 
     monitor.check()?;
@@ -167,6 +182,7 @@ pub fn linkage_design(
     let (deployed, report_3d) = deployed_positions(
         &kagome,
         &initial,
+        &conformal,
         &surface,
         diagonal,
         &params.solver,
@@ -190,6 +206,7 @@ pub fn linkage_design(
         &kagome,
         lattice.spacing,
         &deployed,
+        &conformal,
         &report_3d,
         &report_2d,
     );
@@ -209,6 +226,7 @@ pub fn linkage_design(
         optimize_3d: report_3d,
         rest_2d: report_2d,
         quality,
+        conformal_sides: conformal,
         periodic: None,
     })
 }
@@ -219,6 +237,7 @@ fn linkage_quality(
     kagome: &Kagome,
     lattice_spacing: f64,
     deployed: &[DVec3],
+    conformal: &[f64],
     report_3d: &Optimize3dReport,
     report_2d: &Rest2dReport,
 ) -> LinkageQuality {
@@ -250,6 +269,7 @@ fn linkage_quality(
         iterations_2d: report_2d.iterations,
         converged_2d: report_2d.converged,
         energy_2d: report_2d.phases.last().map_or(0.0, |r| r.energy_final),
+        sizes: size_ratios(deployed, &kagome.triangles, conformal),
     }
 }
 
@@ -277,6 +297,34 @@ pub fn periodic_linkage_design(
         monitor,
     )?;
     let kagome = quotient_kagome(&periodic.quotient, &locator)?;
+    let placement = periodic_placement(&periodic.quotient, &kagome, flat.period);
+    let lattice = periodic.quotient.as_lattice();
+    // A placed face may sit one or more periods beyond the strip; its conformal scale is the
+    // one of its copy inside.
+    let corners_in_strip: Vec<[DVec2; 3]> = placement
+        .face_corners
+        .iter()
+        .map(|c| {
+            let centroid = (c[0] + c[1] + c[2]) / 3.0;
+            let k = [0.0, 1.0, -1.0, 2.0, -2.0]
+                .into_iter()
+                .find(|&k| locator.locate(centroid - flat.period * k).is_some())
+                .unwrap_or(0.0);
+            c.map(|p| p - flat.period * k)
+        })
+        .collect();
+    let cut_log_scale: Vec<f64> = flat
+        .cut_original
+        .iter()
+        .map(|&v| flat.log_scale[v])
+        .collect();
+    let conformal = conformal_sides(
+        &flat.cut_mesh,
+        &locator,
+        &corners_in_strip,
+        lattice.spacing,
+        &cut_log_scale,
+    );
     timings.lattice_s = start.elapsed().as_secs_f64();
 
     monitor.check()?;
@@ -291,6 +339,7 @@ pub fn periodic_linkage_design(
     let (deployed, report_3d) = deployed_positions(
         &kagome,
         &initial,
+        &conformal,
         &surface,
         diagonal,
         &params.solver,
@@ -299,7 +348,6 @@ pub fn periodic_linkage_design(
     timings.optimize_3d_s = start.elapsed().as_secs_f64();
 
     let start = Instant::now();
-    let placement = periodic_placement(&periodic.quotient, &kagome, flat.period);
     let (rest, report_2d) = placed_rest_positions(
         &kagome,
         &placement,
@@ -310,12 +358,12 @@ pub fn periodic_linkage_design(
     )?;
     timings.optimize_2d_s = start.elapsed().as_secs_f64();
 
-    let lattice = periodic.quotient.as_lattice();
     let quality = linkage_quality(
         target,
         &kagome,
         lattice.spacing,
         &deployed,
+        &conformal,
         &report_3d,
         &report_2d,
     );
@@ -361,6 +409,7 @@ pub fn periodic_linkage_design(
         optimize_3d: report_3d,
         rest_2d: report_2d,
         quality,
+        conformal_sides: conformal,
         periodic: Some(figures),
     })
 }

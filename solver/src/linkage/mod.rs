@@ -9,6 +9,7 @@ pub mod periodic;
 pub mod quality;
 pub mod quotient;
 pub mod rest;
+pub mod sizes;
 
 use crate::params::Deployment;
 use glam::{DVec2, DVec3};

@@ -3,6 +3,7 @@
 use crate::linkage::kagome::{Kagome, TriangleOfPair};
 use crate::linkage::lattice::Lattice;
 use crate::linkage::quality::{mirrored_triangles, overlapping_pairs, rest_edge_error};
+use crate::linkage::sizes::mean_sides;
 use crate::params::SolverParams;
 use crate::progress::{Monitor, Stage, StageError, Stop};
 use crate::projective::{
@@ -117,20 +118,6 @@ impl std::fmt::Display for SizeRange {
     }
 }
 
-/// Mean deployed side of every triangle.
-fn triangle_sides(kagome: &Kagome, deployed: &[DVec3]) -> Vec<f64> {
-    kagome
-        .triangles
-        .iter()
-        .map(|t| {
-            (0..3)
-                .map(|k| (deployed[t[k]] - deployed[t[(k + 1) % 3]]).length())
-                .sum::<f64>()
-                / 3.0
-        })
-        .collect()
-}
-
 /// Where each linkage triangle lies in the flat lattice plane: its lattice face's corners and
 /// orientation, and on a periodic sheet (a tube) the shift of each of its vertices from the
 /// vertex's home copy, a multiple of the period; a disk has no shifts.
@@ -179,7 +166,7 @@ pub fn rest_initial_guess(
     deployed: &[DVec3],
     pre_open: f64,
 ) -> Result<(Vec<DVec2>, f64, f64, f64), Rest2dError> {
-    let sides = triangle_sides(kagome, deployed);
+    let sides = mean_sides(deployed, &kagome.triangles);
     let (mut smallest, mut largest) = (0usize, 0usize);
     for (f, &s) in sides.iter().enumerate() {
         // A NaN side is taken as the smallest, so it is reported.

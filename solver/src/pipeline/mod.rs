@@ -17,7 +17,7 @@ use crate::progress::{Monitor, Stage};
 use crate::simulation::{Simulation, simulation};
 use crate::targets::{
     COCIRCULARITY_ERROR_MAX, DEVIATION_MAX, EQUILATERAL_ERROR_MAX, REST_EDGE_ERROR_MAX,
-    SURFACE_DISTANCE_MAX,
+    SIZE_RATIO_MAX, SURFACE_DISTANCE_MAX,
 };
 use glam::DVec3;
 use std::time::Instant;
@@ -355,6 +355,7 @@ pub fn design(
     let linkage = linkage_design(
         &analysis.mesh,
         &analysis.flattening.positions,
+        &analysis.flattening.log_scale,
         params,
         monitor,
     )
@@ -515,6 +516,11 @@ fn design_report(
             "distance to the surface",
         ),
         (q.rest_edge_error, REST_EDGE_ERROR_MAX, "rest-edge error"),
+        (
+            q.sizes.worst,
+            SIZE_RATIO_MAX,
+            "ratio of a deployed triangle's side to its conformal side",
+        ),
     ] {
         if value > limit {
             warnings.push(format!(

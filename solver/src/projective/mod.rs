@@ -282,6 +282,14 @@ impl<'s> ProjectiveSolver<'s> {
                     length,
                 });
             }
+            if let Projection::Spread { radius } = *p
+                && !(radius.is_finite() && radius >= 0.0)
+            {
+                return Err(SolverError::Length {
+                    constraint: c,
+                    length: radius,
+                });
+            }
             if surface.is_none() && matches!(p, Projection::ClosestOnSurface) {
                 return Err(SolverError::NoSurface { constraint: c });
             }

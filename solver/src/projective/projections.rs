@@ -16,6 +16,9 @@ pub enum Projection {
     Equilateral { normal: DVec3 },
     /// Three vertices form a rotated and translated copy of `reference`, never mirrored (2D only).
     RigidTriangle { reference: [DVec2; 3] },
+    /// The vertices at root-mean-square distance `radius` from their centroid, shape left
+    /// free: the size of a polygon (an equilateral triangle of side s has radius s / sqrt 3).
+    Spread { radius: f64 },
     /// Two vertices at distance `length` (2D or 3D): the edge constraint of a rigid triangle
     /// in the deployment simulation.
     Distance { length: f64 },
@@ -39,6 +42,7 @@ impl Projection {
             Projection::ClosestOnSurface => "closest_on_surface",
             Projection::HingeAngle { .. } => "hinge_angle",
             Projection::Distance { .. } => "distance",
+            Projection::Spread { .. } => "spread",
         }
     }
 
@@ -53,6 +57,7 @@ impl Projection {
     pub(super) fn arity_ok(&self, k: usize) -> bool {
         match self {
             Projection::Circle => k >= 3,
+            Projection::Spread { .. } => k >= 2,
             Projection::Distance { .. } => k == 2,
             Projection::Equilateral { .. }
             | Projection::RigidTriangle { .. }
@@ -193,6 +198,17 @@ pub(super) fn project(
             residual = (p0 - q[0]).length_squared() + (p1 - q[1]).length_squared();
             write(out, 0, q[0]);
             write(out, 1, q[1]);
+        }
+        Projection::Spread { radius } => {
+            // The closest point of the sphere of radius sqrt(k) * radius in the space of the
+            // k centred points: a uniform scaling about the centroid.
+            let rms = ((0..k).map(|j| centred(j).length_squared()).sum::<f64>() / k as f64).sqrt();
+            let factor = if rms > 0.0 { radius / rms } else { 1.0 };
+            for j in 0..k {
+                let q = centred(j) * factor;
+                residual += (centred(j) - q).length_squared();
+                write(out, j, q);
+            }
         }
         Projection::Closeness { .. } | Projection::ClosestOnSurface => {}
     }

@@ -16,7 +16,8 @@ use solver::params::DesignParams;
 use solver::progress::{Monitor, Stage};
 use solver::projective::{ConstraintSet, Projection, ProjectiveSolver, SolveOptions};
 use solver::targets::{
-    COCIRCULARITY_ERROR_MAX, EQUILATERAL_ERROR_MAX, REST_EDGE_ERROR_MAX, SURFACE_DISTANCE_MAX,
+    COCIRCULARITY_ERROR_MAX, EQUILATERAL_ERROR_MAX, REST_EDGE_ERROR_MAX, SIZE_RATIO_MAX,
+    SURFACE_DISTANCE_MAX,
 };
 use std::f64::consts::PI;
 
@@ -152,6 +153,18 @@ fn check_quality(name: &str, design: &LinkageDesign, target: usize) {
     );
     assert_eq!(q.overlapping_pairs, 0, "{name}: overlapping rest triangles");
     assert_eq!(q.mirrored, 0, "{name}: mirrored rest triangles");
+    // Every deployed triangle has the side the conformal map gives it, within a few percent,
+    // so the deployed sides range as much as the conformal scale does and no more.
+    assert!(
+        q.sizes.worst < SIZE_RATIO_MAX,
+        "{name}: deployed over conformal side {:?}",
+        q.sizes
+    );
+    assert!(
+        q.sizes.deployed_side_range < SIZE_RATIO_MAX * q.sizes.conformal_side_range,
+        "{name}: deployed sides range {:?}",
+        q.sizes
+    );
     // Combinatorial invariants: every vertex in one or two triangles, anchors are the single ones.
     let l = &design.linkage;
     let mut uses = vec![0usize; l.n_vertices()];
@@ -190,7 +203,14 @@ fn conformal_flattening_of_a_sphere_cap_matches_stereographic_shape() {
 #[test]
 fn shallow_dome_meets_every_target() {
     let (mesh, flat) = shallow_dome();
-    let design = linkage_design(&mesh, &flat, &params(800), &Monitor::silent()).unwrap();
+    let design = linkage_design(
+        &mesh,
+        &flat,
+        &flat_maps::log_scale_of_map(&mesh, &flat),
+        &params(800),
+        &Monitor::silent(),
+    )
+    .unwrap();
     check_quality("shallow dome", &design, 800);
 }
 
@@ -201,9 +221,23 @@ fn sphere_cap_meets_every_target_and_is_deterministic() {
         lattice_rotation_deg: 10.0,
         ..params(1200)
     };
-    let a = linkage_design(&mesh, &flat, &p, &Monitor::silent()).unwrap();
+    let a = linkage_design(
+        &mesh,
+        &flat,
+        &flat_maps::log_scale_of_map(&mesh, &flat),
+        &p,
+        &Monitor::silent(),
+    )
+    .unwrap();
     check_quality("sphere cap", &a, 1200);
-    let b = linkage_design(&mesh, &flat, &p, &Monitor::silent()).unwrap();
+    let b = linkage_design(
+        &mesh,
+        &flat,
+        &flat_maps::log_scale_of_map(&mesh, &flat),
+        &p,
+        &Monitor::silent(),
+    )
+    .unwrap();
     assert_eq!(
         linkage_json_bytes(&a.linkage),
         linkage_json_bytes(&b.linkage)
@@ -216,6 +250,7 @@ fn two_bump_dome_meets_every_target() {
     let design = linkage_design(
         &mesh,
         &flat,
+        &flat_maps::log_scale_of_map(&mesh, &flat),
         &DesignParams {
             pre_open: 0.2,
             ..params(1000)
@@ -248,11 +283,54 @@ fn two_bump_dome_at_full_height_through_the_pipeline_meets_every_target() {
     let design = linkage_design(
         &analysis.mesh,
         &analysis.flattening.positions,
+        &analysis.flattening.log_scale,
         &p,
         &Monitor::silent(),
     )
     .unwrap();
     check_quality("two-bump dome, full height", &design, 6000);
+}
+
+/// Coarse lattices: with 500 and 1000 triangles on the full-height two-bump dome (flat
+/// spacing 6 to 9 mm against bumps of 50 mm) and 300 on the stereographically flattened cap,
+/// the deployed triangles keep their conformal sides within a few percent, so the side range
+/// is the conformal ratio and the rest state accepts it. Without the size term of the deployed
+/// state the up and down triangles of the two-bump dome breathe apart (sides from 1.8 to 3.1
+/// mm at 1000 triangles) and the rest state refuses the range.
+#[test]
+fn deployed_sizes_follow_the_conformal_scale_at_coarse_lattices() {
+    let mesh = corpus::two_bump_dome(200.0, 24);
+    let topology = solver::mesh::topology::topology(&mesh).unwrap();
+    let analysis =
+        solver::analysis::analysis(&mesh, &topology, &params(500), &Monitor::silent()).unwrap();
+    let (cap, cap_flat) = sphere_cap_60();
+    let cap_scale = flat_maps::log_scale_of_map(&cap, &cap_flat);
+    let cases = [
+        (
+            &analysis.mesh,
+            &analysis.flattening.positions,
+            &analysis.flattening.log_scale,
+            500,
+        ),
+        (
+            &analysis.mesh,
+            &analysis.flattening.positions,
+            &analysis.flattening.log_scale,
+            1000,
+        ),
+        (&cap, &cap_flat, &cap_scale, 300),
+    ];
+    for (mesh, flat, log_scale, n) in cases {
+        let design = linkage_design(mesh, flat, log_scale, &params(n), &Monitor::silent())
+            .unwrap_or_else(|e| panic!("{n} triangles: {e}"));
+        let s = design.quality.sizes;
+        println!("{n} triangles: {s:?}");
+        assert!(s.worst < SIZE_RATIO_MAX, "{n} triangles: {s:?}");
+        assert!(
+            s.deployed_side_range < SIZE_RATIO_MAX * s.conformal_side_range,
+            "{n} triangles: {s:?}"
+        );
+    }
 }
 
 /// The deployed-state problem solved with plain local/global iterations: exact projections

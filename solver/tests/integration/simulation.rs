@@ -22,7 +22,14 @@ fn designed(surface: (TriMesh, Vec<DVec2>), deployment: Deployment) -> (TriMesh,
         deployment,
         ..DesignParams::default()
     };
-    let design = linkage_design(&mesh, &flat, &params, &Monitor::silent()).unwrap();
+    let design = linkage_design(
+        &mesh,
+        &flat,
+        &flat_maps::log_scale_of_map(&mesh, &flat),
+        &params,
+        &Monitor::silent(),
+    )
+    .unwrap();
     (mesh, design.linkage)
 }
 
@@ -144,7 +151,14 @@ fn a_linkage_with_one_opening_not_cocircular_is_caught() {
         triangles_target: 600,
         ..DesignParams::default()
     };
-    let design = linkage_design(&mesh, &flat, &params, &Monitor::silent()).unwrap();
+    let design = linkage_design(
+        &mesh,
+        &flat,
+        &flat_maps::log_scale_of_map(&mesh, &flat),
+        &params,
+        &Monitor::silent(),
+    )
+    .unwrap();
     let (linkage, lattice) = (design.linkage, design.lattice);
     let deployed = &linkage.vertices_deployed;
     let mean_edge = linkage

@@ -38,3 +38,26 @@ pub fn upside_down((mesh, flat): (TriMesh, Vec<DVec2>)) -> (TriMesh, Vec<DVec2>)
         .collect();
     (TriMesh::new(positions, mesh.faces), flat)
 }
+
+/// The log scale u of a flat map per vertex (flat length = e^u surface length), from the
+/// area ratio of the faces around each vertex: for a conformal map it is the conformal
+/// factor up to the discretisation error, so the size figures of a design on these maps mean
+/// what they mean after Boundary First Flattening.
+pub fn log_scale_of_map(mesh: &TriMesh, flat: &[DVec2]) -> Vec<f64> {
+    let (mut flat_area, mut surface_area) =
+        (vec![0.0; mesh.n_vertices()], vec![0.0; mesh.n_vertices()]);
+    for (f, face) in mesh.faces.iter().enumerate() {
+        let [a, b, c] = face.map(|v| flat[v]);
+        let area_flat = 0.5 * (b - a).perp_dot(c - a).abs();
+        let area = mesh.face_area(f);
+        for &v in face {
+            flat_area[v] += area_flat;
+            surface_area[v] += area;
+        }
+    }
+    flat_area
+        .iter()
+        .zip(&surface_area)
+        .map(|(a, s)| 0.5 * (a / s).ln())
+        .collect()
+}
