@@ -202,7 +202,10 @@ fn conformal_flattening_of_a_sphere_cap_matches_stereographic_shape() {
 
 #[test]
 fn shallow_dome_meets_every_target() {
-    let (mesh, flat) = shallow_dome();
+    // The deployed state holds triangles to the sides of a conformal map, which the xy
+    // projection is not (2% off on this dome), so the dome is flattened conformally.
+    let (mesh, _) = shallow_dome();
+    let flat = conformal_flattening(&mesh);
     let design = linkage_design(
         &mesh,
         &flat,
