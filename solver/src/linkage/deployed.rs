@@ -70,7 +70,8 @@ pub fn deployed_positions(
         return Err(Optimize3dError::Sides {
             expected: kagome.triangles.len(),
             got: conformal_sides.len(),
-        });
+        }
+        .into());
     }
     let mut cs = ConstraintSet::new();
     for o in &kagome.openings {
