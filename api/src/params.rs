@@ -113,13 +113,27 @@ pub struct FabricationParams {
     #[schema(default = "bridge")]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub joint: Option<JointStyle>,
-    #[schema(default = 1.0, minimum = 0.01, maximum = 100.0)]
+    /// Bridge joints: width of the material bridge at every hinge, from cut to cut through the
+    /// hinge; ring joints: the material left round every hole and between parts. At least 3
+    /// kerfs. When omitted it is chosen from the triangle sizes so that it fits every hinge
+    /// (0.15 of the smallest triangle side for bridges, 0.08 for rings, less where an opening
+    /// is tight); `report.json` `fabrication.hinge_width_mm` gives the value and why. A given
+    /// value that does not fit fails the job naming the tightest triangle and the largest value
+    /// that fits.
+    #[schema(minimum = 0.0001, maximum = 100.0)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hinge_width_mm: Option<f64>,
-    #[schema(default = 0.1, minimum = 0.0, maximum = 10.0)]
+    /// Width the cutter removes; cut paths are offset by half of it. When omitted it is chosen
+    /// from the triangle sizes: 0.1 mm (a CO2 laser) unless the smallest triangle side is below
+    /// 2.5 mm, then 1/25 of that side (a fibre laser's kerf at stent scale), and less where the
+    /// openings are too narrow; `report.json` `fabrication.kerf_mm` gives the value and why.
+    #[schema(minimum = 0.0, maximum = 10.0)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kerf_mm: Option<f64>,
-    #[schema(default = 1.5, minimum = 0.01, maximum = 100.0)]
+    /// Ring joints only: diameter of the ring or pin holes. When omitted it is chosen as 0.8 of
+    /// the largest hole the smallest triangle holds with the margin; `report.json`
+    /// `fabrication.hole_diameter_mm` gives the value and why.
+    #[schema(minimum = 0.0001, maximum = 100.0)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hole_diameter_mm: Option<f64>,
     /// Usable sheet size as [width, height], each 1 to 100000.

@@ -114,13 +114,13 @@ pub fn solver_params(
             };
         }
         if let Some(v) = f.hinge_width_mm {
-            p.fabrication.hinge_width_mm = v;
+            p.fabrication.hinge_width_mm = Some(v);
         }
         if let Some(v) = f.kerf_mm {
-            p.fabrication.kerf_mm = v;
+            p.fabrication.kerf_mm = Some(v);
         }
         if let Some(v) = f.hole_diameter_mm {
-            p.fabrication.hole_diameter_mm = v;
+            p.fabrication.hole_diameter_mm = Some(v);
         }
         if let Some(v) = f.sheet_size_mm {
             p.fabrication.sheet_size_mm = v;

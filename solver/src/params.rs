@@ -134,12 +134,19 @@ impl Default for OperationColours {
     }
 }
 
+/// Fabrication settings. The three sizes are optional: `None` lets the pattern choose a value
+/// that fits the design's triangles (`export::pattern::fabrication_settings`), and `report.json`
+/// says which value it chose and why.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FabricationParams {
     pub joint: JointStyle,
-    pub hinge_width_mm: f64,
-    pub kerf_mm: f64,
-    pub hole_diameter_mm: f64,
+    /// Bridge joints: width of the material bridge at every hinge, measured through the hinge
+    /// from cut to cut. Ring joints: the material left around every hole and between parts.
+    pub hinge_width_mm: Option<f64>,
+    /// Width of the material the cutter removes; every cut path is offset by half of it.
+    pub kerf_mm: Option<f64>,
+    /// Ring joints only: diameter of the holes for the rings or pins.
+    pub hole_diameter_mm: Option<f64>,
     /// Usable sheet size as [width, height].
     pub sheet_size_mm: [f64; 2],
     pub colours: OperationColours,
@@ -150,9 +157,9 @@ impl Default for FabricationParams {
     fn default() -> Self {
         Self {
             joint: JointStyle::Bridge,
-            hinge_width_mm: 1.0,
-            kerf_mm: 0.1,
-            hole_diameter_mm: 1.5,
+            hinge_width_mm: None,
+            kerf_mm: None,
+            hole_diameter_mm: None,
             sheet_size_mm: [1000.0, 600.0],
             colours: OperationColours::default(),
             engrave_labels: true,
@@ -345,19 +352,16 @@ impl DesignParams {
             )?;
         }
         let fab = &self.fabrication;
-        finite_in(
-            fab.hinge_width_mm,
-            0.01,
-            100.0,
-            "fabrication.hinge_width_mm",
-        )?;
-        finite_in(fab.kerf_mm, 0.0, 10.0, "fabrication.kerf_mm")?;
-        finite_in(
-            fab.hole_diameter_mm,
-            0.01,
-            100.0,
-            "fabrication.hole_diameter_mm",
-        )?;
+        // Micrometre bridges and kerfs (fibre lasers cutting stents) must be expressible.
+        for (value, lo, hi, field) in [
+            (fab.hinge_width_mm, 1e-4, 100.0, "fabrication.hinge_width_mm"),
+            (fab.kerf_mm, 0.0, 10.0, "fabrication.kerf_mm"),
+            (fab.hole_diameter_mm, 1e-4, 100.0, "fabrication.hole_diameter_mm"),
+        ] {
+            if let Some(v) = value {
+                finite_in(v, lo, hi, field)?;
+            }
+        }
         for (value, field) in [
             (fab.sheet_size_mm[0], "fabrication.sheet_size_mm[0]"),
             (fab.sheet_size_mm[1], "fabrication.sheet_size_mm[1]"),

@@ -1,12 +1,14 @@
 //! Fabrication output: the cut pattern as SVG and DXF, the deployed linkage as glTF binary, and the fabrication figures of the report.
 
 pub mod dxf;
+pub mod fit;
 pub mod glb;
 pub mod pattern;
 pub mod svg;
 
 pub use self::dxf::pattern_dxf_bytes;
 pub use glb::deployed_glb_bytes;
+pub use fit::{FabricationSettings, Setting, Tightest};
 pub use pattern::{GapKind, Pattern, cut_pattern};
 pub use svg::pattern_svg_bytes;
 
@@ -31,16 +33,47 @@ pub enum ExportError {
         kerf_mm: f64,
     },
     #[error(
-        "triangle {triangle} is too small for its ring holes: its shortest side is {side_mm:.3} mm, but holes of \
-         {hole_diameter_mm} mm with {material_mm} mm of material around them need sides of about {required_side_mm:.3} mm; \
-         use fewer triangles (`triangles_target`) or a smaller `fabrication.hole_diameter_mm`"
+        "{at} is too small for its ring holes: holes of {hole_diameter_mm} mm with {material_mm} mm of \
+         material around them need sides of about {required_side_mm:.4} mm; the largest hole that fits every \
+         triangle is {hole_diameter_largest_mm:.6} mm (`fabrication.hole_diameter_mm`; leave it out to have it \
+         chosen), or use fewer triangles (`triangles_target`)"
     )]
     TriangleTooSmallForHoles {
-        triangle: usize,
-        side_mm: f64,
+        at: Tightest,
         hole_diameter_mm: f64,
         material_mm: f64,
         required_side_mm: f64,
+        hole_diameter_largest_mm: f64,
+    },
+    #[error(
+        "a hinge bridge of {hinge_width_mm} mm does not fit at {at}: the largest that fits every hinge is \
+         {largest_mm:.6} mm (`fabrication.hinge_width_mm`; leave it out to have it chosen), or open the rest \
+         state further (raise `pre_open`)"
+    )]
+    HingeTooWide {
+        hinge_width_mm: f64,
+        largest_mm: f64,
+        at: Tightest,
+    },
+    #[error(
+        "a kerf of {kerf_mm} mm is too wide for the openings at {at}: the largest kerf that leaves room for \
+         the bridges is {largest_mm:.6} mm (`fabrication.kerf_mm`), or open the rest state further (raise \
+         `pre_open`) or use fewer triangles"
+    )]
+    KerfTooWide {
+        kerf_mm: f64,
+        largest_mm: f64,
+        at: Tightest,
+    },
+    #[error(
+        "a hinge width of {hinge_width_mm} mm with a kerf of {kerf_mm} mm leaves webs of material thinner than \
+         the kerf plus its margin beside the bridges: the hinge width must be at least {smallest_mm:.6} mm \
+         (3 kerfs), or the kerf at most a third of the hinge width"
+    )]
+    HingeNarrowerThanKerfs {
+        hinge_width_mm: f64,
+        kerf_mm: f64,
+        smallest_mm: f64,
     },
     #[error(
         "`fabrication.hole_diameter_mm` ({hole_diameter_mm} mm) must be larger than `fabrication.kerf_mm` ({kerf_mm} mm)"
@@ -83,6 +116,10 @@ pub struct FabricationSummary {
     pub cut_length_mm: f64,
     /// Area of the parts: outline minus openings and holes, after kerf compensation.
     pub material_area_mm2: f64,
+    /// Kerf, hinge width and hole diameter as used: each with its value, whether it was
+    /// chosen (the user gave none) and why.
+    #[serde(flatten)]
+    pub settings: FabricationSettings,
 }
 
 /// The fabrication figures of the pattern `cut_pattern(linkage, fab)` produces.
@@ -102,12 +139,14 @@ pub fn summary_of(pattern: &Pattern) -> FabricationSummary {
         sheet_height_mm: pattern.height_mm,
         cut_length_mm: pattern.cut_length_mm(),
         material_area_mm2: pattern.material_area_mm2(),
+        settings: pattern.settings.clone(),
     }
 }
 
-/// Formats a coordinate for the text formats: fixed precision (0.1 micrometre) so output is
-/// byte-identical for identical input, with negative zero printed as zero.
+/// Formats a coordinate for the text formats: fixed precision (1 nanometre, so kerf arcs of
+/// a few micrometres keep their shape) so output is byte-identical for identical input, with
+/// negative zero printed as zero.
 pub(crate) fn format_mm(x: f64) -> String {
-    let s = format!("{x:.4}");
-    if s == "-0.0000" { "0.0000".into() } else { s }
+    let s = format!("{x:.6}");
+    if s == "-0.000000" { "0.000000".into() } else { s }
 }

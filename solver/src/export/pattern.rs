@@ -11,12 +11,14 @@
 //! half the kerf to the right (away from the kept part). Where two consecutive edges belong
 //! to the same triangle (a free corner) the path turns around the corner on an arc of radius
 //! half the kerf, which is exact kerf compensation. Where they belong to two triangles (a
-//! hinge) the path goes around a kept disc of diameter `hinge_width_mm` centred at the hinge,
-//! which leaves a material bridge of that width; if the gap next to the hinge is narrower than
-//! the kerf, the two offset edges meet before they reach the disc and the bridge is simply the
-//! uncut material up to that point.
+//! hinge) the path goes around a kept disc centred at the hinge; the discs on the two sides of
+//! a hinge are `hinge_width_mm` across together, which leaves a material bridge of that width
+//! (`fit` sizes them so that no disc reaches another and no path crosses itself or another).
+//! If the gap next to the hinge is narrower than the kerf, the two offset edges meet before
+//! they reach the disc and the bridge is simply the uncut material up to that point.
 
 use super::ExportError;
+use super::fit::{self, FabricationSettings};
 use crate::linkage::Linkage;
 use crate::params::{FabricationParams, JointStyle, is_hex_colour};
 use glam::DVec2;
@@ -30,7 +32,7 @@ pub const SHEET_MARGIN_MM: f64 = 2.0;
 const LENGTH_EPS_MM: f64 = 1e-6;
 
 /// Hinges whose two triangles meet at a smaller angle than this have no gap to cut.
-const GAP_ANGLE_MIN_RAD: f64 = 1e-6;
+pub(super) const GAP_ANGLE_MIN_RAD: f64 = 1e-6;
 
 /// One vertex of a closed path; the segment from it to the next vertex is a circular arc
 /// with `bulge = tan(sweep / 4)` (positive: counter-clockwise), or straight when it is 0.
@@ -78,6 +80,8 @@ pub struct Pattern {
     /// Per triangle, how far it was moved from its rest position before `offset_mm` (ring
     /// joints spread the separate triangles apart so their cuts never meet; zero for bridges).
     pub part_shift_mm: Vec<DVec2>,
+    /// The kerf, hinge width and hole diameter used, given or chosen.
+    pub settings: FabricationSettings,
 }
 
 /// One straight or circular segment of a path, for length, area and extent computations.
@@ -197,10 +201,10 @@ impl Pattern {
 
 /// A directed triangle edge, counter-clockwise in triangle `tri`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-struct GapEdge {
-    tri: usize,
-    from: usize,
-    to: usize,
+pub(super) struct GapEdge {
+    pub tri: usize,
+    pub from: usize,
+    pub to: usize,
 }
 
 /// Which gap a cycle bounds, for error messages.
@@ -375,7 +379,7 @@ fn bridge_gap_cycles(
 }
 
 /// Counter-clockwise angle from `a` to `b` in [0, 2 pi).
-fn ccw_angle(a: DVec2, b: DVec2) -> f64 {
+pub(super) fn ccw_angle(a: DVec2, b: DVec2) -> f64 {
     let t = a.perp_dot(b).atan2(a.dot(b));
     if t < 0.0 { t + TAU } else { t }
 }
@@ -389,13 +393,14 @@ struct Junction {
     vertices: Vec<PathVertex>,
 }
 
-/// The kerf-compensated cut path of one gap cycle.
+/// The kerf-compensated cut path of one gap cycle; `bridge_radii[i]` is the kept radius
+/// at the hinge where edge `i` ends (unused at free corners).
 fn gap_cycle_path(
     kind: GapKind,
     edges: &[GapEdge],
     rest: &[DVec2],
     kerf_half: f64,
-    bridge_radius: f64,
+    bridge_radii: &[f64],
 ) -> Result<ClosedPath, ExportError> {
     let n = edges.len();
     let dir = |e: &GapEdge| (rest[e.to] - rest[e.from]).normalize_or_zero();
@@ -433,8 +438,8 @@ fn gap_cycle_path(
                 vertices,
             }
         } else {
-            // A hinge: keep a disc of radius `bridge_radius` around it; the kerf-offset path
-            // touches the offset circle of radius bridge_radius + kerf_half.
+            // A hinge: keep a disc of radius `bridge_radii[i]` around it on this side; the
+            // kerf-offset path touches the offset circle of that radius plus the half kerf.
             let gap = ccw_angle(-d_in, d_out);
             if gap < GAP_ANGLE_MIN_RAD {
                 // The two triangles touch along their edges: there is nothing to cut out here.
@@ -444,7 +449,7 @@ fn gap_cycle_path(
                     kerf_mm: 2.0 * kerf_half,
                 });
             }
-            let r = bridge_radius + kerf_half;
+            let r = bridge_radii[i] + kerf_half;
             let along_circle = (r * r - kerf_half * kerf_half).max(0.0).sqrt();
             let half = 0.5 * gap;
             let along_miter = if half >= 0.5 * PI {
@@ -510,28 +515,16 @@ fn gap_cycle_path(
     })
 }
 
-/// Holes of the ring style in triangle `t`: one per hinge corner, on the corner's bisector
-/// and far enough in that `material_mm` of material surrounds each hole on every side.
+/// Holes of the ring style in one triangle: one per hinge corner, on the corner's bisector
+/// and far enough in that `material_mm` of material surrounds each hole on every side;
+/// `None` when they do not fit.
 fn ring_holes(
-    t: usize,
     corners: [DVec2; 3],
     is_hinge: [bool; 3],
     hole_radius: f64,
     material_mm: f64,
-) -> Result<Vec<DVec2>, ExportError> {
+) -> Option<Vec<DVec2>> {
     let clearance = hole_radius + material_mm;
-    let shortest = (0..3)
-        .map(|k| (corners[(k + 1) % 3] - corners[k]).length())
-        .fold(f64::INFINITY, f64::min);
-    // An equilateral triangle needs this side for three holes (pairwise and edge clearance).
-    let required_side_mm = 2.0 * 3f64.sqrt() * clearance + 2.0 * hole_radius + material_mm;
-    let too_small = || ExportError::TriangleTooSmallForHoles {
-        triangle: t,
-        side_mm: shortest,
-        hole_diameter_mm: 2.0 * hole_radius,
-        material_mm,
-        required_side_mm,
-    };
     let mut centres = Vec::new();
     for k in 0..3 {
         if !is_hinge[k] {
@@ -545,7 +538,7 @@ fn ring_holes(
         let bisector = (to_b + to_c).normalize_or_zero();
         let half_angle = 0.5 * to_b.angle_to(to_c).abs();
         if bisector == DVec2::ZERO || half_angle <= 0.0 {
-            return Err(too_small());
+            return None;
         }
         centres.push(a + bisector * (clearance / half_angle.sin()));
     }
@@ -554,17 +547,37 @@ fn ring_holes(
             let (a, b) = (corners[k], corners[(k + 1) % 3]);
             let inside_distance = (b - a).normalize_or_zero().perp_dot(c - a);
             if inside_distance < clearance - 1e-9 {
-                return Err(too_small());
+                return None;
             }
         }
         if centres[..i]
             .iter()
             .any(|&o| (o - c).length() < 2.0 * hole_radius + material_mm - 1e-9)
         {
-            return Err(too_small());
+            return None;
         }
     }
-    Ok(centres)
+    Some(centres)
+}
+
+/// The largest hole radius that fits every triangle with `material_mm` round it (bisection
+/// on `ring_holes`, which fits or not monotonically in the radius).
+fn ring_hole_radius_largest(
+    parts: &[([DVec2; 3], [bool; 3])],
+    material_mm: f64,
+    upper: f64,
+) -> f64 {
+    let fits = |r: f64| {
+        parts
+            .iter()
+            .all(|&(c, h)| ring_holes(c, h, r, material_mm).is_some())
+    };
+    let (mut lo, mut hi) = (0.0, upper);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if fits(mid) { lo = mid } else { hi = mid }
+    }
+    lo
 }
 
 /// Label height that keeps `digits` characters inside the triangle's incircle.
@@ -670,22 +683,22 @@ fn ring_part_shifts(linkage: &Linkage, clearance_mm: f64) -> Result<Vec<DVec2>, 
     ))
 }
 
-/// The cut pattern of `linkage`'s rest state with the joint style, kerf and sheet of `fab`.
+/// The cut pattern of `linkage`'s rest state with the joint style, sizes and sheet of `fab`;
+/// sizes left open are chosen to fit (`Pattern::settings` says which and why).
 pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern, ExportError> {
     let of_vertex = vertex_triangles(linkage)?;
     let rest = &linkage.vertices_rest;
-    let kerf_half = 0.5 * fab.kerf_mm;
-    if !(fab.kerf_mm.is_finite() && fab.kerf_mm >= 0.0) {
-        return Err(ExportError::InvalidParameter {
-            field: "fabrication.kerf_mm",
-            reason: format!("must be a non-negative number, got {}", fab.kerf_mm),
-        });
-    }
-    if !(fab.hinge_width_mm.is_finite() && fab.hinge_width_mm > 0.0) {
-        return Err(ExportError::InvalidParameter {
-            field: "fabrication.hinge_width_mm",
-            reason: format!("must be a positive number, got {}", fab.hinge_width_mm),
-        });
+    for (value, field, least) in [
+        (fab.kerf_mm, "fabrication.kerf_mm", 0.0),
+        (fab.hinge_width_mm, "fabrication.hinge_width_mm", f64::MIN_POSITIVE),
+        (fab.hole_diameter_mm, "fabrication.hole_diameter_mm", f64::MIN_POSITIVE),
+    ] {
+        if let Some(v) = value.filter(|v| !(v.is_finite() && *v >= least)) {
+            return Err(ExportError::InvalidParameter {
+                field,
+                reason: format!("must be a positive number, got {v}"),
+            });
+        }
     }
     for (colour, field) in [
         (&fab.colours.cut, "fabrication.colours.cut"),
@@ -702,39 +715,47 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
     }
     let mut cut = Vec::new();
     let mut holes = Vec::new();
-    let part_shift_mm = match fab.joint {
-        JointStyle::Bridge => vec![DVec2::ZERO; linkage.triangles.len()],
-        // Each part's kerf band plus a web of material as wide as a hinge between parts.
-        JointStyle::Ring => ring_part_shifts(linkage, fab.kerf_mm + fab.hinge_width_mm)?,
-    };
-    let shifted: Vec<[DVec2; 3]> = linkage
-        .triangles
-        .iter()
-        .zip(&part_shift_mm)
-        .map(|(t, &d)| t.map(|v| rest[v] + d))
-        .collect();
-    let parts = match fab.joint {
+    let (settings, part_shift_mm) = match fab.joint {
         JointStyle::Bridge => {
-            for (kind, edges) in bridge_gap_cycles(linkage, &of_vertex)? {
-                cut.push(gap_cycle_path(
-                    kind,
-                    &edges,
-                    rest,
-                    kerf_half,
-                    0.5 * fab.hinge_width_mm,
-                )?);
+            let (kinds, cycles): (Vec<GapKind>, Vec<Vec<GapEdge>>) =
+                bridge_gap_cycles(linkage, &of_vertex)?.into_iter().unzip();
+            let hinges = fit::hinges(linkage, &of_vertex, &kinds, &cycles, fab)?;
+            let (settings, radii) = fit::bridge_settings(linkage, &hinges, &cycles, fab)?;
+            let kerf_half = 0.5 * settings.kerf_mm.value_mm;
+            for ((kind, edges), radii) in kinds.iter().zip(&cycles).zip(&radii) {
+                cut.push(gap_cycle_path(*kind, edges, rest, kerf_half, radii)?);
             }
-            cut.iter().filter(|p| p.signed_area() > 0.0).count()
+            (settings, vec![DVec2::ZERO; linkage.triangles.len()])
         }
         JointStyle::Ring => {
-            let hole_radius = 0.5 * fab.hole_diameter_mm;
+            let settings = fit::ring_settings(linkage, fab)?;
+            let kerf = settings.kerf_mm.value_mm;
+            let material_mm = settings.hinge_width_mm.value_mm;
+            let hole_diameter = settings
+                .hole_diameter_mm
+                .as_ref()
+                .map_or(0.0, |h| h.value_mm);
+            let (kerf_half, hole_radius) = (0.5 * kerf, 0.5 * hole_diameter);
             if !(hole_radius.is_finite() && hole_radius > kerf_half) {
                 return Err(ExportError::HoleSmallerThanKerf {
-                    hole_diameter_mm: fab.hole_diameter_mm,
-                    kerf_mm: fab.kerf_mm,
+                    hole_diameter_mm: hole_diameter,
+                    kerf_mm: kerf,
                 });
             }
-            for (t, tri) in linkage.triangles.iter().enumerate() {
+            // Each part's kerf band plus a web of material as wide as the margin between parts.
+            let shifts = ring_part_shifts(linkage, kerf + material_mm)?;
+            let parts: Vec<([DVec2; 3], [bool; 3])> = linkage
+                .triangles
+                .iter()
+                .zip(&shifts)
+                .map(|(tri, &d)| {
+                    (
+                        tri.map(|v| rest[v] + d),
+                        tri.map(|v| of_vertex[v].len() == 2),
+                    )
+                })
+                .collect();
+            for (t, &(corners, is_hinge)) in parts.iter().enumerate() {
                 // The part on its own: corners 0, 1, 2 of a local vertex list.
                 let edges: Vec<GapEdge> = (0..3)
                     .map(|k| GapEdge {
@@ -746,13 +767,21 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
                 cut.push(gap_cycle_path(
                     GapKind::Triangle(t),
                     &edges,
-                    &shifted[t],
+                    &corners,
                     kerf_half,
-                    0.0,
+                    &[0.0; 3],
                 )?);
-                let is_hinge = tri.map(|v| of_vertex[v].len() == 2);
-                for centre in ring_holes(t, shifted[t], is_hinge, hole_radius, fab.hinge_width_mm)?
-                {
+                let Some(centres) = ring_holes(corners, is_hinge, hole_radius, material_mm) else {
+                    let largest = ring_hole_radius_largest(&parts, material_mm, hole_radius);
+                    return Err(ExportError::TriangleTooSmallForHoles {
+                        at: fit::tightest(linkage, t),
+                        hole_diameter_mm: hole_diameter,
+                        material_mm,
+                        required_side_mm: fit::ring_side_required(hole_radius, material_mm),
+                        hole_diameter_largest_mm: 2.0 * largest,
+                    });
+                };
+                for centre in centres {
                     // The hole is removed material, so its path lies half a kerf inside it.
                     holes.push(Circle {
                         centre,
@@ -760,9 +789,19 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
                     });
                 }
             }
-            linkage.triangles.len()
+            (settings, shifts)
         }
     };
+    let parts = match fab.joint {
+        JointStyle::Bridge => cut.iter().filter(|p| p.signed_area() > 0.0).count(),
+        JointStyle::Ring => linkage.triangles.len(),
+    };
+    let shifted: Vec<[DVec2; 3]> = linkage
+        .triangles
+        .iter()
+        .zip(&part_shift_mm)
+        .map(|(t, &d)| t.map(|v| rest[v] + d))
+        .collect();
     let mut engrave = Vec::new();
     if fab.engrave_labels {
         for (t, &corners) in shifted.iter().enumerate() {
@@ -824,5 +863,6 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
             .collect(),
         parts,
         part_shift_mm,
+        settings,
     })
 }

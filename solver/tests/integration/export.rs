@@ -1,6 +1,7 @@
 //! Fabrication artifacts parsed back and compared with the linkage geometry they came from.
 
 use crate::common::gltf_validator;
+use crate::common::svg::{Seg, parse_svg};
 
 use glam::{DVec2, DVec3};
 use solver::export::{
@@ -19,200 +20,14 @@ fn partly_open() -> Linkage {
     regular_kagome(3, SIDE_MM, 30f64.to_radians(), sphere_lift(400.0))
 }
 
+/// Given sizes, so the geometry can be compared with them (`laser.rs` tests the chosen ones).
 fn fab(joint: JointStyle) -> FabricationParams {
     FabricationParams {
         joint,
+        hinge_width_mm: Some(1.0),
+        kerf_mm: Some(0.1),
+        hole_diameter_mm: Some(1.5),
         ..Default::default()
-    }
-}
-
-/// One segment of a parsed SVG path in y-up sheet coordinates; arcs carry centre and radius.
-#[derive(Clone, Copy, Debug)]
-struct Seg {
-    a: DVec2,
-    b: DVec2,
-    arc: Option<(DVec2, f64, bool)>, // centre, radius, counter-clockwise
-}
-
-impl Seg {
-    fn sample(&self) -> Vec<DVec2> {
-        match self.arc {
-            None => (0..8)
-                .map(|i| self.a.lerp(self.b, i as f64 / 8.0))
-                .collect(),
-            Some((c, r, ccw)) => {
-                let (t0, mut t1) = ((self.a - c).to_angle(), (self.b - c).to_angle());
-                if ccw && t1 < t0 {
-                    t1 += TAU;
-                }
-                if !ccw && t1 > t0 {
-                    t1 -= TAU;
-                }
-                (0..16)
-                    .map(|i| c + r * DVec2::from_angle(t0 + (t1 - t0) * i as f64 / 16.0))
-                    .collect()
-            }
-        }
-    }
-}
-
-struct Svg {
-    width: f64,
-    height: f64,
-    cut: Vec<Vec<Seg>>,
-    holes: Vec<(DVec2, f64)>,
-    score_group: bool,
-    labels: Vec<(String, DVec2)>,
-}
-
-fn mm(s: &str) -> f64 {
-    s.trim_end_matches("mm").parse().unwrap()
-}
-
-/// Parses the path syntax the writer emits (M, L, A, Z), independently of the library, and
-/// converts to y-up coordinates. Panics on anything unclosed.
-fn parse_path(d: &str, height: f64) -> Vec<Seg> {
-    let tokens: Vec<&str> = d.split_whitespace().collect();
-    let mut i = 0;
-    let num = |i: &mut usize| -> f64 {
-        *i += 1;
-        tokens[*i - 1].parse().unwrap()
-    };
-    let up = |x: f64, y: f64| DVec2::new(x, height - y);
-    let mut segs = Vec::new();
-    let (mut start, mut at) = (DVec2::ZERO, DVec2::ZERO);
-    let mut closed = false;
-    while i < tokens.len() {
-        let cmd = tokens[i];
-        i += 1;
-        match cmd {
-            "M" => {
-                let (x, y) = (num(&mut i), num(&mut i));
-                start = up(x, y);
-                at = start;
-            }
-            "L" => {
-                let (x, y) = (num(&mut i), num(&mut i));
-                let b = up(x, y);
-                segs.push(Seg {
-                    a: at,
-                    b,
-                    arc: None,
-                });
-                at = b;
-            }
-            "A" => {
-                let (r, _, _, large, sweep, x, y) = (
-                    num(&mut i),
-                    num(&mut i),
-                    num(&mut i),
-                    num(&mut i),
-                    num(&mut i),
-                    num(&mut i),
-                    num(&mut i),
-                );
-                let b = up(x, y);
-                // SVG's sweep-flag 1 turns towards increasing angles in its y-down frame,
-                // which is clockwise once y points up.
-                let ccw = sweep == 0.0;
-                let half = 0.5 * (b - at).length();
-                let mid = 0.5 * (at + b);
-                let left = (b - at).normalize().perp();
-                let h = (r * r - half * half).max(0.0).sqrt();
-                let centre = if ccw != (large == 1.0) {
-                    mid + left * h
-                } else {
-                    mid - left * h
-                };
-                segs.push(Seg {
-                    a: at,
-                    b,
-                    arc: Some((centre, r, ccw)),
-                });
-                at = b;
-            }
-            "Z" => {
-                if (at - start).length() > 1e-9 {
-                    segs.push(Seg {
-                        a: at,
-                        b: start,
-                        arc: None,
-                    });
-                }
-                closed = true;
-                at = start;
-            }
-            other => panic!("unexpected path command {other}"),
-        }
-    }
-    assert!(closed, "path not closed: {d}");
-    assert!((at - start).length() < 1e-9);
-    segs
-}
-
-fn parse_svg(bytes: &[u8]) -> Svg {
-    let text = std::str::from_utf8(bytes).unwrap();
-    let doc = roxmltree::Document::parse(text).unwrap();
-    let root = doc.root_element();
-    assert_eq!(root.tag_name().name(), "svg");
-    let (width, height) = (
-        mm(root.attribute("width").unwrap()),
-        mm(root.attribute("height").unwrap()),
-    );
-    assert!(
-        root.attribute("width").unwrap().ends_with("mm")
-            && root.attribute("height").unwrap().ends_with("mm")
-    );
-    let view: Vec<f64> = root
-        .attribute("viewBox")
-        .unwrap()
-        .split_whitespace()
-        .map(|s| s.parse().unwrap())
-        .collect();
-    assert_eq!(view, vec![0.0, 0.0, width, height]);
-    let group = |id: &str| {
-        root.children()
-            .find(|n| n.attribute("id") == Some(id))
-            .unwrap_or_else(|| panic!("no group {id}"))
-    };
-    let (cut_g, score_g, engrave_g) = (group("cut"), group("score"), group("engrave"));
-    for (g, colour) in [(cut_g, "#ff0000"), (score_g, "#0000ff")] {
-        assert_eq!(g.attribute("fill"), Some("none"));
-        assert_eq!(g.attribute("stroke"), Some(colour));
-        assert!(g.attribute("stroke-width").unwrap().parse::<f64>().unwrap() <= 0.01);
-    }
-    assert_eq!(engrave_g.attribute("fill"), Some("#000000"));
-    let cut = cut_g
-        .children()
-        .filter(|n| n.has_tag_name("path"))
-        .map(|n| parse_path(n.attribute("d").unwrap(), height))
-        .collect();
-    let holes = cut_g
-        .children()
-        .filter(|n| n.has_tag_name("circle"))
-        .map(|n| {
-            let f = |a: &str| n.attribute(a).unwrap().parse::<f64>().unwrap();
-            (DVec2::new(f("cx"), height - f("cy")), f("r"))
-        })
-        .collect();
-    let labels = engrave_g
-        .children()
-        .filter(|n| n.has_tag_name("text"))
-        .map(|n| {
-            let f = |a: &str| n.attribute(a).unwrap().parse::<f64>().unwrap();
-            (
-                n.text().unwrap().to_string(),
-                DVec2::new(f("x"), height - f("y")),
-            )
-        })
-        .collect();
-    Svg {
-        width,
-        height,
-        cut,
-        holes,
-        score_group: true,
-        labels,
     }
 }
 
@@ -302,7 +117,7 @@ fn ring_svg_paths_are_the_rest_triangles_offset_by_the_kerf() {
     );
     assert!(svg.width <= fab.sheet_size_mm[0] && svg.height <= fab.sheet_size_mm[1]);
     assert_eq!(svg.cut.len(), l.triangles.len());
-    let k = 0.5 * fab.kerf_mm;
+    let k = 0.5 * fab.kerf_mm.unwrap();
     // Every part is its rest triangle moved as a whole (a translation, no rotation).
     let centre = l
         .triangles
@@ -350,7 +165,7 @@ fn ring_svg_paths_are_the_rest_triangles_offset_by_the_kerf() {
     let hinges = hinge_count(&l).iter().filter(|&&c| c == 2).count();
     assert_eq!(svg.holes.len(), 2 * hinges);
     for &(_, r) in &svg.holes {
-        assert!((r - (0.5 * fab.hole_diameter_mm - k)).abs() < 1e-3);
+        assert!((r - (0.5 * fab.hole_diameter_mm.unwrap() - k)).abs() < 1e-3);
     }
     let part_corner = |t: usize, e: usize| {
         l.vertices_rest[l.triangles[t][e % 3]] + pattern.part_shift_mm[t] + pattern.offset_mm
@@ -360,7 +175,7 @@ fn ring_svg_paths_are_the_rest_triangles_offset_by_the_kerf() {
             (0..3).all(|e| {
                 let (a, b) = (part_corner(t, e), part_corner(t, e + 1));
                 (b - a).normalize().perp_dot(c - a)
-                    >= 0.5 * fab.hole_diameter_mm + fab.hinge_width_mm - TOL_MM
+                    >= 0.5 * fab.hole_diameter_mm.unwrap() + fab.hinge_width_mm.unwrap() - TOL_MM
             })
         });
         assert!(inside, "hole at {c} is not inside a triangle with margin");
@@ -388,7 +203,7 @@ fn bridge_svg_keeps_a_bridge_at_every_hinge_and_cuts_only_gaps() {
     assert!(svg.holes.is_empty());
     assert_no_duplicate_segments(&svg.cut);
     assert_paths_simple_and_disjoint(&svg.cut);
-    let (k, r) = (0.5 * fab.kerf_mm, 0.5 * fab.hinge_width_mm);
+    let (k, r) = (0.5 * fab.kerf_mm.unwrap(), 0.5 * fab.hinge_width_mm.unwrap());
     let on_sheet: Vec<DVec2> = l
         .vertices_rest
         .iter()
@@ -495,9 +310,9 @@ fn ring_summary_is_the_minkowski_sum_of_triangles_and_kerf() {
     let fab = fab(JointStyle::Ring);
     let s = fabrication_summary(&l, &fab).unwrap();
     let (area, perimeter) = triangle_area_and_perimeter(&l);
-    let (k, n) = (0.5 * fab.kerf_mm, l.triangles.len() as f64);
+    let (k, n) = (0.5 * fab.kerf_mm.unwrap(), l.triangles.len() as f64);
     let holes = 2.0 * hinge_count(&l).iter().filter(|&&c| c == 2).count() as f64;
-    let hole_r = 0.5 * fab.hole_diameter_mm - k;
+    let hole_r = 0.5 * fab.hole_diameter_mm.unwrap() - k;
     assert_eq!(s.sheets, 1);
     assert_eq!(s.parts, l.triangles.len());
     approx::assert_relative_eq!(
@@ -519,7 +334,7 @@ fn bridge_summary_is_bounded_by_the_triangles_and_bridges() {
     let s = fabrication_summary(&l, &fab).unwrap();
     let (area, perimeter) = triangle_area_and_perimeter(&l);
     let hinges = hinge_count(&l).iter().filter(|&&c| c == 2).count() as f64;
-    let (k, r) = (0.5 * fab.kerf_mm, 0.5 * fab.hinge_width_mm);
+    let (k, r) = (0.5 * fab.kerf_mm.unwrap(), 0.5 * fab.hinge_width_mm.unwrap());
     assert_eq!((s.sheets, s.parts), (1, 1));
     assert!(
         s.material_area_mm2 > area,
@@ -547,7 +362,7 @@ fn closed_rest_state_has_no_gap_for_bridges_but_rings_work() {
     // offset edges meet before the hinge discs and the material there is the bridge.
     let nearly = regular_kagome(3, SIDE_MM, 58f64.to_radians(), sphere_lift(400.0));
     let fab_bridge = FabricationParams {
-        kerf_mm: 0.2,
+        kerf_mm: Some(0.2),
         ..fab(JointStyle::Bridge)
     };
     let svg = parse_svg(&pattern_svg_bytes(&nearly, &fab_bridge).unwrap());
@@ -584,10 +399,24 @@ fn errors_name_the_problem() {
     let tiny = regular_kagome(2, 3.0, 0.5, sphere_lift(100.0));
     match cut_pattern(&tiny, &fab(JointStyle::Ring)) {
         Err(ExportError::TriangleTooSmallForHoles {
-            side_mm,
+            at,
             required_side_mm,
+            hole_diameter_mm,
+            hole_diameter_largest_mm,
             ..
-        }) => assert!(side_mm < required_side_mm),
+        }) => {
+            assert!(at.side_mm < required_side_mm);
+            assert!(at.triangle < tiny.triangles.len());
+            assert!(hole_diameter_largest_mm < hole_diameter_mm);
+            // The largest hole named fits.
+            let fits = FabricationParams {
+                hole_diameter_mm: Some(hole_diameter_largest_mm * (1.0 - 1e-9)),
+                ..fab(JointStyle::Ring)
+            };
+            if hole_diameter_largest_mm > 0.1 {
+                cut_pattern(&tiny, &fits).unwrap();
+            }
+        }
         other => panic!("expected a too-small error, got {other:?}"),
     }
     let mut flipped = l.clone();

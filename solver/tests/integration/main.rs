@@ -4,6 +4,7 @@ mod common;
 mod corpus;
 mod design;
 mod export;
+mod laser;
 mod linkage;
 mod meshes;
 mod never_panics;

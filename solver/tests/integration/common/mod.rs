@@ -1,5 +1,6 @@
-//! Helpers shared by the solver's integration tests: mesh file encoders, flat maps of the analytic surfaces, the glTF validator.
+//! Helpers shared by the solver's integration tests: mesh file encoders, flat maps of the analytic surfaces, the glTF validator, the SVG reader.
 
 pub mod encoders;
 pub mod flat_maps;
 pub mod gltf_validator;
+pub mod svg;

@@ -1,0 +1,286 @@
+//! Cut patterns checked as a laser sees them, on the SVG as written: every cut path a simple closed curve, no two crossing, every web of material between two cuts at least the kerf plus its margin (the geo crate's validity, intersection and distance predicates).
+
+use crate::common::svg::{Svg, parse_svg};
+use geo::{BoundingRect, Distance, Euclidean, Intersects, LineString, Polygon, Validation};
+use glam::DVec2;
+use rstar::primitives::{GeomWithData, Rectangle};
+use rstar::{AABB, RTree, RTreeObject};
+use solver::corpus;
+use solver::export::{ExportError, cut_pattern, pattern_svg_bytes};
+use solver::fixtures::{regular_kagome, sphere_lift};
+use solver::input::formats::obj_bytes;
+use solver::mesh::TriMesh;
+use solver::params::{DesignParams, FabricationParams, JointStyle};
+use solver::pipeline::design;
+use solver::progress::Monitor;
+
+/// Arcs become polylines of this many points per turn; their chords then stay within
+/// 3e-4 of the radius of the arc, far below the tolerances below.
+const PER_TURN: usize = 128;
+
+/// Every cut of the SVG's cut layer as a closed ring: paths, then holes.
+fn cut_rings(svg: &Svg) -> Vec<LineString<f64>> {
+    let mut rings: Vec<Vec<DVec2>> = svg
+        .cut
+        .iter()
+        .map(|path| path.iter().flat_map(|s| s.points(PER_TURN)).collect())
+        .collect();
+    for &(c, r) in &svg.holes {
+        rings.push(
+            (0..PER_TURN)
+                .map(|i| c + r * DVec2::from_angle(std::f64::consts::TAU * i as f64 / PER_TURN as f64))
+                .collect(),
+        );
+    }
+    rings
+        .into_iter()
+        .map(|points| {
+            let mut coords: Vec<(f64, f64)> = points.iter().map(|p| (p.x, p.y)).collect();
+            coords.push(coords[0]);
+            LineString::from(coords)
+        })
+        .collect()
+}
+
+/// Asserts that a laser can cut the pattern: every cut ring is a valid (simple) polygon
+/// boundary, no two rings intersect, and every two are at least `spacing_min_mm` apart
+/// centre line to centre line. Returns the smallest spacing found and the number of rings.
+fn assert_laser_cuttable(svg_bytes: &[u8], spacing_min_mm: f64, what: &str) -> (f64, usize) {
+    let svg = parse_svg(svg_bytes);
+    let rings = cut_rings(&svg);
+    for (i, ring) in rings.iter().enumerate() {
+        if let Err(e) = Polygon::new(ring.clone(), vec![]).check_validation() {
+            panic!("{what}: cut path {i} is not a simple closed curve: {e}");
+        }
+    }
+    let boxes: Vec<GeomWithData<Rectangle<[f64; 2]>, usize>> = rings
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let b = r.bounding_rect().expect("a ring has points");
+            GeomWithData::new(
+                Rectangle::from_corners([b.min().x, b.min().y], [b.max().x, b.max().y]),
+                i,
+            )
+        })
+        .collect();
+    let tree = RTree::bulk_load(boxes.clone());
+    // SVG rounding (1e-6 mm) and arc chords (3e-4 of a radius) may bring two cuts closer.
+    let tolerance = 1e-5 + 1e-3 * spacing_min_mm;
+    let mut closest = f64::INFINITY;
+    for b in &boxes {
+        let env = b.geom().envelope();
+        let (lo, hi) = (env.lower(), env.upper());
+        let m = 2.0 * spacing_min_mm;
+        let near = AABB::from_corners([lo[0] - m, lo[1] - m], [hi[0] + m, hi[1] + m]);
+        for other in tree.locate_in_envelope_intersecting(near) {
+            let (i, j) = (b.data, other.data);
+            if j <= i {
+                continue;
+            }
+            assert!(
+                !rings[i].intersects(&rings[j]),
+                "{what}: cut paths {i} and {j} cross"
+            );
+            let d = Euclidean.distance(&rings[i], &rings[j]);
+            assert!(
+                d >= spacing_min_mm - tolerance,
+                "{what}: cut paths {i} and {j} are {d} mm apart, less than the kerf plus margin {spacing_min_mm} mm"
+            );
+            closest = closest.min(d);
+        }
+    }
+    (closest, rings.len())
+}
+
+fn artifact<'a>(d: &'a solver::pipeline::Design, name: &str) -> &'a [u8] {
+    &d.artifacts
+        .iter()
+        .find(|a| a.name == name)
+        .unwrap_or_else(|| panic!("{name} missing"))
+        .bytes
+}
+
+/// Designs `mesh` with default fabrication settings (simulation skipped: it is not what is
+/// tested here) and checks the pattern as written; returns the report's fabrication section.
+fn designed_pattern_is_cuttable(
+    what: &str,
+    mesh: &TriMesh,
+    triangles_target: usize,
+    joint: JointStyle,
+) -> serde_json::Value {
+    let mut params = DesignParams {
+        triangles_target,
+        ..DesignParams::default()
+    };
+    params.solver.iterations_max_simulation = 0;
+    params.fabrication.joint = joint;
+    params.fabrication.sheet_size_mm = [5000.0, 5000.0];
+    let bytes = obj_bytes(&mesh.positions, &mesh.faces);
+    let d = design(&bytes, Some("surface.obj"), &params, &Monitor::silent())
+        .unwrap_or_else(|e| panic!("{what}: {e}"));
+    let report: serde_json::Value = serde_json::from_slice(artifact(&d, "report.json")).unwrap();
+    let fab = report["fabrication"].clone();
+    let value = |key: &str| fab[key]["value_mm"].as_f64().unwrap_or_else(|| panic!("{what}: no {key} in {fab}"));
+    let (kerf, hinge) = (value("kerf_mm"), value("hinge_width_mm"));
+    for key in ["kerf_mm", "hinge_width_mm"] {
+        assert_eq!(fab[key]["chosen"], true, "{what}: {fab}");
+        assert!(!fab[key]["why"].as_str().unwrap().is_empty());
+    }
+    assert!(kerf > 0.0 && kerf <= solver::export::fit::KERF_DEFAULT_MM, "{what}: {fab}");
+    assert!(hinge >= solver::export::fit::HINGE_WIDTH_MIN_KERFS * kerf * (1.0 - 1e-12), "{what}: {fab}");
+    let spacing = fab["cut_spacing_min_mm"].as_f64().unwrap();
+    assert!(spacing >= kerf * (1.0 + solver::export::fit::WEB_MARGIN_OF_KERF) * (1.0 - 1e-12));
+    let (closest, rings) = assert_laser_cuttable(artifact(&d, "pattern.svg"), spacing, what);
+    println!(
+        "{what}: {} triangles, {rings} cuts, kerf {kerf:.5} mm, hinge {hinge:.5} mm, closest cuts {closest:.5} mm (at least {spacing:.5})",
+        report["triangles"]
+    );
+    fab
+}
+
+#[test]
+fn default_bridge_patterns_of_domes_cut_cleanly_at_every_scale() {
+    // The README's session (2000 triangles, bridge joints) on a dome 100 mm across, where every
+    // opening's cut used to cross itself at the opening's centre.
+    designed_pattern_is_cuttable(
+        "paraboloid dome 100 mm",
+        &corpus::paraboloid_dome(50.0, 20.0, 16),
+        2000,
+        JointStyle::Bridge,
+    );
+    designed_pattern_is_cuttable(
+        "sphere cap r 100 mm",
+        &corpus::sphere_cap(100.0, 1.0, 16),
+        2000,
+        JointStyle::Bridge,
+    );
+    // A stent-sized cap 3 mm across: micrometre bridges, a fine laser's kerf.
+    let fab = designed_pattern_is_cuttable(
+        "sphere cap 3 mm",
+        &corpus::sphere_cap(2.0, 0.8, 12),
+        500,
+        JointStyle::Bridge,
+    );
+    assert!(fab["kerf_mm"]["value_mm"].as_f64().unwrap() < 0.01, "{fab}");
+}
+
+#[test]
+fn default_ring_patterns_of_domes_cut_cleanly() {
+    for (what, mesh) in [
+        ("sphere cap r 100 mm", corpus::sphere_cap(100.0, 1.0, 12)),
+        ("sphere cap 3 mm", corpus::sphere_cap(2.0, 0.8, 12)),
+    ] {
+        let fab = designed_pattern_is_cuttable(what, &mesh, 500, JointStyle::Ring);
+        assert_eq!(fab["hole_diameter_mm"]["chosen"], true, "{fab}");
+    }
+}
+
+/// A graded-looking corner case: a regular linkage nearly closed (55 degrees of 60), where
+/// the three hinges at every opening's centre crowd together.
+fn nearly_closed(side_mm: f64) -> solver::linkage::Linkage {
+    regular_kagome(3, side_mm, 55f64.to_radians(), sphere_lift(40.0 * side_mm))
+}
+
+fn bridge(hinge_width_mm: Option<f64>, kerf_mm: Option<f64>) -> FabricationParams {
+    FabricationParams {
+        joint: JointStyle::Bridge,
+        hinge_width_mm,
+        kerf_mm,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn a_given_hinge_width_that_cannot_fit_names_the_triangle_and_the_largest_that_fits() {
+    let l = nearly_closed(2.0);
+    let Err(ExportError::HingeTooWide { largest_mm, at, .. }) =
+        cut_pattern(&l, &bridge(Some(5.0), Some(0.05)))
+    else {
+        panic!("a 5 mm bridge fits 2 mm triangles")
+    };
+    assert!(largest_mm > 0.0 && largest_mm < 5.0);
+    let centroid = l.triangles[at.triangle]
+        .iter()
+        .fold(glam::DVec3::ZERO, |s, &v| s + l.vertices_deployed[v])
+        / 3.0;
+    assert!((glam::DVec3::from_array(at.position_mm) - centroid).length() < 1e-9);
+    // The largest width named fits, and its pattern cuts cleanly.
+    let fits = bridge(Some(largest_mm * (1.0 - 1e-9)), Some(0.05));
+    let pattern = cut_pattern(&l, &fits).unwrap();
+    assert_laser_cuttable(
+        &pattern_svg_bytes(&l, &fits).unwrap(),
+        pattern.settings.cut_spacing_min_mm,
+        "largest hinge width",
+    );
+    // So does the chosen width, which keeps its bridges centred where the openings allow.
+    let chosen = cut_pattern(&l, &bridge(None, Some(0.05))).unwrap();
+    assert!(chosen.settings.hinge_width_mm.chosen);
+    assert!(chosen.settings.hinge_width_mm.value_mm <= largest_mm);
+}
+
+#[test]
+fn a_given_kerf_that_cannot_fit_names_the_triangle_and_the_largest_that_fits() {
+    let l = nearly_closed(2.0);
+    let Err(ExportError::KerfTooWide { largest_mm, at, .. }) =
+        cut_pattern(&l, &bridge(Some(0.3), Some(1.0)))
+    else {
+        panic!("a 1 mm kerf fits nearly closed 2 mm triangles")
+    };
+    assert!(at.triangle < l.triangles.len());
+    assert!(largest_mm > 0.0 && largest_mm < 1.0);
+    let fits = bridge(Some(0.3), Some(largest_mm * (1.0 - 1e-9)));
+    match cut_pattern(&l, &fits) {
+        // The kerf fits the openings; with a bridge of 3 kerfs it may still be too wide for
+        // the bridge the user asked for, which that error then says.
+        Ok(p) => {
+            assert_laser_cuttable(
+                &pattern_svg_bytes(&l, &fits).unwrap(),
+                p.settings.cut_spacing_min_mm,
+                "largest kerf",
+            );
+        }
+        Err(ExportError::HingeNarrowerThanKerfs { .. }) => {}
+        Err(e) => panic!("the largest kerf named does not fit: {e}"),
+    }
+    // A hinge narrower than three kerfs would leave corner webs thinner than kerf plus margin.
+    assert!(matches!(
+        cut_pattern(&l, &bridge(Some(0.1), Some(0.05))),
+        Err(ExportError::HingeNarrowerThanKerfs { .. })
+    ));
+}
+
+#[test]
+fn micrometre_patterns_keep_their_arcs_in_the_svg() {
+    // Triangles of 0.1 mm (a stent's struts): the kerf and bridges are micrometres.
+    let l = nearly_closed(0.1);
+    let fab = bridge(None, None);
+    let pattern = cut_pattern(&l, &fab).unwrap();
+    let kerf = pattern.settings.kerf_mm.value_mm;
+    assert!(kerf < 0.01 && pattern.settings.kerf_mm.chosen);
+    let svg_bytes = pattern_svg_bytes(&l, &fab).unwrap();
+    assert_laser_cuttable(&svg_bytes, pattern.settings.cut_spacing_min_mm, "0.1 mm triangles");
+    // Free-corner arcs have radius half the kerf in the file, to a nanometre.
+    let svg = parse_svg(&svg_bytes);
+    let radii: Vec<f64> = svg
+        .cut
+        .iter()
+        .flatten()
+        .filter_map(|s| s.arc.map(|a| a.1))
+        .collect();
+    assert!(radii.iter().any(|r| (r - 0.5 * kerf).abs() < 2e-6), "{radii:?}");
+    for l in [nearly_closed(2.0), regular_kagome(3, 2.0, 0.5, sphere_lift(80.0))] {
+        for joint in [JointStyle::Bridge, JointStyle::Ring] {
+            let fab = FabricationParams {
+                joint,
+                ..Default::default()
+            };
+            let p = cut_pattern(&l, &fab).unwrap();
+            assert_laser_cuttable(
+                &pattern_svg_bytes(&l, &fab).unwrap(),
+                p.settings.cut_spacing_min_mm,
+                "regular linkage",
+            );
+        }
+    }
+}
