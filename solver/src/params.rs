@@ -354,9 +354,19 @@ impl DesignParams {
         let fab = &self.fabrication;
         // Micrometre bridges and kerfs (fibre lasers cutting stents) must be expressible.
         for (value, lo, hi, field) in [
-            (fab.hinge_width_mm, 1e-4, 100.0, "fabrication.hinge_width_mm"),
+            (
+                fab.hinge_width_mm,
+                1e-4,
+                100.0,
+                "fabrication.hinge_width_mm",
+            ),
             (fab.kerf_mm, 0.0, 10.0, "fabrication.kerf_mm"),
-            (fab.hole_diameter_mm, 1e-4, 100.0, "fabrication.hole_diameter_mm"),
+            (
+                fab.hole_diameter_mm,
+                1e-4,
+                100.0,
+                "fabrication.hole_diameter_mm",
+            ),
         ] {
             if let Some(v) = value {
                 finite_in(v, lo, hi, field)?;

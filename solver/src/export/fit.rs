@@ -126,13 +126,22 @@ fn shortest_side(linkage: &Linkage, t: usize) -> f64 {
 fn smallest_triangle(linkage: &Linkage) -> (usize, f64) {
     (0..linkage.triangles.len())
         .map(|t| (t, shortest_side(linkage, t)))
-        .fold((0, f64::INFINITY), |best, x| if x.1 < best.1 { x } else { best })
+        .fold(
+            (0, f64::INFINITY),
+            |best, x| if x.1 < best.1 { x } else { best },
+        )
 }
 
 pub(super) fn tightest(linkage: &Linkage, triangle: usize) -> Tightest {
     let p = linkage.triangles[triangle]
         .iter()
-        .map(|&v| linkage.vertices_deployed.get(v).copied().unwrap_or_default())
+        .map(|&v| {
+            linkage
+                .vertices_deployed
+                .get(v)
+                .copied()
+                .unwrap_or_default()
+        })
         .fold(glam::DVec3::ZERO, |s, p| s + p)
         / 3.0;
     Tightest {
@@ -332,7 +341,30 @@ pub(super) fn bridge_settings(
     let (tight_sum, p_min) = tightest_hinge(hinges, room_sum).unwrap_or((&hinges[0], 0.0));
     let kerf = match fab.kerf_mm {
         Some(k) => {
-            let (h, largest) = tightest_hinge(hinges, Hinge::kerf_max).unwrap_or((tight_sum, 0.0));
+            if let Some(w) = fab
+                .hinge_width_mm
+                .filter(|&w| w < HINGE_WIDTH_MIN_KERFS * k)
+            {
+                return Err(ExportError::HingeNarrowerThanKerfs {
+                    hinge_width_mm: w,
+                    kerf_mm: k,
+                    smallest_mm: HINGE_WIDTH_MIN_KERFS * k,
+                });
+            }
+            // The largest kerf that leaves room on both sides of every hinge and, with the
+            // bridge (given, or at least 3 kerfs), still fits every hinge.
+            let (h_room, room_largest) =
+                tightest_hinge(hinges, Hinge::kerf_max).unwrap_or((tight_sum, 0.0));
+            // (A given bridge too wide for the kerf is the bridge's error, below.)
+            let bridge_largest = match fab.hinge_width_mm {
+                Some(w) => w / HINGE_WIDTH_MIN_KERFS,
+                None => p_min / (1.0 + HINGE_WIDTH_MIN_KERFS),
+            };
+            let (h, largest) = if room_largest <= bridge_largest {
+                (h_room, room_largest)
+            } else {
+                (tight_sum, bridge_largest)
+            };
             if k > largest {
                 return Err(ExportError::KerfTooWide {
                     kerf_mm: k,
@@ -340,21 +372,11 @@ pub(super) fn bridge_settings(
                     at: tightest(linkage, h.triangle),
                 });
             }
-            let bridge_largest = p_min / (1.0 + HINGE_WIDTH_MIN_KERFS);
-            if fab.hinge_width_mm.is_none() && k > bridge_largest {
-                return Err(ExportError::KerfTooWide {
-                    kerf_mm: k,
-                    largest_mm: bridge_largest.max(0.0),
-                    at: tightest(linkage, tight_sum.triangle),
-                });
-            }
             Setting::given(k)
         }
         None => {
             let upper = match fab.hinge_width_mm {
-                Some(w) => kerf_max
-                    .min(p_min - w)
-                    .min(w / HINGE_WIDTH_MIN_KERFS),
+                Some(w) => kerf_max.min(p_min - w).min(w / HINGE_WIDTH_MIN_KERFS),
                 None => kerf_max.min(p_min / (1.0 + HINGE_WIDTH_MIN_KERFS)),
             };
             if !(upper > 0.0) {
@@ -398,9 +420,7 @@ pub(super) fn bridge_settings(
             if by_side <= limited && by_side >= width_smallest {
                 Setting::chosen(
                     by_side,
-                    format!(
-                        "{BRIDGE_PER_SIDE} of the smallest triangle side ({side_min:.6} mm)"
-                    ),
+                    format!("{BRIDGE_PER_SIDE} of the smallest triangle side ({side_min:.6} mm)"),
                 )
             } else if limited >= width_smallest && limited < by_side {
                 Setting::chosen(

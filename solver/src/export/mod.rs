@@ -7,8 +7,8 @@ pub mod pattern;
 pub mod svg;
 
 pub use self::dxf::pattern_dxf_bytes;
-pub use glb::deployed_glb_bytes;
 pub use fit::{FabricationSettings, Setting, Tightest};
+pub use glb::deployed_glb_bytes;
 pub use pattern::{GapKind, Pattern, cut_pattern};
 pub use svg::pattern_svg_bytes;
 
@@ -148,5 +148,9 @@ pub fn summary_of(pattern: &Pattern) -> FabricationSummary {
 /// negative zero printed as zero.
 pub(crate) fn format_mm(x: f64) -> String {
     let s = format!("{x:.6}");
-    if s == "-0.000000" { "0.000000".into() } else { s }
+    if s == "-0.000000" {
+        "0.000000".into()
+    } else {
+        s
+    }
 }

@@ -690,8 +690,16 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
     let rest = &linkage.vertices_rest;
     for (value, field, least) in [
         (fab.kerf_mm, "fabrication.kerf_mm", 0.0),
-        (fab.hinge_width_mm, "fabrication.hinge_width_mm", f64::MIN_POSITIVE),
-        (fab.hole_diameter_mm, "fabrication.hole_diameter_mm", f64::MIN_POSITIVE),
+        (
+            fab.hinge_width_mm,
+            "fabrication.hinge_width_mm",
+            f64::MIN_POSITIVE,
+        ),
+        (
+            fab.hole_diameter_mm,
+            "fabrication.hole_diameter_mm",
+            f64::MIN_POSITIVE,
+        ),
     ] {
         if let Some(v) = value.filter(|v| !(v.is_finite() && *v >= least)) {
             return Err(ExportError::InvalidParameter {

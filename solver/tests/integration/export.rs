@@ -203,7 +203,10 @@ fn bridge_svg_keeps_a_bridge_at_every_hinge_and_cuts_only_gaps() {
     assert!(svg.holes.is_empty());
     assert_no_duplicate_segments(&svg.cut);
     assert_paths_simple_and_disjoint(&svg.cut);
-    let (k, r) = (0.5 * fab.kerf_mm.unwrap(), 0.5 * fab.hinge_width_mm.unwrap());
+    let (k, r) = (
+        0.5 * fab.kerf_mm.unwrap(),
+        0.5 * fab.hinge_width_mm.unwrap(),
+    );
     let on_sheet: Vec<DVec2> = l
         .vertices_rest
         .iter()
@@ -334,7 +337,10 @@ fn bridge_summary_is_bounded_by_the_triangles_and_bridges() {
     let s = fabrication_summary(&l, &fab).unwrap();
     let (area, perimeter) = triangle_area_and_perimeter(&l);
     let hinges = hinge_count(&l).iter().filter(|&&c| c == 2).count() as f64;
-    let (k, r) = (0.5 * fab.kerf_mm.unwrap(), 0.5 * fab.hinge_width_mm.unwrap());
+    let (k, r) = (
+        0.5 * fab.kerf_mm.unwrap(),
+        0.5 * fab.hinge_width_mm.unwrap(),
+    );
     assert_eq!((s.sheets, s.parts), (1, 1));
     assert!(
         s.material_area_mm2 > area,

@@ -1,7 +1,7 @@
 //! Cut patterns checked as a laser sees them, on the SVG as written: every cut path a simple closed curve, no two crossing, every web of material between two cuts at least the kerf plus its margin (the geo crate's validity, intersection and distance predicates).
 
 use crate::common::svg::{Svg, parse_svg};
-use geo::{BoundingRect, Distance, Euclidean, Intersects, LineString, Polygon, Validation};
+use geo::{BoundingRect, Distance, Euclidean, Intersects, Line, LineString, Polygon, Validation};
 use glam::DVec2;
 use rstar::primitives::{GeomWithData, Rectangle};
 use rstar::{AABB, RTree, RTreeObject};
@@ -28,7 +28,9 @@ fn cut_rings(svg: &Svg) -> Vec<LineString<f64>> {
     for &(c, r) in &svg.holes {
         rings.push(
             (0..PER_TURN)
-                .map(|i| c + r * DVec2::from_angle(std::f64::consts::TAU * i as f64 / PER_TURN as f64))
+                .map(|i| {
+                    c + r * DVec2::from_angle(std::f64::consts::TAU * i as f64 / PER_TURN as f64)
+                })
                 .collect(),
         );
     }
@@ -53,14 +55,21 @@ fn assert_laser_cuttable(svg_bytes: &[u8], spacing_min_mm: f64, what: &str) -> (
             panic!("{what}: cut path {i} is not a simple closed curve: {e}");
         }
     }
-    let boxes: Vec<GeomWithData<Rectangle<[f64; 2]>, usize>> = rings
+    // Pairs of segments of different rings near each other, through an R-tree of segments
+    // (the outline ring is near every boundary opening, so whole rings would be too slow).
+    let lines: Vec<(usize, Line<f64>)> = rings
         .iter()
         .enumerate()
-        .map(|(i, r)| {
-            let b = r.bounding_rect().expect("a ring has points");
+        .flat_map(|(i, r)| r.lines().map(move |l| (i, l)))
+        .collect();
+    let boxes: Vec<GeomWithData<Rectangle<[f64; 2]>, usize>> = lines
+        .iter()
+        .enumerate()
+        .map(|(k, (_, l))| {
+            let b = l.bounding_rect();
             GeomWithData::new(
                 Rectangle::from_corners([b.min().x, b.min().y], [b.max().x, b.max().y]),
-                i,
+                k,
             )
         })
         .collect();
@@ -73,19 +82,22 @@ fn assert_laser_cuttable(svg_bytes: &[u8], spacing_min_mm: f64, what: &str) -> (
         let (lo, hi) = (env.lower(), env.upper());
         let m = 2.0 * spacing_min_mm;
         let near = AABB::from_corners([lo[0] - m, lo[1] - m], [hi[0] + m, hi[1] + m]);
+        let (i, line) = lines[b.data];
         for other in tree.locate_in_envelope_intersecting(near) {
-            let (i, j) = (b.data, other.data);
+            let (j, other_line) = lines[other.data];
             if j <= i {
                 continue;
             }
             assert!(
-                !rings[i].intersects(&rings[j]),
-                "{what}: cut paths {i} and {j} cross"
+                !line.intersects(&other_line),
+                "{what}: cut paths {i} and {j} cross near {:?}",
+                line.start
             );
-            let d = Euclidean.distance(&rings[i], &rings[j]);
+            let d = Euclidean.distance(&line, &other_line);
             assert!(
                 d >= spacing_min_mm - tolerance,
-                "{what}: cut paths {i} and {j} are {d} mm apart, less than the kerf plus margin {spacing_min_mm} mm"
+                "{what}: cut paths {i} and {j} are {d} mm apart near {:?}, less than the kerf plus margin {spacing_min_mm} mm",
+                line.start
             );
             closest = closest.min(d);
         }
@@ -121,17 +133,35 @@ fn designed_pattern_is_cuttable(
         .unwrap_or_else(|e| panic!("{what}: {e}"));
     let report: serde_json::Value = serde_json::from_slice(artifact(&d, "report.json")).unwrap();
     let fab = report["fabrication"].clone();
-    let value = |key: &str| fab[key]["value_mm"].as_f64().unwrap_or_else(|| panic!("{what}: no {key} in {fab}"));
+    let value = |key: &str| {
+        fab[key]["value_mm"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{what}: no {key} in {fab}"))
+    };
     let (kerf, hinge) = (value("kerf_mm"), value("hinge_width_mm"));
     for key in ["kerf_mm", "hinge_width_mm"] {
         assert_eq!(fab[key]["chosen"], true, "{what}: {fab}");
         assert!(!fab[key]["why"].as_str().unwrap().is_empty());
     }
-    assert!(kerf > 0.0 && kerf <= solver::export::fit::KERF_DEFAULT_MM, "{what}: {fab}");
-    assert!(hinge >= solver::export::fit::HINGE_WIDTH_MIN_KERFS * kerf * (1.0 - 1e-12), "{what}: {fab}");
+    assert!(
+        kerf > 0.0 && kerf <= solver::export::fit::KERF_DEFAULT_MM,
+        "{what}: {fab}"
+    );
+    assert!(
+        hinge >= solver::export::fit::HINGE_WIDTH_MIN_KERFS * kerf * (1.0 - 1e-12),
+        "{what}: {fab}"
+    );
     let spacing = fab["cut_spacing_min_mm"].as_f64().unwrap();
     assert!(spacing >= kerf * (1.0 + solver::export::fit::WEB_MARGIN_OF_KERF) * (1.0 - 1e-12));
-    let (closest, rings) = assert_laser_cuttable(artifact(&d, "pattern.svg"), spacing, what);
+    let svg = artifact(&d, "pattern.svg");
+    // Written for a look (rsvg-convert to PNG) next to the other test outputs.
+    let file = format!("laser_{}_{:?}.svg", what.replace(' ', "_"), joint).to_lowercase();
+    std::fs::write(
+        std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(file),
+        svg,
+    )
+    .unwrap();
+    let (closest, rings) = assert_laser_cuttable(svg, spacing, what);
     println!(
         "{what}: {} triangles, {rings} cuts, kerf {kerf:.5} mm, hinge {hinge:.5} mm, closest cuts {closest:.5} mm (at least {spacing:.5})",
         report["triangles"]
@@ -223,26 +253,20 @@ fn a_given_hinge_width_that_cannot_fit_names_the_triangle_and_the_largest_that_f
 fn a_given_kerf_that_cannot_fit_names_the_triangle_and_the_largest_that_fits() {
     let l = nearly_closed(2.0);
     let Err(ExportError::KerfTooWide { largest_mm, at, .. }) =
-        cut_pattern(&l, &bridge(Some(0.3), Some(1.0)))
+        cut_pattern(&l, &bridge(None, Some(1.0)))
     else {
         panic!("a 1 mm kerf fits nearly closed 2 mm triangles")
     };
     assert!(at.triangle < l.triangles.len());
     assert!(largest_mm > 0.0 && largest_mm < 1.0);
-    let fits = bridge(Some(0.3), Some(largest_mm * (1.0 - 1e-9)));
-    match cut_pattern(&l, &fits) {
-        // The kerf fits the openings; with a bridge of 3 kerfs it may still be too wide for
-        // the bridge the user asked for, which that error then says.
-        Ok(p) => {
-            assert_laser_cuttable(
-                &pattern_svg_bytes(&l, &fits).unwrap(),
-                p.settings.cut_spacing_min_mm,
-                "largest kerf",
-            );
-        }
-        Err(ExportError::HingeNarrowerThanKerfs { .. }) => {}
-        Err(e) => panic!("the largest kerf named does not fit: {e}"),
-    }
+    let fits = bridge(None, Some(largest_mm * (1.0 - 1e-9)));
+    let p = cut_pattern(&l, &fits)
+        .unwrap_or_else(|e| panic!("the largest kerf named does not fit: {e}"));
+    assert_laser_cuttable(
+        &pattern_svg_bytes(&l, &fits).unwrap(),
+        p.settings.cut_spacing_min_mm,
+        "largest kerf",
+    );
     // A hinge narrower than three kerfs would leave corner webs thinner than kerf plus margin.
     assert!(matches!(
         cut_pattern(&l, &bridge(Some(0.1), Some(0.05))),
@@ -259,7 +283,11 @@ fn micrometre_patterns_keep_their_arcs_in_the_svg() {
     let kerf = pattern.settings.kerf_mm.value_mm;
     assert!(kerf < 0.01 && pattern.settings.kerf_mm.chosen);
     let svg_bytes = pattern_svg_bytes(&l, &fab).unwrap();
-    assert_laser_cuttable(&svg_bytes, pattern.settings.cut_spacing_min_mm, "0.1 mm triangles");
+    assert_laser_cuttable(
+        &svg_bytes,
+        pattern.settings.cut_spacing_min_mm,
+        "0.1 mm triangles",
+    );
     // Free-corner arcs have radius half the kerf in the file, to a nanometre.
     let svg = parse_svg(&svg_bytes);
     let radii: Vec<f64> = svg
@@ -268,8 +296,14 @@ fn micrometre_patterns_keep_their_arcs_in_the_svg() {
         .flatten()
         .filter_map(|s| s.arc.map(|a| a.1))
         .collect();
-    assert!(radii.iter().any(|r| (r - 0.5 * kerf).abs() < 2e-6), "{radii:?}");
-    for l in [nearly_closed(2.0), regular_kagome(3, 2.0, 0.5, sphere_lift(80.0))] {
+    assert!(
+        radii.iter().any(|r| (r - 0.5 * kerf).abs() < 2e-6),
+        "{radii:?}"
+    );
+    for l in [
+        nearly_closed(2.0),
+        regular_kagome(3, 2.0, 0.5, sphere_lift(80.0)),
+    ] {
         for joint in [JointStyle::Bridge, JointStyle::Ring] {
             let fab = FabricationParams {
                 joint,

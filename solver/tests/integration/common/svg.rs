@@ -213,4 +213,3 @@ pub fn parse_svg(bytes: &[u8]) -> Svg {
         labels,
     }
 }
-
