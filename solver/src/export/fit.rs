@@ -379,7 +379,7 @@ pub(super) fn bridge_settings(
                 Some(w) => kerf_max.min(p_min - w).min(w / HINGE_WIDTH_MIN_KERFS),
                 None => kerf_max.min(p_min / (1.0 + HINGE_WIDTH_MIN_KERFS)),
             };
-            if !(upper > 0.0) {
+            if upper.is_nan() || upper <= 0.0 {
                 // Only a given hinge width can leave no kerf at all (degenerate gaps are
                 // reported by the path construction).
                 let w = fab.hinge_width_mm.unwrap_or(0.0);
@@ -521,7 +521,7 @@ pub(super) fn ring_settings(
         None => {
             // The largest radius the smallest triangle holds with this margin.
             let r_max = (side_min - (2.0 * 3f64.sqrt() + 1.0) * m) / (2.0 * 3f64.sqrt() + 2.0);
-            if !(SAFETY * r_max > 0.5 * k) {
+            if r_max.is_nan() || SAFETY * r_max <= 0.5 * k {
                 return Err(ExportError::TriangleTooSmallForHoles {
                     at: tightest(linkage, t_min),
                     hole_diameter_mm: 2.0 * r_max.max(0.0),
