@@ -66,7 +66,7 @@ async fn concurrent_submissions_all_succeed() {
     );
 }
 
-/// 16 jobs (4 running, 12 queued), each cancelled twice at once: every job ends `cancelled`
+/// 16 jobs (4 running, 12 queued), each cancelled twice at once (the queued ones in a first wave): every job ends `cancelled`
 /// without artifacts, promptly, and can then be deleted.
 async fn a_cancel_storm_cancels_every_job(database_url: Option<&str>) {
     const JOBS: usize = 16;
@@ -95,15 +95,21 @@ async fn a_cancel_storm_cancels_every_job(database_url: Option<&str>) {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
 
+    // The queued jobs are cancelled in a first wave and the running ones in a second: were they
+    // all cancelled at once, a worker freed by a running job's cancel could take a queued job
+    // whose cancel had not arrived yet, and that job would rightly count one attempt.
     let storm = Instant::now();
-    let answers = futures::future::join_all(
-        jobs.iter()
-            .chain(jobs.iter())
-            .map(|job| client.cancel(job.id)),
-    )
-    .await;
-    for answer in answers {
-        assert!(answer.expect("every cancel answers").cancel_requested);
+    let (queued, held): (Vec<_>, Vec<_>) = jobs.iter().partition(|job| !running.contains(&job.id));
+    for wave in [queued, held] {
+        let answers = futures::future::join_all(
+            wave.iter()
+                .chain(wave.iter())
+                .map(|job| client.cancel(job.id)),
+        )
+        .await;
+        for answer in answers {
+            assert!(answer.expect("every cancel answers").cancel_requested);
+        }
     }
     let mut slowest = Duration::ZERO;
     for job in &jobs {
