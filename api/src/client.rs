@@ -56,10 +56,25 @@ fn mesh_form(
     file_name: &str,
     params: Option<&DesignParams>,
 ) -> Result<reqwest::multipart::Form, ClientError> {
-    let mut form = reqwest::multipart::Form::new().part(
-        "mesh",
-        reqwest::multipart::Part::bytes(mesh).file_name(file_name.to_string()),
-    );
+    let part = reqwest::multipart::Part::bytes(mesh).file_name(file_name.to_string());
+    input_form("mesh", part, params)
+}
+
+/// The form of a tube description (`tube` part, `application/json`) and its parameters.
+fn tube_form(
+    tube: Vec<u8>,
+    params: Option<&DesignParams>,
+) -> Result<reqwest::multipart::Form, ClientError> {
+    let part = reqwest::multipart::Part::bytes(tube).mime_str("application/json")?;
+    input_form("tube", part, params)
+}
+
+fn input_form(
+    name: &'static str,
+    input: reqwest::multipart::Part,
+    params: Option<&DesignParams>,
+) -> Result<reqwest::multipart::Form, ClientError> {
+    let mut form = reqwest::multipart::Form::new().part(name, input);
     if let Some(params) = params {
         let part = reqwest::multipart::Part::bytes(serde_json::to_vec(params)?)
             .mime_str("application/json")?;
@@ -109,7 +124,26 @@ impl Client {
         params: Option<&DesignParams>,
         options: &SubmitOptions,
     ) -> Result<Job, ClientError> {
-        let mut form = mesh_form(mesh, file_name, params)?;
+        self.submit_form(mesh_form(mesh, file_name, params)?, options)
+            .await
+    }
+
+    /// Submits a design job for a tube (stent) described by its centreline and radii, the JSON
+    /// `{"centreline_mm": [[x, y, z], ...], "radius_mm": [...]}`; the server builds the mesh.
+    pub async fn submit_tube(
+        &self,
+        tube: Vec<u8>,
+        params: Option<&DesignParams>,
+        options: &SubmitOptions,
+    ) -> Result<Job, ClientError> {
+        self.submit_form(tube_form(tube, params)?, options).await
+    }
+
+    async fn submit_form(
+        &self,
+        mut form: reqwest::multipart::Form,
+        options: &SubmitOptions,
+    ) -> Result<Job, ClientError> {
         if let Some(url) = &options.webhook_url {
             form = form.text("webhook_url", url.clone());
         }

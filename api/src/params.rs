@@ -11,6 +11,16 @@ pub enum Deployment {
     Gravity,
 }
 
+/// How the rims of a tube develop in the flat pattern.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TubeEnds {
+    /// The first rim keeps its length; the second follows from the conformal map.
+    KeepLength,
+    /// Both rims develop straight: a near rectangle for a straight tube.
+    Straight,
+}
+
 /// Which side of the input surface is the outward (inflated) side.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -189,4 +199,8 @@ pub struct DesignParams {
     pub solver: Option<SolverParams>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fabrication: Option<FabricationParams>,
+    /// Tubes only: how the rims develop in the flat pattern (a `tube` part's own `ends` wins).
+    #[schema(default = "keep_length")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tube_ends: Option<TubeEnds>,
 }

@@ -34,6 +34,12 @@ pub struct ParamFlags {
     pub json: bool,
 }
 
+/// What `auxetic design` reads: a mesh file, or a tube description (`--tube`).
+pub enum InputFile {
+    Mesh(PathBuf),
+    Tube(PathBuf),
+}
+
 /// Exit status of `analyze` and `design`: 0 done (feasible), 1 infeasible, 2 bad input,
 /// 3 the pipeline failed on valid input (a bug to report).
 pub enum Exit {
@@ -242,18 +248,28 @@ pub fn analyze(
     }
 }
 
-/// `auxetic design INPUT --out DIR [--params FILE] [flags]`.
+/// `auxetic design INPUT --out DIR [--params FILE] [flags]`, or `--tube FILE` for INPUT.
 pub fn design(
-    input: &Path,
+    input: &InputFile,
     out: &Path,
     flags: &ParamFlags,
     faces_max: usize,
 ) -> anyhow::Result<Exit> {
-    let Some((bytes, name, params)) = pipeline_input(input, flags, faces_max)? else {
+    let path = match input {
+        InputFile::Mesh(p) | InputFile::Tube(p) => p,
+    };
+    let Some((bytes, name, params)) = pipeline_input(path, flags, faces_max)? else {
         return Ok(Exit::BadInput);
     };
+    let source = match input {
+        InputFile::Mesh(_) => solver::pipeline::Source::Mesh {
+            bytes: &bytes,
+            file_name: name.as_deref(),
+        },
+        InputFile::Tube(_) => solver::pipeline::Source::Tube(&bytes),
+    };
     let result = with_progress(flags.json, |m| {
-        solver::pipeline::design(&bytes, name.as_deref(), &params, m)
+        solver::pipeline::design_source(source, &params, m)
     });
     match result {
         Ok(design) => {

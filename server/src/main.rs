@@ -79,7 +79,13 @@ enum Command {
     },
     /// Run the whole pipeline locally and write the artifacts.
     Design {
-        input: PathBuf,
+        /// The surface mesh (OBJ, STL, PLY, glTF/GLB).
+        #[arg(required_unless_present = "tube", conflicts_with = "tube")]
+        input: Option<PathBuf>,
+        /// A tube description instead of a mesh: {"centreline_mm": [[x, y, z], ...],
+        /// "radius_mm": [r, ...]} with optional "ends" and "segments_around".
+        #[arg(long)]
+        tube: Option<PathBuf>,
         #[arg(long)]
         out: PathBuf,
         #[command(flatten)]
@@ -147,10 +153,22 @@ fn main() -> std::process::ExitCode {
         } => server::local::analyze(&input, out.as_deref(), &params, faces_max).map(|e| e.code()),
         Command::Design {
             input,
+            tube,
             out,
             params,
             faces_max,
-        } => server::local::design(&input, &out, &params, faces_max).map(|e| e.code()),
+        } => match (input, tube) {
+            (_, Some(tube)) => {
+                let input = server::local::InputFile::Tube(tube);
+                server::local::design(&input, &out, &params, faces_max).map(|e| e.code())
+            }
+            (Some(mesh), None) => {
+                let input = server::local::InputFile::Mesh(mesh);
+                server::local::design(&input, &out, &params, faces_max).map(|e| e.code())
+            }
+            // clap requires one of the two; say so rather than assume it.
+            (None, None) => Err(anyhow::anyhow!("give a mesh file or --tube FILE")),
+        },
         Command::Example {
             name,
             list,

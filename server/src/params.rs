@@ -69,6 +69,12 @@ pub fn solver_params(
     if let Some(v) = wire.scale_ratio_max {
         p.scale_ratio_max = v;
     }
+    if let Some(e) = wire.tube_ends {
+        p.tube_ends = match e {
+            api::TubeEnds::KeepLength => solver::input::tube::TubeEnds::KeepLength,
+            api::TubeEnds::Straight => solver::input::tube::TubeEnds::Straight,
+        };
+    }
     if let Some(r) = &wire.repair {
         if let Some(v) = r.enabled {
             p.repair.enabled = v;

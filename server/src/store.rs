@@ -22,6 +22,9 @@ pub enum StoreError {
     /// hand): reported as such rather than read as some other status.
     #[error("a stored job has the unknown status {0:?}")]
     UnknownStatus(String),
+    /// A job row holds an input kind this version does not know.
+    #[error("a stored job has the unknown input kind {0:?}")]
+    UnknownInputKind(String),
     /// A value could not be serialised for storage.
     #[error("cannot serialise a stored value: {0}")]
     Serialise(#[from] serde_json::Error),
@@ -70,6 +73,41 @@ impl<'r> sqlx::Decode<'r, Any> for StoredStatus {
     }
 }
 
+/// What a job's stored input is (`input_kind` column): a mesh file, or a tube description
+/// from which the solver builds the mesh.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InputKind {
+    Mesh,
+    Tube,
+}
+
+impl InputKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            InputKind::Mesh => "mesh",
+            InputKind::Tube => "tube",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<InputKind> {
+        [InputKind::Mesh, InputKind::Tube]
+            .into_iter()
+            .find(|k| k.name() == name)
+    }
+
+    /// The solver's view of an input of this kind.
+    pub fn source<'a>(
+        self,
+        bytes: &'a [u8],
+        file_name: Option<&'a str>,
+    ) -> solver::pipeline::Source<'a> {
+        match self {
+            InputKind::Mesh => solver::pipeline::Source::Mesh { bytes, file_name },
+            InputKind::Tube => solver::pipeline::Source::Tube(bytes),
+        }
+    }
+}
+
 /// A tenant as the HTTP layer sees it after authentication.
 #[derive(Clone, Debug)]
 pub struct Tenant {
@@ -87,6 +125,7 @@ pub struct JobRow {
     pub tenant_id: String,
     pub status: api::JobStatus,
     pub params: String,
+    pub input_kind: InputKind,
     pub mesh_key: String,
     pub mesh_file_name: Option<String>,
     pub mesh_size: i64,
@@ -115,7 +154,7 @@ pub struct JobRow {
     pub finished_at: Option<i64>,
 }
 
-pub const JOB_COLUMNS: &str = "id, tenant_id, status, params, mesh_key, mesh_file_name, mesh_size, mesh_sha256, mesh_vertices, mesh_faces, \
+pub const JOB_COLUMNS: &str = "id, tenant_id, status, params, input_kind, mesh_key, mesh_file_name, mesh_size, mesh_sha256, mesh_vertices, mesh_faces, \
      webhook_url, attempt, attempts_max, run_after, lease_owner, lease_expires_at, cancel_requested, progress, error_code, \
      error_message, error_report, verification, event_seq, created_at, updated_at, started_at, finished_at";
 
@@ -123,7 +162,9 @@ impl JobRow {
     /// By hand rather than `sqlx::FromRow`: `cancel_requested` is an integer column on both
     /// databases (one schema for SQLite and PostgreSQL) and a `bool` here.
     pub fn from_row(row: &AnyRow) -> Result<JobRow, StoreError> {
+        let kind: String = row.try_get("input_kind")?;
         Ok(JobRow {
+            input_kind: InputKind::from_name(&kind).ok_or(StoreError::UnknownInputKind(kind))?,
             id: row.try_get("id")?,
             tenant_id: row.try_get("tenant_id")?,
             status: row.try_get::<StoredStatus, _>("status")?.0,
@@ -175,12 +216,13 @@ pub struct EventRow {
     pub data: String,
 }
 
-/// What a new job needs; the mesh is already stored at `mesh_key`.
+/// What a new job needs; the input (mesh or tube description) is already stored at `mesh_key`.
 #[derive(Clone, Debug)]
 pub struct NewJob {
     pub id: String,
     pub tenant_id: String,
     pub params: String,
+    pub input_kind: InputKind,
     pub mesh_key: String,
     pub mesh_file_name: Option<String>,
     pub mesh_size: i64,
@@ -476,8 +518,8 @@ pub async fn submit_job(
     }
     sqlx::query(
         "INSERT INTO jobs (id, tenant_id, status, params, mesh_key, mesh_file_name, mesh_size, mesh_sha256, mesh_vertices, mesh_faces, \
-         webhook_url, attempt, attempts_max, run_after, created_at, updated_at) \
-         VALUES ($1, $2, 'queued', $3, $4, $5, $6, $7, $8, $9, $10, 0, $11, $12, $12, $12)",
+         webhook_url, attempt, attempts_max, run_after, created_at, updated_at, input_kind) \
+         VALUES ($1, $2, 'queued', $3, $4, $5, $6, $7, $8, $9, $10, 0, $11, $12, $12, $12, $13)",
     )
     .bind(&job.id)
     .bind(&job.tenant_id)
@@ -491,6 +533,7 @@ pub async fn submit_job(
     .bind(&job.webhook_url)
     .bind(job.attempts_max)
     .bind(now)
+    .bind(job.input_kind.name())
     .execute(&mut *tx)
     .await?;
     append_status_event_in(

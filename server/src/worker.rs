@@ -15,7 +15,7 @@ use crate::hub::{Hub, Wake};
 use crate::metrics;
 use crate::queue::{self, Claim, Heartbeat, Outcome};
 use crate::storage::{self, Storage};
-use crate::store::{self, ArtifactRow, JobRow};
+use crate::store::{self, ArtifactRow, InputKind, JobRow};
 
 /// Worker settings.
 #[derive(Clone, Debug)]
@@ -182,8 +182,7 @@ async fn supervised_outcome(
     let (progress_tx, progress_rx) = mpsc::unbounded_channel::<api::Progress>();
     let solver = spawn_solver(
         ctx,
-        mesh,
-        job.mesh_file_name.clone(),
+        (job.input_kind, mesh, job.mesh_file_name.clone()),
         params,
         flags.cancel.clone(),
         progress_tx,
@@ -219,8 +218,7 @@ enum Stopped {
 /// configured interval except at stage changes.
 fn spawn_solver(
     ctx: &WorkerContext,
-    mesh: Bytes,
-    file_name: Option<String>,
+    (kind, mesh, file_name): (InputKind, Bytes, Option<String>),
     params: solver::params::DesignParams,
     cancel: Arc<AtomicBool>,
     progress_tx: mpsc::UnboundedSender<api::Progress>,
@@ -256,7 +254,7 @@ fn spawn_solver(
             monitor.report(solver::progress::Stage::Read, 0.0, None, None);
             monitor.check()?;
         }
-        solver::pipeline::design(&mesh, file_name.as_deref(), &params, &monitor)
+        solver::pipeline::design_source(kind.source(&mesh, file_name.as_deref()), &params, &monitor)
     })
 }
 

@@ -1,5 +1,6 @@
 //! The pipeline's one error: a variant per way a stage fails, each carrying its data, and the cancellation.
 
+use crate::analysis::annulus::PeriodicFlattenError;
 use crate::analysis::flatten::FlattenError;
 use crate::analysis::orientation::GravityError;
 use crate::analysis::repair::RepairError;
@@ -35,6 +36,9 @@ pub enum DesignError {
     Repair(#[from] RepairError),
     #[error(transparent)]
     Flatten(#[from] FlattenError),
+    /// A tube's flat periodic strip could not be made.
+    #[error(transparent)]
+    PeriodicFlatten(#[from] PeriodicFlattenError),
     /// The surface cannot be realised by the linkage; the analysis says why and where.
     #[error("{}", .0.summary)]
     Infeasible(Box<Analysis>),
@@ -83,7 +87,7 @@ impl DesignError {
             DesignError::Gravity(GravityError::NotHeightField { .. }) => "not_a_height_field",
             DesignError::Repair(_) => "repair_failed",
             DesignError::Flatten(FlattenError::NotADisk { .. }) => "unsupported_topology",
-            DesignError::Flatten(_) => "flattening_failed",
+            DesignError::Flatten(_) | DesignError::PeriodicFlatten(_) => "flattening_failed",
             DesignError::Infeasible(_) => "infeasible_surface",
             DesignError::Lift(_)
             | DesignError::Lattice(_)

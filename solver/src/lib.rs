@@ -26,6 +26,7 @@ pub mod targets;
 
 pub use params::DesignParams;
 pub use pipeline::{
-    Analysis, Artifact, Design, DesignError, InputSummary, analyze, check_input, design,
+    Analysis, Artifact, Design, DesignError, InputSummary, Source, analyze, check_input,
+    check_source, design, design_source,
 };
 pub use progress::{Cancelled, Monitor, Progress, Stage, Stop};

@@ -1,5 +1,7 @@
 //! Design parameters of one run, their defaults and their admissible ranges.
 
+use crate::input::tube::TubeEnds;
+
 /// How the linkage is pushed to maximal expansion.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Deployment {
@@ -187,6 +189,8 @@ pub struct DesignParams {
     pub fabrication: FabricationParams,
     /// Largest input mesh accepted, in faces.
     pub faces_max: usize,
+    /// How the rims of a tube develop in the flat pattern (a tube file's `ends` wins).
+    pub tube_ends: TubeEnds,
 }
 
 impl Default for DesignParams {
@@ -204,6 +208,7 @@ impl Default for DesignParams {
             solver: SolverParams::default(),
             fabrication: FabricationParams::default(),
             faces_max: 1_000_000,
+            tube_ends: TubeEnds::KeepLength,
         }
     }
 }

@@ -384,6 +384,105 @@ async fn idempotent_resubmission_answers_the_same_job() {
     client.wait(first.id).await.unwrap();
 }
 
+/// A 3 mm by 18 mm coronary stent, gently curved and tapering to 2.7 mm.
+const STENT: &str = r#"{"centreline_mm": [[0, 0, 0], [0.5, 0, 6], [1.5, 0, 12], [3, 0, 17.5]],
+    "radius_mm": [1.5, 1.45, 1.4, 1.35]}"#;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stent_description_ends_in_a_succeeded_job_with_every_artifact() {
+    let server = Server::start(&[], &[]);
+    let client = &server.client;
+    let params = DesignParams {
+        triangles_target: Some(400),
+        ..DesignParams::default()
+    };
+    let job = client
+        .submit_tube(
+            STENT.as_bytes().to_vec(),
+            Some(&params),
+            &SubmitOptions::default(),
+        )
+        .await
+        .unwrap();
+    let (_, done) = all_events(client, job.id, None).await;
+    assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
+    let names: BTreeSet<&str> = done.artifacts.iter().map(|a| a.name.as_str()).collect();
+    for name in [
+        "linkage.json",
+        "pattern.svg",
+        "pattern.dxf",
+        "deployed.glb",
+        "target.obj",
+        "report.json",
+    ] {
+        assert!(names.contains(name), "{name} not in {names:?}");
+    }
+    let report: serde_json::Value =
+        serde_json::from_slice(&client.artifact(job.id, "report.json").await.unwrap().bytes)
+            .unwrap();
+    let tube = &report["tube"];
+    for key in [
+        "chirality",
+        "period_mm",
+        "rolled_diameter_mm",
+        "rolled_length_mm",
+        "deployed_diameter_min_mm",
+        "deployed_diameter_max_mm",
+        "expansion_ratio_min",
+        "triangle_count",
+    ] {
+        assert!(!tube[key].is_null(), "tube.{key} missing: {tube}");
+    }
+    let linkage: serde_json::Value =
+        serde_json::from_slice(&client.artifact(job.id, "linkage.json").await.unwrap().bytes)
+            .unwrap();
+    assert!(!linkage["seams"].as_array().unwrap().is_empty());
+
+    // Refused before queuing, with the check's own code: a kinked centreline, a mesh beside a
+    // tube.
+    let kinked =
+        br#"{"centreline_mm": [[0, 0, 0], [0, 0, 10], [10, 0, 10]], "radius_mm": [1.5, 1.5, 1.5]}"#;
+    let p = problem(
+        client
+            .submit_tube(kinked.to_vec(), None, &SubmitOptions::default())
+            .await
+            .unwrap_err(),
+    );
+    assert_eq!(
+        (p.status, p.code.as_str()),
+        (422, "tube_bend_too_sharp"),
+        "{p:?}"
+    );
+    assert_eq!(p.field.as_deref(), Some("tube"));
+    let form = reqwest::multipart::Form::new()
+        .part(
+            "mesh",
+            reqwest::multipart::Part::bytes(dome_obj()).file_name("dome.obj"),
+        )
+        .part("tube", reqwest::multipart::Part::text(STENT));
+    let answer = reqwest::Client::new()
+        .post(format!("{}/v1/jobs", server.base_url))
+        .bearer_auth(&server.key)
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(answer.status(), reqwest::StatusCode::UNPROCESSABLE_ENTITY);
+    let jobs = client.list_jobs(None, None, None).await.unwrap().jobs;
+    assert_eq!(jobs.len(), 1, "only the stent became a job");
+
+    // The document names the part and its checks.
+    let doc: serde_json::Value = reqwest::get(format!("{}/openapi.json", server.base_url))
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let tube_part = &doc["components"]["schemas"]["JobSubmission"]["properties"]["tube"];
+    let description = tube_part["description"].as_str().unwrap_or_default();
+    assert!(description.contains("tube_bend_too_sharp"), "{tube_part}");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_infeasible_surface_fails_with_its_analysis() {
     let server = Server::start(&[], &[]);

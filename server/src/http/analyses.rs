@@ -34,7 +34,7 @@ pub struct Doc;
 /// `feasible: false`: the report says why and where.
 #[utoipa::path(
     post, path = "/v1/analyses", tag = "analyses",
-    request_body(content = super::multipart::JobSubmission, content_type = "multipart/form-data", description = "`mesh` file part and optional `params` JSON part, as for a job (`webhook_url` is refused)."),
+    request_body(content = super::multipart::JobSubmission, content_type = "multipart/form-data", description = "`mesh` file part or `tube` JSON part, and optional `params` JSON part, as for a job (`webhook_url` is refused)."),
     responses(
         (status = 200, description = "The analysis, feasible or not", body = api::SurfaceAnalysis),
         (status = 400, response = BadRequest),
@@ -59,17 +59,19 @@ async fn create_analysis(
         ));
     }
     let (_, params) = checked_params(&submission, &state.limits)?;
+    let kind = submission.kind;
     let (analysis, fields) = tokio::task::spawn_blocking(move || {
         solver::pipeline::analyze_with_fields(
-            &submission.mesh,
-            submission.file_name.as_deref(),
+            submission
+                .kind
+                .source(&submission.mesh, submission.file_name.as_deref()),
             &params,
             &solver::progress::Monitor::silent(),
         )
     })
     .await
     .map_err(|e| ApiError::Internal(anyhow::anyhow!("the analysis panicked: {e}")))?
-    .map_err(rejected_input)?;
+    .map_err(|e| rejected_input(e, kind))?;
     let report = analysis
         .artifacts
         .iter()

@@ -19,7 +19,9 @@ use crate::error::ApiError;
 use crate::hub::Wake;
 use crate::queue::{self, CancelResult};
 use crate::storage;
-use crate::store::{self, IdempotencyKey, JobRow, KeyBinding, NewJob, Submitted, Tenant};
+use crate::store::{
+    self, IdempotencyKey, InputKind, JobRow, KeyBinding, NewJob, Submitted, Tenant,
+};
 use crate::views::job_view;
 
 /// The job endpoints.
@@ -63,13 +65,15 @@ pub async fn job_response(
 
 /// Submit a design job.
 ///
-/// Multipart parts: `mesh` (the surface file: OBJ, STL, PLY, glTF/GLB), optional `params`
-/// (JSON `DesignParams`) and optional `webhook_url`. The mesh and parameters are checked before
-/// the job is queued.
+/// Multipart parts: `mesh` (the surface file: OBJ, STL, PLY, glTF/GLB) or `tube` (a stent as
+/// JSON: centreline and radii, from which the service builds the tube), optional `params`
+/// (JSON `DesignParams`) and optional `webhook_url`. The input and parameters are checked
+/// before the job is queued: a tube description that fails a check (a kinked centreline, a
+/// radius that is not positive, ...) is a 422 with the check's code.
 #[utoipa::path(
     post, path = "/v1/jobs", tag = "jobs",
     params(("Idempotency-Key" = Option<String>, Header, description = "Same key and body answer the same job (also when the requests overlap); same key with another body: 422. A request that did not finish (the client hung up, the server stopped) leaves the key free.")),
-    request_body(content = super::multipart::JobSubmission, content_type = "multipart/form-data", description = "`mesh` file part, optional `params` JSON part, optional `webhook_url` text part."),
+    request_body(content = super::multipart::JobSubmission, content_type = "multipart/form-data", description = "`mesh` file part or `tube` JSON part (`application/json`), optional `params` JSON part, optional `webhook_url` text part."),
     responses(
         (status = 202, description = "Queued (or the existing job for a repeated idempotency key)", body = api::Job,
             headers(("Location" = String, description = "The job's URL"))),
@@ -237,6 +241,7 @@ fn invalid_params(e: crate::params::ParamError) -> ApiError {
 fn request_sha256_of(checked: &CheckedSubmission) -> String {
     let mut h = Sha256::new();
     for part in [
+        checked.submission.kind.name().as_bytes(),
         checked.mesh_sha256.as_bytes(),
         checked.params_json.as_bytes(),
         checked
@@ -310,6 +315,7 @@ async fn queued_job_response(
         id: job_id.clone(),
         tenant_id: tenant.id.clone(),
         params: params_json,
+        input_kind: submission.kind,
         mesh_key: mesh_key.clone(),
         mesh_file_name: submission.file_name,
         mesh_size: submission.mesh.len() as i64,
@@ -366,20 +372,21 @@ async fn input_summary(
     }
     let mesh = checked.submission.mesh.clone();
     let file_name = checked.submission.file_name.clone();
+    let kind = checked.submission.kind;
     let params = checked.params.clone();
     tokio::task::spawn_blocking(move || {
-        solver::pipeline::check_input(&mesh, file_name.as_deref(), &params)
+        solver::pipeline::check_source(kind.source(&mesh, file_name.as_deref()), &params)
     })
     .await
     .map_err(|e| ApiError::Internal(anyhow::anyhow!("input check panicked: {e}")))?
-    .map_err(rejected_input)
+    .map_err(|e| rejected_input(e, kind))
 }
 
-/// The solver's rejection of an input as a 422 naming the parameter, or else the mesh.
-pub(super) fn rejected_input(e: solver::pipeline::DesignError) -> ApiError {
+/// The solver's rejection of an input as a 422 naming the parameter, or else the input part.
+pub(super) fn rejected_input(e: solver::pipeline::DesignError, kind: InputKind) -> ApiError {
     let field = match &e {
         solver::pipeline::DesignError::Params(p) => Some(p.field.to_string()),
-        _ => Some("mesh".to_string()),
+        _ => Some(kind.name().to_string()),
     };
     ApiError::Client {
         status: StatusCode::UNPROCESSABLE_ENTITY,

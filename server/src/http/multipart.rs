@@ -1,7 +1,8 @@
 //! The multipart body of a job submission: which parts exist, their limits, and their reading.
 //!
-//! A new input part (for example a JSON stent description beside `mesh`) is one more arm in
-//! `read_submission` and one more field in `Submission` and `JobSubmission`.
+//! The input is a `mesh` file part or a `tube` JSON part (a stent described by its
+//! centreline and radii); a new input part is one more arm in `read_submission`, one more
+//! `InputKind` and one more field in `JobSubmission`.
 
 use axum::extract::Multipart;
 use axum::extract::multipart::{MultipartError, MultipartRejection};
@@ -10,14 +11,26 @@ use bytes::Bytes;
 
 use super::Limits;
 use crate::error::ApiError;
+use crate::store::InputKind;
 
 /// The multipart form of a submission, for the OpenAPI document.
 #[derive(utoipa::ToSchema)]
 #[allow(dead_code)]
 pub struct JobSubmission {
-    /// The surface: OBJ, STL (ascii or binary), PLY or glTF/GLB.
-    #[schema(value_type = String, format = Binary)]
-    mesh: Vec<u8>,
+    /// The surface: OBJ, STL (ascii or binary), PLY or glTF/GLB. Give this or `tube`.
+    #[schema(value_type = Option<String>, format = Binary)]
+    mesh: Option<Vec<u8>>,
+    /// Instead of `mesh`, a tube (stent) as JSON, sent as `application/json`:
+    /// `{"centreline_mm": [[x, y, z], ...], "radius_mm": [r per point], "ends":
+    /// "keep_length" | "straight", "segments_around": n}` (the last two optional). The service
+    /// builds the tube mesh itself. It is checked before queuing, each failure a 422 with its
+    /// own code: `tube_radius_not_positive`, `tube_radius_slope` (|dr/ds| >= 1),
+    /// `tube_bend_too_sharp` (bend radius below twice the tube radius, as at a kink),
+    /// `tube_self_intersection`, `tube_scale_ratio` (the estimated scale ratio above
+    /// `scale_ratio_max`), `tube_invalid`, `tube_too_few_points`, `tube_radius_count`,
+    /// `tube_non_finite`, `tube_repeated_point`, `tube_segments_around`.
+    #[schema(value_type = Option<Object>)]
+    tube: Option<serde_json::Value>,
     /// Design parameters as JSON; every field optional.
     params: Option<api::DesignParams>,
     /// http(s) URL, at most 2048 bytes, that receives the signed terminal-state webhook; it must
@@ -28,6 +41,9 @@ pub struct JobSubmission {
 
 /// One submission read from the multipart body.
 pub struct Submission {
+    /// Which part the input came from.
+    pub kind: InputKind,
+    /// The input's bytes: the mesh file or the tube JSON.
     pub mesh: Bytes,
     pub file_name: Option<String>,
     /// The `params` part, absent when it was missing, empty or JSON `null`.
@@ -35,7 +51,8 @@ pub struct Submission {
     pub webhook_url: Option<String>,
 }
 
-/// Reads every part of the body, refusing unknown and repeated parts and a missing or empty mesh.
+/// Reads every part of the body, refusing unknown and repeated parts, a missing or empty
+/// input, and a `mesh` together with a `tube`.
 pub async fn read_submission(
     multipart: Result<Multipart, MultipartRejection>,
     limits: &Limits,
@@ -48,6 +65,7 @@ pub async fn read_submission(
         )
     })?;
     let mut mesh: Option<(Bytes, Option<String>)> = None;
+    let mut tube: Option<Bytes> = None;
     let mut params_json = None;
     let mut webhook_url = None;
     let mut seen: Vec<String> = Vec::new();
@@ -62,30 +80,52 @@ pub async fn read_submission(
             "mesh" => {
                 let file_name = field.file_name().map(str::to_string);
                 let bytes = field.bytes().await.map_err(multipart_error)?;
-                mesh = Some((checked_mesh_bytes(bytes, limits)?, file_name));
+                mesh = Some((checked_mesh_bytes(bytes, limits, "mesh")?, file_name));
+            }
+            "tube" => {
+                let bytes = field.bytes().await.map_err(multipart_error)?;
+                tube = Some(checked_mesh_bytes(bytes, limits, "tube")?);
             }
             "params" => params_json = params_part(field.bytes().await.map_err(multipart_error)?),
             "webhook_url" => webhook_url = Some(field.text().await.map_err(multipart_error)?),
             other => return Err(unknown_part(other)),
         }
     }
-    let Some((mesh, file_name)) = mesh else {
-        return Err(ApiError::field(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "missing_mesh",
-            "mesh",
-            "the `mesh` file part is missing",
-        ));
+    let (kind, mesh, file_name) = match (mesh, tube) {
+        (Some(_), Some(_)) => {
+            return Err(ApiError::field(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "mesh_and_tube",
+                "tube",
+                "send either a `mesh` file part or a `tube` JSON part, not both",
+            ));
+        }
+        (Some((mesh, file_name)), None) => (InputKind::Mesh, mesh, file_name),
+        (None, Some(tube)) => (InputKind::Tube, tube, None),
+        (None, None) => {
+            return Err(ApiError::field(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "missing_mesh",
+                "mesh",
+                "the `mesh` file part (or a `tube` JSON part) is missing",
+            ));
+        }
     };
     if mesh.is_empty() {
+        let part = kind.name();
         return Err(ApiError::field(
             StatusCode::UNPROCESSABLE_ENTITY,
-            "empty_mesh",
-            "mesh",
-            "the `mesh` file part is empty",
+            if kind == InputKind::Tube {
+                "empty_tube"
+            } else {
+                "empty_mesh"
+            },
+            part,
+            format!("the `{part}` part is empty"),
         ));
     }
     Ok(Submission {
+        kind,
         mesh,
         file_name,
         params_json,
@@ -93,15 +133,15 @@ pub async fn read_submission(
     })
 }
 
-/// The mesh bytes when they are within the limit.
-fn checked_mesh_bytes(bytes: Bytes, limits: &Limits) -> Result<Bytes, ApiError> {
+/// The input part's bytes when they are within the limit.
+fn checked_mesh_bytes(bytes: Bytes, limits: &Limits, part: &str) -> Result<Bytes, ApiError> {
     if bytes.len() > limits.mesh_bytes_max {
         return Err(ApiError::field(
             StatusCode::PAYLOAD_TOO_LARGE,
             "mesh_too_large",
-            "mesh",
+            part,
             format!(
-                "the mesh has {} bytes; the limit is {}",
+                "the {part} has {} bytes; the limit is {}",
                 bytes.len(),
                 limits.mesh_bytes_max
             ),
@@ -124,7 +164,7 @@ fn unknown_part(name: &str) -> ApiError {
         "unknown_part",
         name,
         format!(
-            "unknown multipart part {name:?}; the parts are `mesh` (file), `params` (JSON) and `webhook_url`"
+            "unknown multipart part {name:?}; the parts are `mesh` (file) or `tube` (JSON), `params` (JSON) and `webhook_url`"
         ),
     )
 }

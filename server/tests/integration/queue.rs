@@ -23,6 +23,7 @@ fn job_of(tenant_id: &str, attempts_max: i64) -> NewJob {
         id: id.clone(),
         tenant_id: tenant_id.to_string(),
         params: "{}".into(),
+        input_kind: server::store::InputKind::Mesh,
         mesh_key: format!("tenants/{tenant_id}/jobs/{id}/input/mesh"),
         mesh_file_name: Some("dome.obj".into()),
         mesh_size: 10,

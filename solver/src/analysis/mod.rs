@@ -1,4 +1,4 @@
-//! Part one of the pipeline after validation: orientation, curvature summary, feasibility repair, flattening and the scale verdict.
+//! Part one of the pipeline after validation: orientation, curvature summary, feasibility repair, flattening (a disk by BFF, a tube to a periodic strip) and the scale verdict.
 
 pub mod annulus;
 pub mod feasibility;
@@ -6,6 +6,7 @@ pub mod flatten;
 pub mod orientation;
 pub mod repair;
 
+use crate::analysis::annulus::{PeriodicFlattening, periodic_flattening};
 use crate::analysis::feasibility::{ScaleExtreme, ScaleVerdict, scale_verdict};
 use crate::analysis::flatten::{
     Flattening, MapDistortion, boundary_first_flattening, map_distortion,
@@ -67,8 +68,11 @@ pub struct AnalysisResult {
     /// The oriented and repaired target surface (`target.obj`).
     pub mesh: TriMesh,
     pub topology: Topology,
-    /// The flat map of `mesh` (`flat.obj`) with its log conformal scale.
+    /// The flat map of `mesh` with its log conformal scale; for a tube, each vertex's position
+    /// in the periodic strip before the cut (the strip itself is `periodic`).
     pub flattening: Flattening,
+    /// A tube's periodic strip; None for a disk.
+    pub periodic: Option<PeriodicFlattening>,
     pub distortion: MapDistortion,
     pub scale: ScaleVerdict,
     pub timings: StageTimings,
@@ -111,8 +115,10 @@ pub fn curvature_summary(mesh: &TriMesh, topology: &Topology) -> CurvatureSummar
     }
 }
 
-/// Runs part one on a validated disk: orientation, curvature summary, repair (if enabled),
-/// Boundary First Flattening and the scale verdict, timing each stage.
+/// Runs part one on a validated disk or tube: orientation, curvature summary, repair (if
+/// enabled), the flattening (Boundary First Flattening for a disk, the periodic strip of
+/// `annulus` for a tube, whose rims develop as `params.tube_ends` says) and the scale verdict,
+/// timing each stage.
 pub fn analysis(
     mesh: &TriMesh,
     topology: &Topology,
@@ -171,8 +177,19 @@ pub fn analysis(
 
     let clock = Instant::now();
     monitor.check()?;
-    let flattening = boundary_first_flattening(&target, &oriented.topology, monitor)?;
-    let distortion = map_distortion(&target, &flattening.positions);
+    let (flattening, periodic, distortion) = if oriented.topology.boundary_loops.len() == 2 {
+        let strip = periodic_flattening(&target, &oriented.topology, params.tube_ends, monitor)?;
+        let distortion = map_distortion(&strip.cut_mesh, &strip.positions);
+        let flattening = Flattening {
+            positions: strip.positions[..target.n_vertices()].to_vec(),
+            log_scale: strip.log_scale.clone(),
+        };
+        (flattening, Some(strip), distortion)
+    } else {
+        let flattening = boundary_first_flattening(&target, &oriented.topology, monitor)?;
+        let distortion = map_distortion(&target, &flattening.positions);
+        (flattening, None, distortion)
+    };
     if distortion.flipped_triangles > 0 {
         warnings.push(format!(
             "{} triangles are flipped in the flat map",
@@ -201,6 +218,7 @@ pub fn analysis(
         mesh: target,
         topology: oriented.topology,
         flattening,
+        periodic,
         distortion,
         scale,
         timings,
@@ -258,9 +276,17 @@ impl AnalysisResult {
                 "u_max_at": extreme_json(&self.scale.u_max_at),
             },
             "flattening": {
+                "method": if self.periodic.is_some() { "periodic_strip" } else { "boundary_first" },
                 "quasi_conformal_mean": self.distortion.quasi_conformal_mean,
                 "quasi_conformal_max": self.distortion.quasi_conformal_max,
                 "flipped_triangles": self.distortion.flipped_triangles,
+                "periodic": self.periodic.as_ref().map(|p| json!({
+                    "ends": p.ends.name(),
+                    "period_mm": p.period.length(),
+                    "rotation_around_rad": p.rotation_around,
+                    "second_rim_log_scale": p.second_rim_log_scale,
+                    "cut_vertices": p.cut_path.len(),
+                })),
             },
             "warnings": self.warnings,
         })

@@ -1,14 +1,16 @@
-//! `pattern.dxf`: the cut pattern as AutoCAD 2000 (AC1015) ASCII DXF in millimetres, layers CUT, SCORE and ENGRAVE.
+//! `pattern.dxf`: the cut pattern as AutoCAD 2000 (AC1015) ASCII DXF in millimetres, layers CUT, SCORE and ENGRAVE (and SEAM for a tube).
 //!
 //! Written with the `dxf` crate, which emits the full header, tables, blocks and objects
 //! sections that CAD and laser software expect of an R2000 file. Closed paths become closed
-//! LWPOLYLINEs with bulges for the arcs, holes CIRCLEs and labels centred TEXT entities.
+//! LWPOLYLINEs with bulges for the arcs, a tube's rim cuts open ones, holes CIRCLEs, labels
+//! centred TEXT entities and a tube's seam lines LINEs.
 
 use super::ExportError;
-use super::pattern::{ClosedPath, Pattern, cut_pattern};
+use super::pattern::{ClosedPath, PathVertex, Pattern, cut_pattern};
+use super::svg::SEAM_COLOUR;
 use crate::linkage::Linkage;
 use crate::params::FabricationParams;
-use ::dxf::entities::{Circle, Entity, EntityType, LwPolyline, Text};
+use ::dxf::entities::{Circle, Entity, EntityType, Line, LwPolyline, Text};
 use ::dxf::enums::{AcadVersion, HorizontalTextJustification, Units, VerticalTextJustification};
 use ::dxf::tables::Layer;
 use ::dxf::{Color, Drawing, LwPolylineVertex, Point};
@@ -16,6 +18,8 @@ use ::dxf::{Color, Drawing, LwPolylineVertex, Point};
 pub const LAYER_CUT: &str = "CUT";
 pub const LAYER_SCORE: &str = "SCORE";
 pub const LAYER_ENGRAVE: &str = "ENGRAVE";
+/// Tube patterns only: the seam lines where x wraps round the tube, a guide, never cut.
+pub const LAYER_SEAM: &str = "SEAM";
 
 /// The nearest of the seven basic AutoCAD colour indices to a `#rrggbb` colour; DXF layers
 /// carry an index colour, and laser software maps layers by name or by these basic colours.
@@ -43,10 +47,13 @@ fn aci_of_hex(hex: &str) -> u8 {
 }
 
 fn polyline_entity(path: &ClosedPath, layer: &str) -> Entity {
+    polyline_of(&path.vertices, true, layer)
+}
+
+fn polyline_of(vertices: &[PathVertex], closed: bool, layer: &str) -> Entity {
     let mut poly = LwPolyline::default();
-    poly.set_is_closed(true);
-    poly.vertices = path
-        .vertices
+    poly.set_is_closed(closed);
+    poly.vertices = vertices
         .iter()
         .map(|v| LwPolylineVertex {
             x: v.point.x,
@@ -105,6 +112,9 @@ pub fn dxf_of_pattern(pattern: &Pattern, fab: &FabricationParams) -> Result<Vec<
     for path in &pattern.cut {
         drawing.add_entity(polyline_entity(path, LAYER_CUT));
     }
+    for rim in &pattern.rims {
+        drawing.add_entity(polyline_of(&rim.vertices, false, LAYER_CUT));
+    }
     for hole in &pattern.holes {
         let circle = Circle {
             center: Point::new(hole.centre.x, hole.centre.y, 0.0),
@@ -132,6 +142,22 @@ pub fn dxf_of_pattern(pattern: &Pattern, fab: &FabricationParams) -> Result<Vec<
         let mut entity = Entity::new(EntityType::Text(text));
         entity.common.layer = LAYER_ENGRAVE.into();
         drawing.add_entity(entity);
+    }
+    if let Some(seam) = &pattern.seam {
+        drawing.add_layer(Layer {
+            name: LAYER_SEAM.into(),
+            color: Color::from_index(aci_of_hex(SEAM_COLOUR)),
+            ..Default::default()
+        });
+        for x in [seam.x_mm, seam.x_mm + seam.circumference_mm] {
+            let line = Line::new(
+                Point::new(x, seam.y_min_mm, 0.0),
+                Point::new(x, seam.y_max_mm, 0.0),
+            );
+            let mut entity = Entity::new(EntityType::Line(line));
+            entity.common.layer = LAYER_SEAM.into();
+            drawing.add_entity(entity);
+        }
     }
     let mut bytes = Vec::new();
     drawing.save(&mut bytes).map_err(|e| ExportError::Dxf {

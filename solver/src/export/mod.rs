@@ -5,6 +5,7 @@ pub mod fit;
 pub mod glb;
 pub mod pattern;
 pub mod svg;
+pub mod tube_pattern;
 
 pub use self::dxf::pattern_dxf_bytes;
 pub use fit::{FabricationSettings, Setting, Tightest};

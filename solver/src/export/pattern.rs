@@ -55,6 +55,26 @@ pub struct Circle {
     pub radius_mm: f64,
 }
 
+/// An open cut path of a pattern cut on a tube: the segment from each vertex to the next is
+/// as in `ClosedPath`, and the last vertex lies one circumference (`Seam::circumference_mm`)
+/// to the side of the first, which is the same point on the tube, so the cut closes there.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OpenPath {
+    pub vertices: Vec<PathVertex>,
+}
+
+/// Where a pattern for a rotary tube laser wraps round: x is the distance around the rolled
+/// tube and y the distance along it, and the lines x = `x_mm` and x = `x_mm` +
+/// `circumference_mm` are the same line on the tube (drawn on the seam layer, never cut).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Seam {
+    pub x_mm: f64,
+    pub circumference_mm: f64,
+    /// The extent of the lines along the tube.
+    pub y_min_mm: f64,
+    pub y_max_mm: f64,
+}
+
 /// An engraved text label centred at `centre`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Label {
@@ -72,6 +92,8 @@ pub struct Pattern {
     pub offset_mm: DVec2,
     pub cut: Vec<ClosedPath>,
     pub holes: Vec<Circle>,
+    /// A tube's rim cuts, which go once round the tube (empty for a flat sheet).
+    pub rims: Vec<OpenPath>,
     /// Nothing is scored yet; the layer is always written so machine set-ups can rely on it.
     pub score: Vec<ClosedPath>,
     pub engrave: Vec<Label>,
@@ -82,6 +104,8 @@ pub struct Pattern {
     pub part_shift_mm: Vec<DVec2>,
     /// The kerf, hinge width and hole diameter used, given or chosen.
     pub settings: FabricationSettings,
+    /// For a pattern cut on a tube, where it wraps round; None for a flat sheet.
+    pub seam: Option<Seam>,
 }
 
 /// One straight or circular segment of a path, for length, area and extent computations.
@@ -145,17 +169,50 @@ impl Segment {
     }
 }
 
+/// The segments between consecutive vertices, and from the last back to the first when
+/// `closed`.
+fn segments_of(vertices: &[PathVertex], closed: bool) -> impl Iterator<Item = Segment> + '_ {
+    let n = vertices.len();
+    let count = if closed { n } else { n.saturating_sub(1) };
+    (0..count).map(move |i| {
+        let (a, b) = (vertices[i], vertices[(i + 1) % n]);
+        Segment {
+            start: a.point,
+            end: b.point,
+            bulge: a.bulge,
+        }
+    })
+}
+
+impl OpenPath {
+    pub fn segments(&self) -> impl Iterator<Item = Segment> + '_ {
+        segments_of(&self.vertices, false)
+    }
+
+    pub fn length(&self) -> f64 {
+        self.segments().map(|s| s.length()).sum()
+    }
+
+    pub(super) fn translated(&self, by: DVec2) -> OpenPath {
+        OpenPath {
+            vertices: translated_vertices(&self.vertices, by),
+        }
+    }
+}
+
+fn translated_vertices(vertices: &[PathVertex], by: DVec2) -> Vec<PathVertex> {
+    vertices
+        .iter()
+        .map(|v| PathVertex {
+            point: v.point + by,
+            bulge: v.bulge,
+        })
+        .collect()
+}
+
 impl ClosedPath {
     pub fn segments(&self) -> impl Iterator<Item = Segment> + '_ {
-        let n = self.vertices.len();
-        (0..n).map(move |i| {
-            let (a, b) = (self.vertices[i], self.vertices[(i + 1) % n]);
-            Segment {
-                start: a.point,
-                end: b.point,
-                bulge: a.bulge,
-            }
-        })
+        segments_of(&self.vertices, true)
     }
 
     pub fn length(&self) -> f64 {
@@ -167,30 +224,39 @@ impl ClosedPath {
         self.segments().map(|s| s.signed_area()).sum()
     }
 
-    fn translated(&self, by: DVec2) -> ClosedPath {
+    pub(super) fn translated(&self, by: DVec2) -> ClosedPath {
         ClosedPath {
-            vertices: self
-                .vertices
-                .iter()
-                .map(|v| PathVertex {
-                    point: v.point + by,
-                    bulge: v.bulge,
-                })
-                .collect(),
+            vertices: translated_vertices(&self.vertices, by),
         }
     }
 }
 
 impl Pattern {
-    /// Total length the cutter travels on the cut layer, arcs and holes included.
+    /// Total length the cutter travels on the cut layer, arcs, holes and rims included.
     pub fn cut_length_mm(&self) -> f64 {
         self.cut.iter().map(ClosedPath::length).sum::<f64>()
+            + self.rims.iter().map(OpenPath::length).sum::<f64>()
             + self.holes.iter().map(|h| TAU * h.radius_mm).sum::<f64>()
     }
 
-    /// Area of the material that remains as parts: outer paths count positive, openings and holes negative.
+    /// Area of the material that remains as parts: outer paths count positive, openings and
+    /// holes negative. On a tube the material between the rims is the region between the
+    /// two rim cuts joined by straight lines at their ends: those lines are one circumference
+    /// apart, so the region is one whole turn of the tube.
     pub fn material_area_mm2(&self) -> f64 {
-        self.cut.iter().map(ClosedPath::signed_area).sum::<f64>()
+        let between_rims = if self.rims.len() == 2 {
+            let mut vertices = Vec::new();
+            for rim in &self.rims {
+                vertices.extend_from_slice(&rim.vertices);
+                if let Some(last) = vertices.last_mut() {
+                    last.bulge = 0.0;
+                }
+            }
+            ClosedPath { vertices }.signed_area()
+        } else {
+            0.0
+        };
+        between_rims + self.cut.iter().map(ClosedPath::signed_area).sum::<f64>()
             - self
                 .holes
                 .iter()
@@ -580,6 +646,45 @@ fn ring_hole_radius_largest(
     lo
 }
 
+/// The translation that puts everything cut `SHEET_MARGIN_MM` inside the lower-left corner
+/// of the sheet, and the sheet size that holds it with the same margin all round; an error
+/// when that is larger than `sheet_size_mm`. Arcs count with their bulge, sampled finely.
+pub(super) fn sheet_placement(
+    cut: &[ClosedPath],
+    rims: &[OpenPath],
+    holes: &[Circle],
+    sheet_size_mm: [f64; 2],
+) -> Result<(DVec2, DVec2), ExportError> {
+    let mut lo = DVec2::splat(f64::INFINITY);
+    let mut hi = DVec2::splat(f64::NEG_INFINITY);
+    let segments = cut
+        .iter()
+        .flat_map(ClosedPath::segments)
+        .chain(rims.iter().flat_map(OpenPath::segments));
+    for seg in segments {
+        for p in seg.sample(256).into_iter().chain([seg.end]) {
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+    }
+    for h in holes {
+        lo = lo.min(h.centre - h.radius_mm);
+        hi = hi.max(h.centre + h.radius_mm);
+    }
+    let offset_mm = DVec2::splat(SHEET_MARGIN_MM) - lo;
+    let size = hi - lo + DVec2::splat(2.0 * SHEET_MARGIN_MM);
+    let [sheet_w, sheet_h] = sheet_size_mm;
+    if !(size.x <= sheet_w && size.y <= sheet_h) {
+        return Err(ExportError::PatternTooLarge {
+            width_mm: size.x,
+            height_mm: size.y,
+            sheet_width_mm: sheet_w,
+            sheet_height_mm: sheet_h,
+        });
+    }
+    Ok((offset_mm, size))
+}
+
 /// Label height that keeps `digits` characters inside the triangle's incircle.
 fn label_height(corners: [DVec2; 3], digits: usize) -> f64 {
     let [a, b, c] = corners;
@@ -823,32 +928,7 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
         }
     }
 
-    // Extent of everything that is cut, arcs sampled finely, then the sheet placement.
-    let mut lo = DVec2::splat(f64::INFINITY);
-    let mut hi = DVec2::splat(f64::NEG_INFINITY);
-    for path in &cut {
-        for seg in path.segments() {
-            for p in seg.sample(256) {
-                lo = lo.min(p);
-                hi = hi.max(p);
-            }
-        }
-    }
-    for h in &holes {
-        lo = lo.min(h.centre - h.radius_mm);
-        hi = hi.max(h.centre + h.radius_mm);
-    }
-    let offset_mm = DVec2::splat(SHEET_MARGIN_MM) - lo;
-    let size = hi - lo + DVec2::splat(2.0 * SHEET_MARGIN_MM);
-    let [sheet_w, sheet_h] = fab.sheet_size_mm;
-    if !(size.x <= sheet_w && size.y <= sheet_h) {
-        return Err(ExportError::PatternTooLarge {
-            width_mm: size.x,
-            height_mm: size.y,
-            sheet_width_mm: sheet_w,
-            sheet_height_mm: sheet_h,
-        });
-    }
+    let (offset_mm, size) = sheet_placement(&cut, &[], &holes, fab.sheet_size_mm)?;
     Ok(Pattern {
         width_mm: size.x,
         height_mm: size.y,
@@ -861,6 +941,7 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
                 ..h
             })
             .collect(),
+        rims: Vec::new(),
         score: Vec::new(),
         engrave: engrave
             .into_iter()
@@ -872,5 +953,6 @@ pub fn cut_pattern(linkage: &Linkage, fab: &FabricationParams) -> Result<Pattern
         parts,
         part_shift_mm,
         settings,
+        seam: None,
     })
 }

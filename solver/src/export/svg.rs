@@ -3,7 +3,7 @@
 //! Written by hand: the format needed is a handful of fixed elements, and writing it
 //! directly keeps the output byte-identical and free of a dependency.
 
-use super::pattern::{ClosedPath, Pattern, cut_pattern};
+use super::pattern::{ClosedPath, PathVertex, Pattern, Segment, cut_pattern};
 use super::{ExportError, format_mm};
 use crate::linkage::Linkage;
 use crate::params::{FabricationParams, OperationColours};
@@ -11,6 +11,9 @@ use std::fmt::Write;
 
 /// Stroke width of every cut and score path: a hairline, which laser drivers read as "vector cut".
 pub const HAIRLINE_MM: f64 = 0.01;
+
+/// Colour of the seam lines of a tube pattern: a guide colour no operation is mapped to.
+pub const SEAM_COLOUR: &str = "#00a0a0";
 
 /// `pattern.svg` of the linkage's rest state: one SVG document holding the single sheet.
 pub fn pattern_svg_bytes(
@@ -37,17 +40,21 @@ pub fn svg_of_pattern(pattern: &Pattern, colours: &OperationColours) -> String {
             r#"<g id="{id}" fill="none" stroke="{colour}" stroke-width="{HAIRLINE_MM}" stroke-linejoin="round">"#
         )
     };
-    let write_paths = |out: &mut String, paths: &[ClosedPath]| {
-        for path in paths {
+    // A closed path's last segment ends where it began: a straight one is the `Z` itself.
+    let write_path = |out: &mut String,
+                      first: Option<&PathVertex>,
+                      segments: &mut dyn Iterator<Item = Segment>,
+                      n: usize,
+                      closed: bool| {
+        {
             let mut d = String::new();
-            let Some(first) = path.vertices.first() else {
-                continue;
+            let Some(first) = first else {
+                return;
             };
             let (x, y) = flip(first.point);
             let _ = write!(d, "M {x} {y}");
-            let n = path.vertices.len();
-            for (i, seg) in path.segments().enumerate() {
-                let closing = i + 1 == n;
+            for (i, seg) in segments.enumerate() {
+                let closing = closed && i + 1 == n;
                 match seg.arc_centre_radius() {
                     Some((_, r)) => {
                         let (x, y) = flip(seg.end);
@@ -65,11 +72,28 @@ pub fn svg_of_pattern(pattern: &Pattern, colours: &OperationColours) -> String {
                     None => {}
                 }
             }
-            let _ = writeln!(out, r#"<path d="{d} Z"/>"#);
+            let end = if closed { " Z" } else { "" };
+            let _ = writeln!(out, r#"<path d="{d}{end}"/>"#);
+        }
+    };
+    let write_paths = |out: &mut String, paths: &[ClosedPath]| {
+        for path in paths {
+            let n = path.vertices.len();
+            write_path(out, path.vertices.first(), &mut path.segments(), n, true);
         }
     };
     let _ = writeln!(out, "{}", stroke("cut", &colours.cut));
     write_paths(&mut out, &pattern.cut);
+    for rim in &pattern.rims {
+        let n = rim.vertices.len();
+        write_path(
+            &mut out,
+            rim.vertices.first(),
+            &mut rim.segments(),
+            n,
+            false,
+        );
+    }
     for hole in &pattern.holes {
         let (x, y) = flip(hole.centre);
         let _ = writeln!(
@@ -98,6 +122,20 @@ pub fn svg_of_pattern(pattern: &Pattern, colours: &OperationColours) -> String {
         );
     }
     let _ = writeln!(out, "</g>");
+    if let Some(seam) = &pattern.seam {
+        // A guide, not an operation: where the rotary laser's x wraps round the tube.
+        let _ = writeln!(
+            out,
+            r#"<g id="seam" fill="none" stroke="{SEAM_COLOUR}" stroke-width="{HAIRLINE_MM}" stroke-dasharray="{dash} {dash}">"#,
+            dash = format_mm(0.02 * seam.circumference_mm)
+        );
+        for x in [seam.x_mm, seam.x_mm + seam.circumference_mm] {
+            let (x1, y1) = flip(glam::DVec2::new(x, seam.y_min_mm));
+            let (x2, y2) = flip(glam::DVec2::new(x, seam.y_max_mm));
+            let _ = writeln!(out, r#"<line x1="{x1}" y1="{y1}" x2="{x2}" y2="{y2}"/>"#);
+        }
+        let _ = writeln!(out, "</g>");
+    }
     let _ = writeln!(out, "</svg>");
     out
 }

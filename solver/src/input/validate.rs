@@ -1,4 +1,4 @@
-//! Mesh validation: turns a raw mesh from a file into a clean, consistently oriented manifold disk, or says exactly what is wrong.
+//! Mesh validation: turns a raw mesh from a file into a clean, consistently oriented manifold disk or tube, or says exactly what is wrong.
 //!
 //! Inconsistent orientation is repaired, not rejected: if the surface is orientable, faces are
 //! turned (breadth-first over the face adjacency, the majority orientation winning) with a
@@ -6,6 +6,7 @@
 //! is outward is decided later, from the mean curvature. A non-orientable surface is rejected.
 
 use crate::input::formats::{MeshFormat, RawMesh, ReadError, read_mesh};
+use crate::input::tube::TubeError;
 use crate::mesh::TriMesh;
 use crate::mesh::topology::{
     Topology, TopologyError, consistently_oriented, face_components, topology,
@@ -37,9 +38,9 @@ impl Default for ValidationLimits {
 /// The topological type of a connected orientable surface.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SurfaceKind {
-    /// One boundary loop, no handles: the case the pipeline handles.
+    /// One boundary loop, no handles: flattened by Boundary First Flattening.
     Disk,
-    /// Two boundary loops, no handles (a tube or ring).
+    /// Two boundary loops, no handles (a tube or ring): flattened to a periodic strip.
     Annulus,
     /// Closed, no handles.
     Sphere,
@@ -108,7 +109,7 @@ impl SurfaceKind {
     }
 }
 
-/// A mesh that passed validation: one connected, consistently oriented manifold disk with
+/// A mesh that passed validation: one connected, consistently oriented manifold disk or tube with
 /// no unreferenced vertices, no degenerate faces and finite coordinates.
 #[derive(Clone, Debug)]
 pub struct ValidMesh {
@@ -191,7 +192,7 @@ pub enum ValidationError {
     )]
     SeveralComponents { components: usize },
     #[error(
-        "the surface is {}; only disks (one boundary loop, no handles) are supported yet{}",
+        "the surface is {}; only disks (one boundary loop, no handles) and tubes (two boundary loops, no handles) are supported yet{}",
         .kind.description(),
         hint(.kind)
     )]
@@ -200,9 +201,7 @@ pub enum ValidationError {
 
 fn hint(kind: &SurfaceKind) -> &'static str {
     match kind {
-        SurfaceKind::Annulus | SurfaceKind::Sphere => {
-            "; cutting tubes and closed surfaces open is not yet supported"
-        }
+        SurfaceKind::Sphere => "; cutting closed surfaces open is not yet supported",
         _ => "; cut the surface open into a disk",
     }
 }
@@ -230,14 +229,16 @@ impl ValidationError {
     }
 }
 
-/// Why input bytes did not give a valid mesh: they could not be read, or what they describe
-/// is not acceptable.
+/// Why input bytes did not give a valid mesh: they could not be read, what they describe
+/// is not acceptable, or a tube description fails its checks.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum InputError {
     #[error(transparent)]
     Read(#[from] ReadError),
     #[error(transparent)]
     Invalid(#[from] ValidationError),
+    #[error(transparent)]
+    Tube(#[from] TubeError),
 }
 
 impl InputError {
@@ -245,6 +246,7 @@ impl InputError {
         match self {
             InputError::Read(e) => e.code(),
             InputError::Invalid(e) => e.code(),
+            InputError::Tube(e) => e.code(),
         }
     }
 }
@@ -393,7 +395,7 @@ pub fn validated_mesh(
     // For a connected orientable surface, V - E + F = 2 - 2 genus - boundary loops.
     let genus = ((2 - topology.euler_characteristic() - boundary_loops as i64) / 2).max(0) as usize;
     let kind = SurfaceKind::of(genus, boundary_loops);
-    if kind != SurfaceKind::Disk {
+    if !matches!(kind, SurfaceKind::Disk | SurfaceKind::Annulus) {
         return Err(ValidationError::UnsupportedTopology { kind });
     }
     Ok(ValidMesh {

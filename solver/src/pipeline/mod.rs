@@ -1,13 +1,20 @@
-//! The whole pipeline as one function: input bytes and parameters in, artifacts and report out.
+//! The whole pipeline as one function: input bytes (a mesh file or a tube description) and parameters in, artifacts and report out.
+
+mod tube;
 
 use crate::analysis::orientation::{hanging_check, oriented_mesh};
 use crate::analysis::{AnalysisResult, analysis};
 use crate::export::dxf::dxf_of_pattern;
 use crate::export::svg::svg_of_pattern;
+use crate::export::tube_pattern::tube_cut_pattern;
 use crate::export::{FabricationSummary, cut_pattern, deployed_glb_bytes, summary_of};
+use crate::input::formats::RawMesh;
 use crate::input::formats::obj_bytes;
-use crate::input::validate::{ValidMesh, ValidationLimits, valid_mesh_from_bytes};
-use crate::linkage::design::{LinkageDesign, linkage_design};
+use crate::input::tube::{TubeSurface, tube_spec_from_bytes, tube_surface};
+use crate::input::validate::{
+    InputError, ValidMesh, ValidationLimits, valid_mesh_from_bytes, validated_mesh,
+};
+use crate::linkage::design::{LinkageDesign, linkage_design, periodic_linkage_design};
 use crate::linkage::linkage_json_bytes;
 use crate::linkage::rest::Rest2dError;
 use crate::mesh::closest_point::SurfaceIndex;
@@ -49,17 +56,21 @@ pub struct Verification {
     pub warning: Option<String>,
 }
 
-/// The verdict of a deployment check, or of its absence.
-fn verification_of(simulated: Option<&Simulation>) -> Verification {
+/// Why a run has no deployment check.
+const SKIPPED_BY_PARAMETER: &str = "solver.iterations_max_simulation is 0";
+const SKIPPED_FOR_TUBES: &str = "the deployment check does not simulate tubes yet";
+
+/// The verdict of a deployment check, or of its absence (the `Err` says why).
+fn verification_of(simulated: Result<&Simulation, &str>) -> Verification {
     let warning = match simulated {
-        Some(sim) if !sim.converged => Some(format!(
+        Ok(sim) if !sim.converged => Some(format!(
             "NOT VERIFIED: the deployment check found no equilibrium ({} after {} Newton steps, \
              force residual {:.1e} of the load); its figures describe the last step",
             sim.stopped.replace('_', " "),
             sim.start_steps + sim.steps,
             sim.residual_relative
         )),
-        Some(sim) if !sim.stability.as_ref().is_some_and(|s| s.stable) => Some(format!(
+        Ok(sim) if !sim.stability.as_ref().is_some_and(|s| s.stable) => Some(format!(
             "NOT VERIFIED: the deployment check found an unstable equilibrium (smallest \
              eigenvalue of its Hessian {:.3e} of the load's stiffness): the sheet would not \
              hold this shape",
@@ -67,7 +78,7 @@ fn verification_of(simulated: Option<&Simulation>) -> Verification {
                 .as_ref()
                 .map_or(f64::NAN, |s| s.eigenvalue_min_relative)
         )),
-        Some(sim) if sim.deviation_max > DEVIATION_MAX => Some(format!(
+        Ok(sim) if sim.deviation_max > DEVIATION_MAX => Some(format!(
             "NOT VERIFIED: the simulated deployment deviates from the designed shape by {:.5} \
              of the bbox diagonal (limit {DEVIATION_MAX}), most at vertex {} (designed at \
              {:?} mm, settles at {:?} mm)",
@@ -76,12 +87,10 @@ fn verification_of(simulated: Option<&Simulation>) -> Verification {
             sim.worst_designed.to_array(),
             sim.worst_equilibrium.to_array()
         )),
-        Some(_) => None,
-        None => Some(
-            "NOT VERIFIED: the deployment check was skipped (`solver.iterations_max_simulation` \
-             = 0)"
-                .into(),
-        ),
+        Ok(_) => None,
+        Err(skipped) => Some(format!(
+            "NOT VERIFIED: the deployment check was skipped ({skipped})"
+        )),
     };
     Verification {
         verified: warning.is_none(),
@@ -106,14 +115,40 @@ pub struct Analysis {
     pub artifacts: Vec<Artifact>,
 }
 
-/// Cheap checks run when a job is submitted: parameters, mesh parsing and validation.
-/// Everything that can make a design fail on bad input fails here first.
+/// What a design starts from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Source<'a> {
+    /// A mesh file (format from `file_name`'s extension, else the content), in
+    /// `params.input_units` times `params.scale`.
+    Mesh {
+        bytes: &'a [u8],
+        file_name: Option<&'a str>,
+    },
+    /// A tube description (`input::tube`): a centreline and radii in millimetres, from which
+    /// the pipeline builds the tube mesh itself; units and scale do not apply.
+    Tube(&'a [u8]),
+}
+
+/// `check_source` for a mesh file.
 pub fn check_input(
     input: &[u8],
     file_name: Option<&str>,
     params: &DesignParams,
 ) -> Result<InputSummary, DesignError> {
-    let valid = valid_input(input, file_name, params)?;
+    check_source(
+        Source::Mesh {
+            bytes: input,
+            file_name,
+        },
+        params,
+    )
+}
+
+/// Cheap checks run when a job is submitted: parameters, parsing and validation of the mesh,
+/// or every check of a tube description and its mesh. Everything that can make a design fail
+/// on bad input fails here first.
+pub fn check_source(source: Source, params: &DesignParams) -> Result<InputSummary, DesignError> {
+    let (valid, _, _) = valid_source(source, params)?;
     if params.deployment == Deployment::Gravity {
         // Orienting costs about as much as validating; it lets a surface that cannot hang be
         // refused at submission instead of failing on a worker.
@@ -126,17 +161,47 @@ pub fn check_input(
     })
 }
 
-/// Parameters checked, then the mesh read and validated under the parameters' limits.
-fn valid_input(
-    input: &[u8],
-    file_name: Option<&str>,
+/// Parameters checked, then the mesh read (or the tube built) and validated under the
+/// parameters' limits, in millimetres; with the parameters the run uses (a tube file's `ends`
+/// replaces `tube_ends`) and, for a tube description, what its checks measured.
+fn valid_source(
+    source: Source,
     params: &DesignParams,
-) -> Result<ValidMesh, DesignError> {
+) -> Result<(ValidMesh, DesignParams, Option<TubeSurface>), DesignError> {
     params.validate()?;
     let limits = ValidationLimits {
         faces_max: params.faces_max,
     };
-    Ok(valid_mesh_from_bytes(input, file_name, &limits)?)
+    match source {
+        Source::Mesh { bytes, file_name } => {
+            let mut valid = valid_mesh_from_bytes(bytes, file_name, &limits)?;
+            let mm_per_unit = params.millimetres_per_unit();
+            for p in &mut valid.mesh.positions {
+                *p *= mm_per_unit;
+            }
+            Ok((valid, params.clone(), None))
+        }
+        Source::Tube(bytes) => {
+            let spec = tube_spec_from_bytes(bytes).map_err(InputError::from)?;
+            let tube = tube_surface(
+                &spec,
+                params.scale_ratio_max,
+                params.triangles_target,
+                params.faces_max,
+            )
+            .map_err(InputError::from)?;
+            let raw = RawMesh {
+                mesh: tube.mesh.clone(),
+                warnings: Vec::new(),
+            };
+            let valid = validated_mesh(raw, &limits).map_err(InputError::from)?;
+            let params = DesignParams {
+                tube_ends: tube.ends.unwrap_or(params.tube_ends),
+                ..params.clone()
+            };
+            Ok((valid, params, Some(tube)))
+        }
+    }
 }
 
 /// Validation, orientation, repair, flattening and the scale-feasibility verdict.
@@ -146,8 +211,15 @@ pub fn analyze(
     params: &DesignParams,
     monitor: &Monitor,
 ) -> Result<Analysis, DesignError> {
-    let (result, warnings, _) = analysis_of_input(input, file_name, params, monitor)?;
-    Ok(analysis_outcome(&result, warnings))
+    let source = Source::Mesh {
+        bytes: input,
+        file_name,
+    };
+    let prepared = analysis_of_input(source, params, monitor)?;
+    Ok(analysis_outcome(
+        &prepared.analysis,
+        prepared.input_warnings,
+    ))
 }
 
 /// Per-vertex fields of an analysed surface, for a viewer that colours it: the repaired target
@@ -166,14 +238,19 @@ pub struct SurfaceFields {
     pub repaired_vertices: Vec<usize>,
 }
 
-/// `analyze`, and the per-vertex fields of the surface it analysed.
+/// `analyze` of a mesh file or a tube description, and the per-vertex fields of the surface
+/// it analysed.
 pub fn analyze_with_fields(
-    input: &[u8],
-    file_name: Option<&str>,
+    source: Source,
     params: &DesignParams,
     monitor: &Monitor,
 ) -> Result<(Analysis, SurfaceFields), DesignError> {
-    let (result, warnings, input_positions) = analysis_of_input(input, file_name, params, monitor)?;
+    let Prepared {
+        analysis: result,
+        input_warnings: warnings,
+        input_positions,
+        ..
+    } = analysis_of_input(source, params, monitor)?;
     let mesh = &result.mesh;
     let mass = mixed_area_mass(mesh);
     let h = mean_curvature_signed(mesh, &result.topology, &cotan_laplacian(mesh), &mass);
@@ -196,23 +273,34 @@ pub fn analyze_with_fields(
     Ok((analysis_outcome(&result, warnings), fields))
 }
 
-/// Reads and validates the input, converts it to millimetres and runs part one. Also returns
-/// the input's vertex positions in millimetres, before repair.
+/// Part one of a run and what it started from.
+struct Prepared {
+    analysis: AnalysisResult,
+    input_warnings: Vec<String>,
+    /// The input's vertex positions in millimetres, before repair.
+    input_positions: Vec<DVec3>,
+    /// The parameters of the run (`valid_source`).
+    params: DesignParams,
+    tube: Option<TubeSurface>,
+}
+
+/// Reads and validates the input in millimetres and runs part one.
 fn analysis_of_input(
-    input: &[u8],
-    file_name: Option<&str>,
+    source: Source,
     params: &DesignParams,
     monitor: &Monitor,
-) -> Result<(AnalysisResult, Vec<String>, Vec<DVec3>), DesignError> {
+) -> Result<Prepared, DesignError> {
     monitor.check()?;
-    let mut valid = valid_input(input, file_name, params)?;
-    let mm_per_unit = params.millimetres_per_unit();
-    for p in &mut valid.mesh.positions {
-        *p *= mm_per_unit;
-    }
+    let (valid, params, tube) = valid_source(source, params)?;
     monitor.report(Stage::Validate, 1.0, None, None);
-    let result = analysis(&valid.mesh, &valid.topology, params, monitor)?;
-    Ok((result, valid.warnings, valid.mesh.positions))
+    let analysis = analysis(&valid.mesh, &valid.topology, &params, monitor)?;
+    Ok(Prepared {
+        analysis,
+        input_warnings: valid.warnings,
+        input_positions: valid.mesh.positions,
+        params,
+        tube,
+    })
 }
 
 /// The artifacts and summary text of part one. Validation warnings come first in the report.
@@ -226,9 +314,12 @@ fn analysis_outcome(result: &AnalysisResult, input_warnings: Vec<String>) -> Ana
         all.append(list);
         *list = all;
     }
-    let flat: Vec<DVec3> = result
-        .flattening
-        .positions
+    // A tube's flat map is its periodic strip, the tube cut open along `cut_path`.
+    let (flat_positions, flat_faces) = match &result.periodic {
+        Some(strip) => (&strip.positions, &strip.cut_mesh.faces),
+        None => (&result.flattening.positions, &result.mesh.faces),
+    };
+    let flat: Vec<DVec3> = flat_positions
         .iter()
         .map(|p| DVec3::new(p.x, p.y, 0.0))
         .collect();
@@ -243,7 +334,7 @@ fn analysis_outcome(result: &AnalysisResult, input_warnings: Vec<String>) -> Ana
         Artifact {
             name: "flat.obj",
             media_type: "model/obj",
-            bytes: obj_bytes(&flat, &result.mesh.faces),
+            bytes: obj_bytes(&flat, flat_faces),
         },
         Artifact {
             name: "analysis.json",
@@ -265,7 +356,12 @@ fn analysis_summary(result: &AnalysisResult, input_warnings: &[String]) -> Strin
     let c = &result.curvature;
     let _ = writeln!(
         out,
-        "surface: disk, {} vertices, {} faces, area {:.4} mm^2",
+        "surface: {}, {} vertices, {} faces, area {:.4} mm^2",
+        if result.periodic.is_some() {
+            "tube"
+        } else {
+            "disk"
+        },
         result.mesh.n_vertices(),
         result.mesh.n_faces(),
         c.area
@@ -336,35 +432,64 @@ fn analysis_summary(result: &AnalysisResult, input_warnings: &[String]) -> Strin
     out
 }
 
-/// Runs the whole pipeline on the mesh in `input` (format from `file_name`'s extension, else
-/// the content) and returns the artifacts. An infeasible surface is `DesignError::Infeasible`
-/// carrying the analysis, so callers can still hand out `analysis.json`.
+/// `design_source` for a mesh file.
 pub fn design(
     input: &[u8],
     file_name: Option<&str>,
     params: &DesignParams,
     monitor: &Monitor,
 ) -> Result<Design, DesignError> {
-    let (analysis, input_warnings, _) = analysis_of_input(input, file_name, params, monitor)?;
+    let source = Source::Mesh {
+        bytes: input,
+        file_name,
+    };
+    design_source(source, params, monitor)
+}
+
+/// Runs the whole pipeline on a mesh file or a tube description and returns the artifacts.
+/// An infeasible surface is `DesignError::Infeasible` carrying the analysis, so callers can
+/// still hand out `analysis.json`.
+pub fn design_source(
+    source: Source,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<Design, DesignError> {
+    let Prepared {
+        analysis,
+        input_warnings,
+        params,
+        tube,
+        ..
+    } = analysis_of_input(source, params, monitor)?;
+    let params = &params;
     if !analysis.feasible {
         return Err(DesignError::Infeasible(Box::new(analysis_outcome(
             &analysis,
             input_warnings,
         ))));
     }
-    let linkage = linkage_design(
-        &analysis.mesh,
-        &analysis.flattening.positions,
-        &analysis.flattening.log_scale,
-        params,
-        monitor,
-    )
+    let linkage = match &analysis.periodic {
+        Some(strip) => periodic_linkage_design(&analysis.mesh, strip, params, monitor),
+        None => linkage_design(
+            &analysis.mesh,
+            &analysis.flattening.positions,
+            &analysis.flattening.log_scale,
+            params,
+            monitor,
+        ),
+    }
     .map_err(|e| located_on_surface(e, &analysis))?;
 
     let clock = Instant::now();
     let diagonal = analysis.mesh.bbox_diagonal();
     let surface = SurfaceIndex::new(&analysis.mesh);
+    let skipped = if analysis.periodic.is_some() {
+        SKIPPED_FOR_TUBES
+    } else {
+        SKIPPED_BY_PARAMETER
+    };
     let simulated = match params.solver.iterations_max_simulation {
+        _ if analysis.periodic.is_some() => None,
         0 => None,
         steps_max => Some(simulation(
             &linkage.linkage,
@@ -381,7 +506,11 @@ pub fn design(
     let target_obj = obj_bytes(&analysis.mesh.positions, &analysis.mesh.faces);
     let linkage_json = linkage_json_bytes(&linkage.linkage);
     monitor.check()?;
-    let pattern = cut_pattern(&linkage.linkage, &params.fabrication)?;
+    // A tube is cut unrolled on a rotary laser, with no seam in the material.
+    let pattern = match &linkage.periodic {
+        Some(p) => tube_cut_pattern(&linkage.linkage, p.period_rest, &params.fabrication)?,
+        None => cut_pattern(&linkage.linkage, &params.fabrication)?,
+    };
     let pattern_svg = svg_of_pattern(&pattern, &params.fabrication.colours).into_bytes();
     let pattern_dxf = dxf_of_pattern(&pattern, &params.fabrication)?;
     monitor.report(Stage::Export, 0.5, None, None);
@@ -398,19 +527,23 @@ pub fn design(
         simulated.as_ref().map_or(&[][..], |s| &s.frames),
     )?;
     let export_s = clock.elapsed().as_secs_f64();
-    let report = design_report(
+    let mut report = design_report(
         &analysis,
         &linkage,
-        simulated.as_ref(),
+        simulated.as_ref().ok_or(skipped),
         &summary_of(&pattern),
         &input_warnings,
         [simulate_s, export_s],
     );
+    report["tube"] = match &analysis.periodic {
+        Some(strip) => tube::tube_section(strip, &linkage, params.triangles_target, tube.as_ref()),
+        None => serde_json::Value::Null,
+    };
     let mut report_bytes = serde_json::to_vec_pretty(&report).unwrap_or_default();
     report_bytes.push(b'\n');
     monitor.report(Stage::Export, 1.0, None, None);
     Ok(Design {
-        verification: verification_of(simulated.as_ref()),
+        verification: verification_of(simulated.as_ref().ok_or(skipped)),
         artifacts: vec![
             Artifact {
                 name: "linkage.json",
@@ -476,7 +609,7 @@ fn nearest_vertex(positions: &[DVec3], p: DVec3) -> Option<usize> {
 fn design_report(
     analysis: &AnalysisResult,
     linkage: &LinkageDesign,
-    simulated: Option<&Simulation>,
+    simulated: Result<&Simulation, &str>,
     fabrication: &FabricationSummary,
     input_warnings: &[String],
     [simulate_s, export_s]: [f64; 2],
@@ -551,7 +684,7 @@ fn design_report(
         },
         "quality": q.to_json(),
         "simulation": simulated.map_or_else(
-            || serde_json::json!({ "run": false, "reason": "solver.iterations_max_simulation is 0" }),
+            |reason| serde_json::json!({ "run": false, "reason": reason }),
             Simulation::to_json,
         ),
         "fabrication": fabrication,

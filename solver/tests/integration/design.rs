@@ -5,7 +5,7 @@ use crate::common::gltf_validator;
 use solver::corpus;
 use solver::input::formats::obj_bytes;
 use solver::params::DesignParams;
-use solver::pipeline::{DesignError, analyze, analyze_with_fields, check_input, design};
+use solver::pipeline::{DesignError, Source, analyze, analyze_with_fields, check_input, design};
 use solver::progress::Monitor;
 
 fn dome_obj() -> Vec<u8> {
@@ -325,13 +325,13 @@ fn analysis_report(analysis: &solver::pipeline::Analysis) -> serde_json::Value {
 
 #[test]
 fn the_analysis_fields_agree_with_the_report_on_a_dome() {
-    let (analysis, fields) = analyze_with_fields(
-        &dome_obj(),
-        Some("dome.obj"),
-        &DesignParams::default(),
-        &Monitor::silent(),
-    )
-    .unwrap();
+    let dome = dome_obj();
+    let source = Source::Mesh {
+        bytes: &dome,
+        file_name: Some("dome.obj"),
+    };
+    let (analysis, fields) =
+        analyze_with_fields(source, &DesignParams::default(), &Monitor::silent()).unwrap();
     let report = analysis_report(&analysis);
     let n = fields.positions_mm.len();
     assert_eq!(fields.log_scale.len(), n);
@@ -367,13 +367,13 @@ fn the_analysis_fields_mark_the_repaired_dent_of_a_dome() {
         let r2 = (p.x - 18.0).powi(2) + p.y * p.y;
         p.z -= 4.8 * (-r2 / 36.0).exp();
     }
-    let (analysis, fields) = analyze_with_fields(
-        &obj_bytes(&mesh.positions, &mesh.faces),
-        Some("dent.obj"),
-        &DesignParams::default(),
-        &Monitor::silent(),
-    )
-    .unwrap();
+    let bytes = obj_bytes(&mesh.positions, &mesh.faces);
+    let source = Source::Mesh {
+        bytes: &bytes,
+        file_name: Some("dent.obj"),
+    };
+    let (analysis, fields) =
+        analyze_with_fields(source, &DesignParams::default(), &Monitor::silent()).unwrap();
     let report = analysis_report(&analysis);
     assert!(!fields.repaired_vertices.is_empty());
     assert_eq!(

@@ -48,6 +48,18 @@ fn cut_rings(svg: &Svg) -> Vec<LineString<f64>> {
 /// boundary, no two rings intersect, and every two are at least `spacing_min_mm` apart
 /// centre line to centre line. Returns the smallest spacing found and the number of rings.
 fn assert_laser_cuttable(svg_bytes: &[u8], spacing_min_mm: f64, what: &str) -> (f64, usize) {
+    assert_cuttable(svg_bytes, spacing_min_mm, None, what)
+}
+
+/// `assert_laser_cuttable`, and for a pattern cut on a tube of circumference `wrap`, with its
+/// open rim cuts as lines and every cut also against the copies of the others one
+/// circumference to either side, which is where they lie on the tube.
+fn assert_cuttable(
+    svg_bytes: &[u8],
+    spacing_min_mm: f64,
+    wrap: Option<f64>,
+    what: &str,
+) -> (f64, usize) {
     let svg = parse_svg(svg_bytes);
     let rings = cut_rings(&svg);
     for (i, ring) in rings.iter().enumerate() {
@@ -55,12 +67,31 @@ fn assert_laser_cuttable(svg_bytes: &[u8], spacing_min_mm: f64, what: &str) -> (
             panic!("{what}: cut path {i} is not a simple closed curve: {e}");
         }
     }
-    // Pairs of segments of different rings near each other, through an R-tree of segments
+    let closed = rings.len();
+    let mut paths = rings;
+    for rim in &svg.open {
+        let mut points: Vec<DVec2> = rim.iter().flat_map(|s| s.points(PER_TURN)).collect();
+        points.extend(rim.last().map(|s| s.b));
+        paths.push(LineString::from(
+            points.iter().map(|p| (p.x, p.y)).collect::<Vec<_>>(),
+        ));
+    }
+    let shifts: Vec<f64> = wrap.map_or(vec![0.0], |t| vec![0.0, -t, t]);
+    // Pairs of segments of different paths near each other, through an R-tree of segments
     // (the outline ring is near every boundary opening, so whole rings would be too slow).
-    let lines: Vec<(usize, Line<f64>)> = rings
+    // A path's identity is (path, copy); copy 0 is the one written. A rim meets its own
+    // copies end to end, which is how it closes round the tube.
+    let lines: Vec<((usize, usize), Line<f64>)> = paths
         .iter()
         .enumerate()
-        .flat_map(|(i, r)| r.lines().map(move |l| (i, l)))
+        .flat_map(|(i, r)| {
+            shifts.iter().enumerate().flat_map(move |(c, &dx)| {
+                r.lines().map(move |l| {
+                    let moved = Line::new((l.start.x + dx, l.start.y), (l.end.x + dx, l.end.y));
+                    ((i, c), moved)
+                })
+            })
+        })
         .collect();
     let boxes: Vec<GeomWithData<Rectangle<[f64; 2]>, usize>> = lines
         .iter()
@@ -85,24 +116,25 @@ fn assert_laser_cuttable(svg_bytes: &[u8], spacing_min_mm: f64, what: &str) -> (
         let (i, line) = lines[b.data];
         for other in tree.locate_in_envelope_intersecting(near) {
             let (j, other_line) = lines[other.data];
-            if j <= i {
+            let same_rim = i.0 == j.0 && i.0 >= closed;
+            if j <= i || (i.1 != 0 && j.1 != 0) || same_rim {
                 continue;
             }
             assert!(
                 !line.intersects(&other_line),
-                "{what}: cut paths {i} and {j} cross near {:?}",
+                "{what}: cut paths {i:?} and {j:?} cross near {:?}",
                 line.start
             );
             let d = Euclidean.distance(&line, &other_line);
             assert!(
                 d >= spacing_min_mm - tolerance,
-                "{what}: cut paths {i} and {j} are {d} mm apart near {:?}, less than the kerf plus margin {spacing_min_mm} mm",
+                "{what}: cut paths {i:?} and {j:?} are {d} mm apart near {:?}, less than the kerf plus margin {spacing_min_mm} mm",
                 line.start
             );
             closest = closest.min(d);
         }
     }
-    (closest, rings.len())
+    (closest, paths.len())
 }
 
 fn artifact<'a>(d: &'a solver::pipeline::Design, name: &str) -> &'a [u8] {
@@ -161,12 +193,22 @@ fn designed_pattern_is_cuttable(
         svg,
     )
     .unwrap();
-    let (closest, rings) = assert_laser_cuttable(svg, spacing, what);
+    let wrap = report["tube"]["period_mm"].as_f64();
+    let (closest, rings) = assert_cuttable(svg, spacing, wrap, what);
     println!(
         "{what}: {} triangles, {rings} cuts, kerf {kerf:.5} mm, hinge {hinge:.5} mm, closest cuts {closest:.5} mm (at least {spacing:.5})",
         report["triangles"]
     );
     fab
+}
+
+#[test]
+fn a_tapered_stent_cuts_cleanly_round_its_tube() {
+    // 3.0 mm tapering to 2.7 mm over 10 mm: cut unrolled on a rotary laser, its openings and
+    // rims are checked against each other across the seam too.
+    let mesh = solver::input::tube::frustum(1.5, 1.35, 10.0, 64);
+    let fab = designed_pattern_is_cuttable("tapered stent", &mesh, 500, JointStyle::Bridge);
+    assert!(fab["kerf_mm"]["value_mm"].as_f64().unwrap() < 0.05, "{fab}");
 }
 
 #[test]

@@ -9,3 +9,4 @@ mod linkage;
 mod meshes;
 mod never_panics;
 mod simulation;
+mod tube;

@@ -562,16 +562,13 @@ fn validation_error_several_components() {
 }
 
 #[test]
-fn validation_error_unsupported_topologies() {
+fn a_tube_is_accepted_and_a_closed_surface_refused() {
     let tube = corpus::cylinder_patch(1.0, std::f64::consts::TAU, 2.0, 8);
     // The generated patch repeats the seam vertices; weld them to close the tube.
     let tube = weld(&tube);
-    assert_eq!(
-        validate(tube).unwrap_err(),
-        ValidationError::UnsupportedTopology {
-            kind: SurfaceKind::Annulus
-        }
-    );
+    let valid = validate(tube).unwrap();
+    assert_eq!(valid.kind, SurfaceKind::Annulus);
+    assert_eq!(valid.topology.boundary_loops.len(), 2);
 
     let sphere = weld(&corpus::sphere_cap(1.0, std::f64::consts::FRAC_PI_2, 6));
     let mut closed = sphere.clone();

@@ -58,6 +58,8 @@ pub struct Svg {
     pub width: f64,
     pub height: f64,
     pub cut: Vec<Vec<Seg>>,
+    /// A tube pattern's rim cuts, which close round the tube, not on the sheet.
+    pub open: Vec<Vec<Seg>>,
     pub holes: Vec<(DVec2, f64)>,
     pub score_group: bool,
     pub labels: Vec<(String, DVec2)>,
@@ -68,8 +70,8 @@ fn mm(s: &str) -> f64 {
 }
 
 /// Parses the path syntax the writer emits (M, L, A, Z), independently of the library, and
-/// converts to y-up coordinates. Panics on anything unclosed.
-fn parse_path(d: &str, height: f64) -> Vec<Seg> {
+/// converts to y-up coordinates; with whether it was closed by Z.
+fn parse_path(d: &str, height: f64) -> (Vec<Seg>, bool) {
     let tokens: Vec<&str> = d.split_whitespace().collect();
     let mut i = 0;
     let num = |i: &mut usize| -> f64 {
@@ -143,9 +145,8 @@ fn parse_path(d: &str, height: f64) -> Vec<Seg> {
             other => panic!("unexpected path command {other}"),
         }
     }
-    assert!(closed, "path not closed: {d}");
-    assert!((at - start).length() < 1e-9);
-    segs
+    assert!(!closed || (at - start).length() < 1e-9);
+    (segs, closed)
 }
 
 pub fn parse_svg(bytes: &[u8]) -> Svg {
@@ -180,11 +181,13 @@ pub fn parse_svg(bytes: &[u8]) -> Svg {
         assert!(g.attribute("stroke-width").unwrap().parse::<f64>().unwrap() <= 0.01);
     }
     assert_eq!(engrave_g.attribute("fill"), Some("#000000"));
-    let cut = cut_g
+    let (cut, open): (Vec<_>, Vec<_>) = cut_g
         .children()
         .filter(|n| n.has_tag_name("path"))
         .map(|n| parse_path(n.attribute("d").unwrap(), height))
-        .collect();
+        .partition(|(_, closed)| *closed);
+    let cut = cut.into_iter().map(|(segs, _)| segs).collect();
+    let open = open.into_iter().map(|(segs, _)| segs).collect();
     let holes = cut_g
         .children()
         .filter(|n| n.has_tag_name("circle"))
@@ -208,6 +211,7 @@ pub fn parse_svg(bytes: &[u8]) -> Svg {
         width,
         height,
         cut,
+        open,
         holes,
         score_group: true,
         labels,

@@ -1,0 +1,237 @@
+//! The cut pattern of a tube for a rotary tube laser: unrolled, x round the rolled tube and y along it, every opening cut once and each rim once round, with no seam in the material.
+//!
+//! The linkage of a tube is laid flat with a seam: each seam pair is one hinge of the
+//! periodic linkage, split into two sheet vertices one rest period apart. Cut as a flat sheet,
+//! the seam hinges would be free corners and the rolled stent would fall apart along the
+//! seam. So the pattern is built on three periods of the sheet side by side, with the seam
+//! pairs between neighbouring periods joined into hinges: the middle period then has a bridge
+//! at every hinge and every opening is whole. From that wide pattern one period is kept:
+//! each opening whose centre lies in the middle period's window, and each rim's cut from a
+//! point to the same point one circumference further, which closes on the tube. The window's
+//! edges are the seam lines, where x wraps round; they are drawn on their own layer.
+
+use super::ExportError;
+use super::pattern::{ClosedPath, Label, OpenPath, Pattern, Seam, cut_pattern, sheet_placement};
+use crate::linkage::Linkage;
+use crate::params::{FabricationParams, JointStyle};
+use glam::DVec2;
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Two path vertices are the same point one circumference apart when they differ from that
+/// by less than this fraction of the circumference (they are computed from the same rest
+/// positions shifted by whole periods, so they agree to rounding).
+const WRAP_TOLERANCE: f64 = 1e-7;
+
+fn malformed(reason: String) -> ExportError {
+    ExportError::MalformedLinkage { reason }
+}
+
+/// The sheet linkage repeated at -1, 0 and +1 periods with the seam pairs between the copies
+/// joined; triangle `c * n + t` is triangle t of copy c (0, 1, 2 for -1, 0, +1 periods).
+fn three_periods(linkage: &Linkage, period: DVec2) -> Linkage {
+    let rest = &linkage.vertices_rest;
+    let length2 = period.length_squared();
+    // Each sheet vertex as (its home vertex, whole periods from it).
+    let mut home: Vec<(usize, i64)> = (0..rest.len()).map(|v| (v, 0)).collect();
+    for &[a, b] in &linkage.seams {
+        home[b] = (
+            a,
+            ((rest[b] - rest[a]).dot(period) / length2).round() as i64,
+        );
+    }
+    let mut index: BTreeMap<(usize, i64), usize> = BTreeMap::new();
+    let mut wide = Linkage {
+        deployment: linkage.deployment,
+        ..Linkage::default()
+    };
+    for copy in -1..=1i64 {
+        for tri in &linkage.triangles {
+            let t = tri.map(|v| {
+                let (h, m) = home[v];
+                *index.entry((h, m + copy)).or_insert_with(|| {
+                    wide.vertices_rest
+                        .push(rest[h] + period * (m + copy) as f64);
+                    wide.vertices_deployed.push(linkage.vertices_deployed[h]);
+                    wide.vertices_rest.len() - 1
+                })
+            });
+            wide.triangles.push(t);
+        }
+    }
+    let mut edges = BTreeSet::new();
+    for t in &wide.triangles {
+        for k in 0..3 {
+            edges.insert((t[k], t[(k + 1) % 3]));
+        }
+    }
+    // An opening is kept in a copy when all its edges are there (at the two far ends some
+    // are not, and those edges are part of the wide sheet's outline).
+    for copy in -1..=1i64 {
+        for opening in &linkage.openings {
+            let cycle: Option<Vec<usize>> = opening
+                .iter()
+                .map(|&v| {
+                    let (h, m) = home[v];
+                    index.get(&(h, m + copy)).copied()
+                })
+                .collect();
+            let Some(cycle) = cycle else { continue };
+            let k = cycle.len();
+            let whole = (0..k).all(|i| {
+                let (a, b) = (cycle[i], cycle[(i + 1) % k]);
+                edges.contains(&(a, b)) || edges.contains(&(b, a))
+            });
+            if whole {
+                wide.openings.push(cycle);
+            }
+        }
+    }
+    wide
+}
+
+/// Centre of a path's vertices.
+fn centre_of(vertices: &[super::pattern::PathVertex]) -> DVec2 {
+    vertices.iter().fold(DVec2::ZERO, |s, v| s + v.point) / vertices.len().max(1) as f64
+}
+
+/// The part of the closed `outline` from its first vertex in `candidates` (by x) that has a
+/// vertex `shift` further along the path, up to that vertex: one rim, once round the tube.
+fn rim_cut(outline: &ClosedPath, candidates: &[usize], shift: DVec2) -> Option<OpenPath> {
+    let v = &outline.vertices;
+    let n = v.len();
+    let tolerance = WRAP_TOLERANCE * shift.length();
+    candidates.iter().find_map(|&i| {
+        let target = v[i].point + shift;
+        (1..n)
+            .find(|&d| (v[(i + d) % n].point - target).length() <= tolerance)
+            .map(|d| OpenPath {
+                vertices: (0..=d).map(|k| v[(i + k) % n]).collect(),
+            })
+    })
+}
+
+/// The pattern of a tube's sheet linkage (`linkage.seams` joins it round, the rest period
+/// `period` along +x) for a rotary tube laser; see the module documentation. Ring joints cut
+/// every triangle apart anyway, so they get the flat-sheet pattern, as does a linkage without
+/// seams.
+pub fn tube_cut_pattern(
+    linkage: &Linkage,
+    period: DVec2,
+    fab: &FabricationParams,
+) -> Result<Pattern, ExportError> {
+    if fab.joint != JointStyle::Bridge || linkage.seams.is_empty() {
+        return cut_pattern(linkage, fab);
+    }
+    let circumference = period.length();
+    if !(circumference.is_finite() && circumference > 0.0)
+        || period.y.abs() > WRAP_TOLERANCE * circumference
+    {
+        return Err(malformed(format!(
+            "the rest period {period:?} does not point along +x"
+        )));
+    }
+    let wide = three_periods(linkage, period);
+    let unbounded = FabricationParams {
+        sheet_size_mm: [f64::INFINITY; 2],
+        ..fab.clone()
+    };
+    let full = cut_pattern(&wide, &unbounded)?;
+
+    // The window: one period in the middle of the wide pattern.
+    let (lo, hi) = full.cut.iter().flat_map(|p| p.vertices.iter()).fold(
+        (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+        |(lo, hi), v| (lo.min(v.point), hi.max(v.point)),
+    );
+    let x_seam = 0.5 * (lo.x + hi.x) - 0.5 * circumference;
+    let in_window = |x: f64| x >= x_seam && x < x_seam + circumference;
+    let mut openings = Vec::new();
+    let mut outlines = Vec::new();
+    for path in &full.cut {
+        if path.signed_area() < 0.0 {
+            if in_window(centre_of(&path.vertices).x) {
+                openings.push(path.clone());
+            }
+        } else {
+            outlines.push(path);
+        }
+    }
+    let [outline] = outlines[..] else {
+        return Err(malformed(format!(
+            "its sheet has {} outlines round three periods; a tube has one",
+            outlines.len()
+        )));
+    };
+    // The outline runs counter-clockwise: along the first rim (below) towards +x and along
+    // the second (above) towards -x. Each rim starts in a half of the window far enough from
+    // the wide sheet's ends that it reaches the same point one circumference on.
+    let y_mid = 0.5 * (lo.y + hi.y);
+    let candidates = |below: bool, from: f64| -> Vec<usize> {
+        let mut c: Vec<usize> = (0..outline.vertices.len())
+            .filter(|&i| {
+                let p = outline.vertices[i].point;
+                (p.y < y_mid) == below && p.x >= from && p.x < from + 0.5 * circumference
+            })
+            .collect();
+        c.sort_by(|&a, &b| {
+            let (pa, pb) = (outline.vertices[a].point, outline.vertices[b].point);
+            pa.x.total_cmp(&pb.x).then(a.cmp(&b))
+        });
+        c
+    };
+    // The first rim starts near the left seam line and runs right; the second starts near
+    // the right one and runs left, so both stay between the seam lines.
+    let below = candidates(true, x_seam);
+    let mut above = candidates(false, x_seam + 0.5 * circumference);
+    above.reverse();
+    let rims: Vec<OpenPath> = [(below, period), (above, -period)]
+        .into_iter()
+        .map(|(c, shift)| rim_cut(outline, &c, shift))
+        .collect::<Option<_>>()
+        .ok_or_else(|| {
+            malformed(
+                "a rim of its sheet does not repeat one rest period on, so it cannot be cut round \
+                 the tube"
+                    .into(),
+            )
+        })?;
+
+    // Labels of the middle period, named by their triangle in the sheet linkage.
+    let n_triangles = linkage.triangles.len();
+    let engrave: Vec<Label> = full
+        .engrave
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| in_window(l.centre.x))
+        .map(|(i, l)| Label {
+            text: (i % n_triangles).to_string(),
+            ..l.clone()
+        })
+        .collect();
+
+    let (offset, size) = sheet_placement(&openings, &rims, &[], fab.sheet_size_mm)?;
+    Ok(Pattern {
+        width_mm: size.x,
+        height_mm: size.y,
+        offset_mm: full.offset_mm + offset,
+        cut: openings.iter().map(|p| p.translated(offset)).collect(),
+        holes: Vec::new(),
+        rims: rims.iter().map(|r| r.translated(offset)).collect(),
+        score: Vec::new(),
+        engrave: engrave
+            .into_iter()
+            .map(|l| Label {
+                centre: l.centre + offset,
+                ..l
+            })
+            .collect(),
+        parts: 1,
+        part_shift_mm: vec![DVec2::ZERO; n_triangles],
+        settings: full.settings,
+        seam: Some(Seam {
+            x_mm: x_seam + offset.x,
+            circumference_mm: circumference,
+            y_min_mm: 0.0,
+            y_max_mm: size.y,
+        }),
+    })
+}
