@@ -56,3 +56,54 @@ fn an_overflowing_coordinate_is_bad_input_naming_its_vertex() {
         "{error}"
     );
 }
+
+/// Runs `auxetic design --tube TUBE --out DIR --json` with the stent description `tube` and
+/// answers the exit status, the `error` line and the files written.
+fn design_tube(tube: &str, triangles: usize) -> (Option<i32>, serde_json::Value, Vec<String>) {
+    let dir = tempfile::tempdir().unwrap();
+    let tube_path = dir.path().join("stent.json");
+    std::fs::write(&tube_path, tube).unwrap();
+    let out_dir = dir.path().join("out");
+    let out = Command::new(e2e::auxetic_bin())
+        .arg("design")
+        .arg("--tube")
+        .arg(&tube_path)
+        .arg("--out")
+        .arg(&out_dir)
+        .arg("--triangles-target")
+        .arg(triangles.to_string())
+        .arg("--json")
+        .output()
+        .unwrap();
+    let error = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find(|v| v["type"] == "error")
+        .unwrap_or(serde_json::Value::Null);
+    let mut files: Vec<String> = std::fs::read_dir(&out_dir)
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    files.sort();
+    (out.status.code(), error, files)
+}
+
+#[test]
+fn design_tube_writes_a_stent_and_refuses_a_kinked_centreline() {
+    let stent =
+        r#"{"centreline_mm": [[0, 0, 0], [0, 0.3, 4], [0, 1, 8]], "radius_mm": [1.5, 1.45, 1.4]}"#;
+    let (code, error, files) = design_tube(stent, 600);
+    assert_eq!(code, Some(0), "{error}");
+    for name in ["pattern.dxf", "pattern.svg", "report.json", "linkage.json"] {
+        assert!(files.iter().any(|f| f == name), "{name} not in {files:?}");
+    }
+    let kinked =
+        r#"{"centreline_mm": [[0, 0, 0], [0, 0, 10], [10, 0, 10]], "radius_mm": [1.5, 1.5, 1.5]}"#;
+    let (code, error, files) = design_tube(kinked, 600);
+    assert_eq!(code, Some(2), "{error}");
+    assert_eq!(error["code"], "tube_bend_too_sharp", "{error}");
+    assert!(files.is_empty(), "{files:?}");
+}

@@ -267,6 +267,33 @@ fn a_frustum_mesh_analyses_as_a_periodic_strip_with_scale_ratio_r2_over_r1() {
 }
 
 #[test]
+fn a_bent_tube_analyses_with_scale_ratio_outer_over_inner_radius() {
+    // A torus segment: the conformal scale runs from the inside of the bend, R - r from the
+    // axis, to the outside, R + r. Half a turn, so that the free ends (where the map relaxes
+    // the scale towards the middle) are a small part of it: a quarter turn gives 4.8% less.
+    let (bend, r) = (6.0, 1.5);
+    let mesh = tube::torus_segment(bend, r, PI, 64);
+    let bytes = obj_bytes(&mesh.positions, &mesh.faces);
+    let params = DesignParams::default();
+    let a = analyze(&bytes, Some("torus.obj"), &params, &Monitor::silent()).unwrap();
+    let report = json_of(
+        &a.artifacts
+            .iter()
+            .find(|a| a.name == "analysis.json")
+            .unwrap()
+            .bytes,
+    );
+    let exact = (bend + r) / (bend - r);
+    let ratio = f(&report["scale_ratio"]);
+    eprintln!("torus: scale ratio {ratio}, exact {exact}");
+    assert!(
+        (ratio - exact).abs() < 0.05 * exact,
+        "{ratio} against {exact}"
+    );
+    assert_eq!(report["flattening"]["flipped_triangles"].as_u64(), Some(0));
+}
+
+#[test]
 fn a_kinked_stent_description_is_refused_as_bad_input() {
     let kinked =
         r#"{"centreline_mm": [[0, 0, 0], [0, 0, 10], [10, 0, 10]], "radius_mm": [1.5, 1.5, 1.5]}"#;
