@@ -28,7 +28,7 @@
 //! exact: u = 0, the rims are straight, and the map is an isometry to rounding.
 
 use crate::analysis::flatten::{
-    FlattenError, InteriorCholesky, InteriorLaplacian, interior_laplacian,
+    FactorisationError, InteriorCholesky, InteriorLaplacian, interior_laplacian,
 };
 use crate::input::tube::TubeEnds;
 use crate::mesh::TriMesh;
@@ -92,8 +92,20 @@ pub enum PeriodicFlattenError {
         "the flat metric cannot be closed around the tube: the harmonic function between the rims has no flux through the first rim"
     )]
     NoFlux,
-    #[error(transparent)]
-    Flatten(#[from] FlattenError),
+    #[error(
+        "the cotan Laplacian of the tube could not be factored ({reason}); the mesh probably has degenerate or badly shaped triangles"
+    )]
+    Factorisation { reason: String },
+    #[error(
+        "the flattening of the tube produced non-finite coordinates; the mesh probably has degenerate triangles"
+    )]
+    NonFinite,
+}
+
+impl From<FactorisationError> for PeriodicFlattenError {
+    fn from(e: FactorisationError) -> Self {
+        PeriodicFlattenError::Factorisation { reason: e.reason }
+    }
 }
 
 impl StageError for PeriodicFlattenError {}
@@ -637,7 +649,7 @@ pub fn periodic_flattening(
         .collect();
     let period = turn.rotate(period);
     if positions.iter().any(|p| !p.is_finite()) || u.iter().any(|x| !x.is_finite()) {
-        return Err(PeriodicFlattenError::from(FlattenError::NonFinite).into());
+        return Err(PeriodicFlattenError::NonFinite.into());
     }
     monitor.report(Stage::Flatten, 1.0, None, None);
     Ok(PeriodicFlattening {

@@ -91,16 +91,28 @@ pub fn interior_laplacian(mesh: &TriMesh, topology: &Topology) -> InteriorLaplac
     }
 }
 
-fn factorisation_error(e: impl std::fmt::Debug) -> FlattenError {
-    FlattenError::Factorisation {
+/// faer could not factor the interior Laplacian; `reason` is its error.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FactorisationError {
+    pub reason: String,
+}
+
+fn factorisation_error(e: impl std::fmt::Debug) -> FactorisationError {
+    FactorisationError {
         reason: format!("{e:?}"),
+    }
+}
+
+impl From<FactorisationError> for FlattenError {
+    fn from(e: FactorisationError) -> Self {
+        FlattenError::Factorisation { reason: e.reason }
     }
 }
 
 impl InteriorLaplacian {
     /// The symbolic Cholesky factorisation (fill-reducing ordering and elimination tree): depends
     /// only on the connectivity.
-    pub fn symbolic_cholesky(&self) -> Result<SymbolicLlt<usize>, FlattenError> {
+    pub fn symbolic_cholesky(&self) -> Result<SymbolicLlt<usize>, FactorisationError> {
         SymbolicLlt::try_new(self.block.symbolic(), Side::Lower).map_err(factorisation_error)
     }
 
@@ -108,7 +120,7 @@ impl InteriorLaplacian {
     pub fn numeric_cholesky(
         &self,
         symbolic: SymbolicLlt<usize>,
-    ) -> Result<InteriorCholesky, FlattenError> {
+    ) -> Result<InteriorCholesky, FactorisationError> {
         let llt = if self.interior.is_empty() {
             None
         } else {
@@ -189,10 +201,12 @@ pub fn boundary_first_flattening(
     let laplacian = cotan_laplacian(mesh);
     let system = interior_laplacian(mesh, topology);
     monitor.check()?;
-    let symbolic = system.symbolic_cholesky()?;
+    let symbolic = system.symbolic_cholesky().map_err(FlattenError::from)?;
     monitor.report(Stage::Flatten, 0.2, None, None);
     monitor.check()?;
-    let cholesky = system.numeric_cholesky(symbolic)?;
+    let cholesky = system
+        .numeric_cholesky(symbolic)
+        .map_err(FlattenError::from)?;
     monitor.report(Stage::Flatten, 0.5, None, None);
     flattening_with_factor(mesh, topology, &laplacian, &cholesky, monitor)
 }

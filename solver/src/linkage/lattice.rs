@@ -23,8 +23,10 @@ pub struct Lattice {
 /// Why no lattice could be built in the domain.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum LatticeError {
-    #[error(transparent)]
-    Domain(#[from] crate::linkage::lift::LiftError),
+    #[error(
+        "the flattening has {flat} positions but the target mesh has {target} vertices; they must correspond one to one"
+    )]
+    VertexCountMismatch { flat: usize, target: usize },
     #[error("the flat domain has zero area; the flattening must be a proper planar map")]
     EmptyDomain,
     #[error("the flat mesh is not a manifold: {0}")]
@@ -52,13 +54,11 @@ pub fn triangle_lattice(
     monitor: &Monitor,
 ) -> Result<Lattice, Stop<LatticeError>> {
     if flat.len() != target.n_vertices() || flat.is_empty() {
-        return Err(
-            LatticeError::from(crate::linkage::lift::LiftError::VertexCountMismatch {
-                flat: flat.len(),
-                target: target.n_vertices(),
-            })
-            .into(),
-        );
+        return Err(LatticeError::VertexCountMismatch {
+            flat: flat.len(),
+            target: target.n_vertices(),
+        }
+        .into());
     }
     let boundary = boundary_segments(target, flat)?;
     let area: f64 = target
