@@ -18,6 +18,20 @@ pub enum Stage {
 }
 
 impl Stage {
+    /// Every stage, in the order a design runs them.
+    pub const ALL: [Stage; 10] = [
+        Stage::Read,
+        Stage::Validate,
+        Stage::Orient,
+        Stage::Repair,
+        Stage::Flatten,
+        Stage::Lattice,
+        Stage::Optimize3d,
+        Stage::Optimize2d,
+        Stage::Simulate,
+        Stage::Export,
+    ];
+
     /// The stable snake_case name used in reports, progress lines and the API.
     pub fn name(self) -> &'static str {
         match self {

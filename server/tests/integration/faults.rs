@@ -12,20 +12,12 @@ use std::time::{Duration, Instant};
 use api::{JobEvent, JobStatus};
 use e2e::{Server, small_params, submit_dome};
 use futures::{Stream, StreamExt};
+use solver::progress::Stage;
 
 /// The stages of the pipeline in the order they run, as the API names them.
-pub const STAGES: [&str; 10] = [
-    "read",
-    "validate",
-    "orient",
-    "repair",
-    "flatten",
-    "lattice",
-    "optimize_3d",
-    "optimize_2d",
-    "simulate",
-    "export",
-];
+fn stage_names() -> [&'static str; 10] {
+    Stage::ALL.map(Stage::name)
+}
 
 /// How long a cancel may take from the request to the terminal event.
 const CANCEL_LATENCY_MAX: Duration = Duration::from_secs(2);
@@ -115,12 +107,10 @@ async fn cancel_in_every_stage(database_url: Option<&str>) {
     }
     let server = Server::start(&args, &[("AUXETIC_TEST_STAGE_DELAY_MS", "1000".into())]);
     let latencies = futures::future::join_all(
-        STAGES
-            .iter()
-            .map(|stage| cancel_in_stage(&server.client, stage)),
+        stage_names().map(|stage| cancel_in_stage(&server.client, stage)),
     )
     .await;
-    let report: Vec<String> = STAGES
+    let report: Vec<String> = stage_names()
         .iter()
         .zip(&latencies)
         .map(|(s, l)| format!("{s} {} ms", l.as_millis()))
@@ -345,7 +335,7 @@ async fn stop_in_every_stage(stop: Stop) {
     let mut server = Server::start_in(dir.path(), args, &env);
     let job = submit_dome(&server.client).await;
     let mut last_seq = None;
-    for (n, stage) in STAGES.iter().enumerate() {
+    for (n, stage) in stage_names().into_iter().enumerate() {
         let attempt = n as u32 + 1;
         let mut stream = std::pin::pin!(server.client.events(job.id, last_seq).await.unwrap());
         // This attempt's events: its `running` status first, then its stages.

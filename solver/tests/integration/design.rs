@@ -443,17 +443,8 @@ fn a_cancel_in_every_stage_is_the_cancellation_at_the_boundary() {
     use std::sync::atomic::{AtomicBool, Ordering};
     let input = dome_obj();
     let params = small_params();
-    for stage in [
-        Stage::Validate,
-        Stage::Orient,
-        Stage::Repair,
-        Stage::Flatten,
-        Stage::Lattice,
-        Stage::Optimize3d,
-        Stage::Optimize2d,
-        Stage::Simulate,
-        Stage::Export,
-    ] {
+    // Reading the upload is the worker's stage; the pipeline reports from validation on.
+    for stage in Stage::ALL.into_iter().filter(|&s| s != Stage::Read) {
         let cancel = AtomicBool::new(false);
         let after_cancel: Mutex<Vec<Stage>> = Mutex::new(Vec::new());
         let callback = |p: &Progress| {
