@@ -2,7 +2,6 @@
 
 use bytes::Bytes;
 use futures::{Stream, StreamExt};
-use reqwest::StatusCode;
 use uuid::Uuid;
 
 use crate::{
@@ -434,13 +433,4 @@ fn sse_events(
             }
         },
     )
-}
-
-/// Whether an error is the given HTTP status (convenience for callers and tests).
-pub fn is_status(error: &ClientError, status: StatusCode) -> bool {
-    match error {
-        ClientError::Problem(p) => p.status == status.as_u16(),
-        ClientError::Unexpected { status: s, .. } => *s == status.as_u16(),
-        _ => false,
-    }
 }
