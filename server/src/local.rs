@@ -211,11 +211,7 @@ pub fn analyze(
                 write_artifacts(dir, &analysis.artifacts)?;
             }
             if flags.json {
-                let report = analysis
-                    .artifacts
-                    .iter()
-                    .find(|a| a.name == "analysis.json")
-                    .and_then(|a| serde_json::from_slice::<serde_json::Value>(&a.bytes).ok());
+                let report = &analysis.report;
                 println!(
                     "{}",
                     serde_json::json!({"type": "result", "feasible": analysis.feasible, "analysis": report, "summary": analysis.summary})

@@ -4,11 +4,11 @@
 //! `-- --surface vase --surface bowl` only those surfaces, `-- --triangulation cad` one
 //! triangulation. Rows are printed as they finish, as a Markdown table.
 
-use serde_json::Value;
 use solver::corpus::{Surface, Triangulation, surfaces};
 use solver::params::DesignParams;
 use solver::pipeline::{DesignError, analyze, design};
 use solver::progress::Monitor;
+use solver::report::SimulationSection;
 use solver::targets::{
     COCIRCULARITY_ERROR_MAX, DEVIATION_MAX, EQUILATERAL_ERROR_MAX, REST_EDGE_ERROR_MAX,
     SURFACE_DISTANCE_MAX,
@@ -62,19 +62,11 @@ fn main() {
             let vertices = s.mesh(kind).n_vertices();
             let (verdict, repaired, ratio) =
                 match analyze(&obj, Some("c.obj"), &params, &Monitor::silent()) {
-                    Ok(a) => {
-                        let report = a
-                            .artifacts
-                            .iter()
-                            .find(|x| x.name == "analysis.json")
-                            .and_then(|x| serde_json::from_slice::<Value>(&x.bytes).ok())
-                            .unwrap_or(Value::Null);
-                        (
-                            if a.feasible { "feasible" } else { "infeasible" }.to_string(),
-                            report["repair"]["vertices_moved"].as_u64().unwrap_or(0),
-                            report["scale"]["ratio"].as_f64().unwrap_or(f64::NAN),
-                        )
-                    }
+                    Ok(a) => (
+                        if a.feasible { "feasible" } else { "infeasible" }.to_string(),
+                        a.report.surface.repair.map_or(0, |r| r.vertices_moved),
+                        a.report.surface.scale.ratio.unwrap_or(f64::NAN),
+                    ),
                     Err(e) => (format!("error {}", e.code()), 0, f64::NAN),
                 };
             for &n in &sizes {
@@ -93,14 +85,7 @@ fn main() {
                 );
                 match result {
                     Ok(d) => {
-                        let report = d
-                            .artifacts
-                            .iter()
-                            .find(|x| x.name == "report.json")
-                            .and_then(|x| serde_json::from_slice::<Value>(&x.bytes).ok())
-                            .unwrap_or(Value::Null);
-                        let q = &report["quality"];
-                        let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+                        let q = &d.report.quality;
                         let mark = |v: f64, limit: f64| {
                             if v <= limit {
                                 format!("{v:.1e}")
@@ -108,20 +93,23 @@ fn main() {
                                 format!("**{v:.1e}**")
                             }
                         };
-                        let sim = &report["simulation"];
-                        let warnings = report["warnings"].as_array().map_or(0, Vec::len);
+                        let (deviation_max, converged) = match &d.report.simulation {
+                            SimulationSection::Run(run) => (run.deviation_max, run.converged),
+                            SimulationSection::Skipped(_) => (f64::NAN, false),
+                        };
+                        let warnings = d.report.warnings.len();
                         println!(
                             "{head} {} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {seconds:.1} | ok, {warnings} warnings |",
-                            q["triangles"],
-                            f(&q["side_max_mm"]) / f(&q["side_min_mm"]),
-                            mark(f(&q["equilateral_error"]), EQUILATERAL_ERROR_MAX),
-                            mark(f(&q["cocircularity_error"]), COCIRCULARITY_ERROR_MAX),
-                            mark(f(&q["surface_distance"]), SURFACE_DISTANCE_MAX),
-                            mark(f(&q["rest_edge_error"]), REST_EDGE_ERROR_MAX),
-                            q["overlapping_pairs"],
-                            q["mirrored"],
-                            mark(f(&sim["deviation_max"]), DEVIATION_MAX),
-                            sim["converged"],
+                            q.triangles,
+                            q.side_max / q.side_min,
+                            mark(q.equilateral_error, EQUILATERAL_ERROR_MAX),
+                            mark(q.cocircularity_error, COCIRCULARITY_ERROR_MAX),
+                            mark(q.surface_distance, SURFACE_DISTANCE_MAX),
+                            mark(q.rest_edge_error, REST_EDGE_ERROR_MAX),
+                            q.overlapping_pairs,
+                            q.mirrored,
+                            mark(deviation_max, DEVIATION_MAX),
+                            converged,
                         );
                     }
                     Err(e) => {

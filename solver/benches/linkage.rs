@@ -215,12 +215,9 @@ fn run_one_size(n: usize) {
             std::process::exit(1);
         }
     };
-    let report: Value = design
-        .artifacts
-        .iter()
-        .find(|a| a.name == "report.json")
-        .and_then(|a| serde_json::from_slice(&a.bytes).ok())
-        .unwrap_or(Value::Null);
+    // The report as JSON, so that a figure the run did not produce (a skipped simulation's)
+    // prints as "-" or "null" like the file has it.
+    let report = serde_json::to_value(&design.report).unwrap_or(Value::Null);
     let q = &report["quality"];
     let t = &report["timings_s"];
     let sim = &report["simulation"];

@@ -222,7 +222,11 @@ fn main() {
         ) {
             Ok(sim) => println!(
                 "simulation: converged {} ({}), {} steps, deviation max {:.2e} mean {:.2e}",
-                sim.converged, sim.stopped, sim.steps, sim.deviation_max, sim.deviation_mean
+                sim.converged,
+                sim.stopped.words(),
+                sim.steps,
+                sim.deviation_max,
+                sim.deviation_mean
             ),
             Err(e) => println!("simulation: {e}"),
         }

@@ -6,6 +6,7 @@ use crate::analysis::orientation::GravityError;
 use crate::analysis::repair::RepairError;
 use crate::export::ExportError;
 use crate::input::validate::InputError;
+use crate::linkage::LinkageError;
 use crate::linkage::deployed::Optimize3dError;
 use crate::linkage::kagome::KagomeError;
 use crate::linkage::lattice::LatticeError;
@@ -48,6 +49,9 @@ pub enum DesignError {
     Lattice(#[from] LatticeError),
     #[error("cannot build the linkage: {0}")]
     Kagome(#[from] KagomeError),
+    /// The stages made arrays that are not a linkage (a solver defect, not bad input).
+    #[error("the linkage is malformed: {0}")]
+    Linkage(#[from] LinkageError),
     #[error("cannot close the lattice around the tube: {0}")]
     Quotient(#[from] QuotientError),
     #[error("deployed state: {0}")]
@@ -92,6 +96,7 @@ impl DesignError {
             DesignError::Lift(_)
             | DesignError::Lattice(_)
             | DesignError::Kagome(_)
+            | DesignError::Linkage(_)
             | DesignError::Quotient(_)
             | DesignError::Optimize3d(_)
             | DesignError::Rest2d(_) => "linkage_failed",

@@ -121,15 +121,16 @@ pub fn regular_kagome(
         }
     }
     let anchors = (0..midpoints.len()).filter(|&v| count[v] == 1).collect();
-    Linkage {
-        deployment: Deployment::Inflation,
-        vertices_deployed: midpoints.iter().map(|&p| deployed(p)).collect(),
+    Linkage::new(
+        Deployment::Inflation,
+        midpoints.iter().map(|&p| deployed(p)).collect(),
         vertices_rest,
         triangles,
         openings,
         anchors,
-        seams: Vec::new(),
-    }
+        Vec::new(),
+    )
+    .expect("a regular Kagome patch is a linkage")
 }
 
 /// Vertical projection of the plane onto the sphere of radius `radius_mm` centred on the

@@ -6,7 +6,8 @@
 //! linkage, deployed and rest states), `simulation` (the deployment check) and `export`
 //! (artifacts), with `pipeline` running them as one function. `mesh` and `projective` are
 //! the shared machinery underneath; `params`, `progress`, `targets` and `error` are read by
-//! every stage; `corpus` holds the generated test surfaces.
+//! every stage; `corpus` holds the generated test surfaces; `report` the typed `analysis.json` and
+//! `report.json`.
 
 pub mod analysis;
 pub mod corpus;
@@ -21,6 +22,7 @@ pub mod params;
 pub mod pipeline;
 pub mod progress;
 pub mod projective;
+pub mod report;
 pub mod simulation;
 pub mod targets;
 

@@ -3,7 +3,8 @@
 use crate::input::tube::TubeEnds;
 
 /// How the linkage is pushed to maximal expansion.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
 pub enum Deployment {
     #[default]
     Inflation,

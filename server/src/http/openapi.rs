@@ -23,7 +23,7 @@ pub fn router() -> Router<AppState> {
 #[openapi(
     info(title = "auxetic design service", description = "Design programmable auxetic surfaces: submit a mesh, follow progress, download the cut pattern."),
     components(
-        schemas(api::Job, api::JobPage, api::Problem, api::DesignParams, api::Progress, api::StatusEvent, api::ReconnectEvent, api::Health),
+        schemas(api::Job, api::JobPage, api::Problem, api::DesignParams, api::Progress, api::StatusEvent, api::ReconnectEvent, api::Health, solver::report::DesignReport, solver::report::AnalysisReport),
         responses(BadRequest, Unauthorized, NotFound, Conflict, PayloadTooLarge, UnsupportedMediaType, Unprocessable, TooManyRequests, InternalError, Unavailable),
     ),
     modifiers(&BearerAuth),

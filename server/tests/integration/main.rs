@@ -8,4 +8,5 @@ mod faults;
 mod load;
 mod migrations;
 mod queue;
+mod report_schema;
 mod submission;

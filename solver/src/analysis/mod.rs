@@ -7,7 +7,7 @@ pub mod orientation;
 pub mod repair;
 
 use crate::analysis::annulus::{PeriodicFlattening, periodic_flattening};
-use crate::analysis::feasibility::{ScaleExtreme, ScaleVerdict, scale_verdict};
+use crate::analysis::feasibility::{ScaleVerdict, scale_verdict};
 use crate::analysis::flatten::{
     Flattening, MapDistortion, boundary_first_flattening, map_distortion,
 };
@@ -21,12 +21,11 @@ use crate::mesh::operators::{
 use crate::mesh::topology::Topology;
 use crate::params::{Deployment, DesignParams};
 use crate::progress::{Monitor, Stage};
-use serde_json::{Value, json};
 use std::time::Instant;
 
 /// Curvature figures of a surface over its interior vertices (boundary values of the discrete
-/// operators are not curvatures of the surface).
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// operators are not curvatures of the surface), per mm and per mm^2.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct CurvatureSummary {
     pub mean_min: f64,
     pub mean_max: f64,
@@ -37,6 +36,7 @@ pub struct CurvatureSummary {
     pub gaussian_max: f64,
     /// Total interior angle defect over the interior vertex area.
     pub gaussian_mean: f64,
+    /// Surface area in mm^2.
     pub area: f64,
     /// Interior vertices with H <= 0 (the ones inflation cannot realise).
     pub vertices_nonpositive_mean: usize,
@@ -226,79 +226,14 @@ pub fn analysis(
     })
 }
 
-fn extreme_json(e: &ScaleExtreme) -> Value {
-    json!({ "vertex": e.vertex, "position": e.position.to_array(), "log_scale": e.log_scale })
-}
-
-impl AnalysisResult {
-    /// The report of part one (`analysis.json`), with the fixed top-level keys of DESIGN.md.
-    pub fn to_json(&self) -> Value {
-        let c = &self.curvature;
-        let repair = self.repair.as_ref().map(|r| {
-            json!({
-                "vertices_moved": r.vertices_moved,
-                "displacement_max_rel": r.displacement_max_rel,
-                "displacement_mean_rel": r.displacement_mean_rel,
-                "iterations": r.iterations,
-                "converged": r.converged,
-                "stop": r.stop.code(),
-                "vertices_below_epsilon": r.vertices_below_epsilon,
-                "where": r.max_at.map(|s| json!({ "vertex": s.vertex, "position": s.position.to_array() })),
-                "epsilon_abs": r.epsilon_abs,
-                "mean_curvature_min_before": r.h_min_before,
-                "mean_curvature_min_after": r.h_min_after,
-            })
-        });
-        json!({
-            "feasible": self.feasible,
-            "scale_ratio": self.scale.ratio,
-            "timings_s": {
-                "orient": self.timings.orient_s,
-                "curvature": self.timings.curvature_s,
-                "repair": self.timings.repair_s,
-                "flatten": self.timings.flatten_s,
-                "scale": self.timings.scale_s,
-            },
-            "input": { "vertices": self.mesh.n_vertices(), "faces": self.mesh.n_faces() },
-            "orientation": { "flipped": self.flipped, "total_mean_curvature": self.total_mean_curvature },
-            "curvature": {
-                "mean_min": c.mean_min, "mean_max": c.mean_max, "mean_mean": c.mean_mean,
-                "gaussian_min": c.gaussian_min, "gaussian_max": c.gaussian_max, "gaussian_mean": c.gaussian_mean,
-                "area": c.area, "vertices_nonpositive_mean": c.vertices_nonpositive_mean,
-                "feasible": self.curvature_feasible,
-            },
-            "repair": repair,
-            "scale": {
-                "ratio": self.scale.ratio,
-                "ratio_max": self.scale.ratio_max,
-                "feasible": self.scale.feasible,
-                "u_min_at": extreme_json(&self.scale.u_min_at),
-                "u_max_at": extreme_json(&self.scale.u_max_at),
-            },
-            "flattening": {
-                "method": if self.periodic.is_some() { "periodic_strip" } else { "boundary_first" },
-                "quasi_conformal_mean": self.distortion.quasi_conformal_mean,
-                "quasi_conformal_max": self.distortion.quasi_conformal_max,
-                "flipped_triangles": self.distortion.flipped_triangles,
-                "periodic": self.periodic.as_ref().map(|p| json!({
-                    "ends": p.ends.name(),
-                    "period_mm": p.period.length(),
-                    "rotation_around_rad": p.rotation_around,
-                    "second_rim_log_scale": p.second_rim_log_scale,
-                    "cut_vertices": p.cut_path.len(),
-                })),
-            },
-            "warnings": self.warnings,
-        })
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::corpus;
     use crate::mesh::operators::tests::test_obj;
     use crate::mesh::topology::topology;
+    use crate::report::AnalysisReport;
+    use serde_json::Value;
 
     #[test]
     fn a_shallow_cap_is_feasible_and_the_report_has_the_fixed_keys() {
@@ -310,9 +245,9 @@ mod tests {
             &Monitor::silent(),
         )
         .unwrap();
-        assert!(result.flipped && result.feasible, "{:?}", result.to_json());
+        let report = serde_json::to_value(AnalysisReport::of(&result, Vec::new())).unwrap();
+        assert!(result.flipped && result.feasible, "{report}");
         assert_eq!(result.repair.unwrap().vertices_moved, 0);
-        let report = result.to_json();
         for key in [
             "feasible",
             "scale_ratio",

@@ -65,15 +65,18 @@ const DAMPING_MAX: f64 = 1e8;
 const CORRECTION_MOVE_MAX_REL: f64 = 0.01;
 
 /// Where the surface moved most.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct DisplacementSite {
     pub vertex: usize,
-    /// The vertex's position before the repair.
+    /// The vertex's position before the repair, in mm.
+    #[serde(serialize_with = "crate::report::xyz")]
+    #[schema(value_type = [f64; 3])]
     pub position: DVec3,
 }
 
 /// Why the repair ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
 pub enum RepairStop {
     /// Every interior vertex has H >= epsilon (also when there was nothing to repair).
     Converged,
@@ -97,8 +100,9 @@ impl RepairStop {
     }
 }
 
-/// How far the repair moved the surface and whether it reached H >= epsilon everywhere.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// How far the repair moved the surface and whether it reached H >= epsilon everywhere
+/// (`repair` in `analysis.json` and `report.json`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct RepairReport {
     pub vertices_moved: usize,
     /// Largest vertex displacement over the bbox diagonal.
@@ -113,11 +117,15 @@ pub struct RepairReport {
     pub stop: RepairStop,
     /// Interior vertices that end with H < epsilon (0 when converged).
     pub vertices_below_epsilon: usize,
+    /// The vertex that moved most; `null` if none moved.
+    #[serde(rename = "where")]
     pub max_at: Option<DisplacementSite>,
     /// The absolute mean curvature bound aimed for: `params.epsilon / bbox diagonal`.
     pub epsilon_abs: f64,
     /// Smallest interior mean curvature before and after.
+    #[serde(rename = "mean_curvature_min_before")]
     pub h_min_before: f64,
+    #[serde(rename = "mean_curvature_min_after")]
     pub h_min_after: f64,
 }
 

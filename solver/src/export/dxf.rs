@@ -6,9 +6,8 @@
 //! centred TEXT entities and a tube's seam lines LINEs.
 
 use super::ExportError;
-use super::pattern::{ClosedPath, PathVertex, Pattern, cut_pattern};
+use super::pattern::{ClosedPath, PathVertex, Pattern};
 use super::svg::SEAM_COLOUR;
-use crate::linkage::Linkage;
 use crate::params::FabricationParams;
 use ::dxf::entities::{Circle, Entity, EntityType, Line, LwPolyline, Text};
 use ::dxf::enums::{AcadVersion, HorizontalTextJustification, Units, VerticalTextJustification};
@@ -65,14 +64,6 @@ fn polyline_of(vertices: &[PathVertex], closed: bool, layer: &str) -> Entity {
     let mut entity = Entity::new(EntityType::LwPolyline(poly));
     entity.common.layer = layer.into();
     entity
-}
-
-/// `pattern.dxf` of the linkage's rest state: the same geometry as `pattern.svg`.
-pub fn pattern_dxf_bytes(
-    linkage: &Linkage,
-    fab: &FabricationParams,
-) -> Result<Vec<u8>, ExportError> {
-    dxf_of_pattern(&cut_pattern(linkage, fab)?, fab)
 }
 
 /// The DXF bytes of an already computed pattern.

@@ -51,7 +51,7 @@ const RING_MARGIN_PER_SIDE: f64 = 0.08;
 const SAFETY: f64 = 0.8;
 
 /// One fabrication size as used, and where it came from.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct Setting {
     pub value_mm: f64,
     /// True when the user gave no value and the pattern chose this one.
@@ -79,7 +79,7 @@ impl Setting {
 }
 
 /// The fabrication sizes a pattern was cut with, for `report.json`.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct FabricationSettings {
     pub kerf_mm: Setting,
     pub hinge_width_mm: Setting,

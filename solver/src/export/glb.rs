@@ -292,37 +292,19 @@ pub fn deployed_glb_bytes(
 ) -> Result<Vec<u8>, ExportError> {
     let n = linkage.n_vertices();
     let deployed = &linkage.vertices_deployed;
-    for (what, got) in [
-        ("vertices_rest", linkage.vertices_rest.len()),
-        ("distances_mm", distances_mm.len()),
-    ] {
-        if got != n {
-            return Err(ExportError::LengthMismatch {
-                what,
-                got,
-                expected: n,
-            });
-        }
+    // `Linkage::new` has checked the linkage itself; what is checked here is what comes with it.
+    if distances_mm.len() != n {
+        return Err(ExportError::LengthMismatch {
+            what: "distances_mm",
+            got: distances_mm.len(),
+            expected: n,
+        });
     }
     if let Some(frame) = frames.iter().find(|f| f.len() != n) {
         return Err(ExportError::LengthMismatch {
             what: "a simulation frame",
             got: frame.len(),
             expected: n,
-        });
-    }
-    if n == 0 || linkage.triangles.is_empty() {
-        return Err(ExportError::MalformedLinkage {
-            reason: "it has no triangles".into(),
-        });
-    }
-    if let Some(t) = linkage
-        .triangles
-        .iter()
-        .position(|tri| tri.iter().any(|&v| v >= n))
-    {
-        return Err(ExportError::MalformedLinkage {
-            reason: format!("triangle {t} refers to a vertex beyond the {n} vertices"),
         });
     }
     if let Some(f) = target
@@ -337,16 +319,13 @@ pub fn deployed_glb_bytes(
             ),
         });
     }
-    check_finite(deployed, "vertices_deployed")?;
     check_finite(&target.positions, "the target surface")?;
     for frame in frames {
         check_finite(frame, "a simulation frame")?;
     }
-    if linkage.vertices_rest.iter().any(|p| !p.is_finite())
-        || distances_mm.iter().any(|d| !d.is_finite())
-    {
+    if distances_mm.iter().any(|d| !d.is_finite()) {
         return Err(ExportError::NonFinite {
-            what: "vertices_rest or distances_mm",
+            what: "distances_mm",
         });
     }
 

@@ -7,14 +7,9 @@ pub mod pattern;
 pub mod svg;
 pub mod tube_pattern;
 
-pub use self::dxf::pattern_dxf_bytes;
 pub use fit::{FabricationSettings, Setting, Tightest};
 pub use glb::deployed_glb_bytes;
 pub use pattern::{GapKind, Pattern, cut_pattern};
-pub use svg::pattern_svg_bytes;
-
-use crate::linkage::Linkage;
-use crate::params::FabricationParams;
 
 /// Why an artifact could not be written. Every variant names what to change.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -105,7 +100,7 @@ pub enum ExportError {
 }
 
 /// Fabrication figures for `report.json`.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct FabricationSummary {
     /// Sheets needed; patterns that do not fit one sheet are rejected, so this is 1.
     pub sheets: usize,
@@ -121,14 +116,6 @@ pub struct FabricationSummary {
     /// chosen (the user gave none) and why.
     #[serde(flatten)]
     pub settings: FabricationSettings,
-}
-
-/// The fabrication figures of the pattern `cut_pattern(linkage, fab)` produces.
-pub fn fabrication_summary(
-    linkage: &Linkage,
-    fab: &FabricationParams,
-) -> Result<FabricationSummary, ExportError> {
-    Ok(summary_of(&cut_pattern(linkage, fab)?))
 }
 
 /// The fabrication figures of an already computed pattern.

@@ -295,29 +295,12 @@ fn malformed(reason: String) -> ExportError {
     ExportError::MalformedLinkage { reason }
 }
 
-/// Checks what the pattern construction relies on: indices in range, finite coordinates,
-/// counter-clockwise non-degenerate rest triangles, at most two triangles per vertex.
-/// Returns the triangles of every vertex.
+/// The triangles of every vertex, once every rest triangle is counter-clockwise and not
+/// degenerate (a mirrored triangle cannot be cut); `Linkage::new` has checked the indices,
+/// the coordinates and the valence.
 fn vertex_triangles(linkage: &Linkage) -> Result<Vec<Vec<usize>>, ExportError> {
-    let n = linkage.vertices_rest.len();
-    if let Some(v) = linkage.vertices_rest.iter().position(|p| !p.is_finite()) {
-        return Err(malformed(format!(
-            "rest vertex {v} has a non-finite coordinate"
-        )));
-    }
-    if linkage.triangles.is_empty() {
-        return Err(malformed("it has no triangles".into()));
-    }
-    let mut of_vertex = vec![Vec::new(); n];
+    let mut of_vertex = vec![Vec::new(); linkage.n_vertices()];
     for (t, tri) in linkage.triangles.iter().enumerate() {
-        if let Some(&v) = tri.iter().find(|&&v| v >= n) {
-            return Err(malformed(format!(
-                "triangle {t} refers to vertex {v}, but there are {n} rest vertices"
-            )));
-        }
-        if tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] {
-            return Err(malformed(format!("triangle {t} repeats a vertex")));
-        }
         let [a, b, c] = tri.map(|v| linkage.vertices_rest[v]);
         let area2 = (b - a).perp_dot(c - a);
         let scale = (b - a).length_squared().max((c - a).length_squared());
@@ -330,12 +313,6 @@ fn vertex_triangles(linkage: &Linkage) -> Result<Vec<Vec<usize>>, ExportError> {
         for &v in tri {
             of_vertex[v].push(t);
         }
-    }
-    if let Some(v) = of_vertex.iter().position(|ts| ts.len() > 2) {
-        return Err(malformed(format!(
-            "vertex {v} belongs to {} triangles; a hinge joins exactly two",
-            of_vertex[v].len()
-        )));
     }
     Ok(of_vertex)
 }

@@ -3,10 +3,9 @@
 //! Written by hand: the format needed is a handful of fixed elements, and writing it
 //! directly keeps the output byte-identical and free of a dependency.
 
-use super::pattern::{ClosedPath, PathVertex, Pattern, Segment, cut_pattern};
-use super::{ExportError, format_mm};
-use crate::linkage::Linkage;
-use crate::params::{FabricationParams, OperationColours};
+use super::format_mm;
+use super::pattern::{ClosedPath, PathVertex, Pattern, Segment};
+use crate::params::OperationColours;
 use std::fmt::Write;
 
 /// Stroke width of every cut and score path: a hairline, which laser drivers read as "vector cut".
@@ -14,14 +13,6 @@ pub const HAIRLINE_MM: f64 = 0.01;
 
 /// Colour of the seam lines of a tube pattern: a guide colour no operation is mapped to.
 pub const SEAM_COLOUR: &str = "#00a0a0";
-
-/// `pattern.svg` of the linkage's rest state: one SVG document holding the single sheet.
-pub fn pattern_svg_bytes(
-    linkage: &Linkage,
-    fab: &FabricationParams,
-) -> Result<Vec<u8>, ExportError> {
-    Ok(svg_of_pattern(&cut_pattern(linkage, fab)?, &fab.colours).into_bytes())
-}
 
 /// The SVG text of an already computed pattern. SVG's y axis points down, so y is flipped
 /// (never mirrored: the pattern reads as in the rest state).

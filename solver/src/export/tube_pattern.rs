@@ -28,7 +28,7 @@ fn malformed(reason: String) -> ExportError {
 
 /// The sheet linkage repeated at -1, 0 and +1 periods with the seam pairs between the copies
 /// joined; triangle `c * n + t` is triangle t of copy c (0, 1, 2 for -1, 0, +1 periods).
-fn three_periods(linkage: &Linkage, period: DVec2) -> Linkage {
+fn three_periods(linkage: &Linkage, period: DVec2) -> Result<Linkage, ExportError> {
     let rest = &linkage.vertices_rest;
     let length2 = period.length_squared();
     // Each sheet vertex as (its home vertex, whole periods from it).
@@ -40,26 +40,24 @@ fn three_periods(linkage: &Linkage, period: DVec2) -> Linkage {
         );
     }
     let mut index: BTreeMap<(usize, i64), usize> = BTreeMap::new();
-    let mut wide = Linkage {
-        deployment: linkage.deployment,
-        ..Linkage::default()
-    };
+    let (mut wide_rest, mut wide_deployed) = (Vec::new(), Vec::new());
+    let mut wide_triangles = Vec::with_capacity(3 * linkage.triangles.len());
     for copy in -1..=1i64 {
         for tri in &linkage.triangles {
             let t = tri.map(|v| {
                 let (h, m) = home[v];
                 *index.entry((h, m + copy)).or_insert_with(|| {
-                    wide.vertices_rest
-                        .push(rest[h] + period * (m + copy) as f64);
-                    wide.vertices_deployed.push(linkage.vertices_deployed[h]);
-                    wide.vertices_rest.len() - 1
+                    wide_rest.push(rest[h] + period * (m + copy) as f64);
+                    wide_deployed.push(linkage.vertices_deployed[h]);
+                    wide_rest.len() - 1
                 })
             });
-            wide.triangles.push(t);
+            wide_triangles.push(t);
         }
     }
     let mut edges = BTreeSet::new();
-    for t in &wide.triangles {
+    let mut wide_openings = Vec::new();
+    for t in &wide_triangles {
         for k in 0..3 {
             edges.insert((t[k], t[(k + 1) % 3]));
         }
@@ -82,11 +80,26 @@ fn three_periods(linkage: &Linkage, period: DVec2) -> Linkage {
                 edges.contains(&(a, b)) || edges.contains(&(b, a))
             });
             if whole {
-                wide.openings.push(cycle);
+                wide_openings.push(cycle);
             }
         }
     }
-    wide
+    // The copies share the sheet's hinges and join its seam pairs into hinges, so the wide
+    // sheet is a linkage whenever the sheet is; `Linkage::new` checks it once more all the same.
+    Linkage::new(
+        linkage.deployment,
+        wide_deployed,
+        wide_rest,
+        wide_triangles,
+        wide_openings,
+        Vec::new(),
+        Vec::new(),
+    )
+    .map_err(|e| {
+        malformed(format!(
+            "its three periods side by side are not a linkage: {e}"
+        ))
+    })
 }
 
 /// Centre of a path's vertices.
@@ -130,7 +143,7 @@ pub fn tube_cut_pattern(
             "the rest period {period:?} does not point along +x"
         )));
     }
-    let wide = three_periods(linkage, period);
+    let wide = three_periods(linkage, period)?;
     let unbounded = FabricationParams {
         sheet_size_mm: [f64::INFINITY; 2],
         ..fab.clone()

@@ -14,11 +14,11 @@
 
 use crate::mesh::TriMesh;
 use glam::DVec3;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 /// How the rims of a tube develop in the flat pattern.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum TubeEnds {
     /// The first rim keeps its length (log scale u = 0 there) and the flat metric's rotation

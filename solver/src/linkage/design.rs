@@ -29,79 +29,59 @@ pub struct LinkageTimings {
     pub optimize_2d_s: f64,
 }
 
-/// Every quality figure of the linkage stages, for tests and `report.json`'s `quality`.
-#[derive(Clone, Debug, PartialEq)]
+/// Every quality figure of the linkage stages, for tests and `report.json`'s `quality`
+/// (serde_json writes a figure that is not finite as `null`, so the schema lets each real
+/// figure be `null`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct LinkageQuality {
     pub triangles: usize,
     pub openings: usize,
     pub vertices: usize,
     pub anchors: usize,
     /// Lattice edge length in the flat domain.
+    #[schema(nullable)]
     pub lattice_spacing_flat: f64,
     /// Max (longest - shortest) / mean side over deployed triangles.
+    #[schema(nullable)]
     pub equilateral_error: f64,
     /// Max distance of an opening vertex from its fitted circle over the mean edge length.
+    #[schema(nullable)]
     pub cocircularity_error: f64,
     /// Max distance of a deployed vertex from the target over the bbox diagonal.
+    #[schema(nullable)]
     pub surface_distance: f64,
     /// Max distance of a target vertex from the nearest linkage vertex, in deployed lattice
     /// spacings (twice the mean deployed triangle side).
+    #[schema(nullable)]
     pub coverage_spacings: f64,
     pub iterations_3d: usize,
     pub converged_3d: bool,
+    #[schema(nullable)]
     pub energy_3d: f64,
     pub accelerations_rejected_3d: usize,
     /// Constant lattice spacing H of the rest state's initial guess, in mm.
+    #[serde(rename = "rest_spacing_mm")]
+    #[schema(nullable)]
     pub rest_spacing: f64,
+    /// Shortest and longest mean side of a deployed triangle, in mm.
+    #[serde(rename = "side_min_mm")]
+    #[schema(nullable)]
     pub side_min: f64,
+    #[serde(rename = "side_max_mm")]
+    #[schema(nullable)]
     pub side_max: f64,
     /// Max |rest - deployed| / deployed over triangle edges.
+    #[schema(nullable)]
     pub rest_edge_error: f64,
     pub overlapping_pairs: usize,
     pub mirrored: usize,
     pub iterations_2d: usize,
     pub converged_2d: bool,
+    #[schema(nullable)]
     pub energy_2d: f64,
     /// Deployed side of every triangle over its conformal side (`linkage::sizes`).
+    #[serde(rename = "size_ratio")]
     pub sizes: SizeRatios,
-}
-
-impl LinkageQuality {
-    /// The figures as a JSON object with snake_case keys.
-    pub fn to_json(&self) -> serde_json::Value {
-        let num = |v: f64| {
-            if v.is_finite() {
-                serde_json::json!(v)
-            } else {
-                serde_json::Value::Null
-            }
-        };
-        serde_json::json!({
-            "triangles": self.triangles,
-            "openings": self.openings,
-            "vertices": self.vertices,
-            "anchors": self.anchors,
-            "lattice_spacing_flat": num(self.lattice_spacing_flat),
-            "equilateral_error": num(self.equilateral_error),
-            "cocircularity_error": num(self.cocircularity_error),
-            "surface_distance": num(self.surface_distance),
-            "coverage_spacings": num(self.coverage_spacings),
-            "iterations_3d": self.iterations_3d,
-            "converged_3d": self.converged_3d,
-            "energy_3d": num(self.energy_3d),
-            "accelerations_rejected_3d": self.accelerations_rejected_3d,
-            "rest_spacing_mm": num(self.rest_spacing),
-            "side_min_mm": num(self.side_min),
-            "side_max_mm": num(self.side_max),
-            "rest_edge_error": num(self.rest_edge_error),
-            "overlapping_pairs": self.overlapping_pairs,
-            "mirrored": self.mirrored,
-            "iterations_2d": self.iterations_2d,
-            "converged_2d": self.converged_2d,
-            "energy_2d": num(self.energy_2d),
-            "size_ratio": self.sizes.to_json(),
-        })
-    }
 }
 
 /// The linkage and everything measured while making it.
@@ -210,15 +190,15 @@ pub fn linkage_design(
         &report_3d,
         &report_2d,
     );
-    let linkage = Linkage {
-        deployment: params.deployment,
-        vertices_deployed: deployed,
-        vertices_rest: rest,
-        triangles: kagome.triangles,
-        openings: kagome.openings,
-        anchors: kagome.anchors,
-        seams: Vec::new(),
-    };
+    let linkage = Linkage::new(
+        params.deployment,
+        deployed,
+        rest,
+        kagome.triangles,
+        kagome.openings,
+        kagome.anchors,
+        Vec::new(),
+    )?;
     Ok(LinkageDesign {
         linkage,
         lattice,
@@ -393,15 +373,15 @@ pub fn periodic_linkage_design(
         seam_gap_deployed_max: gap_deployed,
         seam_gap_rest_max: gap_rest,
     };
-    let linkage = Linkage {
-        deployment: params.deployment,
+    let linkage = Linkage::new(
+        params.deployment,
         vertices_deployed,
         vertices_rest,
-        triangles: sheet.triangles,
-        openings: sheet.openings,
-        anchors: Vec::new(),
-        seams: sheet.seams,
-    };
+        sheet.triangles,
+        sheet.openings,
+        Vec::new(),
+        sheet.seams,
+    )?;
     Ok(LinkageDesign {
         linkage,
         lattice,

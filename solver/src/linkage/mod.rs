@@ -16,10 +16,16 @@ use glam::{DVec2, DVec3};
 
 /// A linkage with one vertex list shared by the deployed (3D) and rest (flat) states.
 ///
-/// Invariants (checked by the stages that produce it): every triangle is counter-clockwise
-/// in the rest state; every vertex belongs to one triangle (a free corner) or two (a
-/// hinge); openings are vertex cycles of interior lattice vertices; coordinates in mm.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// `Linkage::new` is the only way to make one outside this crate (`non_exhaustive`), and it
+/// checks what every reader relies on: a rest position for each deployed vertex, finite
+/// coordinates, at least one triangle, every index in range, three distinct corners per
+/// triangle and at most two triangles per vertex (a free corner or a hinge). So the stages
+/// that read a linkage (simulation, pattern, GLB) do not check it again; the fields are read,
+/// never written. What the stages that produce it aim for and measure instead (rest triangles
+/// counter-clockwise, openings cyclic) is a quality figure, not an invariant. Coordinates in
+/// mm.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct Linkage {
     pub deployment: Deployment,
     pub vertices_deployed: Vec<DVec3>,
@@ -30,9 +36,119 @@ pub struct Linkage {
     pub seams: Vec<[usize; 2]>,
 }
 
+/// Why the arrays given to `Linkage::new` are not a linkage.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum LinkageError {
+    #[error("the linkage has {rest} rest positions for {deployed} deployed vertices")]
+    Mismatch { rest: usize, deployed: usize },
+    #[error("the linkage has no triangles")]
+    NoTriangles,
+    #[error("{state} vertex {vertex} has a non-finite coordinate")]
+    NonFinite { state: &'static str, vertex: usize },
+    #[error("{what} {index} refers to vertex {vertex}, but the linkage has {n} vertices")]
+    VertexOutOfRange {
+        what: &'static str,
+        index: usize,
+        vertex: usize,
+        n: usize,
+    },
+    #[error("triangle {triangle} repeats a vertex")]
+    RepeatedVertex { triangle: usize },
+    #[error("vertex {vertex} belongs to {triangles} triangles; a hinge joins exactly two")]
+    Valence { vertex: usize, triangles: usize },
+}
+
 impl Linkage {
+    /// The linkage of these arrays, once they satisfy the invariants above.
+    pub fn new(
+        deployment: Deployment,
+        vertices_deployed: Vec<DVec3>,
+        vertices_rest: Vec<DVec2>,
+        triangles: Vec<[usize; 3]>,
+        openings: Vec<Vec<usize>>,
+        anchors: Vec<usize>,
+        seams: Vec<[usize; 2]>,
+    ) -> Result<Linkage, LinkageError> {
+        let n = vertices_deployed.len();
+        if vertices_rest.len() != n {
+            return Err(LinkageError::Mismatch {
+                rest: vertices_rest.len(),
+                deployed: n,
+            });
+        }
+        if triangles.is_empty() {
+            return Err(LinkageError::NoTriangles);
+        }
+        let non_finite = |state, vertex| LinkageError::NonFinite { state, vertex };
+        if let Some(v) = vertices_deployed.iter().position(|p| !p.is_finite()) {
+            return Err(non_finite("deployed", v));
+        }
+        if let Some(v) = vertices_rest.iter().position(|p| !p.is_finite()) {
+            return Err(non_finite("rest", v));
+        }
+        let lists: [(&'static str, Vec<&[usize]>); 4] = [
+            ("triangle", triangles.iter().map(|t| &t[..]).collect()),
+            ("opening", openings.iter().map(|o| &o[..]).collect()),
+            ("anchor", anchors.iter().map(std::slice::from_ref).collect()),
+            ("seam", seams.iter().map(|s| &s[..]).collect()),
+        ];
+        for (what, items) in lists {
+            for (index, item) in items.iter().enumerate() {
+                if let Some(&vertex) = item.iter().find(|&&v| v >= n) {
+                    return Err(LinkageError::VertexOutOfRange {
+                        what,
+                        index,
+                        vertex,
+                        n,
+                    });
+                }
+            }
+        }
+        let mut valence = vec![0usize; n];
+        for (t, tri) in triangles.iter().enumerate() {
+            if tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] {
+                return Err(LinkageError::RepeatedVertex { triangle: t });
+            }
+            for &v in tri {
+                valence[v] += 1;
+            }
+        }
+        if let Some(v) = valence.iter().position(|&k| k > 2) {
+            return Err(LinkageError::Valence {
+                vertex: v,
+                triangles: valence[v],
+            });
+        }
+        Ok(Linkage {
+            deployment,
+            vertices_deployed,
+            vertices_rest,
+            triangles,
+            openings,
+            anchors,
+            seams,
+        })
+    }
+
     pub fn n_vertices(&self) -> usize {
         self.vertices_deployed.len()
+    }
+
+    /// The same linkage with other positions in both states, checked again.
+    pub fn with_positions(
+        &self,
+        vertices_deployed: Vec<DVec3>,
+        vertices_rest: Vec<DVec2>,
+    ) -> Result<Linkage, LinkageError> {
+        Linkage::new(
+            self.deployment,
+            vertices_deployed,
+            vertices_rest,
+            self.triangles.clone(),
+            self.openings.clone(),
+            self.anchors.clone(),
+            self.seams.clone(),
+        )
     }
 }
 
@@ -123,19 +239,20 @@ mod tests {
 
     #[test]
     fn json_follows_the_schema() {
-        let linkage = Linkage {
-            deployment: Deployment::Gravity,
-            vertices_deployed: vec![
+        let linkage = Linkage::new(
+            Deployment::Gravity,
+            vec![
                 DVec3::new(0.0, -0.0, 1.5),
                 DVec3::new(1e-20, 2.0, 3.0),
                 DVec3::X,
             ],
-            vertices_rest: vec![DVec2::ZERO, DVec2::X, DVec2::Y],
-            triangles: vec![[0, 1, 2]],
-            openings: vec![vec![0, 1, 2]],
-            anchors: vec![0, 2],
-            seams: vec![],
-        };
+            vec![DVec2::ZERO, DVec2::X, DVec2::Y],
+            vec![[0, 1, 2]],
+            vec![vec![0, 1, 2]],
+            vec![0, 2],
+            vec![],
+        )
+        .unwrap();
         let bytes = linkage_json_bytes(&linkage);
         let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
         assert_eq!(v["format"], "auxetic-linkage");

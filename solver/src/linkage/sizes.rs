@@ -52,8 +52,9 @@ pub fn lattice_face_corners(lattice: &Lattice) -> Vec<[DVec2; 3]> {
         .collect()
 }
 
-/// How the deployed sizes compare with the conformal ones.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// How the deployed sizes compare with the conformal ones (`report.json`'s
+/// `quality.size_ratio`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct SizeRatios {
     /// Smallest and largest deployed side over conformal side.
     pub min: f64,
@@ -62,26 +63,11 @@ pub struct SizeRatios {
     pub worst: f64,
     /// The triangle that strays most and its deployed centroid in mm.
     pub worst_triangle: usize,
-    pub worst_position: DVec3,
+    pub worst_position_mm: [f64; 3],
     /// Largest over smallest deployed side, next to largest over smallest conformal side
     /// (the linkage can realise at most 2).
     pub deployed_side_range: f64,
     pub conformal_side_range: f64,
-}
-
-impl SizeRatios {
-    /// The figures as a JSON object with snake_case keys.
-    pub fn to_json(&self) -> serde_json::Value {
-        serde_json::json!({
-            "min": self.min,
-            "max": self.max,
-            "worst": self.worst,
-            "worst_triangle": self.worst_triangle,
-            "worst_position_mm": self.worst_position.to_array(),
-            "deployed_side_range": self.deployed_side_range,
-            "conformal_side_range": self.conformal_side_range,
-        })
-    }
 }
 
 /// Deployed over conformal side of every triangle.
@@ -125,7 +111,7 @@ pub fn size_ratios(deployed: &[DVec3], triangles: &[[usize; 3]], conformal: &[f6
         max,
         worst,
         worst_triangle,
-        worst_position,
+        worst_position_mm: worst_position.to_array(),
         deployed_side_range: range(&sides),
         conformal_side_range: range(conformal),
     }

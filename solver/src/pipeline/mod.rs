@@ -7,7 +7,7 @@ use crate::analysis::{AnalysisResult, analysis};
 use crate::export::dxf::dxf_of_pattern;
 use crate::export::svg::svg_of_pattern;
 use crate::export::tube_pattern::tube_cut_pattern;
-use crate::export::{FabricationSummary, cut_pattern, deployed_glb_bytes, summary_of};
+use crate::export::{cut_pattern, deployed_glb_bytes, summary_of};
 use crate::input::formats::RawMesh;
 use crate::input::formats::obj_bytes;
 use crate::input::tube::{TubeSurface, tube_spec_from_bytes, tube_surface};
@@ -21,6 +21,7 @@ use crate::mesh::closest_point::SurfaceIndex;
 use crate::mesh::operators::{cotan_laplacian, mean_curvature_signed, mixed_area_mass};
 use crate::params::{Deployment, DesignParams};
 use crate::progress::{Monitor, Stage};
+use crate::report::{AnalysisReport, DesignReport, SkipReason, json_bytes};
 use crate::simulation::{Simulation, simulation};
 use crate::targets::{
     COCIRCULARITY_ERROR_MAX, DEVIATION_MAX, EQUILATERAL_ERROR_MAX, REST_EDGE_ERROR_MAX,
@@ -39,12 +40,13 @@ pub struct Artifact {
     pub bytes: Vec<u8>,
 }
 
-/// A finished design: every artifact, `report.json` among them, and what its deployment
-/// check proved.
+/// A finished design: every artifact, `report.json` among them, that report as a value, and
+/// what its deployment check proved.
 #[derive(Clone, Debug)]
 pub struct Design {
     pub artifacts: Vec<Artifact>,
     pub verification: Verification,
+    pub report: DesignReport,
 }
 
 /// Whether the deployment check proved the design (`report.json` `verified`), and if not,
@@ -56,17 +58,13 @@ pub struct Verification {
     pub warning: Option<String>,
 }
 
-/// Why a run has no deployment check.
-const SKIPPED_BY_PARAMETER: &str = "solver.iterations_max_simulation is 0";
-const SKIPPED_FOR_TUBES: &str = "the deployment check does not simulate tubes yet";
-
 /// The verdict of a deployment check, or of its absence (the `Err` says why).
-fn verification_of(simulated: Result<&Simulation, &str>) -> Verification {
+fn verification_of(simulated: Result<&Simulation, SkipReason>) -> Verification {
     let warning = match simulated {
         Ok(sim) if !sim.converged => Some(format!(
             "NOT VERIFIED: the deployment check found no equilibrium ({} after {} Newton steps, \
              force residual {:.1e} of the load); its figures describe the last step",
-            sim.stopped.replace('_', " "),
+            sim.stopped.words(),
             sim.start_steps + sim.steps,
             sim.residual_relative
         )),
@@ -89,7 +87,8 @@ fn verification_of(simulated: Result<&Simulation, &str>) -> Verification {
         )),
         Ok(_) => None,
         Err(skipped) => Some(format!(
-            "NOT VERIFIED: the deployment check was skipped ({skipped})"
+            "NOT VERIFIED: the deployment check was skipped ({})",
+            skipped.words()
         )),
     };
     Verification {
@@ -107,12 +106,14 @@ pub struct InputSummary {
 }
 
 /// The outcome of `analyze`: the feasibility verdict and the files `auxetic analyze --out` writes
-/// (`target.obj`, `flat.obj`, `analysis.json`), plus a human-readable summary.
+/// (`target.obj`, `flat.obj`, `analysis.json`), plus a human-readable summary and the report
+/// that `analysis.json` holds.
 #[derive(Clone, Debug)]
 pub struct Analysis {
     pub feasible: bool,
     pub summary: String,
     pub artifacts: Vec<Artifact>,
+    pub report: AnalysisReport,
 }
 
 /// What a design starts from.
@@ -305,15 +306,10 @@ fn analysis_of_input(
 
 /// The artifacts and summary text of part one. Validation warnings come first in the report.
 fn analysis_outcome(result: &AnalysisResult, input_warnings: Vec<String>) -> Analysis {
-    let mut report = result.to_json();
-    if let Some(list) = report.get_mut("warnings").and_then(|w| w.as_array_mut()) {
-        let mut all: Vec<serde_json::Value> = input_warnings
-            .iter()
-            .map(|w| serde_json::Value::from(w.as_str()))
-            .collect();
-        all.append(list);
-        *list = all;
-    }
+    let summary = analysis_summary(result, &input_warnings);
+    let mut warnings = input_warnings;
+    warnings.extend(result.warnings.iter().cloned());
+    let report = AnalysisReport::of(result, warnings);
     // A tube's flat map is its periodic strip, the tube cut open along `cut_path`.
     let (flat_positions, flat_faces) = match &result.periodic {
         Some(strip) => (&strip.positions, &strip.cut_mesh.faces),
@@ -323,8 +319,6 @@ fn analysis_outcome(result: &AnalysisResult, input_warnings: Vec<String>) -> Ana
         .iter()
         .map(|p| DVec3::new(p.x, p.y, 0.0))
         .collect();
-    let mut report_bytes = serde_json::to_vec_pretty(&report).unwrap_or_default();
-    report_bytes.push(b'\n');
     let artifacts = vec![
         Artifact {
             name: "target.obj",
@@ -339,13 +333,14 @@ fn analysis_outcome(result: &AnalysisResult, input_warnings: Vec<String>) -> Ana
         Artifact {
             name: "analysis.json",
             media_type: "application/json",
-            bytes: report_bytes,
+            bytes: json_bytes(&report),
         },
     ];
     Analysis {
         feasible: result.feasible,
-        summary: analysis_summary(result, &input_warnings),
+        summary,
         artifacts,
+        report,
     }
 }
 
@@ -484,9 +479,9 @@ pub fn design_source(
     let diagonal = analysis.mesh.bbox_diagonal();
     let surface = SurfaceIndex::new(&analysis.mesh);
     let skipped = if analysis.periodic.is_some() {
-        SKIPPED_FOR_TUBES
+        SkipReason::Tube
     } else {
-        SKIPPED_BY_PARAMETER
+        SkipReason::NoSteps
     };
     let simulated = match params.solver.iterations_max_simulation {
         _ if analysis.periodic.is_some() => None,
@@ -527,23 +522,26 @@ pub fn design_source(
         simulated.as_ref().map_or(&[][..], |s| &s.frames),
     )?;
     let export_s = clock.elapsed().as_secs_f64();
-    let mut report = design_report(
-        &analysis,
-        &linkage,
-        simulated.as_ref().ok_or(skipped),
-        &summary_of(&pattern),
-        &input_warnings,
-        [simulate_s, export_s],
-    );
-    report["tube"] = match &analysis.periodic {
-        Some(strip) => tube::tube_section(strip, &linkage, params.triangles_target, tube.as_ref()),
-        None => serde_json::Value::Null,
+    let verification = verification_of(simulated.as_ref().ok_or(skipped));
+    let report = DesignReport {
+        tube: analysis.periodic.as_ref().and_then(|strip| {
+            tube::tube_section(strip, &linkage, params.triangles_target, tube.as_ref())
+        }),
+        ..DesignReport::of(
+            &analysis,
+            &linkage,
+            simulated.as_ref().ok_or(skipped),
+            verification.verified,
+            summary_of(&pattern),
+            design_warnings(&analysis, &linkage, &verification, input_warnings),
+            [simulate_s, export_s],
+        )
     };
-    let mut report_bytes = serde_json::to_vec_pretty(&report).unwrap_or_default();
-    report_bytes.push(b'\n');
+    let report_bytes = json_bytes(&report);
     monitor.report(Stage::Export, 1.0, None, None);
     Ok(Design {
-        verification: verification_of(simulated.as_ref().ok_or(skipped)),
+        verification,
+        report,
         artifacts: vec![
             Artifact {
                 name: "linkage.json",
@@ -604,18 +602,15 @@ fn nearest_vertex(positions: &[DVec3], p: DVec3) -> Option<usize> {
         .map(|(v, _)| v)
 }
 
-/// `report.json`: the fixed top-level keys of DESIGN.md section 3, then every figure.
-/// Timings are the only part that differs between two identical runs.
-fn design_report(
+/// The warnings of `report.json`: validation's, the analysis's, then every design figure that
+/// missed its target, each with its remedy.
+fn design_warnings(
     analysis: &AnalysisResult,
     linkage: &LinkageDesign,
-    simulated: Result<&Simulation, &str>,
-    fabrication: &FabricationSummary,
-    input_warnings: &[String],
-    [simulate_s, export_s]: [f64; 2],
-) -> serde_json::Value {
-    let part_one = analysis.to_json();
-    let mut warnings: Vec<String> = input_warnings.to_vec();
+    verification: &Verification,
+    input_warnings: Vec<String>,
+) -> Vec<String> {
+    let mut warnings = input_warnings;
     warnings.extend(analysis.warnings.iter().cloned());
     let q = &linkage.quality;
     if !q.converged_3d {
@@ -662,38 +657,6 @@ fn design_report(
             ));
         }
     }
-    let verification = verification_of(simulated);
     warnings.extend(verification.warning.clone());
-    let t = &analysis.timings;
-    let lt = &linkage.timings;
-    serde_json::json!({
-        "verified": verification.verified,
-        "feasible": analysis.feasible,
-        "scale_ratio": analysis.scale.ratio,
-        "triangles": linkage.linkage.triangles.len(),
-        "timings_s": {
-            "orient": t.orient_s,
-            "curvature": t.curvature_s,
-            "repair": t.repair_s,
-            "flatten": t.flatten_s + t.scale_s,
-            "lattice": lt.lattice_s + lt.lift_s,
-            "optimize_3d": lt.optimize_3d_s,
-            "optimize_2d": lt.optimize_2d_s,
-            "simulate": simulate_s,
-            "export": export_s,
-        },
-        "quality": q.to_json(),
-        "simulation": simulated.map_or_else(
-            |reason| serde_json::json!({ "run": false, "reason": reason }),
-            Simulation::to_json,
-        ),
-        "fabrication": fabrication,
-        "input": part_one["input"],
-        "orientation": part_one["orientation"],
-        "curvature": part_one["curvature"],
-        "repair": part_one["repair"],
-        "scale": part_one["scale"],
-        "flattening": part_one["flattening"],
-        "warnings": warnings,
-    })
+    warnings
 }

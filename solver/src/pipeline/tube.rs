@@ -5,8 +5,8 @@ use crate::input::tube::TubeSurface;
 use crate::linkage::Linkage;
 use crate::linkage::design::{LinkageDesign, PeriodicFigures};
 use crate::linkage::lift::{FlatLocator, lifted_point};
+use crate::report::{CentrelineSection, TubeSection, finite};
 use glam::{DVec2, DVec3};
-use serde_json::{Value, json};
 use std::f64::consts::PI;
 
 /// Rows of the flat strip whose loops around the tube are measured for the deployed diameter,
@@ -86,16 +86,15 @@ fn count_note(p: &PeriodicFigures, triangles: usize, triangles_target: usize) ->
 
 /// The `tube` section: chirality and period, the rolled tube (the rest state rolled up) and
 /// the deployed one, the least and largest local expansion between them, the seams, why the
-/// triangle count differs from the target, and for a tube file the centreline it came from.
+/// triangle count differs from the target, and for a tube file the centreline it came from;
+/// `None` for a design that is not a tube.
 pub fn tube_section(
     strip: &PeriodicFlattening,
     design: &LinkageDesign,
     triangles_target: usize,
     centreline: Option<&TubeSurface>,
-) -> Value {
-    let Some(p) = &design.periodic else {
-        return Value::Null;
-    };
+) -> Option<TubeSection> {
+    let p = design.periodic.as_ref()?;
     let linkage = &design.linkage;
     let period_rest = p.period_rest.length();
     let rolled_diameter = period_rest / PI;
@@ -108,42 +107,38 @@ pub fn tube_section(
     let deployed = deployed_diameter_range_mm(strip);
     let [expansion_min, expansion_max] = expansion_range(linkage, design.quality.rest_spacing);
     let triangles = linkage.triangles.len();
-    json!({
-        "chirality": [p.chirality.a, p.chirality.b],
-        "ends": strip.ends.name(),
-        "period_mm": period_rest,
-        "period_flat_mm": p.period_flat.length(),
-        "lattice_spacing_flat_mm": p.spacing_flat,
-        "lattice_spacing_target_flat_mm": p.spacing_target_flat,
-        "rolled_diameter_mm": rolled_diameter,
-        "rolled_length_mm": y_hi - y_lo,
-        "deployed_diameter_min_mm": deployed.map(|d| d[0]),
-        "deployed_diameter_max_mm": deployed.map(|d| d[1]),
-        "diameter_expansion_min": deployed.map(|d| d[0] / rolled_diameter),
-        "diameter_expansion_max": deployed.map(|d| d[1] / rolled_diameter),
-        "expansion_ratio_min": expansion_min,
-        "expansion_ratio_max": expansion_max,
-        "seams": linkage.seams.len(),
-        "seam_gap_deployed_max_mm": p.seam_gap_deployed_max,
-        "seam_gap_rest_max_mm": p.seam_gap_rest_max,
-        "triangles_target": triangles_target,
-        "triangles": triangles,
-        "triangle_count": count_note(p, triangles, triangles_target),
-        "centreline": centreline.map(|t| json!({
-            "length_mm": t.figures.length_mm,
-            "radius_min_mm": t.figures.radius_min_mm,
-            "radius_max_mm": t.figures.radius_max_mm,
-            "bend_radius_min_mm": finite(t.figures.bend_radius_min_mm),
-            "bend_radii_min": finite(t.figures.bend_radii_min),
-            "radius_slope_max": t.figures.radius_slope_max,
-            "scale_ratio_estimate": t.figures.scale_ratio_estimate,
-            "segments_around": t.resolution.segments_around,
-            "rings": t.resolution.bands + 1,
-        })),
+    Some(TubeSection {
+        chirality: [p.chirality.a, p.chirality.b],
+        ends: strip.ends,
+        period_mm: period_rest,
+        period_flat_mm: p.period_flat.length(),
+        lattice_spacing_flat_mm: p.spacing_flat,
+        lattice_spacing_target_flat_mm: p.spacing_target_flat,
+        rolled_diameter_mm: rolled_diameter,
+        rolled_length_mm: y_hi - y_lo,
+        deployed_diameter_min_mm: deployed.map(|d| d[0]),
+        deployed_diameter_max_mm: deployed.map(|d| d[1]),
+        diameter_expansion_min: deployed.map(|d| d[0] / rolled_diameter),
+        diameter_expansion_max: deployed.map(|d| d[1] / rolled_diameter),
+        expansion_ratio_min: expansion_min,
+        expansion_ratio_max: expansion_max,
+        seams: linkage.seams.len(),
+        seam_gap_deployed_max_mm: p.seam_gap_deployed_max,
+        seam_gap_rest_max_mm: p.seam_gap_rest_max,
+        triangles_target,
+        triangles,
+        triangle_count: count_note(p, triangles, triangles_target),
+        // A straight centreline bends nowhere: its smallest bend radius is infinite, `null`.
+        centreline: centreline.map(|t| CentrelineSection {
+            length_mm: t.figures.length_mm,
+            radius_min_mm: t.figures.radius_min_mm,
+            radius_max_mm: t.figures.radius_max_mm,
+            bend_radius_min_mm: finite(t.figures.bend_radius_min_mm),
+            bend_radii_min: finite(t.figures.bend_radii_min),
+            radius_slope_max: t.figures.radius_slope_max,
+            scale_ratio_estimate: t.figures.scale_ratio_estimate,
+            segments_around: t.resolution.segments_around,
+            rings: t.resolution.bands + 1,
+        }),
     })
-}
-
-/// A straight centreline bends nowhere: its smallest bend radius is infinite, written `null`.
-fn finite(v: f64) -> Value {
-    if v.is_finite() { json!(v) } else { Value::Null }
 }

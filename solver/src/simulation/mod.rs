@@ -79,9 +79,8 @@ const FRAMES_MAX: usize = 48;
 pub struct Simulation {
     pub load: Deployment,
     pub converged: bool,
-    /// Why the run ended: "equilibrium", "step_cap" (the `steps_max` safety net) or
-    /// "no_descent" (no step lowered the energy: no equilibrium near the path).
-    pub stopped: &'static str,
+    /// Why the run ended.
+    pub stopped: SimulationStop,
     /// Newton steps under load, and those that made the start rigid; each is one
     /// factorisation unless the shift had to grow (`factorisations` counts all).
     pub steps: usize,
@@ -121,60 +120,39 @@ impl Simulation {
             && self.stability.as_ref().is_some_and(|s| s.stable)
             && self.deviation_max <= DEVIATION_MAX
     }
+}
 
-    /// The figures for `report.json` (positions other than the worst vertex's are not part
-    /// of the report).
-    pub fn to_json(&self) -> serde_json::Value {
-        let stability = self
-            .stability
-            .as_ref()
-            .map_or(serde_json::Value::Null, |s| {
-                serde_json::json!({
-                    "stable": s.stable,
-                    "eigenvalue_min": finite_or_null(s.eigenvalue_min),
-                    "eigenvalue_min_relative": finite_or_null(s.eigenvalue_min_relative),
-                    "lanczos_steps": s.lanczos_steps,
-                })
-            });
-        serde_json::json!({
-            "run": true,
-            "method": "static equilibrium: damped Newton on stiff edge springs",
-            "start": format!(
-                "the deployed state pulled {START_PULL} of the way to the anchors' best-fit \
-                 plane, made rigid"
-            ),
-            "load": self.load.name(),
-            "verified": self.verified(),
-            "converged": self.converged,
-            "stopped": self.stopped,
-            "steps": self.steps,
-            "start_steps": self.start_steps,
-            "factorisations": self.factorisations,
-            "residual_relative": self.residual_relative,
-            "residual_tolerance": self.residual_tolerance,
-            "stability": stability,
-            "deviation_max": self.deviation_max,
-            "deviation_mean": self.deviation_mean,
-            "worst_vertex": {
-                "index": self.worst_vertex,
-                "designed_mm": self.worst_designed.to_array(),
-                "equilibrium_mm": self.worst_equilibrium.to_array(),
-            },
-            "target_distance_max": self.target_distance_max,
-            "target_distance_mean": self.target_distance_mean,
-            "edge_strain_max": self.edge_strain_max,
-            "start_deviation_max": self.start_deviation_max,
-            "frames": self.frames.len(),
-        })
+/// Why a deployment check ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SimulationStop {
+    /// The force residual fell below its tolerance.
+    Equilibrium,
+    /// The `steps_max` safety net ran out.
+    StepCap,
+    /// No step lowered the energy: no equilibrium near the path.
+    NoDescent,
+}
+
+impl SimulationStop {
+    /// Words for a warning: "equilibrium", "step cap", "no descent".
+    pub fn words(self) -> &'static str {
+        match self {
+            SimulationStop::Equilibrium => "equilibrium",
+            SimulationStop::StepCap => "step cap",
+            SimulationStop::NoDescent => "no descent",
+        }
     }
 }
 
-fn finite_or_null(v: f64) -> serde_json::Value {
-    if v.is_finite() {
-        v.into()
-    } else {
-        serde_json::Value::Null
-    }
+/// How the check solves, and where it starts, in words for `report.json`.
+pub const METHOD: &str = "static equilibrium: damped Newton on stiff edge springs";
+
+/// Where the check starts, in words for `report.json`.
+pub fn start_words() -> String {
+    format!(
+        "the deployed state pulled {START_PULL} of the way to the anchors' best-fit plane, made rigid"
+    )
 }
 
 /// Why a simulation could not run.
@@ -182,14 +160,6 @@ fn finite_or_null(v: f64) -> serde_json::Value {
 pub enum SimulationError {
     #[error("the linkage has no anchors, so nothing holds it to the support frame")]
     NoAnchors,
-    #[error("the linkage has {rest} rest positions for {deployed} deployed vertices")]
-    Mismatch { rest: usize, deployed: usize },
-    #[error("triangle {triangle} refers to vertex {vertex}, but the linkage has {n} vertices")]
-    VertexOutOfRange {
-        triangle: usize,
-        vertex: usize,
-        n: usize,
-    },
     #[error("the bounding-box diagonal {0} is not a positive finite length")]
     Scale(f64),
     #[error("deployment simulation: {0}")]
@@ -275,7 +245,7 @@ enum Goal {
 #[derive(Clone, Copy)]
 struct PhaseEnd {
     reached: bool,
-    stopped: &'static str,
+    stopped: SimulationStop,
     steps: usize,
     residual_relative: f64,
 }
@@ -332,10 +302,10 @@ impl Run<'_, '_> {
                 residual_relative,
             };
             if reached {
-                return Ok(end("equilibrium", steps));
+                return Ok(end(SimulationStop::Equilibrium, steps));
             }
             if self.steps_total >= self.steps_max {
-                return Ok(end("step_cap", steps));
+                return Ok(end(SimulationStop::StepCap, steps));
             }
             self.monitor.report(
                 Stage::Simulate,
@@ -359,7 +329,7 @@ impl Run<'_, '_> {
                 shift *= 10.0 * SHIFT_FACTOR;
             }
             if !factored {
-                return Ok(end("no_descent", steps));
+                return Ok(end(SimulationStop::NoDescent, steps));
             }
             step.iter_mut().zip(&residual).for_each(|(s, r)| *s = -r);
             self.sheet.solve(&mut step);
@@ -391,7 +361,7 @@ impl Run<'_, '_> {
                 alpha *= 0.5;
             }
             if !accepted {
-                return Ok(end("no_descent", steps));
+                return Ok(end(SimulationStop::NoDescent, steps));
             }
             std::mem::swap(x, &mut trial);
             shift = if alpha == 1.0 {
@@ -417,7 +387,7 @@ fn norm(a: &[f64]) -> f64 {
 /// Finds the equilibrium of `linkage` under its own load (`linkage.deployment`) from a start
 /// away from the design, and compares it with `linkage.vertices_deployed`. `target` is the
 /// target surface and `diagonal` its bbox diagonal; `steps_max` caps the Newton steps of the
-/// whole run (a safety net, reported as `stopped: "step_cap"`).
+/// whole run (a safety net, reported as `SimulationStop::StepCap`).
 pub fn simulation(
     linkage: &Linkage,
     target: &SurfaceIndex,
@@ -426,26 +396,6 @@ pub fn simulation(
     monitor: &Monitor,
 ) -> Result<Simulation, Stop<SimulationError>> {
     let n = linkage.n_vertices();
-    if linkage.vertices_rest.len() != n {
-        return Err(SimulationError::Mismatch {
-            rest: linkage.vertices_rest.len(),
-            deployed: n,
-        }
-        .into());
-    }
-    if let Some((triangle, &vertex)) = linkage
-        .triangles
-        .iter()
-        .enumerate()
-        .find_map(|(t, tri)| tri.iter().find(|&&v| v >= n).map(|v| (t, v)))
-    {
-        return Err(SimulationError::VertexOutOfRange {
-            triangle,
-            vertex,
-            n,
-        }
-        .into());
-    }
     if linkage.anchors.is_empty() {
         return Err(SimulationError::NoAnchors.into());
     }

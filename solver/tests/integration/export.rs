@@ -3,13 +3,11 @@
 use crate::common::gltf_validator;
 use crate::common::svg::{Seg, parse_svg};
 
+use crate::common::pattern::{fabrication_summary, pattern_dxf_bytes, pattern_svg_bytes};
 use glam::{DVec2, DVec3};
-use solver::export::{
-    ExportError, GapKind, cut_pattern, deployed_glb_bytes, fabrication_summary, pattern_dxf_bytes,
-    pattern_svg_bytes,
-};
+use solver::export::{ExportError, GapKind, cut_pattern, deployed_glb_bytes};
 use solver::fixtures::{regular_kagome, sphere_lift};
-use solver::linkage::Linkage;
+use solver::linkage::{Linkage, LinkageError};
 use solver::params::{FabricationParams, JointStyle};
 use std::f64::consts::{FRAC_PI_3, PI, TAU};
 
@@ -431,12 +429,26 @@ fn errors_name_the_problem() {
         cut_pattern(&flipped, &fab(JointStyle::Bridge)),
         Err(ExportError::MalformedLinkage { .. })
     ));
-    let mut bad_index = l.clone();
-    bad_index.openings[0][2] = 10_000;
-    assert!(matches!(
-        cut_pattern(&bad_index, &fab(JointStyle::Bridge)),
-        Err(ExportError::MalformedLinkage { .. })
-    ));
+    // An index out of range never reaches the pattern: it is not a linkage.
+    let mut openings = l.openings.clone();
+    openings[0][2] = 10_000;
+    assert_eq!(
+        Linkage::new(
+            l.deployment,
+            l.vertices_deployed.clone(),
+            l.vertices_rest.clone(),
+            l.triangles.clone(),
+            openings,
+            l.anchors.clone(),
+            l.seams.clone(),
+        ),
+        Err(LinkageError::VertexOutOfRange {
+            what: "opening",
+            index: 0,
+            vertex: 10_000,
+            n: l.n_vertices(),
+        })
+    );
     let bad_colour = FabricationParams {
         colours: solver::params::OperationColours {
             cut: "\"red".into(),

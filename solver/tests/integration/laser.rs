@@ -1,12 +1,13 @@
 //! Cut patterns checked as a laser sees them, on the SVG as written: every cut path a simple closed curve, no two crossing, every web of material between two cuts at least the kerf plus its margin (the geo crate's validity, intersection and distance predicates).
 
+use crate::common::pattern::pattern_svg_bytes;
 use crate::common::svg::{Svg, parse_svg};
 use geo::{BoundingRect, Distance, Euclidean, Intersects, Line, LineString, Polygon, Validation};
 use glam::DVec2;
 use rstar::primitives::{GeomWithData, Rectangle};
 use rstar::{AABB, RTree, RTreeObject};
 use solver::corpus;
-use solver::export::{ExportError, cut_pattern, pattern_svg_bytes};
+use solver::export::{ExportError, cut_pattern};
 use solver::fixtures::{regular_kagome, sphere_lift};
 use solver::input::formats::obj_bytes;
 use solver::mesh::TriMesh;

@@ -3,15 +3,16 @@
 use crate::common::flat_maps;
 
 use glam::{DVec2, DVec3};
-use solver::linkage::Linkage;
 use solver::linkage::design::linkage_design;
 use solver::linkage::kagome::kagome_linkage;
 use solver::linkage::rest::rest_positions;
+use solver::linkage::{Linkage, LinkageError};
 use solver::mesh::TriMesh;
 use solver::mesh::closest_point::SurfaceIndex;
 use solver::params::{Deployment, DesignParams};
 use solver::progress::{Monitor, Stop};
-use solver::simulation::{Simulation, SimulationError, simulation};
+use solver::report::SimulationSection;
+use solver::simulation::{Simulation, SimulationError, SimulationStop, simulation};
 use solver::targets::{DEVIATION_MAX, REST_EDGE_ERROR_MAX};
 use std::sync::atomic::AtomicBool;
 
@@ -47,11 +48,11 @@ fn simulated(mesh: &TriMesh, linkage: &Linkage) -> Simulation {
 
 /// The figures every correct design must show.
 fn assert_equilibrium(name: &str, sim: &Simulation) {
-    let figures = serde_json::to_string(&sim.to_json()).unwrap();
+    let figures = serde_json::to_string(&SimulationSection::of(Ok(sim))).unwrap();
     // Printed so that `cargo test -- --nocapture` shows the figures the README quotes.
     println!("{name}: {figures}");
     assert!(sim.converged, "{name}: no equilibrium: {figures}");
-    assert_eq!(sim.stopped, "equilibrium");
+    assert_eq!(sim.stopped, SimulationStop::Equilibrium);
     assert!(
         sim.residual_relative <= sim.residual_tolerance,
         "{name}: {figures}"
@@ -201,19 +202,15 @@ fn a_linkage_with_one_opening_not_cocircular_is_caught() {
     assert!(report.edge_error < REST_EDGE_ERROR_MAX, "{report:?}");
     let closed = cocircularity(&wrong_deployed, &opening, mean_edge);
     assert!(closed > 0.02, "{closed}");
-    let wrong = Linkage {
-        vertices_deployed: wrong_deployed,
-        vertices_rest: wrong_rest,
-        ..linkage.clone()
-    };
+    let wrong = linkage.with_positions(wrong_deployed, wrong_rest).unwrap();
 
     let sim = simulated(&mesh, &wrong);
-    assert!(sim.converged, "{}", sim.to_json());
+    assert!(sim.converged, "{:?}", SimulationSection::of(Ok(&sim)));
     assert!(!sim.verified());
     assert!(
         sim.deviation_max > DEVIATION_MAX,
-        "the wrong linkage must fail the check: {}",
-        sim.to_json()
+        "the wrong linkage must fail the check: {:?}",
+        SimulationSection::of(Ok(&sim))
     );
     // The load opens the dented opening towards its largest area, a cyclic polygon ...
     let after = cocircularity(&sim.equilibrium, &opening, mean_edge);
@@ -245,22 +242,23 @@ fn cancellation_and_bad_linkages_are_typed_errors() {
         simulation(&linkage, &surface, diagonal, 10, &monitor),
         Err(Stop::Cancelled(_))
     ));
-    let unanchored = Linkage {
-        anchors: Vec::new(),
-        ..linkage.clone()
-    };
+    let mut unanchored = linkage.clone();
+    unanchored.anchors.clear();
     assert!(matches!(
         simulation(&unanchored, &surface, diagonal, 10, &Monitor::silent()),
         Err(Stop::Failed(SimulationError::NoAnchors))
     ));
-    let short = Linkage {
-        vertices_rest: linkage.vertices_rest[1..].to_vec(),
-        ..linkage.clone()
-    };
-    assert!(matches!(
-        simulation(&short, &surface, diagonal, 10, &Monitor::silent()),
-        Err(Stop::Failed(SimulationError::Mismatch { .. }))
-    ));
+    // A rest state of another size is not a linkage, so it never reaches the simulation.
+    assert_eq!(
+        linkage.with_positions(
+            linkage.vertices_deployed.clone(),
+            linkage.vertices_rest[1..].to_vec()
+        ),
+        Err(LinkageError::Mismatch {
+            rest: linkage.n_vertices() - 1,
+            deployed: linkage.n_vertices(),
+        })
+    );
     assert!(matches!(
         simulation(&linkage, &surface, f64::NAN, 10, &Monitor::silent()),
         Err(Stop::Failed(SimulationError::Scale(_)))
@@ -268,6 +266,6 @@ fn cancellation_and_bad_linkages_are_typed_errors() {
     // A step cap too small for equilibrium is a reported result, not an error.
     let capped = simulation(&linkage, &surface, diagonal, 3, &Monitor::silent()).unwrap();
     assert!(!capped.converged && capped.start_steps + capped.steps == 3);
-    assert_eq!(capped.stopped, "step_cap");
+    assert_eq!(capped.stopped, SimulationStop::StepCap);
     assert!(capped.stability.is_none() && !capped.verified());
 }
