@@ -7,9 +7,26 @@
 
 use std::time::Duration;
 
-use anyhow::Context;
 use sqlx::any::{AnyPoolOptions, install_default_drivers};
 use sqlx::{AnyPool, Executor};
+
+/// Why the database could not be opened, migrated or reached.
+#[derive(Debug, thiserror::Error)]
+pub enum DbError {
+    #[error("unsupported database URL {0:?}: use sqlite://PATH or postgres://...")]
+    UnsupportedUrl(String),
+    #[error("cannot open the database {url}")]
+    Open {
+        /// The URL without its password.
+        url: String,
+        #[source]
+        source: sqlx::Error,
+    },
+    #[error("database migration failed")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+    #[error(transparent)]
+    Query(#[from] sqlx::Error),
+}
 
 /// Which server the pool talks to; selects the few statements that differ.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -32,14 +49,14 @@ static POSTGRES_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migration
 
 impl Db {
     /// Opens `url` (`sqlite://...` or `postgres://...`).
-    pub async fn connect(url: &str) -> anyhow::Result<Db> {
+    pub async fn connect(url: &str) -> Result<Db, DbError> {
         install_default_drivers();
         let backend = if url.starts_with("postgres://") || url.starts_with("postgresql://") {
             Backend::Postgres
         } else if url.starts_with("sqlite:") {
             Backend::Sqlite
         } else {
-            anyhow::bail!("unsupported database URL {url:?}: use sqlite://PATH or postgres://...");
+            return Err(DbError::UnsupportedUrl(redact(url)));
         };
         let mut options = AnyPoolOptions::new().acquire_timeout(Duration::from_secs(30));
         options = match backend {
@@ -64,10 +81,10 @@ impl Db {
                 })
             }),
         };
-        let pool = options
-            .connect(url)
-            .await
-            .with_context(|| format!("cannot open the database {}", redact(url)))?;
+        let pool = options.connect(url).await.map_err(|source| DbError::Open {
+            url: redact(url),
+            source,
+        })?;
         Ok(Db {
             pool,
             backend,
@@ -76,20 +93,16 @@ impl Db {
     }
 
     /// Applies every migration not yet applied (append-only, same versions on both backends).
-    pub async fn migrate(&self) -> anyhow::Result<()> {
+    pub async fn migrate(&self) -> Result<(), DbError> {
         let migrator = match self.backend {
             Backend::Sqlite => &SQLITE_MIGRATOR,
             Backend::Postgres => &POSTGRES_MIGRATOR,
         };
-        migrator
-            .run(&self.pool)
-            .await
-            .context("database migration failed")?;
-        Ok(())
+        Ok(migrator.run(&self.pool).await?)
     }
 
     /// Cheap round trip for `/readyz`.
-    pub async fn ping(&self) -> anyhow::Result<()> {
+    pub async fn ping(&self) -> Result<(), DbError> {
         sqlx::query("SELECT 1").execute(&self.pool).await?;
         Ok(())
     }

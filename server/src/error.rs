@@ -17,8 +17,44 @@ pub enum ApiError {
         field: Option<String>,
         retry_after_s: Option<u64>,
     },
-    #[error("internal error: {0:#}")]
-    Internal(#[from] anyhow::Error),
+    #[error("internal error: {0}")]
+    Internal(#[from] InternalError),
+}
+
+/// What failed inside the server while answering a request; the client sees only
+/// `internal_error`, the log the whole chain of sources.
+#[derive(Debug, thiserror::Error)]
+pub enum InternalError {
+    #[error(transparent)]
+    Store(#[from] crate::store::StoreError),
+    #[error(transparent)]
+    Storage(#[from] crate::storage::StorageError),
+    #[error("database error: {0}")]
+    Database(#[from] sqlx::Error),
+    /// A blocking task (the solver's input check or analysis) panicked or was aborted.
+    #[error("{task} did not finish")]
+    Task {
+        task: &'static str,
+        #[source]
+        source: tokio::task::JoinError,
+    },
+    #[error("cannot serialise a response: {0}")]
+    Serialise(#[from] serde_json::Error),
+    #[error("a response header is not valid: {0}")]
+    Header(#[from] axum::http::header::InvalidHeaderValue),
+}
+
+/// An error with every source after it, for logs and stored messages (a refused webhook
+/// address is the source of the source of a reqwest error).
+pub fn with_sources(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
 }
 
 impl ApiError {
@@ -53,6 +89,11 @@ impl ApiError {
             "not_found",
             format!("{what} not found"),
         )
+    }
+
+    /// The failure of a blocking task that panicked or was aborted.
+    pub fn task(task: &'static str, source: tokio::task::JoinError) -> Self {
+        ApiError::Internal(InternalError::Task { task, source })
     }
 
     pub fn with_retry_after(mut self, seconds: u64) -> Self {
@@ -135,7 +176,7 @@ impl IntoResponse for ApiError {
                 response
             }
             ApiError::Internal(e) => {
-                tracing::error!(error = format!("{e:#}"), "internal error");
+                tracing::error!(error = with_sources(&e), "internal error");
                 problem_response(&problem(
                     StatusCode::INTERNAL_SERVER_ERROR,
                     "internal_error",

@@ -9,7 +9,6 @@
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use anyhow::Context;
 use axum::Router;
 use axum::extract::{MatchedPath, Request, State};
 use axum::http::{HeaderValue, header};
@@ -49,16 +48,28 @@ const BUCKETS_S: [f64; 16] = [
 
 static HANDLE: OnceLock<PrometheusHandle> = OnceLock::new();
 
+/// Why the metrics listener could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum MetricsError {
+    #[error("cannot install the metrics recorder")]
+    Recorder(#[from] metrics_exporter_prometheus::BuildError),
+    #[error("cannot listen for metrics on {addr}")]
+    Listen {
+        addr: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
 /// Installs the process-wide recorder once (with histogram buckets and every metric's help
 /// text) and answers its handle.
-fn handle() -> anyhow::Result<&'static PrometheusHandle> {
+fn handle() -> Result<&'static PrometheusHandle, MetricsError> {
     if let Some(h) = HANDLE.get() {
         return Ok(h);
     }
     let installed = PrometheusBuilder::new()
         .set_buckets_for_metric(Matcher::Suffix("_seconds".into()), &BUCKETS_S)?
-        .install_recorder()
-        .context("cannot install the metrics recorder")?;
+        .install_recorder()?;
     describe();
     Ok(HANDLE.get_or_init(|| installed))
 }
@@ -168,12 +179,14 @@ pub async fn spawn_listener(
     addr: &str,
     db: Db,
     mut shutdown: tokio::sync::watch::Receiver<bool>,
-) -> anyhow::Result<tokio::task::JoinHandle<()>> {
+) -> Result<tokio::task::JoinHandle<()>, MetricsError> {
     let handle = handle()?;
-    let listener = tokio::net::TcpListener::bind(addr)
-        .await
-        .with_context(|| format!("cannot listen for metrics on {addr}"))?;
-    let local = listener.local_addr()?;
+    let listen = |source| MetricsError::Listen {
+        addr: addr.to_string(),
+        source,
+    };
+    let listener = tokio::net::TcpListener::bind(addr).await.map_err(listen)?;
+    let local = listener.local_addr().map_err(listen)?;
     tracing::info!(address = %local, "metrics listening");
     eprintln!("auxetic: metrics on http://{local}");
     // Histograms keep raw samples until upkeep folds them into buckets.

@@ -2,7 +2,8 @@
 //!
 //! Every query that reads or changes a job takes the tenant id, so a job of another tenant is
 //! simply not found. Rows are decoded into typed values here, once: the rest of the server sees
-//! an `api::JobStatus`, never the stored text. Queue transitions (claim, heartbeat, completion)
+//! an `api::JobStatus`, never the stored text, and the JSON columns (parameters, progress,
+//! verification, failure report) as their types. Queue transitions (claim, heartbeat, completion)
 //! live in `queue`.
 
 use base64::Engine;
@@ -28,6 +29,13 @@ pub enum StoreError {
     /// A value could not be serialised for storage.
     #[error("cannot serialise a stored value: {0}")]
     Serialise(#[from] serde_json::Error),
+    /// A JSON column does not hold its type (written by another version, or by hand).
+    #[error("the stored `{column}` does not decode: {source}")]
+    Column {
+        column: &'static str,
+        #[source]
+        source: serde_json::Error,
+    },
 }
 
 impl From<sqlx::Error> for StoreError {
@@ -124,7 +132,7 @@ pub struct JobRow {
     pub id: String,
     pub tenant_id: String,
     pub status: api::JobStatus,
-    pub params: String,
+    pub params: api::DesignParams,
     pub input_kind: InputKind,
     pub mesh_key: String,
     pub mesh_file_name: Option<String>,
@@ -139,14 +147,14 @@ pub struct JobRow {
     pub lease_owner: Option<String>,
     pub lease_expires_at: Option<i64>,
     pub cancel_requested: bool,
-    /// The running attempt's latest progress (JSON of `api::Progress`); none while queued and
-    /// once the job ended.
-    pub progress: Option<String>,
+    /// The running attempt's latest progress; none while queued and once the job ended.
+    pub progress: Option<api::Progress>,
     pub error_code: Option<String>,
     pub error_message: Option<String>,
-    pub error_report: Option<String>,
-    /// `api::Verification` as JSON, once the job has succeeded.
-    pub verification: Option<String>,
+    /// For an infeasible surface, the whole `analysis.json`.
+    pub error_report: Option<serde_json::Value>,
+    /// Once the job has succeeded.
+    pub verification: Option<api::Verification>,
     pub event_seq: i64,
     pub created_at: i64,
     pub updated_at: i64,
@@ -168,7 +176,7 @@ impl JobRow {
             id: row.try_get("id")?,
             tenant_id: row.try_get("tenant_id")?,
             status: row.try_get::<StoredStatus, _>("status")?.0,
-            params: row.try_get("params")?,
+            params: json_column(row, "params")?,
             mesh_key: row.try_get("mesh_key")?,
             mesh_file_name: row.try_get("mesh_file_name")?,
             mesh_size: row.try_get("mesh_size")?,
@@ -182,11 +190,11 @@ impl JobRow {
             lease_owner: row.try_get("lease_owner")?,
             lease_expires_at: row.try_get("lease_expires_at")?,
             cancel_requested: row.try_get::<i64, _>("cancel_requested")? != 0,
-            progress: row.try_get("progress")?,
+            progress: json_column(row, "progress")?,
             error_code: row.try_get("error_code")?,
             error_message: row.try_get("error_message")?,
-            error_report: row.try_get("error_report")?,
-            verification: row.try_get("verification")?,
+            error_report: json_column(row, "error_report")?,
+            verification: json_column(row, "verification")?,
             event_seq: row.try_get("event_seq")?,
             created_at: row.try_get("created_at")?,
             updated_at: row.try_get("updated_at")?,
@@ -194,6 +202,17 @@ impl JobRow {
             finished_at: row.try_get("finished_at")?,
         })
     }
+}
+
+/// A JSON column decoded into its type; NULL is JSON's `null`, so it decodes into an `Option`
+/// as `None` and into anything else as an error.
+fn json_column<T: serde::de::DeserializeOwned>(
+    row: &AnyRow,
+    column: &'static str,
+) -> Result<T, StoreError> {
+    let text: Option<String> = row.try_get(column)?;
+    serde_json::from_str(text.as_deref().unwrap_or("null"))
+        .map_err(|source| StoreError::Column { column, source })
 }
 
 /// One published artifact row.

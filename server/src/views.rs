@@ -9,10 +9,7 @@ pub fn job_view(row: &JobRow, artifacts: &[ArtifactRow]) -> api::Job {
     let error = row.error_code.as_ref().map(|code| api::JobError {
         code: code.clone(),
         message: row.error_message.clone().unwrap_or_default(),
-        report: row
-            .error_report
-            .as_deref()
-            .and_then(|r| serde_json::from_str(r).ok()),
+        report: row.error_report.clone(),
     });
     api::Job {
         id: row.id.parse().unwrap_or_default(),
@@ -23,11 +20,8 @@ pub fn job_view(row: &JobRow, artifacts: &[ArtifactRow]) -> api::Job {
         finished_at: row.finished_at.map(rfc3339),
         attempt: row.attempt.clamp(0, u32::MAX as i64) as u32,
         cancel_requested: row.cancel_requested,
-        progress: row
-            .progress
-            .as_deref()
-            .and_then(|p| serde_json::from_str(p).ok()),
-        params: serde_json::from_str(&row.params).unwrap_or_default(),
+        progress: row.progress.clone(),
+        params: row.params.clone(),
         mesh: api::MeshInfo {
             file_name: row.mesh_file_name.clone(),
             size_bytes: row.mesh_size.max(0) as u64,
@@ -51,9 +45,7 @@ pub fn job_view(row: &JobRow, artifacts: &[ArtifactRow]) -> api::Job {
             Vec::new()
         },
         verification: if status == api::JobStatus::Succeeded {
-            row.verification
-                .as_deref()
-                .and_then(|v| serde_json::from_str(v).ok())
+            row.verification.clone()
         } else {
             None
         },

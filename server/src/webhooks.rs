@@ -12,6 +12,7 @@ use sha2::Sha256;
 use sqlx::{Any, Row, Transaction};
 
 use crate::db::{Db, now_ms};
+use crate::error::with_sources;
 use crate::store::{self, StoreError};
 use crate::webhook_url::{PublicOnlyResolver, WebhookPolicy, WebhookUrlError, checked_url};
 
@@ -29,19 +30,6 @@ pub enum DeliveryError {
     Status(reqwest::StatusCode),
     #[error(transparent)]
     Refused(#[from] WebhookUrlError),
-}
-
-/// An error with every source after it, for the outbox's `last_error`: a refused address is
-/// the source of the source of a reqwest error.
-fn with_sources(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut source = e.source();
-    while let Some(s) = source {
-        text.push_str(": ");
-        text.push_str(&s.to_string());
-        source = s.source();
-    }
-    text
 }
 
 /// Writes the outbox row for a job that just reached a terminal state, when the job or its

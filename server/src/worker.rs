@@ -297,21 +297,15 @@ fn spawn_progress_forwarder(
 }
 
 /// Records the stage times of a finished design, as the solver measured them (`timings_s` of
-/// `report.json`): its own clocks around each stage, free of the progress throttle.
-fn record_stage_durations(artifacts: &[solver::pipeline::Artifact]) {
-    let Some(report) = artifacts.iter().find(|a| a.name == "report.json") else {
-        return;
-    };
-    let Ok(report) = serde_json::from_slice::<serde_json::Value>(&report.bytes) else {
-        return;
-    };
-    let Some(timings) = report["timings_s"].as_object() else {
+/// `report.json`): its own clocks around each stage, free of the progress throttle. The stage
+/// labels are the report's keys.
+fn record_stage_durations(timings: &solver::report::DesignTimings) {
+    let Ok(serde_json::Value::Object(timings)) = serde_json::to_value(timings) else {
         return;
     };
     for (stage, seconds) in timings {
         if let Some(seconds) = seconds.as_f64() {
-            ::metrics::histogram!(metrics::STAGE_DURATION, "stage" => stage.clone())
-                .record(seconds);
+            ::metrics::histogram!(metrics::STAGE_DURATION, "stage" => stage).record(seconds);
         }
     }
 }
@@ -392,7 +386,7 @@ async fn outcome_of(
 ) -> Outcome {
     match result {
         Ok(Ok(design)) => {
-            record_stage_durations(&design.artifacts);
+            record_stage_durations(&design.report.timings_s);
             match publish(ctx, lease, design.artifacts).await {
                 Ok(artifacts) => Outcome::Succeeded {
                     artifacts,
@@ -434,11 +428,9 @@ async fn outcome_of(
 /// can act on it without parsing the message.
 fn failure_report(e: &solver::pipeline::DesignError) -> Option<String> {
     match e {
-        solver::pipeline::DesignError::Infeasible(analysis) => analysis
-            .artifacts
-            .iter()
-            .find(|a| a.name == "analysis.json")
-            .and_then(|a| String::from_utf8(a.bytes.clone()).ok()),
+        solver::pipeline::DesignError::Infeasible(analysis) => {
+            String::from_utf8(solver::report::json_bytes(&analysis.report)).ok()
+        }
         _ => None,
     }
 }
@@ -452,18 +444,13 @@ async fn prepared_input(
     ctx: &WorkerContext,
     job: &JobRow,
 ) -> Result<(Bytes, solver::params::DesignParams), Outcome> {
-    let wire: api::DesignParams =
-        serde_json::from_str(&job.params).map_err(|e| Outcome::Failed {
+    let params = crate::params::solver_params(&job.params, ctx.config.faces_max).map_err(|e| {
+        Outcome::Failed {
             code: "invalid_parameters".into(),
             message: e.to_string(),
             report: None,
-        })?;
-    let params =
-        crate::params::solver_params(&wire, ctx.config.faces_max).map_err(|e| Outcome::Failed {
-            code: "invalid_parameters".into(),
-            message: e.to_string(),
-            report: None,
-        })?;
+        }
+    })?;
     let mesh = ctx
         .storage
         .get(&job.mesh_key)

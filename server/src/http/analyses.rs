@@ -70,16 +70,10 @@ async fn create_analysis(
         )
     })
     .await
-    .map_err(|e| ApiError::Internal(anyhow::anyhow!("the analysis panicked: {e}")))?
+    .map_err(|e| ApiError::task("the analysis", e))?
     .map_err(|e| rejected_input(e, kind))?;
-    let report = analysis
-        .artifacts
-        .iter()
-        .find(|a| a.name == "analysis.json")
-        .map(|a| serde_json::from_slice(&a.bytes))
-        .transpose()
-        .map_err(|e| ApiError::Internal(e.into()))?
-        .unwrap_or(serde_json::Value::Null);
+    let report =
+        serde_json::to_value(&analysis.report).map_err(|e| ApiError::Internal(e.into()))?;
     let index = |v: usize| v as u64;
     Ok(Json(api::SurfaceAnalysis {
         feasible: analysis.feasible,

@@ -378,7 +378,7 @@ async fn input_summary(
         solver::pipeline::check_source(kind.source(&mesh, file_name.as_deref()), &params)
     })
     .await
-    .map_err(|e| ApiError::Internal(anyhow::anyhow!("input check panicked: {e}")))?
+    .map_err(|e| ApiError::task("the input check", e))?
     .map_err(|e| rejected_input(e, kind))
 }
 

@@ -52,6 +52,11 @@ async fn status_of(db: &Db, tenant_id: &str, id: &str) -> JobStatus {
         .status
 }
 
+/// The job `worker` claims next, if any is claimable.
+async fn claimed(db: &Db, worker: &str, lease_ms: i64) -> Option<queue::Claim> {
+    queue::claim_next_job(db, worker, lease_ms).await.unwrap()
+}
+
 fn artifact(name: &str, attempt: i64) -> ArtifactRow {
     ArtifactRow {
         name: name.into(),
@@ -66,17 +71,13 @@ fn artifact(name: &str, attempt: i64) -> ArtifactRow {
 async fn claim_is_exclusive_and_starts_attempt_one(db: Db) {
     let t = tenant(&db, "a").await;
     let id = new_job(&db, &t, 3).await;
-    let first = queue::claim_next_job(&db, "w1", LEASE_MS)
+    let first = claimed(&db, "w1", LEASE_MS)
         .await
-        .unwrap()
         .expect("a queued job is claimable");
     assert_eq!(first.job.id, id);
     assert_eq!(first.lease.attempt, 1);
     assert!(
-        queue::claim_next_job(&db, "w2", LEASE_MS)
-            .await
-            .unwrap()
-            .is_none(),
+        claimed(&db, "w2", LEASE_MS).await.is_none(),
         "a leased job is not claimable"
     );
     assert_eq!(status_of(&db, &t, &id).await, JobStatus::Running);
@@ -93,46 +94,39 @@ async fn concurrent_claimers_never_share_an_attempt(db: Db) {
         let db = db.clone();
         tasks.push(tokio::spawn(async move {
             let mut mine = Vec::new();
-            while let Some(c) = queue::claim_next_job(&db, &format!("w{w}"), LEASE_MS)
-                .await
-                .unwrap()
-            {
+            while let Some(c) = claimed(&db, &format!("w{w}"), LEASE_MS).await {
                 mine.push((c.job.id.clone(), c.lease.attempt));
             }
             mine
         }));
     }
-    let mut claimed = Vec::new();
+    let mut claims = Vec::new();
     for t in tasks {
-        claimed.extend(t.await.unwrap());
+        claims.extend(t.await.unwrap());
     }
-    let unique: BTreeSet<_> = claimed.iter().cloned().collect();
+    let unique: BTreeSet<_> = claims.iter().cloned().collect();
     assert_eq!(
         unique.len(),
-        claimed.len(),
-        "an attempt was claimed twice: {claimed:?}"
+        claims.len(),
+        "an attempt was claimed twice: {claims:?}"
     );
     assert_eq!(
-        claimed
+        claims
             .iter()
             .map(|(id, _)| id.clone())
             .collect::<BTreeSet<_>>(),
         ids,
         "every job is claimed exactly once"
     );
-    assert!(claimed.iter().all(|(_, a)| *a == 1));
+    assert!(claims.iter().all(|(_, a)| *a == 1));
 }
 
 async fn expired_lease_is_reclaimed_and_the_stale_attempt_is_fenced(db: Db) {
     let t = tenant(&db, "a").await;
     let id = new_job(&db, &t, 3).await;
-    let dead = queue::claim_next_job(&db, "dead", EXPIRED_MS)
+    let dead = claimed(&db, "dead", EXPIRED_MS).await.unwrap();
+    let live = claimed(&db, "live", LEASE_MS)
         .await
-        .unwrap()
-        .unwrap();
-    let live = queue::claim_next_job(&db, "live", LEASE_MS)
-        .await
-        .unwrap()
         .expect("an expired lease is reclaimed");
     assert_eq!(live.job.id, id);
     assert_eq!(live.lease.attempt, 2);
@@ -209,10 +203,7 @@ async fn expired_lease_is_reclaimed_and_the_stale_attempt_is_fenced(db: Db) {
     let view = server::views::job_view(&row, &published);
     assert_eq!(view.verification, Some(verification));
     assert!(
-        queue::claim_next_job(&db, "w", LEASE_MS)
-            .await
-            .unwrap()
-            .is_none(),
+        claimed(&db, "w", LEASE_MS).await.is_none(),
         "a finished job is never claimed again"
     );
 }
@@ -220,10 +211,7 @@ async fn expired_lease_is_reclaimed_and_the_stale_attempt_is_fenced(db: Db) {
 async fn event_log_has_contiguous_sequence_and_attempts(db: Db) {
     let t = tenant(&db, "a").await;
     let id = new_job(&db, &t, 3).await;
-    let c = queue::claim_next_job(&db, "w", LEASE_MS)
-        .await
-        .unwrap()
-        .unwrap();
+    let c = claimed(&db, "w", LEASE_MS).await.unwrap();
     for i in 0..5 {
         let p = api::Progress {
             stage: "optimize_3d".into(),
@@ -270,10 +258,7 @@ async fn event_log_has_contiguous_sequence_and_attempts(db: Db) {
 async fn transient_failures_retry_with_backoff_up_to_the_cap(db: Db) {
     let t = tenant(&db, "a").await;
     let id = new_job(&db, &t, 2).await;
-    let c1 = queue::claim_next_job(&db, "w", LEASE_MS)
-        .await
-        .unwrap()
-        .unwrap();
+    let c1 = claimed(&db, "w", LEASE_MS).await.unwrap();
     let later = Outcome::Retry {
         code: "storage_error".into(),
         message: "down".into(),
@@ -282,10 +267,7 @@ async fn transient_failures_retry_with_backoff_up_to_the_cap(db: Db) {
     assert!(queue::finish_attempt(&db, &c1.lease, &later).await.unwrap());
     assert_eq!(status_of(&db, &t, &id).await, JobStatus::Queued);
     assert!(
-        queue::claim_next_job(&db, "w", LEASE_MS)
-            .await
-            .unwrap()
-            .is_none(),
+        claimed(&db, "w", LEASE_MS).await.is_none(),
         "not before the backoff has passed"
     );
 
@@ -295,10 +277,7 @@ async fn transient_failures_retry_with_backoff_up_to_the_cap(db: Db) {
         .execute(&db.pool)
         .await
         .unwrap();
-    let c2 = queue::claim_next_job(&db, "w", LEASE_MS)
-        .await
-        .unwrap()
-        .unwrap();
+    let c2 = claimed(&db, "w", LEASE_MS).await.unwrap();
     assert_eq!(c2.lease.attempt, 2);
     assert!(queue::finish_attempt(&db, &c2.lease, &later).await.unwrap());
     let row = store::job_by_id(&db, &t, &id).await.unwrap().unwrap();
@@ -314,10 +293,7 @@ async fn transient_failures_retry_with_backoff_up_to_the_cap(db: Db) {
 async fn bad_input_fails_at_once_without_retry(db: Db) {
     let t = tenant(&db, "a").await;
     let id = new_job(&db, &t, 5).await;
-    let c = queue::claim_next_job(&db, "w", LEASE_MS)
-        .await
-        .unwrap()
-        .unwrap();
+    let c = claimed(&db, "w", LEASE_MS).await.unwrap();
     let failed = Outcome::Failed {
         code: "infeasible_surface".into(),
         message: "scale ratio 2.4".into(),
@@ -329,21 +305,13 @@ async fn bad_input_fails_at_once_without_retry(db: Db) {
     assert_eq!(row.error_code.as_deref(), Some("infeasible_surface"));
     let view = server::views::job_view(&row, &[]);
     assert_eq!(view.error.unwrap().report.unwrap()["scale_ratio"], 2.4);
-    assert!(
-        queue::claim_next_job(&db, "w", LEASE_MS)
-            .await
-            .unwrap()
-            .is_none()
-    );
+    assert!(claimed(&db, "w", LEASE_MS).await.is_none());
 }
 
 async fn cancellation_of_queued_and_running_jobs(db: Db) {
     let t = tenant(&db, "a").await;
     let running = new_job(&db, &t, 3).await;
-    let c = queue::claim_next_job(&db, "w", LEASE_MS)
-        .await
-        .unwrap()
-        .unwrap();
+    let c = claimed(&db, "w", LEASE_MS).await.unwrap();
     let queued = new_job(&db, &t, 3).await;
 
     assert_eq!(
@@ -352,10 +320,7 @@ async fn cancellation_of_queued_and_running_jobs(db: Db) {
     );
     assert_eq!(status_of(&db, &t, &queued).await, JobStatus::Cancelled);
     assert!(
-        queue::claim_next_job(&db, "w2", LEASE_MS)
-            .await
-            .unwrap()
-            .is_none(),
+        claimed(&db, "w2", LEASE_MS).await.is_none(),
         "a cancelled job is never claimed"
     );
 
@@ -384,19 +349,15 @@ async fn cancellation_of_queued_and_running_jobs(db: Db) {
 async fn released_jobs_run_again_without_losing_an_attempt(db: Db) {
     let t = tenant(&db, "a").await;
     let id = new_job(&db, &t, 1).await;
-    let c = queue::claim_next_job(&db, "w", LEASE_MS)
-        .await
-        .unwrap()
-        .unwrap();
+    let c = claimed(&db, "w", LEASE_MS).await.unwrap();
     assert!(
         queue::finish_attempt(&db, &c.lease, &Outcome::Release)
             .await
             .unwrap()
     );
     assert_eq!(status_of(&db, &t, &id).await, JobStatus::Queued);
-    let again = queue::claim_next_job(&db, "w2", LEASE_MS)
+    let again = claimed(&db, "w2", LEASE_MS)
         .await
-        .unwrap()
         .expect("a released job is claimable at once");
     assert_eq!(again.lease.attempt, 2);
     let retry = Outcome::Retry {
@@ -419,15 +380,9 @@ async fn released_jobs_run_again_without_losing_an_attempt(db: Db) {
 async fn dead_worker_without_attempts_left_is_reaped(db: Db) {
     let t = tenant(&db, "a").await;
     let exhausted = new_job(&db, &t, 1).await;
-    queue::claim_next_job(&db, "dead", EXPIRED_MS)
-        .await
-        .unwrap()
-        .unwrap();
+    claimed(&db, "dead", EXPIRED_MS).await.unwrap();
     assert!(
-        queue::claim_next_job(&db, "w", LEASE_MS)
-            .await
-            .unwrap()
-            .is_none(),
+        claimed(&db, "w", LEASE_MS).await.is_none(),
         "no attempts left"
     );
     assert_eq!(queue::reap_expired_jobs(&db).await.unwrap(), 1);
@@ -657,10 +612,7 @@ async fn progress_is_cleared_when_an_attempt_ends(db: Db) {
         residual: None,
     };
     let view = |row: store::JobRow| server::views::job_view(&row, &[]);
-    let c1 = queue::claim_next_job(&db, "w", LEASE_MS)
-        .await
-        .unwrap()
-        .unwrap();
+    let c1 = claimed(&db, "w", LEASE_MS).await.unwrap();
     queue::append_progress(&db, &c1.lease, &progress("simulate"))
         .await
         .unwrap()
@@ -684,10 +636,7 @@ async fn progress_is_cleared_when_an_attempt_ends(db: Db) {
         "a re-queued job shows no stale stage"
     );
 
-    let c2 = queue::claim_next_job(&db, "w", LEASE_MS)
-        .await
-        .unwrap()
-        .unwrap();
+    let c2 = claimed(&db, "w", LEASE_MS).await.unwrap();
     queue::append_progress(&db, &c2.lease, &progress("export"))
         .await
         .unwrap()
@@ -723,10 +672,7 @@ async fn a_page_carries_each_job_with_its_own_artifacts(db: Db) {
     }
     let names = ["deployed.glb", "pattern.svg", "report.json"];
     for n in [2, 3] {
-        let c = queue::claim_next_job(&db, "w", LEASE_MS)
-            .await
-            .unwrap()
-            .unwrap();
+        let c = claimed(&db, "w", LEASE_MS).await.unwrap();
         let outcome = Outcome::Succeeded {
             artifacts: names[..n].iter().map(|a| artifact(a, 1)).collect(),
             verification: None,
