@@ -648,6 +648,18 @@ async fn health_openapi_and_metrics_answer() {
         "{events}"
     );
     assert!(doc["components"]["schemas"]["JobStreamEventData"].is_object());
+    // Every field of an event is text on the wire; the JSON in `data` has its own schema.
+    let event = &doc["components"]["schemas"]["JobStreamEvent"]["properties"];
+    assert!(
+        event["id"]["type"].to_string().contains("string"),
+        "{event}"
+    );
+    assert_eq!(event["data"]["type"], "string", "{event}");
+    assert_eq!(event["data"]["contentMediaType"], "application/json");
+    assert_eq!(
+        event["data"]["contentSchema"]["$ref"],
+        "#/components/schemas/JobStreamEventData"
+    );
     assert!(
         doc["paths"]["/metrics"].is_null(),
         "metrics are not on the API"

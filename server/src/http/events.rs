@@ -27,22 +27,53 @@ pub fn router() -> Router<AppState> {
 
 /// The OpenAPI paths of this module.
 #[derive(utoipa::OpenApi)]
-#[openapi(paths(job_events))]
+#[openapi(
+    paths(job_events),
+    components(schemas(JobStreamEventData)),
+    modifiers(&DataIsJsonText)
+)]
 pub struct Doc;
 
 /// One server-sent event of a job's stream, by its fields. On the wire it is the lines
 /// `id: 17`, `event: progress` and `data: {...}` followed by an empty line; comment lines
-/// (`: keep-alive`) come every 15 s.
+/// (`: keep-alive`) come every 15 s. Every field of an event is text on the wire, so the schema
+/// gives `id` and `data` as strings (schemathesis validates each event against it), and the
+/// JSON inside `data` by its `contentSchema`.
 #[derive(utoipa::ToSchema)]
 #[allow(dead_code)]
 pub struct JobStreamEvent {
-    /// The job's event sequence number, on `status` and `progress`: send it back as
-    /// `Last-Event-ID` to resume after it.
+    /// The job's event sequence number (decimal digits), on `status` and `progress`: send it
+    /// back as `Last-Event-ID` to resume after it.
+    #[schema(value_type = Option<String>, pattern = "^[0-9]+$")]
     id: Option<u64>,
     event: JobStreamEventKind,
-    /// The JSON text of the `data:` line: a `StatusEvent` for `status`, a `Progress` for
-    /// `progress`, the terminal `Job` for `done`, a `ReconnectEvent` for `reconnect`.
+    /// The JSON text of the `data:` line (its `contentSchema` is `JobStreamEventData`): a
+    /// `StatusEvent` for `status`, a `Progress` for `progress`, the terminal `Job` for `done`, a
+    /// `ReconnectEvent` for `reconnect`.
+    #[schema(value_type = String, content_media_type = "application/json")]
     data: JobStreamEventData,
+    /// On `reconnect` only: milliseconds to wait before reconnecting.
+    retry: Option<u64>,
+}
+
+/// Gives the `data` of `JobStreamEvent` its `contentSchema`, which the derive cannot write: the
+/// JSON text of the line is a `JobStreamEventData`.
+struct DataIsJsonText;
+
+impl utoipa::Modify for DataIsJsonText {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::{Ref, RefOr, Schema};
+        let event = openapi
+            .components
+            .as_mut()
+            .and_then(|c| c.schemas.get_mut("JobStreamEvent"));
+        if let Some(RefOr::T(Schema::Object(event))) = event
+            && let Some(RefOr::T(Schema::Object(data))) = event.properties.get_mut("data")
+        {
+            data.content_schema =
+                Some(Box::new(Ref::from_schema_name("JobStreamEventData").into()));
+        }
+    }
 }
 
 /// The `event:` field of a job's server-sent event.
