@@ -55,6 +55,12 @@ pub struct ApiArgs {
     /// How often event streams re-read the database without a wake-up.
     #[arg(long, env = "AUXETIC_SSE_POLL_MS", default_value_t = 1000)]
     pub sse_poll_ms: u64,
+    /// Seconds the API keeps answering after a shutdown signal, with `/readyz` at 503, even with
+    /// no job to wait for: the time a load balancer needs to see `/readyz` fail and stop sending
+    /// requests here. The listener closes when this window and the workers' grace have both
+    /// ended.
+    #[arg(long, env = "AUXETIC_SHUTDOWN_DRAIN_S", default_value_t = 5.0)]
+    pub shutdown_drain_s: f64,
     /// TEST ONLY: every submission's input check waits this long first, so tests can hang up or
     /// kill the process mid-check. Never set in production.
     #[arg(
@@ -333,17 +339,23 @@ pub async fn serve(
             shutdown.clone(),
         ))
     });
-    // The listener stays open until this process's workers have finished or handed back their
-    // jobs: meanwhile the API answers, `/readyz` says 503 so a load balancer drains the process,
-    // and event streams end with a `reconnect` event (http/health.rs, http/events.rs).
+    // The listener stays open for the drain window and until this process's workers have
+    // finished or handed back their jobs, whichever ends later: meanwhile the API answers,
+    // `/readyz` says 503 so a load balancer drains the process, and event streams end with a
+    // `reconnect` event (http/health.rs, http/events.rs). Without the window an idle or API-only
+    // process would refuse connections before the load balancer had noticed.
+    let drain = Duration::from_secs_f64(api_args.shutdown_drain_s.max(0.0));
     let mut http_shutdown = shutdown.clone();
     axum::serve(listener, crate::http::router(state))
         .with_graceful_shutdown(async move {
             let _ = http_shutdown.wait_for(|v| *v).await;
-            if let Some(w) = workers {
-                let _ = w.await;
-            }
-            tracing::info!("workers stopped; closing the listener");
+            let workers_stopped = async {
+                if let Some(w) = workers {
+                    let _ = w.await;
+                }
+            };
+            tokio::join!(tokio::time::sleep(drain), workers_stopped);
+            tracing::info!("drain window over and workers stopped; closing the listener");
         })
         .await?;
     let _ = webhooks.await;

@@ -225,6 +225,8 @@ pub fn fast_env() -> Vec<(&'static str, String)> {
         ("AUXETIC_SSE_POLL_MS", "100".into()),
         ("AUXETIC_RETRY_BASE_MS", "100".into()),
         ("AUXETIC_SHUTDOWN_GRACE_S", "5".into()),
+        // Tests that stop a server wait for its exit; the drain window has a test of its own.
+        ("AUXETIC_SHUTDOWN_DRAIN_S", "0".into()),
         ("AUXETIC_WEBHOOK_POLL_MS", "100".into()),
     ]
 }
