@@ -461,8 +461,10 @@ async fn an_empty_stage_delay_is_the_same_as_unset() {
     assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
 }
 
-/// A loopback receiver that counts the requests it gets.
-async fn counting_receiver() -> (String, std::sync::Arc<std::sync::atomic::AtomicUsize>) {
+/// A loopback receiver that counts the requests it gets and answers each with `status`.
+async fn counting_receiver(
+    status: axum::http::StatusCode,
+) -> (String, std::sync::Arc<std::sync::atomic::AtomicUsize>) {
     use std::sync::Arc;
     use std::sync::atomic::{AtomicUsize, Ordering};
     let count = Arc::new(AtomicUsize::new(0));
@@ -471,7 +473,7 @@ async fn counting_receiver() -> (String, std::sync::Arc<std::sync::atomic::Atomi
         "/hook",
         axum::routing::post(move || {
             seen.fetch_add(1, Ordering::SeqCst);
-            async { axum::http::StatusCode::NO_CONTENT }
+            async move { status }
         }),
     );
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -556,7 +558,7 @@ async fn delivery_refuses_a_name_that_resolves_to_a_private_address() {
         resolves_to_loopback,
         "this test needs the host name {name} to resolve to loopback, as on Debian and in containers"
     );
-    let (port, received) = counting_receiver().await;
+    let (port, received) = counting_receiver(axum::http::StatusCode::NO_CONTENT).await;
     let (db, _dir) = common::sqlite_db().await;
     let tenant = server::store::ensure_tenant(&db, "hooks").await.unwrap();
     let url = format!("http://{name}:{port}/hook");
@@ -603,4 +605,69 @@ async fn delivery_refuses_a_name_that_resolves_to_a_private_address() {
             .unwrap();
     assert_eq!(delivered, 1);
     assert_eq!(received.load(Ordering::SeqCst), 1);
+}
+
+/// A receiver that never answers 2xx is tried 12 times in all, after 5 s, doubling up to ten
+/// minutes (the README's schedule), and the message then stays in the outbox with its last error.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failing_webhook_is_tried_twelve_times_on_the_documented_schedule() {
+    use server::webhook_url::WebhookPolicy;
+    use std::sync::atomic::Ordering;
+    let (port, received) = counting_receiver(axum::http::StatusCode::SERVICE_UNAVAILABLE).await;
+    let (db, _dir) = common::sqlite_db().await;
+    let tenant = server::store::ensure_tenant(&db, "hooks").await.unwrap();
+    sqlx::query("INSERT INTO webhook_outbox (id, tenant_id, job_id, url, body, attempts, next_attempt_at, created_at) VALUES ('msg_1', $1, 'job', $2, '{}', 0, 0, 0)")
+        .bind(&tenant.id)
+        .bind(format!("http://127.0.0.1:{port}/hook"))
+        .execute(&db.pool)
+        .await
+        .unwrap();
+    // The receiver is on loopback: this set-up opts in to private networks.
+    let policy = WebhookPolicy {
+        allow_private_networks: true,
+    };
+    let http = server::webhooks::delivery_client(policy);
+    let mut delays_s = Vec::new();
+    // Two passes more than the tries: the row must not be taken again once they are used up.
+    for _ in 0..14 {
+        let before_ms = server::db::now_ms();
+        let delivered = server::webhooks::deliver_due(&db, &http, policy)
+            .await
+            .unwrap();
+        assert_eq!(delivered, 0);
+        let (attempts, due_ms): (i64, i64) = sqlx::query_as(
+            "SELECT attempts, next_attempt_at FROM webhook_outbox WHERE id = 'msg_1'",
+        )
+        .fetch_one(&db.pool)
+        .await
+        .unwrap();
+        if due_ms > 0 {
+            // Rounded to whole seconds: the pass itself takes milliseconds.
+            delays_s.push(((due_ms - before_ms) as f64 / 1000.0).round() as i64);
+        }
+        assert!(attempts <= 12, "{attempts} attempts");
+        // Make the row due again, as the clock would.
+        sqlx::query("UPDATE webhook_outbox SET next_attempt_at = 0 WHERE id = 'msg_1'")
+            .execute(&db.pool)
+            .await
+            .unwrap();
+    }
+    assert_eq!(received.load(Ordering::SeqCst), 12, "tries in all");
+    assert_eq!(
+        delays_s,
+        [5, 10, 20, 40, 80, 160, 320, 600, 600, 600, 600, 600],
+        "the wait after each failed try"
+    );
+    // The last try is about 50 minutes after the first: the eleven waits between them.
+    assert_eq!(delays_s[..11].iter().sum::<i64>() / 60, 50);
+    let (delivered_at, last_error): (Option<i64>, Option<String>) =
+        sqlx::query_as("SELECT delivered_at, last_error FROM webhook_outbox WHERE id = 'msg_1'")
+            .fetch_one(&db.pool)
+            .await
+            .unwrap();
+    assert_eq!(delivered_at, None);
+    assert!(
+        last_error.as_deref().is_some_and(|e| e.contains("503")),
+        "{last_error:?}"
+    );
 }

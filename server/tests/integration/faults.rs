@@ -22,6 +22,19 @@ fn stage_names() -> [&'static str; 10] {
 /// How long a cancel may take from the request to the terminal event.
 const CANCEL_LATENCY_MAX: Duration = Duration::from_secs(2);
 
+/// The production lease (`--lease-ms`), renewed every 10 s. The cancel tests run with it rather
+/// than the harness's short lease, whose heartbeat every 500 ms would deliver a cancel in time
+/// by itself: with this one only the cancel poll can meet `CANCEL_LATENCY_MAX`.
+pub const DEFAULT_LEASE_MS: &str = "30000";
+
+/// The environment of a cancel test: the production lease and the given test stage delay.
+pub fn cancel_env(stage_delay_ms: &str) -> [(&'static str, String); 2] {
+    [
+        ("AUXETIC_LEASE_MS", DEFAULT_LEASE_MS.into()),
+        ("AUXETIC_TEST_STAGE_DELAY_MS", stage_delay_ms.into()),
+    ]
+}
+
 /// The next event of a stream, failing the test if it stalls for a minute.
 pub async fn next_event(
     stream: &mut (impl Stream<Item = Result<JobEvent, api::ClientError>> + Unpin),
@@ -101,11 +114,9 @@ async fn cancel_in_stage(client: &api::Client, stage: &str) -> Duration {
 
 /// One job per stage, run side by side, each cancelled once its stage runs.
 async fn cancel_in_every_stage(database_url: Option<&str>) {
-    let mut args = vec!["--workers", "10"];
-    if let Some(url) = database_url {
-        args.extend(["--database-url", url]);
-    }
-    let server = Server::start(&args, &[("AUXETIC_TEST_STAGE_DELAY_MS", "1000".into())]);
+    let mut args = database_args(database_url);
+    args.extend(["--workers", "10"]);
+    let server = Server::start(&args, &cancel_env("1000"));
     let latencies = futures::future::join_all(
         stage_names().map(|stage| cancel_in_stage(&server.client, stage)),
     )
@@ -116,7 +127,8 @@ async fn cancel_in_every_stage(database_url: Option<&str>) {
         .map(|(s, l)| format!("{s} {} ms", l.as_millis()))
         .collect();
     eprintln!(
-        "cancel latency, request to terminal event: {}",
+        "cancel latency, request to terminal event ({}): {}",
+        database_name(database_url),
         report.join(", ")
     );
 }
@@ -134,9 +146,11 @@ async fn cancel_in_every_stage_postgres() {
 }
 
 /// A cancel inside a simulation that lasts by itself (no test pauses): 2000 triangles.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn cancel_inside_a_long_simulation() {
-    let server = Server::start(&[], &[]);
+async fn cancel_inside_a_long_simulation(database_url: Option<&str>) {
+    let server = Server::start(
+        &database_args(database_url),
+        &[("AUXETIC_LEASE_MS", DEFAULT_LEASE_MS.into())],
+    );
     let client = &server.client;
     let job = submit_long_dome(client).await;
     let mut stream = std::pin::pin!(client.events(job.id, None).await.unwrap());
@@ -148,10 +162,40 @@ async fn cancel_inside_a_long_simulation() {
     assert_eq!(done.status, JobStatus::Cancelled, "{done:?}");
     assert!(latency < CANCEL_LATENCY_MAX, "the cancel took {latency:?}");
     eprintln!(
-        "cancel inside a 2000-triangle simulation: {} ms",
+        "cancel inside a 2000-triangle simulation ({}): {} ms",
+        database_name(database_url),
         latency.as_millis()
     );
     client.delete(job.id).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cancel_inside_a_long_simulation_sqlite() {
+    cancel_inside_a_long_simulation(None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cancel_inside_a_long_simulation_postgres() {
+    if let Some(url) = common::postgres_schema_url().await {
+        cancel_inside_a_long_simulation(Some(&url)).await;
+    }
+}
+
+/// The `--database-url` arguments of a test server: none for SQLite in its data dir.
+pub fn database_args(database_url: Option<&str>) -> Vec<&str> {
+    match database_url {
+        Some(url) => vec!["--database-url", url],
+        None => Vec::new(),
+    }
+}
+
+/// The backend's name, for the figures a test prints.
+pub fn database_name(database_url: Option<&str>) -> &'static str {
+    if database_url.is_some() {
+        "PostgreSQL"
+    } else {
+        "SQLite"
+    }
 }
 
 /// A 2000-triangle dome: its simulation lasts several seconds by itself (no test pauses), so a
@@ -221,10 +265,8 @@ async fn until_reconnect(
 /// stage delay holds the stage open past the grace; the stop at the grace's end cuts it short.
 async fn sigterm_during_simulate_hands_the_job_back(database_url: Option<&str>) {
     let dir = tempfile::tempdir().unwrap();
-    let mut args = vec!["--shutdown-grace-s", "2"];
-    if let Some(url) = database_url {
-        args.extend(["--database-url", url]);
-    }
+    let mut args = database_args(database_url);
+    args.extend(["--shutdown-grace-s", "2"]);
     let delay = [("AUXETIC_TEST_STAGE_DELAY_MS", "4000".to_string())];
     let mut server = Server::start_in(dir.path(), &args, &delay);
     let client = server.client.clone();
@@ -323,14 +365,16 @@ enum Stop {
 
 /// One job, stopped once in every stage: after each stop a new process on the same data runs it
 /// again from the start, and the last run finishes it with one attempt's artifacts.
-async fn stop_in_every_stage(stop: Stop) {
+async fn stop_in_every_stage(stop: Stop, database_url: Option<&str>) {
     let dir = tempfile::tempdir().unwrap();
     // A hand-back does not count against the job, so SIGTERM keeps the default of three
     // attempts; a killed attempt counts, so SIGKILL needs room for ten.
-    let args: &[&str] = match stop {
-        Stop::Term => &["--shutdown-grace-s", "0"],
-        Stop::Kill => &["--shutdown-grace-s", "0", "--attempts-max", "12"],
-    };
+    let mut args = database_args(database_url);
+    args.extend(["--shutdown-grace-s", "0"]);
+    if stop == Stop::Kill {
+        args.extend(["--attempts-max", "12"]);
+    }
+    let args = args.as_slice();
     let env = [("AUXETIC_TEST_STAGE_DELAY_MS", "250".to_string())];
     let mut server = Server::start_in(dir.path(), args, &env);
     let job = submit_dome(&server.client).await;
@@ -396,11 +440,96 @@ async fn stop_in_every_stage(stop: Stop) {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn sigterm_in_every_stage_hands_the_job_back() {
-    stop_in_every_stage(Stop::Term).await;
+async fn sigterm_in_every_stage_hands_the_job_back_sqlite() {
+    stop_in_every_stage(Stop::Term, None).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn sigkill_in_every_stage_loses_no_job() {
-    stop_in_every_stage(Stop::Kill).await;
+async fn sigterm_in_every_stage_hands_the_job_back_postgres() {
+    if let Some(url) = common::postgres_schema_url().await {
+        stop_in_every_stage(Stop::Term, Some(&url)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigkill_in_every_stage_loses_no_job_sqlite() {
+    stop_in_every_stage(Stop::Kill, None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigkill_in_every_stage_loses_no_job_postgres() {
+    if let Some(url) = common::postgres_schema_url().await {
+        stop_in_every_stage(Stop::Kill, Some(&url)).await;
+    }
+}
+
+/// How long the drain test gives a load balancer after SIGTERM.
+const DRAIN: Duration = Duration::from_millis(1500);
+
+/// SIGTERM to a process with no job running: for the drain window its API answers, with
+/// `/readyz` at 503, and only then does the process close its listener and exit.
+async fn an_idle_process_drains_before_it_closes(workers: &str) {
+    let drain_s = DRAIN.as_secs_f64().to_string();
+    let mut server = Server::start(
+        &["--workers", workers],
+        &[("AUXETIC_SHUTDOWN_DRAIN_S", drain_s)],
+    );
+    let http = reqwest::Client::new();
+    let readyz = format!("{}/readyz", server.base_url);
+    assert_eq!(http.get(&readyz).send().await.unwrap().status(), 200);
+
+    server.process.send_sigterm();
+    let signalled = Instant::now();
+    // The signal is handled within milliseconds; from then on `/readyz` says 503.
+    let answer = loop {
+        let answer = http.get(&readyz).send().await.expect("the API answers");
+        if answer.status() != 200 {
+            break answer;
+        }
+        assert!(
+            signalled.elapsed() < DRAIN / 2,
+            "/readyz still 200 after {:?}",
+            signalled.elapsed()
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    assert_eq!(answer.status(), 503);
+    let problem: api::Problem = answer.json().await.unwrap();
+    assert_eq!(problem.code, "shutting_down");
+    // Requests are still served meanwhile: the jobs list of the key's tenant.
+    e2e::assert_no_jobs(&server.client).await;
+    assert!(
+        signalled.elapsed() < DRAIN,
+        "these answers came inside the window ({:?})",
+        signalled.elapsed()
+    );
+
+    let status =
+        tokio::task::block_in_place(|| server.process.exit_status_within(Duration::from_secs(30)))
+            .expect("the process exits after the drain window");
+    let closed = signalled.elapsed();
+    assert!(status.success(), "{status:?}");
+    assert!(
+        closed >= DRAIN,
+        "closed {closed:?} after SIGTERM, inside the window"
+    );
+    assert!(
+        http.get(&readyz).send().await.is_err(),
+        "the listener is closed"
+    );
+    eprintln!(
+        "idle process with {workers} workers: exited {} ms after SIGTERM (drain window {} ms)",
+        closed.as_millis(),
+        DRAIN.as_millis()
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_idle_process_drains_before_it_closes_with_workers() {
+    an_idle_process_drains_before_it_closes("1").await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_api_only_process_drains_before_it_closes() {
+    an_idle_process_drains_before_it_closes("0").await;
 }

@@ -9,7 +9,7 @@ use api::{JobEvent, JobStatus};
 use e2e::{Server, submit_dome};
 use futures::StreamExt;
 
-use crate::faults::{next_event, until_stage};
+use crate::faults::{cancel_env, database_args, database_name, next_event, until_stage};
 
 /// Milliseconds of a duration, for the printed figures.
 fn ms(d: Duration) -> u128 {
@@ -23,10 +23,11 @@ fn quantile(sorted: &[Duration], q: f64) -> Duration {
 
 /// 12 submissions at once, then 2000 status reads from 16 connections while
 /// they run: every submission is accepted as its own job, no request fails, every job succeeds.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn concurrent_submissions_all_succeed() {
+async fn concurrent_submissions_all_succeed(database_url: Option<&str>) {
     const JOBS: usize = 12;
-    let server = Server::start(&["--workers", "2"], &[]);
+    let mut args = database_args(database_url);
+    args.extend(["--workers", "2"]);
+    let server = Server::start(&args, &[]);
     let client = &server.client;
     let start = Instant::now();
     let jobs = futures::future::join_all((0..JOBS).map(|_| submit_dome(client))).await;
@@ -56,8 +57,9 @@ async fn concurrent_submissions_all_succeed() {
     }
     let all_done = start.elapsed();
     eprintln!(
-        "{JOBS} concurrent submissions: accepted in {} ms, all succeeded after {} ms (2 workers); \
+        "{JOBS} concurrent submissions ({}): accepted in {} ms, all succeeded after {} ms (2 workers); \
          2000 status reads at 16 connections while they ran: {:.0}/s, p50 {} ms, p99 {} ms",
+        database_name(database_url),
         ms(submitted),
         ms(all_done),
         2000.0 / reads.as_secs_f64(),
@@ -66,17 +68,95 @@ async fn concurrent_submissions_all_succeed() {
     );
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_submissions_all_succeed_sqlite() {
+    concurrent_submissions_all_succeed(None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_submissions_all_succeed_postgres() {
+    if let Some(url) = crate::common::postgres_schema_url().await {
+        concurrent_submissions_all_succeed(Some(&url)).await;
+    }
+}
+
+/// 30 submissions at once against the default limit of 20 active jobs, with no worker to finish
+/// any: exactly 20 are accepted and the other 10 answer 429 `too_many_active_jobs`.
+async fn thirty_concurrent_submissions_meet_the_limit_of_twenty(database_url: Option<&str>) {
+    const SUBMISSIONS: usize = 30;
+    const LIMIT: usize = 20;
+    let limit = LIMIT.to_string();
+    let mut args = database_args(database_url);
+    args.extend(["--workers", "0", "--tenant-active-jobs-max", limit.as_str()]);
+    let server = Server::start(&args, &[]);
+    let client = &server.client;
+    let (params, options) = (e2e::small_params(), api::SubmitOptions::default());
+    let start = Instant::now();
+    let answers = futures::future::join_all(
+        (0..SUBMISSIONS)
+            .map(|_| client.submit(e2e::dome_obj(), "dome.obj", Some(&params), &options)),
+    )
+    .await;
+    let answered = start.elapsed();
+    let mut accepted = BTreeSet::new();
+    let mut refused = 0;
+    for answer in answers {
+        match answer {
+            Ok(job) => {
+                accepted.insert(job.id);
+            }
+            Err(e) => {
+                let problem = e.problem().unwrap_or_else(|| panic!("{e}"));
+                assert_eq!(
+                    (problem.status, problem.code.as_str()),
+                    (429, "too_many_active_jobs")
+                );
+                refused += 1;
+            }
+        }
+    }
+    assert_eq!((accepted.len(), refused), (LIMIT, SUBMISSIONS - LIMIT));
+    let listed: BTreeSet<_> = client
+        .list_jobs(None, Some(100), None)
+        .await
+        .unwrap()
+        .jobs
+        .iter()
+        .map(|j| j.id)
+        .collect();
+    assert_eq!(
+        listed, accepted,
+        "the tenant holds exactly the accepted jobs"
+    );
+    eprintln!(
+        "{SUBMISSIONS} concurrent submissions against a limit of {LIMIT} ({}): {} accepted, {refused} refused with 429, all answered in {} ms",
+        database_name(database_url),
+        accepted.len(),
+        ms(answered)
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn thirty_concurrent_submissions_meet_the_limit_of_twenty_sqlite() {
+    thirty_concurrent_submissions_meet_the_limit_of_twenty(None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn thirty_concurrent_submissions_meet_the_limit_of_twenty_postgres() {
+    if let Some(url) = crate::common::postgres_schema_url().await {
+        thirty_concurrent_submissions_meet_the_limit_of_twenty(Some(&url)).await;
+    }
+}
+
 /// 16 jobs (4 running, 12 queued), each cancelled twice at once (the queued ones in a first wave): every job ends `cancelled`
 /// without artifacts, promptly, and can then be deleted.
 async fn a_cancel_storm_cancels_every_job(database_url: Option<&str>) {
     const JOBS: usize = 16;
     const RUNNING: usize = 4;
     let workers = RUNNING.to_string();
-    let mut args = vec!["--workers", workers.as_str()];
-    if let Some(url) = database_url {
-        args.extend(["--database-url", url]);
-    }
-    let server = Server::start(&args, &[("AUXETIC_TEST_STAGE_DELAY_MS", "1000".into())]);
+    let mut args = database_args(database_url);
+    args.extend(["--workers", workers.as_str()]);
+    let server = Server::start(&args, &cancel_env("1000"));
     let client = &server.client;
     let mut jobs = Vec::new();
     for _ in 0..JOBS {
@@ -132,7 +212,8 @@ async fn a_cancel_storm_cancels_every_job(database_url: Option<&str>) {
     }
     e2e::assert_no_jobs(client).await;
     eprintln!(
-        "cancel storm: {} cancels of {JOBS} jobs ({RUNNING} running), every job cancelled {} ms after the storm began",
+        "cancel storm ({}): {} cancels of {JOBS} jobs ({RUNNING} running), every job cancelled {} ms after the storm began",
+        database_name(database_url),
         2 * JOBS,
         ms(slowest)
     );
@@ -170,10 +251,12 @@ async fn recorded_stream(client: api::Client, id: uuid::Uuid) -> Vec<String> {
 }
 
 /// 100 subscribers of one running job each receive the same whole stream, in order.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_hundred_subscribers_receive_the_same_stream() {
+async fn a_hundred_subscribers_receive_the_same_stream(database_url: Option<&str>) {
     const SUBSCRIBERS: usize = 100;
-    let server = Server::start(&[], &[("AUXETIC_TEST_STAGE_DELAY_MS", "100".into())]);
+    let server = Server::start(
+        &database_args(database_url),
+        &[("AUXETIC_TEST_STAGE_DELAY_MS", "100".into())],
+    );
     let client = &server.client;
     let job = submit_dome(client).await;
     let start = Instant::now();
@@ -194,9 +277,22 @@ async fn a_hundred_subscribers_receive_the_same_stream() {
         assert_eq!(s, reference, "subscriber {n} saw another stream");
     }
     eprintln!(
-        "{SUBSCRIBERS} subscribers of one job, joined while it ran ({} ms in): each received the same {} events; the last `done` {} ms after submission",
+        "{SUBSCRIBERS} subscribers of one job ({}), joined while it ran ({} ms in): each received the same {} events; the last `done` {} ms after submission",
+        database_name(database_url),
         ms(first),
         reference.len(),
         ms(elapsed)
     );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_hundred_subscribers_receive_the_same_stream_sqlite() {
+    a_hundred_subscribers_receive_the_same_stream(None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_hundred_subscribers_receive_the_same_stream_postgres() {
+    if let Some(url) = crate::common::postgres_schema_url().await {
+        a_hundred_subscribers_receive_the_same_stream(Some(&url)).await;
+    }
 }
