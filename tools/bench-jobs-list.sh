@@ -19,39 +19,9 @@ for _ in $(seq 1 300); do
 done
 api=$(sed -n 's/^auxetic: listening on //p' "$log")
 key=$(cat "$dir/initial-api-key")
-# A small paraboloid dome (8 rings about a centre vertex); the list's cost does not depend on it.
+# The small dome of the e2e tests (tests/browser/dome.py); the list's cost does not depend on it.
 mesh=$dir/dome.obj
-python3 - "$mesh" <<'PY'
-import math, sys
-rings, radius, height = 8, 50.0, 15.0
-verts, faces, ring_start = [(0.0, 0.0, height)], [], [0]
-for k in range(1, rings + 1):
-    ring_start.append(len(verts))
-    r = radius * k / rings
-    for i in range(6 * k):
-        a = 2 * math.pi * i / (6 * k)
-        verts.append((r * math.cos(a), r * math.sin(a), height * (1 - (r / radius) ** 2)))
-for k in range(1, rings + 1):
-    outer = [ring_start[k] + i for i in range(6 * k)]
-    if k == 1:
-        faces += [(0, outer[j], outer[(j + 1) % 6]) for j in range(6)]
-        continue
-    inner = [ring_start[k - 1] + i for i in range(6 * (k - 1))]
-    i = j = 0
-    # Walk both rings by angle, always advancing the one whose next vertex comes first.
-    while i < len(inner) or j < len(outer):
-        ai = (i + 1) / len(inner)
-        aj = (j + 1) / len(outer)
-        if j < len(outer) and (aj <= ai or i >= len(inner)):
-            faces.append((inner[i % len(inner)], outer[j], outer[(j + 1) % len(outer)]))
-            j += 1
-        else:
-            faces.append((inner[i], outer[j % len(outer)], inner[(i + 1) % len(inner)]))
-            i += 1
-with open(sys.argv[1], "w") as f:
-    f.writelines(f"v {x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in verts)
-    f.writelines(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in faces)
-PY
+python3 "$(dirname "$0")/../tests/browser/dome.py" >"$mesh"
 seeded=$(curl -fsS -H "Authorization: Bearer $key" "$api/v1/jobs?page_size=100" |
     python3 -c 'import json,sys; print(len(json.load(sys.stdin)["jobs"]))')
 for _ in $(seq $((seeded + 1)) "$jobs"); do
