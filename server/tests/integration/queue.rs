@@ -665,24 +665,26 @@ async fn progress_is_cleared_when_an_attempt_ends(db: Db) {
     assert_eq!(events.iter().filter(|e| e.kind == "progress").count(), 2);
 }
 
-async fn a_page_carries_each_job_with_its_own_artifacts(db: Db) {
-    let t = tenant(&db, "a").await;
+/// Three jobs of tenant `a`, two of them succeeded with 2 and 3 artifacts; answers the tenant.
+async fn three_jobs_two_with_artifacts(db: &Db) -> String {
+    let t = tenant(db, "a").await;
     for _ in 0..3 {
-        new_job(&db, &t, 1).await;
+        new_job(db, &t, 1).await;
     }
     let names = ["deployed.glb", "pattern.svg", "report.json"];
     for n in [2, 3] {
-        let c = claimed(&db, "w", LEASE_MS).await.unwrap();
+        let c = claimed(db, "w", LEASE_MS).await.unwrap();
         let outcome = Outcome::Succeeded {
             artifacts: names[..n].iter().map(|a| artifact(a, 1)).collect(),
             verification: None,
         };
-        assert!(
-            queue::finish_attempt(&db, &c.lease, &outcome)
-                .await
-                .unwrap()
-        );
+        assert!(queue::finish_attempt(db, &c.lease, &outcome).await.unwrap());
     }
+    t
+}
+
+async fn a_page_carries_each_job_with_its_own_artifacts(db: Db) {
+    let t = three_jobs_two_with_artifacts(&db).await;
     let page = store::list_jobs(&db, &t, None, None, 10).await.unwrap();
     assert_eq!(page.len(), 3, "one entry per job, however many artifacts");
     for (row, artifacts) in &page {
@@ -717,3 +719,44 @@ both_backends!(
     progress_is_cleared_when_an_attempt_ends,
     a_page_carries_each_job_with_its_own_artifacts,
 );
+
+/// Counts the statements sqlx runs under it (its `sqlx::query` events, one per statement).
+struct StatementCounter(std::sync::Arc<std::sync::atomic::AtomicUsize>);
+
+impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for StatementCounter {
+    fn on_event(&self, event: &tracing::Event<'_>, _: tracing_subscriber::layer::Context<'_, S>) {
+        if event.metadata().target() == "sqlx::query" {
+            self.0.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        }
+    }
+}
+
+/// A page of jobs and their artifacts is one statement, not one more per job (issue 15 section
+/// 5). PostgreSQL only: its statements run, and log, in the caller's task, so a subscriber set
+/// for this thread of a current-thread runtime sees exactly this test's statements, whereas
+/// SQLite's run on the connection's own thread.
+#[tokio::test]
+async fn a_page_of_jobs_is_one_statement_postgres() {
+    use tracing_subscriber::layer::SubscriberExt;
+    let Some(db) = crate::common::postgres_db().await else {
+        return;
+    };
+    let t = three_jobs_two_with_artifacts(&db).await;
+    let statements = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let counter = tracing_subscriber::registry().with(StatementCounter(statements.clone()));
+    let page = {
+        let _on_this_thread = tracing::subscriber::set_default(counter);
+        store::list_jobs(&db, &t, None, None, 10).await.unwrap()
+    };
+    assert_eq!(page.len(), 3);
+    assert_eq!(
+        page.iter().map(|(_, a)| a.len()).sum::<usize>(),
+        5,
+        "the page carries its artifacts"
+    );
+    assert_eq!(
+        statements.load(std::sync::atomic::Ordering::SeqCst),
+        1,
+        "statements run to read a page of three jobs"
+    );
+}
