@@ -720,12 +720,28 @@ both_backends!(
     a_page_carries_each_job_with_its_own_artifacts,
 );
 
-/// Counts the statements sqlx runs under it (its `sqlx::query` events, one per statement).
+/// Counts the statements that name the artifacts table among those sqlx runs under it (its
+/// `sqlx::query` events, one per statement), so that a connection's set-up is not counted.
 struct StatementCounter(std::sync::Arc<std::sync::atomic::AtomicUsize>);
+
+/// The text of an event's fields.
+#[derive(Default)]
+struct FieldText(String);
+
+impl tracing::field::Visit for FieldText {
+    fn record_debug(&mut self, _: &tracing::field::Field, value: &dyn std::fmt::Debug) {
+        self.0.push_str(&format!("{value:?} "));
+    }
+}
 
 impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for StatementCounter {
     fn on_event(&self, event: &tracing::Event<'_>, _: tracing_subscriber::layer::Context<'_, S>) {
-        if event.metadata().target() == "sqlx::query" {
+        if event.metadata().target() != "sqlx::query" {
+            return;
+        }
+        let mut text = FieldText::default();
+        event.record(&mut text);
+        if text.0.contains("artifacts") {
             self.0.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         }
     }
@@ -757,6 +773,6 @@ async fn a_page_of_jobs_is_one_statement_postgres() {
     assert_eq!(
         statements.load(std::sync::atomic::Ordering::SeqCst),
         1,
-        "statements run to read a page of three jobs"
+        "statements on artifacts run to read a page of three jobs"
     );
 }
