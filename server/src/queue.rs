@@ -104,7 +104,7 @@ pub async fn claim_next_job(
     append_status_event_in(
         &mut tx,
         db.backend,
-        &job.id,
+        &job.id.to_string(),
         job.attempt,
         api::JobStatus::Running,
         None,
@@ -112,7 +112,7 @@ pub async fn claim_next_job(
     .await?;
     tx.commit().await?;
     let lease = Lease {
-        job_id: job.id.clone(),
+        job_id: job.id.to_string(),
         tenant_id: job.tenant_id.clone(),
         attempt: job.attempt,
         worker_id: worker_id.to_string(),

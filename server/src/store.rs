@@ -10,6 +10,7 @@ use base64::Engine;
 use sha2::{Digest, Sha256};
 use sqlx::any::{AnyRow, AnyTypeInfo, AnyValueRef};
 use sqlx::{Any, Executor, Row, Transaction};
+use uuid::Uuid;
 
 use crate::db::{Backend, Db, now_ms};
 
@@ -23,6 +24,9 @@ pub enum StoreError {
     /// hand): reported as such rather than read as some other status.
     #[error("a stored job has the unknown status {0:?}")]
     UnknownStatus(String),
+    /// A job row's id is not a UUID (written by hand, or corrupted).
+    #[error("a stored job has the id {0:?}, which is not a UUID")]
+    JobId(String),
     /// A job row holds an input kind this version does not know.
     #[error("a stored job has the unknown input kind {0:?}")]
     UnknownInputKind(String),
@@ -129,7 +133,8 @@ pub struct Tenant {
 /// One job row.
 #[derive(Clone, Debug)]
 pub struct JobRow {
-    pub id: String,
+    /// Stored as its hyphenated text; a row whose id is not a UUID does not decode.
+    pub id: Uuid,
     pub tenant_id: String,
     pub status: api::JobStatus,
     pub params: api::DesignParams,
@@ -173,7 +178,10 @@ impl JobRow {
         let kind: String = row.try_get("input_kind")?;
         Ok(JobRow {
             input_kind: InputKind::from_name(&kind).ok_or(StoreError::UnknownInputKind(kind))?,
-            id: row.try_get("id")?,
+            id: {
+                let text: String = row.try_get("id")?;
+                text.parse().map_err(|_| StoreError::JobId(text))?
+            },
             tenant_id: row.try_get("tenant_id")?,
             status: row.try_get::<StoredStatus, _>("status")?.0,
             params: json_column(row, "params")?,
@@ -626,7 +634,7 @@ pub async fn list_jobs(
     let mut page: Vec<(JobRow, Vec<ArtifactRow>)> = Vec::new();
     for row in &rows {
         let id: String = row.try_get("id")?;
-        if page.last().is_none_or(|(job, _)| job.id != id) {
+        if page.last().is_none_or(|(job, _)| job.id.to_string() != id) {
             page.push((JobRow::from_row(row)?, Vec::new()));
         }
         let name: Option<String> = row.try_get("artifact_name")?;

@@ -12,7 +12,7 @@ pub fn job_view(row: &JobRow, artifacts: &[ArtifactRow]) -> api::Job {
         report: row.error_report.clone(),
     });
     api::Job {
-        id: row.id.parse().unwrap_or_default(),
+        id: row.id,
         status,
         created_at: rfc3339(row.created_at),
         updated_at: rfc3339(row.updated_at),

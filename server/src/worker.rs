@@ -86,7 +86,7 @@ async fn worker_loop(ctx: WorkerContext, worker_id: String, mut shutdown: watch:
         }
         match queue::claim_next_job(&ctx.db, &worker_id, ctx.config.lease_ms).await {
             Ok(Some(claim)) => {
-                ctx.hub.wake(Wake::Job(claim.job.id.clone()));
+                ctx.hub.wake(Wake::Job(claim.job.id.to_string()));
                 let span = tracing::info_span!("job", job_id = %claim.job.id, attempt = claim.lease.attempt, worker = %worker_id);
                 run_attempt(&ctx, claim, shutdown.clone())
                     .instrument(span)

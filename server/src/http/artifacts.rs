@@ -66,7 +66,7 @@ async fn get_artifact(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let row = load_job(&state, &tenant, &id).await?;
-    let artifacts = store::artifacts_of(&state.db, &row.id).await?;
+    let artifacts = store::artifacts_of(&state.db, &row.id.to_string()).await?;
     let artifact = artifacts
         .into_iter()
         .find(|a| a.name == name)

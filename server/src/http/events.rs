@@ -130,7 +130,7 @@ async fn job_events(
 ) -> Result<Response, ApiError> {
     let row = load_job(&state, &tenant, &id).await?;
     let last_seq = last_event_id_of(&headers)?;
-    let stream = event_stream(state, tenant, row.id, last_seq);
+    let stream = event_stream(state, tenant, row.id.to_string(), last_seq);
     Ok(Sse::new(stream)
         .keep_alive(
             KeepAlive::new()

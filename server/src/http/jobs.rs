@@ -53,7 +53,7 @@ pub async fn job_response(
     row: &JobRow,
     status: StatusCode,
 ) -> Result<Response, ApiError> {
-    let artifacts = store::artifacts_of(&state.db, &row.id).await?;
+    let artifacts = store::artifacts_of(&state.db, &row.id.to_string()).await?;
     let view = job_view(row, &artifacts);
     let mut r = (status, Json(&view)).into_response();
     if !view.status.is_terminal() {

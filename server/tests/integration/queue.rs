@@ -38,7 +38,7 @@ fn job_of(tenant_id: &str, attempts_max: i64) -> NewJob {
 async fn new_job(db: &Db, tenant_id: &str, attempts_max: i64) -> String {
     let job = job_of(tenant_id, attempts_max);
     match store::submit_job(db, &job, None, i64::MAX).await.unwrap() {
-        Submitted::Queued(row) => assert_eq!(row.id, job.id),
+        Submitted::Queued(row) => assert_eq!(row.id.to_string(), job.id),
         other => panic!("not queued: {other:?}"),
     }
     job.id
@@ -74,7 +74,7 @@ async fn claim_is_exclusive_and_starts_attempt_one(db: Db) {
     let first = claimed(&db, "w1", LEASE_MS)
         .await
         .expect("a queued job is claimable");
-    assert_eq!(first.job.id, id);
+    assert_eq!(first.job.id.to_string(), id);
     assert_eq!(first.lease.attempt, 1);
     assert!(
         claimed(&db, "w2", LEASE_MS).await.is_none(),
@@ -95,7 +95,7 @@ async fn concurrent_claimers_never_share_an_attempt(db: Db) {
         tasks.push(tokio::spawn(async move {
             let mut mine = Vec::new();
             while let Some(c) = claimed(&db, &format!("w{w}"), LEASE_MS).await {
-                mine.push((c.job.id.clone(), c.lease.attempt));
+                mine.push((c.job.id.to_string(), c.lease.attempt));
             }
             mine
         }));
@@ -128,7 +128,7 @@ async fn expired_lease_is_reclaimed_and_the_stale_attempt_is_fenced(db: Db) {
     let live = claimed(&db, "live", LEASE_MS)
         .await
         .expect("an expired lease is reclaimed");
-    assert_eq!(live.job.id, id);
+    assert_eq!(live.job.id.to_string(), id);
     assert_eq!(live.lease.attempt, 2);
 
     // The stale attempt can neither renew, report progress, nor complete or publish artifacts.
@@ -431,8 +431,8 @@ async fn listing_pages_newest_first(db: Db) {
         if page.is_empty() {
             break;
         }
-        cursor = page.last().map(|(r, _)| (r.created_at, r.id.clone()));
-        seen.extend(page.into_iter().map(|(r, _)| r.id));
+        cursor = page.last().map(|(r, _)| (r.created_at, r.id.to_string()));
+        seen.extend(page.into_iter().map(|(r, _)| r.id.to_string()));
     }
     ids.reverse();
     assert_eq!(seen, ids);
@@ -531,7 +531,7 @@ async fn concurrent_requests_with_one_key_make_one_job(db: Db) {
     let mut bound = Vec::new();
     for task in tasks {
         match task.await.unwrap() {
-            Submitted::Queued(row) => queued.push(row.id),
+            Submitted::Queued(row) => queued.push(row.id.to_string()),
             Submitted::Bound(KeyBinding::Job(id)) => bound.push(id),
             other => panic!("unexpected {other:?}"),
         }
@@ -690,7 +690,7 @@ async fn a_page_carries_each_job_with_its_own_artifacts(db: Db) {
     for (row, artifacts) in &page {
         assert_eq!(
             *artifacts,
-            store::artifacts_of(&db, &row.id).await.unwrap(),
+            store::artifacts_of(&db, &row.id.to_string()).await.unwrap(),
             "the page's artifacts of {} are its own",
             row.id
         );
