@@ -16,7 +16,7 @@ use crate::linkage::rest::Rest2dError;
 use crate::mesh::topology::TopologyError;
 use crate::params::ParamError;
 use crate::pipeline::Analysis;
-use crate::progress::{Cancelled, Stop};
+use crate::progress::{Cancelled, StageError, Stop};
 use crate::simulation::SimulationError;
 
 /// Why a design could not be produced. `code` gives the stable machine-readable name and
@@ -84,24 +84,23 @@ impl DesignError {
     /// Stable snake_case code for the API and the command line's JSON output.
     pub fn code(&self) -> &'static str {
         match self {
-            DesignError::Params(_) => "invalid_parameters",
+            DesignError::Params(e) => e.code(),
             DesignError::Input(e) => e.code(),
-            DesignError::Orientation(_) => "invalid_topology",
-            DesignError::Gravity(GravityError::FacesUp { .. }) => "not_hanging",
-            DesignError::Gravity(GravityError::NotHeightField { .. }) => "not_a_height_field",
-            DesignError::Repair(_) => "repair_failed",
-            DesignError::Flatten(FlattenError::NotADisk { .. }) => "unsupported_topology",
-            DesignError::Flatten(_) | DesignError::PeriodicFlatten(_) => "flattening_failed",
+            DesignError::Orientation(e) => e.code(),
+            DesignError::Gravity(e) => e.code(),
+            DesignError::Repair(e) => e.code(),
+            DesignError::Flatten(e) => e.code(),
+            DesignError::PeriodicFlatten(e) => e.code(),
             DesignError::Infeasible(_) => "infeasible_surface",
-            DesignError::Lift(_)
-            | DesignError::Lattice(_)
-            | DesignError::Kagome(_)
-            | DesignError::Linkage(_)
-            | DesignError::Quotient(_)
-            | DesignError::Optimize3d(_)
-            | DesignError::Rest2d(_) => "linkage_failed",
-            DesignError::Simulation(_) => "simulation_failed",
-            DesignError::Export(_) => "fabrication_failed",
+            DesignError::Lift(e) => e.code(),
+            DesignError::Lattice(e) => e.code(),
+            DesignError::Kagome(e) => e.code(),
+            DesignError::Linkage(e) => e.code(),
+            DesignError::Quotient(e) => e.code(),
+            DesignError::Optimize3d(e) => e.code(),
+            DesignError::Rest2d(e) => e.code(),
+            DesignError::Simulation(e) => e.code(),
+            DesignError::Export(e) => e.code(),
             DesignError::Cancelled(_) => "cancelled",
         }
     }

@@ -222,6 +222,13 @@ pub struct ParamError {
     pub reason: String,
 }
 
+impl ParamError {
+    /// Stable snake_case code for the API and the command line's JSON output.
+    pub fn code(&self) -> &'static str {
+        "invalid_parameters"
+    }
+}
+
 fn require(
     ok: bool,
     field: &'static str,

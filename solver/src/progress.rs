@@ -77,8 +77,11 @@ pub enum Stop<E> {
 }
 
 /// A stage's own failure type, so that `?` lifts it into `Stop` (a blanket conversion from
-/// every type would overlap the one from `Cancelled`).
-pub trait StageError {}
+/// every type would overlap the one from `Cancelled`), with its stable code.
+pub trait StageError {
+    /// Stable snake_case code for the API and the command line's JSON output.
+    fn code(&self) -> &'static str;
+}
 
 impl<E: StageError> From<E> for Stop<E> {
     fn from(e: E) -> Self {

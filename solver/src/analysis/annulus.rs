@@ -108,7 +108,11 @@ impl From<FactorisationError> for PeriodicFlattenError {
     }
 }
 
-impl StageError for PeriodicFlattenError {}
+impl StageError for PeriodicFlattenError {
+    fn code(&self) -> &'static str {
+        "flattening_failed"
+    }
+}
 
 /// Fails unless the surface is a topological annulus.
 pub fn require_annulus(topology: &Topology) -> Result<(), PeriodicFlattenError> {

@@ -55,7 +55,14 @@ pub enum FlattenError {
     NonFinite,
 }
 
-impl StageError for FlattenError {}
+impl StageError for FlattenError {
+    fn code(&self) -> &'static str {
+        match self {
+            FlattenError::NotADisk { .. } => "unsupported_topology",
+            _ => "flattening_failed",
+        }
+    }
+}
 
 /// The cotan Laplacian restricted to the interior vertices, the matrix of every Dirichlet
 /// problem on the disk, before factorisation.

@@ -72,6 +72,16 @@ pub enum GravityError {
     NotHeightField { face: usize, normal_z: f64 },
 }
 
+impl GravityError {
+    /// Stable snake_case code for the API and the command line's JSON output.
+    pub fn code(&self) -> &'static str {
+        match self {
+            GravityError::FacesUp { .. } => "not_hanging",
+            GravityError::NotHeightField { .. } => "not_a_height_field",
+        }
+    }
+}
+
 /// Checks that the oriented surface can hang: every face's outward normal points down.
 pub fn hanging_check(oriented: &TriMesh) -> Result<(), GravityError> {
     let (mut up, mut total) = (0.0, 0.0);

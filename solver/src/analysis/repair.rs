@@ -145,7 +145,11 @@ pub enum RepairError {
     Factorisation { reason: String },
 }
 
-impl StageError for RepairError {}
+impl StageError for RepairError {
+    fn code(&self) -> &'static str {
+        "repair_failed"
+    }
+}
 
 fn factorisation_error(e: impl std::fmt::Debug) -> RepairError {
     RepairError::Factorisation {

@@ -99,6 +99,13 @@ pub enum ExportError {
     Glb { reason: String },
 }
 
+impl ExportError {
+    /// Stable snake_case code for the API and the command line's JSON output.
+    pub fn code(&self) -> &'static str {
+        "fabrication_failed"
+    }
+}
+
 /// Fabrication figures for `report.json`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct FabricationSummary {

@@ -181,7 +181,11 @@ fn boosted_phase(
     solver.solve(x, options, monitor)
 }
 
-impl StageError for Optimize3dError {}
+impl StageError for Optimize3dError {
+    fn code(&self) -> &'static str {
+        "linkage_failed"
+    }
+}
 
 impl WrapsSolverError for Optimize3dError {
     fn solver_failed(e: SolverError) -> Self {

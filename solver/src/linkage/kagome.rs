@@ -50,6 +50,13 @@ pub enum KagomeError {
     NoOpening,
 }
 
+impl KagomeError {
+    /// Stable snake_case code for the API and the command line's JSON output.
+    pub fn code(&self) -> &'static str {
+        "linkage_failed"
+    }
+}
+
 /// Builds the Kagome linkage of a lattice.
 pub fn kagome_linkage(lattice: &Lattice) -> Result<Kagome, KagomeError> {
     let mesh = TriMesh::new(

@@ -37,7 +37,11 @@ pub enum LatticeError {
     TooFew { kept: usize, min: usize },
 }
 
-impl StageError for LatticeError {}
+impl StageError for LatticeError {
+    fn code(&self) -> &'static str {
+        "linkage_failed"
+    }
+}
 
 /// Fewest triangles accepted: below this there are no interior openings to optimise.
 const TRIANGLES_MIN: usize = 6;

@@ -19,6 +19,13 @@ pub enum LiftError {
     Outside { x: f64, y: f64 },
 }
 
+impl LiftError {
+    /// Stable snake_case code for the API and the command line's JSON output.
+    pub fn code(&self) -> &'static str {
+        "linkage_failed"
+    }
+}
+
 /// A flat triangle of the domain as an R-tree entry.
 #[derive(Clone, Debug)]
 struct FlatTriangle {

@@ -58,6 +58,13 @@ pub enum LinkageError {
     Valence { vertex: usize, triangles: usize },
 }
 
+impl LinkageError {
+    /// Stable snake_case code for the API and the command line's JSON output.
+    pub fn code(&self) -> &'static str {
+        "linkage_failed"
+    }
+}
+
 impl Linkage {
     /// The linkage of these arrays, once they satisfy the invariants above.
     pub fn new(

@@ -195,7 +195,11 @@ pub enum QuotientError {
     Empty,
 }
 
-impl StageError for QuotientError {}
+impl StageError for QuotientError {
+    fn code(&self) -> &'static str {
+        "linkage_failed"
+    }
+}
 
 /// How many transitions, composed, may be needed to bring a node outside the domain back in:
 /// one for a tube (across its one cut), more near a cone where several cuts meet.

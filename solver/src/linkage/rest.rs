@@ -398,7 +398,11 @@ fn placed_figures(
     )
 }
 
-impl StageError for Rest2dError {}
+impl StageError for Rest2dError {
+    fn code(&self) -> &'static str {
+        "linkage_failed"
+    }
+}
 
 impl WrapsSolverError for Rest2dError {
     fn solver_failed(e: SolverError) -> Self {

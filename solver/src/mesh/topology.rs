@@ -43,6 +43,13 @@ pub enum TopologyError {
     NonOrientable { face: usize },
 }
 
+impl TopologyError {
+    /// Stable snake_case code for the API and the command line's JSON output.
+    pub fn code(&self) -> &'static str {
+        "invalid_topology"
+    }
+}
+
 impl Topology {
     pub fn n_edges(&self) -> usize {
         self.edges.len()

@@ -70,7 +70,12 @@ pub enum SolverError {
     Factorization { reason: String },
 }
 
-impl StageError for SolverError {}
+impl StageError for SolverError {
+    /// The projective solver runs the linkage's optimisations, so its failures are theirs.
+    fn code(&self) -> &'static str {
+        "linkage_failed"
+    }
+}
 
 /// A stage whose own error carries a failure of the projective solver it runs, so that `?`
 /// lifts the solver's stop into the stage's (a cancellation stays a cancellation).

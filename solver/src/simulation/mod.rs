@@ -166,7 +166,11 @@ pub enum SimulationError {
     Sheet(#[from] SheetError),
 }
 
-impl StageError for SimulationError {}
+impl StageError for SimulationError {
+    fn code(&self) -> &'static str {
+        "simulation_failed"
+    }
+}
 
 /// Keeps at most `FRAMES_MAX` evenly spaced frames without knowing the run's length: when
 /// full, every other frame is dropped and the stride doubles.
