@@ -48,16 +48,7 @@ fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
     )
     .unwrap();
     let names: Vec<&str> = d.artifacts.iter().map(|a| a.name).collect();
-    for name in [
-        "linkage.json",
-        "pattern.svg",
-        "pattern.dxf",
-        "deployed.glb",
-        "target.obj",
-        "report.json",
-    ] {
-        assert!(names.contains(&name), "{name} not in {names:?}");
-    }
+    crate::common::assert_every_artifact(&names);
     let report = report_of(&d);
     assert_eq!(report["feasible"], true);
     assert!(report["scale_ratio"].as_f64().unwrap() < 1.8);

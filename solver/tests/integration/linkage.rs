@@ -206,14 +206,7 @@ fn shallow_dome_meets_every_target() {
     // projection is not (2% off on this dome), so the dome is flattened conformally.
     let (mesh, _) = shallow_dome();
     let flat = conformal_flattening(&mesh);
-    let design = linkage_design(
-        &mesh,
-        &flat,
-        &flat_maps::log_scale_of_map(&mesh, &flat),
-        &params(800),
-        &Monitor::silent(),
-    )
-    .unwrap();
+    let design = flat_maps::design_on_map(&mesh, &flat, &params(800));
     check_quality("shallow dome", &design, 800);
 }
 
@@ -224,23 +217,9 @@ fn sphere_cap_meets_every_target_and_is_deterministic() {
         lattice_rotation_deg: 10.0,
         ..params(1200)
     };
-    let a = linkage_design(
-        &mesh,
-        &flat,
-        &flat_maps::log_scale_of_map(&mesh, &flat),
-        &p,
-        &Monitor::silent(),
-    )
-    .unwrap();
+    let a = flat_maps::design_on_map(&mesh, &flat, &p);
     check_quality("sphere cap", &a, 1200);
-    let b = linkage_design(
-        &mesh,
-        &flat,
-        &flat_maps::log_scale_of_map(&mesh, &flat),
-        &p,
-        &Monitor::silent(),
-    )
-    .unwrap();
+    let b = flat_maps::design_on_map(&mesh, &flat, &p);
     assert_eq!(
         linkage_json_bytes(&a.linkage),
         linkage_json_bytes(&b.linkage)
@@ -250,17 +229,14 @@ fn sphere_cap_meets_every_target_and_is_deterministic() {
 #[test]
 fn two_bump_dome_meets_every_target() {
     let (mesh, flat) = two_bump();
-    let design = linkage_design(
+    let design = flat_maps::design_on_map(
         &mesh,
         &flat,
-        &flat_maps::log_scale_of_map(&mesh, &flat),
         &DesignParams {
             pre_open: 0.2,
             ..params(1000)
         },
-        &Monitor::silent(),
-    )
-    .unwrap();
+    );
     check_quality("two-bump dome", &design, 1000);
 }
 

@@ -3,7 +3,6 @@
 use crate::common::flat_maps;
 
 use glam::{DVec2, DVec3};
-use solver::linkage::design::linkage_design;
 use solver::linkage::kagome::kagome_linkage;
 use solver::linkage::rest::rest_positions;
 use solver::linkage::{Linkage, LinkageError};
@@ -23,14 +22,7 @@ fn designed(surface: (TriMesh, Vec<DVec2>), deployment: Deployment) -> (TriMesh,
         deployment,
         ..DesignParams::default()
     };
-    let design = linkage_design(
-        &mesh,
-        &flat,
-        &flat_maps::log_scale_of_map(&mesh, &flat),
-        &params,
-        &Monitor::silent(),
-    )
-    .unwrap();
+    let design = flat_maps::design_on_map(&mesh, &flat, &params);
     (mesh, design.linkage)
 }
 
@@ -152,14 +144,7 @@ fn a_linkage_with_one_opening_not_cocircular_is_caught() {
         triangles_target: 600,
         ..DesignParams::default()
     };
-    let design = linkage_design(
-        &mesh,
-        &flat,
-        &flat_maps::log_scale_of_map(&mesh, &flat),
-        &params,
-        &Monitor::silent(),
-    )
-    .unwrap();
+    let design = flat_maps::design_on_map(&mesh, &flat, &params);
     let (linkage, lattice) = (design.linkage, design.lattice);
     let deployed = &linkage.vertices_deployed;
     let mean_edge = linkage

@@ -177,16 +177,7 @@ fn a_stent_description_designs_with_sizes_for_a_fibre_laser() {
     assert!(summary.n_faces > 0);
     let d = design_source(Source::Tube(STENT.as_bytes()), &params, &Monitor::silent()).unwrap();
     let names: Vec<&str> = d.artifacts.iter().map(|a| a.name).collect();
-    for name in [
-        "linkage.json",
-        "pattern.svg",
-        "pattern.dxf",
-        "deployed.glb",
-        "target.obj",
-        "report.json",
-    ] {
-        assert!(names.contains(&name), "{name} not in {names:?}");
-    }
+    crate::common::assert_every_artifact(&names);
     let report = json_of(artifact(&d, "report.json"));
     let t = &report["tube"];
     let fab = &report["fabrication"];

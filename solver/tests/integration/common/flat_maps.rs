@@ -61,3 +61,19 @@ pub fn log_scale_of_map(mesh: &TriMesh, flat: &[DVec2]) -> Vec<f64> {
         .map(|(a, s)| 0.5 * (a / s).ln())
         .collect()
 }
+
+/// The linkage design of `mesh` on its flat map `flat`, with the map's own log scale.
+pub fn design_on_map(
+    mesh: &TriMesh,
+    flat: &[DVec2],
+    params: &solver::params::DesignParams,
+) -> solver::linkage::design::LinkageDesign {
+    solver::linkage::design::linkage_design(
+        mesh,
+        flat,
+        &log_scale_of_map(mesh, flat),
+        params,
+        &solver::progress::Monitor::silent(),
+    )
+    .expect("a linkage design on the flat map")
+}
