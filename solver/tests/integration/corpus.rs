@@ -23,12 +23,7 @@ fn analysis_json(surface: &Surface, kind: Triangulation) -> (bool, Value) {
         &Monitor::silent(),
     )
     .unwrap_or_else(|e| panic!("{} {kind:?}: {e}", surface.name));
-    let report = a
-        .artifacts
-        .iter()
-        .find(|x| x.name == "analysis.json")
-        .map(|x| serde_json::from_slice(&x.bytes).unwrap())
-        .unwrap();
+    let report = crate::common::json_artifact(&a.artifacts, "analysis.json");
     (a.feasible, report)
 }
 

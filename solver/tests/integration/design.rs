@@ -1,6 +1,7 @@
 //! The whole pipeline through `pipeline::design` and `pipeline::analyze` on generated surfaces and the shared meshes.
 
 use crate::common::gltf_validator;
+use crate::common::{artifact, json_artifact};
 
 use solver::corpus;
 use solver::input::formats::obj_bytes;
@@ -26,16 +27,8 @@ fn small_params() -> DesignParams {
     }
 }
 
-fn artifact<'a>(d: &'a solver::pipeline::Design, name: &str) -> &'a [u8] {
-    &d.artifacts
-        .iter()
-        .find(|a| a.name == name)
-        .unwrap_or_else(|| panic!("{name} missing"))
-        .bytes
-}
-
 fn report_of(d: &solver::pipeline::Design) -> serde_json::Value {
-    serde_json::from_slice(artifact(d, "report.json")).expect("report.json is JSON")
+    json_artifact(&d.artifacts, "report.json")
 }
 
 #[test]
@@ -80,14 +73,15 @@ fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
     assert_eq!(q["overlapping_pairs"], 0);
     assert_eq!(q["mirrored"], 0);
 
-    let linkage: serde_json::Value = serde_json::from_slice(artifact(&d, "linkage.json")).unwrap();
+    let linkage: serde_json::Value =
+        serde_json::from_slice(artifact(&d.artifacts, "linkage.json")).unwrap();
     assert_eq!(linkage["format"], "auxetic-linkage");
     assert_eq!(
         linkage["triangles"].as_array().unwrap().len() as u64,
         triangles
     );
     assert!(
-        std::str::from_utf8(artifact(&d, "pattern.svg"))
+        std::str::from_utf8(artifact(&d.artifacts, "pattern.svg"))
             .unwrap()
             .contains("<g id=\"cut\"")
     );
@@ -104,7 +98,7 @@ fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
     assert!(report["timings_s"]["simulate"].as_f64().unwrap() > 0.0);
 
     // The GLB is valid and its `deploy` animation runs through the simulation's frames.
-    let glb = artifact(&d, "deployed.glb");
+    let glb = artifact(&d.artifacts, "deployed.glb");
     gltf_validator::assert_valid(glb, "design_deployed.glb");
     let gltf = gltf::Gltf::from_slice(glb).unwrap();
     let deploy = gltf
@@ -170,7 +164,7 @@ fn the_simulation_can_be_skipped_and_says_so() {
             .iter()
             .any(|w| w.as_str() == Some(warning))
     );
-    gltf_validator::assert_valid(artifact(&d, "deployed.glb"), "unsimulated.glb");
+    gltf_validator::assert_valid(artifact(&d.artifacts, "deployed.glb"), "unsimulated.glb");
 }
 
 #[test]
@@ -198,7 +192,8 @@ fn gravity_needs_a_hanging_surface_and_simulates_under_gravity() {
     assert_eq!(simulation["load"], "gravity");
     assert_eq!(simulation["converged"], true, "{simulation}");
     assert!(simulation["deviation_max"].as_f64().unwrap() <= solver::targets::DEVIATION_MAX);
-    let linkage: serde_json::Value = serde_json::from_slice(artifact(&d, "linkage.json")).unwrap();
+    let linkage: serde_json::Value =
+        serde_json::from_slice(artifact(&d.artifacts, "linkage.json")).unwrap();
     assert_eq!(linkage["deployment"], "gravity");
 }
 
@@ -226,7 +221,7 @@ fn the_same_input_gives_byte_identical_geometry() {
         "target.obj",
     ] {
         assert!(
-            artifact(&a, name) == artifact(&b, name),
+            artifact(&a.artifacts, name) == artifact(&b.artifacts, name),
             "{name} differs between two runs"
         );
     }
@@ -243,12 +238,7 @@ fn the_hemisphere_is_infeasible_with_a_ratio_of_about_two() {
     )
     .unwrap();
     assert!(!analysis.feasible);
-    let json = analysis
-        .artifacts
-        .iter()
-        .find(|a| a.name == "analysis.json")
-        .unwrap();
-    let report: serde_json::Value = serde_json::from_slice(&json.bytes).unwrap();
+    let report = json_artifact(&analysis.artifacts, "analysis.json");
     let ratio = report["scale_ratio"].as_f64().unwrap();
     assert!((ratio - 2.0).abs() < 0.02, "ratio {ratio}");
     assert_eq!(report["feasible"], false);
@@ -306,12 +296,7 @@ fn flat_obj_has_the_vertex_order_of_target_obj() {
 }
 
 fn analysis_report(analysis: &solver::pipeline::Analysis) -> serde_json::Value {
-    let json = analysis
-        .artifacts
-        .iter()
-        .find(|a| a.name == "analysis.json")
-        .expect("analysis.json");
-    serde_json::from_slice(&json.bytes).expect("analysis.json is JSON")
+    json_artifact(&analysis.artifacts, "analysis.json")
 }
 
 #[test]

@@ -1,5 +1,6 @@
 //! Cut patterns checked as a laser sees them, on the SVG as written: every cut path a simple closed curve, no two crossing, every web of material between two cuts at least the kerf plus its margin (the geo crate's validity, intersection and distance predicates).
 
+use crate::common::artifact;
 use crate::common::pattern::pattern_svg_bytes;
 use crate::common::svg::{Svg, parse_svg};
 use geo::{BoundingRect, Distance, Euclidean, Intersects, Line, LineString, Polygon, Validation};
@@ -138,14 +139,6 @@ fn assert_cuttable(
     (closest, paths.len())
 }
 
-fn artifact<'a>(d: &'a solver::pipeline::Design, name: &str) -> &'a [u8] {
-    &d.artifacts
-        .iter()
-        .find(|a| a.name == name)
-        .unwrap_or_else(|| panic!("{name} missing"))
-        .bytes
-}
-
 /// Designs `mesh` with default fabrication settings (simulation skipped: it is not what is
 /// tested here) and checks the pattern as written; returns the report's fabrication section.
 fn designed_pattern_is_cuttable(
@@ -164,7 +157,8 @@ fn designed_pattern_is_cuttable(
     let bytes = obj_bytes(&mesh.positions, &mesh.faces);
     let d = design(&bytes, Some("surface.obj"), &params, &Monitor::silent())
         .unwrap_or_else(|e| panic!("{what}: {e}"));
-    let report: serde_json::Value = serde_json::from_slice(artifact(&d, "report.json")).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_slice(artifact(&d.artifacts, "report.json")).unwrap();
     let fab = report["fabrication"].clone();
     let value = |key: &str| {
         fab[key]["value_mm"]
@@ -186,7 +180,7 @@ fn designed_pattern_is_cuttable(
     );
     let spacing = fab["cut_spacing_min_mm"].as_f64().unwrap();
     assert!(spacing >= kerf * (1.0 + solver::export::fit::WEB_MARGIN_OF_KERF) * (1.0 - 1e-12));
-    let svg = artifact(&d, "pattern.svg");
+    let svg = artifact(&d.artifacts, "pattern.svg");
     // Written for a look (rsvg-convert to PNG) next to the other test outputs.
     let file = format!("laser_{}_{:?}.svg", what.replace(' ', "_"), joint).to_lowercase();
     std::fs::write(

@@ -1,6 +1,7 @@
 //! Tubes through the whole pipeline, from an annulus mesh and from a stent description, checked against analytic answers: a straight cylinder develops isometrically with the ring polygon as period, a frustum's scale ratio is r2 / r1.
 
 use crate::common::svg::parse_svg;
+use crate::common::{artifact, json_artifact};
 use solver::input::formats::obj_bytes;
 use solver::input::tube;
 use solver::params::DesignParams;
@@ -10,18 +11,6 @@ use solver::targets::{
     COCIRCULARITY_ERROR_MAX, EQUILATERAL_ERROR_MAX, REST_EDGE_ERROR_MAX, SURFACE_DISTANCE_MAX,
 };
 use std::f64::consts::PI;
-
-fn artifact<'a>(d: &'a Design, name: &str) -> &'a [u8] {
-    &d.artifacts
-        .iter()
-        .find(|a| a.name == name)
-        .unwrap_or_else(|| panic!("{name} missing"))
-        .bytes
-}
-
-fn json_of(bytes: &[u8]) -> serde_json::Value {
-    serde_json::from_slice(bytes).expect("valid JSON")
-}
 
 fn f(v: &serde_json::Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
@@ -36,7 +25,7 @@ const STENT: &str = r#"{"centreline_mm": [[0, 0, 0], [0.5, 0, 6], [1.5, 0, 12], 
 /// Both rims run between the seam lines, overshooting them by no more than a lattice cell
 /// (`cell`, the rest spacing).
 fn assert_unrolled_pattern(d: &Design, openings: usize, circumference: f64, cell: f64) {
-    let svg_bytes = artifact(d, "pattern.svg");
+    let svg_bytes = artifact(&d.artifacts, "pattern.svg");
     let svg = parse_svg(svg_bytes);
     assert_eq!(svg.cut.len(), openings, "every opening cut once");
     assert_eq!(svg.open.len(), 2, "two rims");
@@ -61,7 +50,7 @@ fn assert_unrolled_pattern(d: &Design, openings: usize, circumference: f64, cell
     let text = std::str::from_utf8(svg_bytes).unwrap();
     assert_eq!(text.matches("<line ").count(), 2, "two seam lines");
     assert!(text.contains(r#"<g id="seam""#));
-    let dxf = std::str::from_utf8(artifact(d, "pattern.dxf")).unwrap();
+    let dxf = std::str::from_utf8(artifact(&d.artifacts, "pattern.dxf")).unwrap();
     assert!(dxf.contains("SEAM"));
 }
 
@@ -80,7 +69,7 @@ fn a_straight_cylinder_designs_to_a_seamless_tube_with_the_ring_polygon_as_perio
         file_name: Some("cylinder.obj"),
     };
     let d = design_source(source, &params, &Monitor::silent()).unwrap();
-    let report = json_of(artifact(&d, "report.json"));
+    let report = json_artifact(&d.artifacts, "report.json");
     let t = &report["tube"];
     let q = &report["quality"];
     eprintln!("{t:#}\n{q:#}\n{}", report["fabrication"]);
@@ -138,7 +127,7 @@ fn a_straight_cylinder_designs_to_a_seamless_tube_with_the_ring_polygon_as_perio
     assert_eq!(q["anchors"].as_u64(), Some(0));
 
     // Seams: the pairs coincide deployed and lie one rest period apart flat.
-    let linkage = json_of(artifact(&d, "linkage.json"));
+    let linkage = json_artifact(&d.artifacts, "linkage.json");
     let seams = linkage["seams"].as_array().unwrap();
     assert_eq!(seams.len() as u64, t["seams"].as_u64().unwrap());
     assert!(!seams.is_empty());
@@ -178,7 +167,7 @@ fn a_stent_description_designs_with_sizes_for_a_fibre_laser() {
     let d = design_source(Source::Tube(STENT.as_bytes()), &params, &Monitor::silent()).unwrap();
     let names: Vec<&str> = d.artifacts.iter().map(|a| a.name).collect();
     crate::common::assert_every_artifact(&names);
-    let report = json_of(artifact(&d, "report.json"));
+    let report = json_artifact(&d.artifacts, "report.json");
     let t = &report["tube"];
     let fab = &report["fabrication"];
     eprintln!(
@@ -223,7 +212,7 @@ fn a_stent_description_designs_with_sizes_for_a_fibre_laser() {
     let again = design_source(Source::Tube(STENT.as_bytes()), &params, &Monitor::silent()).unwrap();
     for name in ["linkage.json", "pattern.svg", "pattern.dxf", "deployed.glb"] {
         assert!(
-            artifact(&d, name) == artifact(&again, name),
+            artifact(&d.artifacts, name) == artifact(&again.artifacts, name),
             "{name} differs"
         );
     }
@@ -241,13 +230,7 @@ fn a_frustum_mesh_analyses_as_a_periodic_strip_with_scale_ratio_r2_over_r1() {
         &Monitor::silent(),
     )
     .unwrap();
-    let report = json_of(
-        &a.artifacts
-            .iter()
-            .find(|a| a.name == "analysis.json")
-            .unwrap()
-            .bytes,
-    );
+    let report = json_artifact(&a.artifacts, "analysis.json");
     assert!(a.feasible, "{}", a.summary);
     assert!(a.summary.starts_with("surface: tube"), "{}", a.summary);
     let ratio = f(&report["scale_ratio"]);
@@ -267,13 +250,7 @@ fn a_bent_tube_analyses_with_scale_ratio_outer_over_inner_radius() {
     let bytes = obj_bytes(&mesh.positions, &mesh.faces);
     let params = DesignParams::default();
     let a = analyze(&bytes, Some("torus.obj"), &params, &Monitor::silent()).unwrap();
-    let report = json_of(
-        &a.artifacts
-            .iter()
-            .find(|a| a.name == "analysis.json")
-            .unwrap()
-            .bytes,
-    );
+    let report = json_artifact(&a.artifacts, "analysis.json");
     let exact = (bend + r) / (bend - r);
     let ratio = f(&report["scale_ratio"]);
     eprintln!("torus: scale ratio {ratio}, exact {exact}");

@@ -1,4 +1,4 @@
-//! Helpers shared by the solver's integration tests: mesh file encoders, flat maps of the analytic surfaces, the glTF validator, the cut pattern as the pipeline writes it, the SVG reader, the artifact list.
+//! Helpers shared by the solver's integration tests: mesh file encoders, flat maps of the analytic surfaces, the glTF validator, the cut pattern as the pipeline writes it, the SVG reader, artifacts by name.
 
 pub mod encoders;
 pub mod flat_maps;
@@ -18,4 +18,19 @@ pub fn assert_every_artifact(names: &[&str]) {
     ] {
         assert!(names.contains(&name), "{name} not in {names:?}");
     }
+}
+
+/// The bytes of the artifact called `name`.
+pub fn artifact<'a>(artifacts: &'a [solver::pipeline::Artifact], name: &str) -> &'a [u8] {
+    &artifacts
+        .iter()
+        .find(|a| a.name == name)
+        .unwrap_or_else(|| panic!("{name} missing"))
+        .bytes
+}
+
+/// The JSON artifact called `name`, parsed.
+pub fn json_artifact(artifacts: &[solver::pipeline::Artifact], name: &str) -> serde_json::Value {
+    serde_json::from_slice(artifact(artifacts, name))
+        .unwrap_or_else(|e| panic!("{name} is not JSON: {e}"))
 }
