@@ -54,18 +54,6 @@ fn double_dome(rings: usize) -> TriMesh {
     TriMesh::new(positions, faces)
 }
 
-fn height_field(radius: f64, z: impl Fn(f64, f64) -> f64) -> TriMesh {
-    let (points, faces) = corpus::unit_disk(28);
-    let positions = points
-        .iter()
-        .map(|p| {
-            let (x, y) = (p.x * radius, p.y * radius);
-            DVec3::new(x, y, z(x, y))
-        })
-        .collect();
-    TriMesh::new(positions, faces)
-}
-
 fn surface(name: &str) -> TriMesh {
     match name {
         "double_dome" => double_dome(28),
@@ -74,11 +62,11 @@ fn surface(name: &str) -> TriMesh {
         "paraboloid" => corpus::paraboloid_dome(100.0, 30.0, 24),
         // A dome of radius 50 mm and height 30 mm with a dent 4 mm deep at its top, and one
         // with a valley 3 mm deep across it: both need repair.
-        "dimple" => height_field(50.0, |x, y| {
+        "dimple" => corpus::height_field(28, 50.0, |x, y| {
             let r2 = x * x + y * y;
             30.0 * (1.0 - r2 / 2500.0) - 4.0 * (-r2 / 200.0).exp()
         }),
-        "crease" => height_field(50.0, |x, y| {
+        "crease" => corpus::height_field(28, 50.0, |x, y| {
             30.0 * (1.0 - (x * x + y * y) / 2500.0) - 3.0 * (-y * y / 18.0).exp()
         }),
         path => {

@@ -56,7 +56,8 @@ pub fn unit_disk(rings: usize) -> (Vec<DVec2>, Vec<[usize; 3]>) {
     (points, faces)
 }
 
-fn height_field(rings: usize, radius: f64, height: impl Fn(f64, f64) -> f64) -> TriMesh {
+/// The graph of `height` over a disk of `radius` (mm), triangulated with `rings` rings.
+pub fn height_field(rings: usize, radius: f64, height: impl Fn(f64, f64) -> f64) -> TriMesh {
     let (points, faces) = unit_disk(rings);
     let positions = points
         .iter()
