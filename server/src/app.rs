@@ -8,13 +8,13 @@ use anyhow::Context;
 use clap::Args;
 use tokio::sync::watch;
 
-use crate::db::Db;
-use crate::http::{AppState, Limits};
-use crate::hub::Hub;
-use crate::storage::Storage;
-use crate::store;
-use crate::webhook_url::WebhookPolicy;
-use crate::worker::{WorkerConfig, WorkerContext};
+use server::db::Db;
+use server::http::{AppState, Limits};
+use server::hub::Hub;
+use server::storage::Storage;
+use server::store;
+use server::webhook_url::WebhookPolicy;
+use server::worker::{WorkerConfig, WorkerContext};
 
 /// Where state lives: database and object storage.
 #[derive(Args, Clone, Debug)]
@@ -47,7 +47,7 @@ pub struct ApiArgs {
     #[arg(long, env = "AUXETIC_MESH_BYTES_MAX", default_value_t = 48 * 1024 * 1024)]
     pub mesh_bytes_max: usize,
     /// Largest `triangles_target` accepted (the OpenAPI document states it as the maximum).
-    #[arg(long, env = "AUXETIC_TRIANGLES_MAX", default_value_t = crate::http::TRIANGLES_MAX_DEFAULT)]
+    #[arg(long, env = "AUXETIC_TRIANGLES_MAX", default_value_t = server::http::TRIANGLES_MAX_DEFAULT)]
     pub triangles_max: u64,
     /// Queued plus running jobs per tenant.
     #[arg(long, env = "AUXETIC_TENANT_ACTIVE_JOBS_MAX", default_value_t = 20)]
@@ -109,7 +109,7 @@ impl MetricsArgs {
     ) -> anyhow::Result<Option<tokio::task::JoinHandle<()>>> {
         match self.metrics_addr.as_deref().filter(|a| !a.is_empty()) {
             Some(addr) => Ok(Some(
-                crate::metrics::spawn_listener(addr, db.clone(), shutdown.clone()).await?,
+                server::metrics::spawn_listener(addr, db.clone(), shutdown.clone()).await?,
             )),
             None => Ok(None),
         }
@@ -327,14 +327,14 @@ pub async fn serve(
         shutdown: shutdown.clone(),
         test_check_delay_ms: api_args.test_check_delay_ms,
     };
-    let webhooks = tokio::spawn(crate::webhooks::run_delivery_loop(
+    let webhooks = tokio::spawn(server::webhooks::run_delivery_loop(
         db.clone(),
         Duration::from_millis(worker_args.webhook_poll_ms),
         worker_args.webhooks.policy(),
         shutdown.clone(),
     ));
     let workers = (worker_args.workers > 0).then(|| {
-        tokio::spawn(crate::worker::run_workers(
+        tokio::spawn(server::worker::run_workers(
             worker_context(&db, &storage, &hub, &worker_args, store_args.faces_max),
             shutdown.clone(),
         ))
@@ -346,7 +346,7 @@ pub async fn serve(
     // process would refuse connections before the load balancer had noticed.
     let drain = Duration::from_secs_f64(api_args.shutdown_drain_s.max(0.0));
     let mut http_shutdown = shutdown.clone();
-    axum::serve(listener, crate::http::router(state))
+    axum::serve(listener, server::http::router(state))
         .with_graceful_shutdown(async move {
             let _ = http_shutdown.wait_for(|v| *v).await;
             let workers_stopped = async {
@@ -373,14 +373,14 @@ pub async fn work(store_args: StoreArgs, worker_args: WorkerArgs) -> anyhow::Res
     hub.spawn_listener(&db);
     let shutdown = shutdown_signal();
     let metrics = worker_args.metrics.spawn(&db, &shutdown).await?;
-    let webhooks = tokio::spawn(crate::webhooks::run_delivery_loop(
+    let webhooks = tokio::spawn(server::webhooks::run_delivery_loop(
         db.clone(),
         Duration::from_millis(worker_args.webhook_poll_ms),
         worker_args.webhooks.policy(),
         shutdown.clone(),
     ));
     tracing::info!(workers = worker_args.workers, "worker started");
-    crate::worker::run_workers(
+    server::worker::run_workers(
         worker_context(&db, &storage, &hub, &worker_args, store_args.faces_max),
         shutdown,
     )
@@ -417,7 +417,7 @@ pub async fn set_webhook(
     policy: WebhookPolicy,
 ) -> anyhow::Result<()> {
     if let Some(url) = url {
-        crate::webhook_url::resolved_checked_url(url, policy).await?;
+        server::webhook_url::resolved_checked_url(url, policy).await?;
     }
     let (db, _) = open_stores(&store_args).await?;
     let t = store::ensure_tenant(&db, tenant).await?;

@@ -1,11 +1,9 @@
 //! The design service: HTTP API, durable job queue, workers, artifact storage and progress streaming.
 
-pub mod app;
 pub mod db;
 pub mod error;
 pub mod http;
 pub mod hub;
-pub mod local;
 pub mod metrics;
 pub mod params;
 pub mod queue;

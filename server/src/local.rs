@@ -65,7 +65,7 @@ fn wire_params(flags: &ParamFlags) -> anyhow::Result<api::DesignParams> {
         Some(path) => {
             let bytes =
                 std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-            crate::params::parse_wire_params(&bytes)?
+            server::params::parse_wire_params(&bytes)?
         }
         None => api::DesignParams::default(),
     };
@@ -175,7 +175,7 @@ fn pipeline_input(
     faces_max: usize,
 ) -> anyhow::Result<Option<PipelineInput>> {
     let (bytes, name) = read_input(input)?;
-    match crate::params::solver_params(&wire_params(flags)?, faces_max) {
+    match server::params::solver_params(&wire_params(flags)?, faces_max) {
         Ok(params) => Ok(Some((bytes, name, params))),
         Err(e) => {
             // The same `error` line as a pipeline error, so `--json` readers see every refusal.

@@ -4,9 +4,12 @@
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
+mod app;
+mod local;
+
+use app::{ApiArgs, StoreArgs, WebhookArgs, WorkerArgs};
 use clap::{Parser, Subcommand};
-use server::app::{ApiArgs, StoreArgs, WebhookArgs, WorkerArgs};
-use server::local::ParamFlags;
+use local::ParamFlags;
 
 #[derive(Parser)]
 #[command(
@@ -150,7 +153,7 @@ fn main() -> std::process::ExitCode {
             out,
             params,
             faces_max,
-        } => server::local::analyze(&input, out.as_deref(), &params, faces_max).map(|e| e.code()),
+        } => local::analyze(&input, out.as_deref(), &params, faces_max).map(|e| e.code()),
         Command::Design {
             input,
             tube,
@@ -159,12 +162,12 @@ fn main() -> std::process::ExitCode {
             faces_max,
         } => match (input, tube) {
             (_, Some(tube)) => {
-                let input = server::local::InputFile::Tube(tube);
-                server::local::design(&input, &out, &params, faces_max).map(|e| e.code())
+                let input = local::InputFile::Tube(tube);
+                local::design(&input, &out, &params, faces_max).map(|e| e.code())
             }
             (Some(mesh), None) => {
-                let input = server::local::InputFile::Mesh(mesh);
-                server::local::design(&input, &out, &params, faces_max).map(|e| e.code())
+                let input = local::InputFile::Mesh(mesh);
+                local::design(&input, &out, &params, faces_max).map(|e| e.code())
             }
             // clap requires one of the two; say so rather than assume it.
             (None, None) => Err(anyhow::anyhow!("give a mesh file or --tube FILE")),
@@ -174,8 +177,9 @@ fn main() -> std::process::ExitCode {
             list,
             triangulation,
             out,
-        } => server::local::example(name.as_deref(), list, &triangulation, out.as_deref())
-            .map(|e| e.code()),
+        } => {
+            local::example(name.as_deref(), list, &triangulation, out.as_deref()).map(|e| e.code())
+        }
         command => tokio::runtime::Builder::new_multi_thread()
             .enable_all()
             .build()
@@ -184,13 +188,13 @@ fn main() -> std::process::ExitCode {
                 rt.block_on(async move {
                     match command {
                         Command::Serve { store, api, worker } => {
-                            server::app::serve(store, api, worker).await
+                            app::serve(store, api, worker).await
                         }
-                        Command::Worker { store, worker } => server::app::work(store, worker).await,
-                        Command::Migrate { store } => server::app::migrate(store).await,
+                        Command::Worker { store, worker } => app::work(store, worker).await,
+                        Command::Migrate { store } => app::migrate(store).await,
                         Command::Keys {
                             command: KeysCommand::Create { tenant, store },
-                        } => server::app::create_key(store, &tenant).await,
+                        } => app::create_key(store, &tenant).await,
                         Command::Tenants {
                             command:
                                 TenantsCommand::Webhook {
@@ -200,13 +204,8 @@ fn main() -> std::process::ExitCode {
                                     webhooks,
                                 },
                         } => {
-                            server::app::set_webhook(
-                                store,
-                                &tenant,
-                                url.as_deref(),
-                                webhooks.policy(),
-                            )
-                            .await
+                            app::set_webhook(store, &tenant, url.as_deref(), webhooks.policy())
+                                .await
                         }
                         Command::Analyze { .. }
                         | Command::Design { .. }
