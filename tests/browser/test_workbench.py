@@ -6,6 +6,7 @@ tools/test.sh installs chromium, chromium-driver, selenium, pytest and Pillow an
 the screenshots (default: target/browser).
 """
 
+import hashlib
 import io
 import json
 import os
@@ -13,18 +14,23 @@ import re
 import subprocess
 import tempfile
 import threading
+import time
 import urllib.parse
+import urllib.request
+import uuid
 from pathlib import Path
 
 import pytest
 from PIL import Image
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
+from selenium.common.exceptions import StaleElementReferenceException
 from selenium.webdriver.common.by import By
+from selenium.webdriver.common.keys import Keys
 from selenium.webdriver.support import expected_conditions as EC
 from selenium.webdriver.support.ui import Select, WebDriverWait
 
-from dome import dome_obj
+from dome import cap_obj, dome_obj
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("AUXETIC_BIN", ROOT / "target" / "debug" / "auxetic"))
@@ -107,8 +113,50 @@ def browser():
         driver.quit()
 
 
+def api(server, method, path, body=None, content_type=None):
+    """One request to the server's API with the key as bearer; the decoded JSON answer."""
+    headers = {"Authorization": f"Bearer {server.key}"}
+    if content_type:
+        headers["Content-Type"] = content_type
+    req = urllib.request.Request(server.url + path, data=body, method=method, headers=headers)
+    with urllib.request.urlopen(req, timeout=60) as answer:
+        data = answer.read()
+    return json.loads(data) if data else None
+
+
+def submit_job(server, obj_text, params):
+    """POST /v1/jobs with a mesh part and a params part, multipart encoded here (the standard
+    library has no encoder)."""
+    boundary = uuid.uuid4().hex
+    parts = [
+        ("mesh", "dome.obj", "text/plain", obj_text.encode()),
+        ("params", None, "application/json", json.dumps(params).encode()),
+    ]
+    body = b""
+    for name, file_name, media_type, data in parts:
+        disposition = f'form-data; name="{name}"' + (f'; filename="{file_name}"' if file_name else "")
+        body += (f"--{boundary}\r\nContent-Disposition: {disposition}\r\n"
+                 f"Content-Type: {media_type}\r\n\r\n").encode() + data + b"\r\n"
+    body += f"--{boundary}--\r\n".encode()
+    return api(server, "POST", "/v1/jobs", body, f"multipart/form-data; boundary={boundary}")
+
+
+def drop_file(driver, zone, name, text, media_type):
+    """Drops a file on `zone` the way a desktop drag does: dragover, then drop, with the file
+    in the event's DataTransfer (WebDriver cannot drag from outside the page)."""
+    driver.execute_script(
+        """const [zone, name, text, type] = arguments;
+        const transfer = new DataTransfer();
+        transfer.items.add(new File([text], name, {type}));
+        for (const kind of ['dragenter', 'dragover', 'drop']) {
+          zone.dispatchEvent(new DragEvent(kind, {bubbles: true, cancelable: true, dataTransfer: transfer}));
+        }""", zone, name, text, media_type)
+
+
 def wait(driver, seconds=30):
-    return WebDriverWait(driver, seconds)
+    # The page re-renders tables and legends as answers arrive, so an element read between two
+    # renders may be stale; the next poll reads the new one.
+    return WebDriverWait(driver, seconds, ignored_exceptions=[StaleElementReferenceException])
 
 
 def visible(driver, css, seconds=30):
@@ -197,6 +245,13 @@ def test_sign_in_check_submit_watch_and_inspect(server, browser, tmp_path):
 
     # The result: the deployed linkage rendered, the pattern drawn, the report, the downloads.
     visible(d, "#result")
+    # What the deployment check proved is said on the page, as the job says it.
+    job = api(server, "GET", f"/v1/jobs/{job_id}")
+    verification = visible(d, "#job-verification")
+    if job["verification"]["verified"]:
+        assert verification.text.startswith("Verified: "), verification.text
+    else:
+        assert verification.text == job["verification"]["warning"], verification.text
     wait(d).until(lambda _: d.find_element(By.ID, "deployed-legend").text != "")
     deployed = d.find_element(By.ID, "deployed-view")
     assert distinct_colours(area(d, deployed)) > 50, "the deployed canvas looks blank"
@@ -209,8 +264,31 @@ def test_sign_in_check_submit_watch_and_inspect(server, browser, tmp_path):
     assert area(d, deployed).tobytes() != deployed_pixels
     d.execute_script("arguments[0].value = 1; arguments[0].dispatchEvent(new Event('input'))", scrub)
     assert area(d, deployed).tobytes() == deployed_pixels
+    # Play runs the deploy animation from the start: the scrub moves through it and the view
+    # changes, and at the end the button offers Play again with the deployed state shown.
+    play = d.find_element(By.ID, "play")
+    play.click()
+    assert play.text == "Pause" and play.get_attribute("aria-pressed") == "true"
+    fractions = set()
+    wait(d, 60).until(lambda _: fractions.add(float(scrub.get_attribute("value"))) or play.text == "Play")
+    assert any(0 < f < 1 for f in fractions), fractions
+    assert play.get_attribute("aria-pressed") == "false"
+    assert float(scrub.get_attribute("value")) == 1.0
 
     pattern = d.find_element(By.ID, "pattern")
+    # 1:1 is true scale: the drawing is as wide in CSS pixels as its millimetres say (96 px to
+    # 25.4 mm); the arrow keys pan it and + zooms by a quarter.
+    d.find_element(By.ID, "zoom-true").click()
+    assert d.find_element(By.ID, "zoom-level").text == "100%"
+    width_mm, width_px = d.execute_script(
+        "const s = document.querySelector('#pattern svg');"
+        "return [parseFloat(s.getAttribute('width')), s.getBoundingClientRect().width];")
+    assert abs(width_px - width_mm * 96 / 25.4) < 1.0, (width_mm, width_px)
+    pattern.send_keys(Keys.ARROW_RIGHT)
+    wait(d).until(lambda _: d.execute_script("return arguments[0].scrollLeft", pattern) > 0)
+    pattern.send_keys("+")
+    assert d.find_element(By.ID, "zoom-level").text == "125%"
+    d.find_element(By.ID, "zoom-fit").click()
     paths = d.find_elements(By.CSS_SELECTOR, "#pattern svg g#cut path")
     assert paths, "the pattern has no cut paths"
     shot = area(d, pattern)
@@ -229,6 +307,16 @@ def test_sign_in_check_submit_watch_and_inspect(server, browser, tmp_path):
     downloads = d.find_elements(By.CSS_SELECTOR, "#downloads button")
     names = {b.text.removeprefix("Download ") for b in downloads}
     assert {"deployed.glb", "pattern.svg", "pattern.dxf", "linkage.json", "report.json", "target.obj"} <= names
+    # A download click saves the artifact's very bytes (its sha256 is the job's).
+    saved = tmp_path / "downloads"
+    saved.mkdir()
+    d.execute_cdp_cmd("Browser.setDownloadBehavior", {"behavior": "allow", "downloadPath": str(saved)})
+    for name in ("pattern.svg", "report.json"):
+        next(b for b in downloads if b.text == f"Download {name}").click()
+        path = saved / name
+        wait(d, 30).until(lambda _: path.exists() and not list(saved.glob("*.crdownload")))
+        expected = next(a["sha256"] for a in job["artifacts"] if a["name"] == name)
+        assert hashlib.sha256(path.read_bytes()).hexdigest() == expected, name
 
     d.set_window_size(1280, 2600)
     d.execute_script("window.scrollTo(0, 0)")
@@ -292,4 +380,114 @@ def test_a_running_job_is_cancelled_from_its_page(server, browser, tmp_path):
     d.find_element(By.ID, "job-cancel").click()
     wait(d, 60).until(lambda _: d.find_element(By.ID, "job-status").text == "cancelled")
     assert not d.find_element(By.ID, "job-cancel").is_enabled()
+    assert_no_console_errors(d)
+
+
+STENT = {"centreline_mm": [[0, 0, 0], [0.5, 0, 6], [1.5, 0, 12], [3, 0, 17.5]],
+         "radius_mm": [1.5, 1.45, 1.4, 1.35], "ends": "straight"}
+
+
+def test_a_dropped_stent_description_is_checked_designed_and_shown(server, browser):
+    d = browser
+    d.get(server.url + "/#/new")
+    triangles = visible(d, "#param-triangles_target")
+    triangles.clear()
+    triangles.send_keys("300")
+    # Dropped on the zone, not chosen: the page takes the file from the drop event.
+    drop_file(d, d.find_element(By.ID, "drop"), "stent.json", json.dumps(STENT), "application/json")
+    chosen = visible(d, "#file-chosen")
+    assert chosen.text.startswith("Tube description: stent.json"), chosen.text
+
+    d.find_element(By.ID, "check").click()
+    verdict = visible(d, "#verdict")
+    wait(d, 60).until(lambda _: verdict.text.startswith("feasible, ratio "))
+    assert distinct_colours(area(d, d.find_element(By.ID, "analysis-view"))) > 50
+
+    d.find_element(By.ID, "submit").click()
+    wait(d).until(lambda _: re.search(r"#/jobs/[0-9a-f-]{36}$", d.current_url))
+    job_id = d.current_url.rsplit("/", 1)[1]
+    wait(d, 180).until(lambda _: d.find_element(By.ID, "job-status").text in ("succeeded", "failed", "cancelled"))
+    assert d.find_element(By.ID, "job-status").text == "succeeded", d.find_element(By.ID, "job-error").text
+    job = api(server, "GET", f"/v1/jobs/{job_id}")
+    assert job["mesh"]["file_name"] == "stent.json"
+
+    # Tubes are not simulated yet, and the page says so as plainly as the job does.
+    verification = visible(d, "#job-verification")
+    assert not job["verification"]["verified"]
+    assert verification.text == job["verification"]["warning"]
+    assert verification.text.startswith("NOT VERIFIED")
+    assert "unverified" in verification.get_attribute("class")
+
+    # The report's tube section is a table; the seams colour mode marks the seam vertices.
+    visible(d, "#result")
+    report = d.find_element(By.ID, "report-body")
+    captions = [c.text for c in report.find_elements(By.TAG_NAME, "caption")]
+    assert "tube" in captions, captions
+    assert "rolled diameter mm" in report.text
+    wait(d).until(lambda _: d.find_element(By.ID, "deployed-legend").text != "")
+    Select(d.find_element(By.ID, "colour-mode")).select_by_value("seams")
+    legend = d.find_element(By.ID, "deployed-legend").text
+    seams = len(api(server, "GET", next(a["href"] for a in job["artifacts"] if a["name"] == "linkage.json"))["seams"])
+    assert seams > 0 and f"({seams} seam pairs)" in legend, legend
+    assert distinct_colours(area(d, d.find_element(By.ID, "deployed-view"))) > 50
+
+    # The job list marks the design as not verified.
+    d.get(server.url + "/#/jobs")
+    row = visible(d, f"a[href='#/jobs/{job_id}']").find_element(By.XPATH, "./ancestor::tr")
+    assert "not verified" in row.text
+    assert_no_console_errors(d)
+
+
+def test_the_job_list_pages_with_its_cursor(server, browser):
+    # Eleven more jobs than a page of ten, made through the API and cancelled at once so the
+    # worker does not spend the test on them.
+    made = []
+    for _ in range(11):
+        job = submit_job(server, dome_obj(rings=2), {"triangles_target": 50})
+        api(server, "POST", f"/v1/jobs/{job['id']}/cancel")
+        made.append(job["id"])
+    d = browser
+    d.get(server.url + "/#/jobs")
+    Select(visible(d, "#jobs-page-size")).select_by_value("10")
+
+    def shown():
+        return [a.get_attribute("href").rsplit("/", 1)[1]
+                for a in d.find_elements(By.CSS_SELECTOR, "#jobs-table tbody a")]
+
+    wait(d).until(lambda _: len(shown()) == 10)
+    first = shown()
+    # Newest first: the page starts with the last job made.
+    assert first[0] == made[-1] and first == list(reversed(made))[:10]
+    assert not d.find_element(By.ID, "jobs-first").is_enabled()
+    assert d.find_element(By.ID, "jobs-next").is_enabled()
+
+    d.find_element(By.ID, "jobs-next").click()
+    wait(d).until(lambda _: shown() and shown()[0] not in first)
+    second = shown()
+    assert made[0] in second and not set(second) & set(first)
+    assert d.find_element(By.ID, "jobs-page").text == "Page 2"
+    assert d.find_element(By.ID, "jobs-first").is_enabled()
+
+    d.find_element(By.ID, "jobs-first").click()
+    wait(d).until(lambda _: shown() == first)
+    assert d.find_element(By.ID, "jobs-page").text == "Page 1"
+    assert_no_console_errors(d)
+
+
+def test_an_infeasible_surface_is_explained_before_submitting(server, browser, tmp_path):
+    # A hemisphere must grow twice as much at its rim as at its pole, more than the linkage's
+    # factor of 1.8: the verdict says so in words and the surface shows where.
+    d = browser
+    d.get(server.url + "/#/new")
+    visible(d, "#param-triangles_target")
+    mesh = tmp_path / "hemisphere.obj"
+    mesh.write_text(cap_obj(angle_deg=90.0, rings=10))
+    d.find_element(By.ID, "mesh-file").send_keys(str(mesh))
+    d.find_element(By.ID, "check").click()
+    verdict = visible(d, "#verdict")
+    wait(d, 60).until(lambda _: verdict.text.startswith("infeasible"))
+    grow = re.match(r"infeasible: here it must grow (\d\.\d)x", verdict.text)
+    assert grow and 1.8 < float(grow.group(1)) <= 2.1, verdict.text
+    assert "infeasible" in verdict.get_attribute("class")
+    assert distinct_colours(area(d, d.find_element(By.ID, "analysis-view"))) > 50
     assert_no_console_errors(d)

@@ -234,7 +234,7 @@ async function checkFeasibility() {
 
 async function showJobs() {
   $('view-jobs').hidden = false;
-  const q = new URLSearchParams({ page_size: '20' });
+  const q = new URLSearchParams({ page_size: $('jobs-page-size').value });
   const status = $('jobs-status').value;
   const key = $('jobs-key').value.trim();
   if (status) q.set('status', status);
@@ -252,7 +252,16 @@ async function showJobs() {
       const status = document.createElement('span');
       status.className = `status ${job.status}`;
       status.textContent = job.status;
-      tr.insertCell().append(status);
+      const cell = tr.insertCell();
+      cell.append(status);
+      // A finished design whose deployment check proved nothing must not pass for one that did.
+      if (job.verification && !job.verification.verified) {
+        const mark = document.createElement('span');
+        mark.className = 'status unverified';
+        mark.textContent = 'not verified';
+        mark.title = job.verification.warning ?? '';
+        cell.append(' ', mark);
+      }
       const a = document.createElement('a');
       a.href = `#/jobs/${job.id}`;
       a.textContent = job.id;
@@ -263,6 +272,7 @@ async function showJobs() {
     if (page.next_page_token) listState.tokens.push(page.next_page_token);
     $('jobs-next').disabled = !page.next_page_token;
     $('jobs-first').disabled = listState.index === 0;
+    $('jobs-page').textContent = page.jobs.length > 0 ? `Page ${listState.index + 1}` : '';
   } catch (e) {
     notice(errorText(e));
   }
@@ -323,6 +333,7 @@ function showJobState(job) {
   $('job-mesh').textContent = `${job.mesh.file_name ?? 'mesh'}: ${job.mesh.vertices} vertices, ${job.mesh.faces} faces`;
   $('job-cancel').disabled = TERMINAL.has(job.status);
   $('job-delete').disabled = job.status === 'running';
+  showVerification(job.verification);
   const error = $('job-error');
   error.hidden = !job.error;
   if (job.error) error.textContent = `${job.error.message} (${job.error.code})`;
@@ -334,11 +345,22 @@ function showJobState(job) {
   }
 }
 
+function showVerification(verification) {
+  const line = $('job-verification');
+  line.hidden = !verification;
+  if (!verification) return;
+  line.className = `verification ${verification.verified ? 'verified' : 'unverified'}`;
+  line.textContent = verification.verified
+    ? 'Verified: the deployment check found a stable equilibrium within 0.001 of the bbox diagonal of the designed shape.'
+    : verification.warning ?? 'NOT VERIFIED: the deployment check did not prove this design.';
+}
+
 async function showJob(id) {
   $('view-job').hidden = false;
   $('result').hidden = true;
   $('report').hidden = true;
   $('job-error').hidden = true;
+  $('job-verification').hidden = true;
   stageRows();
   const watch = new AbortController();
   jobWatch = watch;
@@ -509,6 +531,7 @@ $('jobs-filter').addEventListener('submit', (e) => {
   showJobs();
 });
 $('jobs-status').addEventListener('change', () => $('jobs-filter').requestSubmit());
+$('jobs-page-size').addEventListener('change', () => $('jobs-filter').requestSubmit());
 $('jobs-next').addEventListener('click', () => {
   listState.index += 1;
   showJobs();
