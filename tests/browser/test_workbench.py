@@ -153,6 +153,16 @@ def drop_file(driver, zone, name, text, media_type):
         }""", zone, name, text, media_type)
 
 
+def job_list(driver, server, page_size="20"):
+    """The job list with the filter cleared: the page keeps its form between views, and an
+    earlier test searches for a key no job has."""
+    driver.get(server.url + "/#/jobs")
+    visible(driver, "#jobs-key").clear()
+    Select(driver.find_element(By.ID, "jobs-status")).select_by_value("")
+    Select(driver.find_element(By.ID, "jobs-page-size")).select_by_value(page_size)
+    driver.find_element(By.CSS_SELECTOR, "#jobs-filter button[type=submit]").click()
+
+
 def wait(driver, seconds=30):
     # The page re-renders tables and legends as answers arrive, so an element read between two
     # renders may be stale; the next poll reads the new one.
@@ -284,10 +294,16 @@ def test_sign_in_check_submit_watch_and_inspect(server, browser, tmp_path):
         "const s = document.querySelector('#pattern svg');"
         "return [parseFloat(s.getAttribute('width')), s.getBoundingClientRect().width];")
     assert abs(width_px - width_mm * 96 / 25.4) < 1.0, (width_mm, width_px)
-    pattern.send_keys(Keys.ARROW_RIGHT)
-    wait(d).until(lambda _: d.execute_script("return arguments[0].scrollLeft", pattern) > 0)
     pattern.send_keys("+")
     assert d.find_element(By.ID, "zoom-level").text == "125%"
+    # A small dome fits its box at 1:1; zoomed in until it overflows, the arrows pan it.
+    for _ in range(12):
+        if d.execute_script("return arguments[0].scrollWidth > arguments[0].clientWidth + 20", pattern):
+            break
+        d.find_element(By.ID, "zoom-in").click()
+    left = d.execute_script("return arguments[0].scrollLeft", pattern)
+    pattern.send_keys(Keys.ARROW_RIGHT)
+    wait(d).until(lambda _: d.execute_script("return arguments[0].scrollLeft", pattern) > left)
     d.find_element(By.ID, "zoom-fit").click()
     paths = d.find_elements(By.CSS_SELECTOR, "#pattern svg g#cut path")
     assert paths, "the pattern has no cut paths"
@@ -432,7 +448,7 @@ def test_a_dropped_stent_description_is_checked_designed_and_shown(server, brows
     assert distinct_colours(area(d, d.find_element(By.ID, "deployed-view"))) > 50
 
     # The job list marks the design as not verified.
-    d.get(server.url + "/#/jobs")
+    job_list(d, server)
     row = visible(d, f"a[href='#/jobs/{job_id}']").find_element(By.XPATH, "./ancestor::tr")
     assert "not verified" in row.text
     assert_no_console_errors(d)
@@ -447,8 +463,7 @@ def test_the_job_list_pages_with_its_cursor(server, browser):
         api(server, "POST", f"/v1/jobs/{job['id']}/cancel")
         made.append(job["id"])
     d = browser
-    d.get(server.url + "/#/jobs")
-    Select(visible(d, "#jobs-page-size")).select_by_value("10")
+    job_list(d, server, page_size="10")
 
     def shown():
         return [a.get_attribute("href").rsplit("/", 1)[1]

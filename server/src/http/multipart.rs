@@ -65,7 +65,7 @@ pub async fn read_submission(
         )
     })?;
     let mut mesh: Option<(Bytes, Option<String>)> = None;
-    let mut tube: Option<Bytes> = None;
+    let mut tube: Option<(Bytes, Option<String>)> = None;
     let mut params_json = None;
     let mut webhook_url = None;
     let mut seen: Vec<String> = Vec::new();
@@ -83,8 +83,9 @@ pub async fn read_submission(
                 mesh = Some((checked_mesh_bytes(bytes, limits, "mesh")?, file_name));
             }
             "tube" => {
+                let file_name = field.file_name().map(str::to_string);
                 let bytes = field.bytes().await.map_err(multipart_error)?;
-                tube = Some(checked_mesh_bytes(bytes, limits, "tube")?);
+                tube = Some((checked_mesh_bytes(bytes, limits, "tube")?, file_name));
             }
             "params" => params_json = params_part(field.bytes().await.map_err(multipart_error)?),
             "webhook_url" => webhook_url = Some(field.text().await.map_err(multipart_error)?),
@@ -101,7 +102,7 @@ pub async fn read_submission(
             ));
         }
         (Some((mesh, file_name)), None) => (InputKind::Mesh, mesh, file_name),
-        (None, Some(tube)) => (InputKind::Tube, tube, None),
+        (None, Some((tube, file_name))) => (InputKind::Tube, tube, file_name),
         (None, None) => {
             return Err(ApiError::field(
                 StatusCode::UNPROCESSABLE_ENTITY,
