@@ -210,6 +210,20 @@ pub struct TubeSection {
     pub triangle_count: String,
     /// The centreline of a tube description; `null` for a tube mesh.
     pub centreline: Option<CentrelineSection>,
+    /// The flat-sheet variant (`pattern_flat.svg`, `pattern_flat.dxf`): the sheet cut open
+    /// along the seam, to be rolled and joined.
+    pub flat_sheet: Option<FlatSheetSection>,
+}
+
+/// The flat-sheet pattern of a tube: a joint hole at both copies of every seam hinge, and the
+/// pair's tag `S<k>` engraved beside each (k its index in `linkage.json` `seams`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, ToSchema)]
+pub struct FlatSheetSection {
+    pub seam_pairs_tagged: usize,
+    pub joint_hole_diameter_mm: f64,
+    pub joint_holes: usize,
+    pub width_mm: f64,
+    pub height_mm: f64,
 }
 
 /// What the checks of a tube description measured on its centreline, and the tube mesh's

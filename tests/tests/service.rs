@@ -414,6 +414,8 @@ async fn a_stent_description_ends_in_a_succeeded_job_with_every_artifact() {
         "deployed.glb",
         "target.obj",
         "report.json",
+        "pattern_flat.svg",
+        "pattern_flat.dxf",
     ] {
         assert!(names.contains(name), "{name} not in {names:?}");
     }

@@ -45,7 +45,7 @@ fn etag_matches(headers: &HeaderMap, etag: &str) -> bool {
         ("If-None-Match" = Option<String>, Header, description = "ETag of a copy the client has"),
     ),
     responses(
-        (status = 200, description = "The file, with the media type its job lists: `pattern.svg` image/svg+xml, `pattern.dxf` application/dxf, `deployed.glb` model/gltf-binary, `target.obj` model/obj, `linkage.json` and `report.json` application/json",
+        (status = 200, description = "The file, with the media type its job lists: `pattern.svg` image/svg+xml, `pattern.dxf` application/dxf, `deployed.glb` model/gltf-binary, `target.obj` model/obj, `linkage.json` and `report.json` application/json; a tube also has its flat-sheet variant, `pattern_flat.svg` and `pattern_flat.dxf`",
             content(
                 (Vec<u8> = "image/svg+xml"),
                 (Vec<u8> = "application/dxf"),

@@ -90,6 +90,7 @@ fn a_tubes_report_validates_against_the_published_schema() {
     assert_eq!(report["flattening"]["method"], "periodic_strip");
     assert_eq!(report["flattening"]["periodic"]["ends"], "straight");
     assert!(report["tube"]["centreline"].is_object());
+    assert!(report["tube"]["flat_sheet"]["joint_holes"].as_u64() > Some(0));
     assert_eq!(report["simulation"]["run"], false);
     let broken = violations(&schema, &report);
     assert!(broken.is_empty(), "{broken:#?}");

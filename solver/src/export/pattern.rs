@@ -561,7 +561,7 @@ fn gap_cycle_path(
 /// Holes of the ring style in one triangle: one per hinge corner, on the corner's bisector
 /// and far enough in that `material_mm` of material surrounds each hole on every side;
 /// `None` when they do not fit.
-fn ring_holes(
+pub(super) fn ring_holes(
     corners: [DVec2; 3],
     is_hinge: [bool; 3],
     hole_radius: f64,
@@ -605,7 +605,7 @@ fn ring_holes(
 
 /// The largest hole radius that fits every triangle with `material_mm` round it (bisection
 /// on `ring_holes`, which fits or not monotonically in the radius).
-fn ring_hole_radius_largest(
+pub(super) fn ring_hole_radius_largest(
     parts: &[([DVec2; 3], [bool; 3])],
     material_mm: f64,
     upper: f64,
@@ -663,7 +663,7 @@ pub(super) fn sheet_placement(
 }
 
 /// Label height that keeps `digits` characters inside the triangle's incircle.
-fn label_height(corners: [DVec2; 3], digits: usize) -> f64 {
+pub(super) fn label_height(corners: [DVec2; 3], digits: usize) -> f64 {
     let [a, b, c] = corners;
     let perimeter = (b - a).length() + (c - b).length() + (a - c).length();
     let inradius = (b - a).perp_dot(c - a).abs() / perimeter.max(f64::MIN_POSITIVE);

@@ -9,9 +9,17 @@
 //! each opening whose centre lies in the middle period's window, and each rim's cut from a
 //! point to the same point one circumference further, which closes on the tube. The window's
 //! edges are the seam lines, where x wraps round; they are drawn on their own layer.
+//!
+//! The flat-sheet variant (`tube_flat_pattern`) is for a stent cut from sheet and rolled:
+//! the sheet as it lies, cut open along the seam, with a joint hole in each triangle at
+//! both copies of every seam hinge (a pin, ring or weld joins them once rolled) and the pair's
+//! tag engraved beside each hole, so the assembler joins S7 to S7.
 
 use super::ExportError;
-use super::pattern::{ClosedPath, Label, OpenPath, Pattern, Seam, cut_pattern, sheet_placement};
+use super::pattern::{
+    Circle, ClosedPath, Label, OpenPath, Pattern, Seam, cut_pattern, label_height,
+    ring_hole_radius_largest, ring_holes, sheet_placement,
+};
 use crate::linkage::Linkage;
 use crate::params::{FabricationParams, JointStyle};
 use glam::DVec2;
@@ -55,13 +63,8 @@ fn three_periods(linkage: &Linkage, period: DVec2) -> Result<Linkage, ExportErro
             wide_triangles.push(t);
         }
     }
-    let mut edges = BTreeSet::new();
+    let edges = edge_set(&wide_triangles);
     let mut wide_openings = Vec::new();
-    for t in &wide_triangles {
-        for k in 0..3 {
-            edges.insert((t[k], t[(k + 1) % 3]));
-        }
-    }
     // An opening is kept in a copy when all its edges are there (at the two far ends some
     // are not, and those edges are part of the wide sheet's outline).
     for copy in -1..=1i64 {
@@ -74,12 +77,7 @@ fn three_periods(linkage: &Linkage, period: DVec2) -> Result<Linkage, ExportErro
                 })
                 .collect();
             let Some(cycle) = cycle else { continue };
-            let k = cycle.len();
-            let whole = (0..k).all(|i| {
-                let (a, b) = (cycle[i], cycle[(i + 1) % k]);
-                edges.contains(&(a, b)) || edges.contains(&(b, a))
-            });
-            if whole {
+            if is_whole(&cycle, &edges) {
                 wide_openings.push(cycle);
             }
         }
@@ -98,6 +96,49 @@ fn three_periods(linkage: &Linkage, period: DVec2) -> Result<Linkage, ExportErro
     .map_err(|e| {
         malformed(format!(
             "its three periods side by side are not a linkage: {e}"
+        ))
+    })
+}
+
+/// Every directed edge of `triangles`.
+fn edge_set(triangles: &[[usize; 3]]) -> BTreeSet<(usize, usize)> {
+    triangles
+        .iter()
+        .flat_map(|t| (0..3).map(move |k| (t[k], t[(k + 1) % 3])))
+        .collect()
+}
+
+/// Whether each step of the opening `cycle` is an edge of a triangle in `edges`, one way or
+/// the other: an opening across a tube's seam is not, in the sheet laid open.
+fn is_whole(cycle: &[usize], edges: &BTreeSet<(usize, usize)>) -> bool {
+    let k = cycle.len();
+    (0..k).all(|i| {
+        let (a, b) = (cycle[i], cycle[(i + 1) % k]);
+        edges.contains(&(a, b)) || edges.contains(&(b, a))
+    })
+}
+
+/// The sheet of a tube laid open along its seam: its openings across the seam are part of
+/// the sheet's outline there, and the seam pairs are left to the joints.
+fn open_sheet(linkage: &Linkage) -> Result<Linkage, ExportError> {
+    let edges = edge_set(&linkage.triangles);
+    Linkage::new(
+        linkage.deployment,
+        linkage.vertices_deployed.clone(),
+        linkage.vertices_rest.clone(),
+        linkage.triangles.clone(),
+        linkage
+            .openings
+            .iter()
+            .filter(|o| is_whole(o, &edges))
+            .cloned()
+            .collect(),
+        linkage.anchors.clone(),
+        Vec::new(),
+    )
+    .map_err(|e| {
+        malformed(format!(
+            "the sheet laid open along its seam is not a linkage: {e}"
         ))
     })
 }
@@ -247,4 +288,140 @@ pub fn tube_cut_pattern(
             y_max_mm: size.y,
         }),
     })
+}
+
+/// With no `hole_diameter_mm` given, a seam's joint hole is this fraction of the largest that
+/// fits every seam triangle with the hinge width of material round it.
+const SEAM_HOLE_FRACTION: f64 = 0.5;
+/// A seam tag is at most this fraction of the largest label its triangle would hold at its
+/// centre; off centre, between the centroid and its hole, it is smaller where it must be.
+const SEAM_TAG_FRACTION: f64 = 0.8;
+
+/// The joint holes and tags of a flat tube sheet: how many pairs were tagged and the holes'
+/// diameter (the cut path lies half a kerf inside it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SeamJoints {
+    pub pairs: usize,
+    pub hole_diameter_mm: f64,
+}
+
+/// The flat-sheet pattern of a tube's sheet linkage (see the module documentation): the
+/// sheet's own pattern with a joint hole at both copies of every seam hinge and the tag
+/// `S<k>` (k the pair's index in `linkage.json` `seams`) beside each. A triangle's number is
+/// not engraved where a seam tag is. Without seams it is the sheet's pattern.
+pub fn tube_flat_pattern(
+    linkage: &Linkage,
+    fab: &FabricationParams,
+) -> Result<(Pattern, SeamJoints), ExportError> {
+    let mut pattern = cut_pattern(&open_sheet(linkage)?, fab)?;
+    let rest = &linkage.vertices_rest;
+    let mut pair_of: Vec<Option<usize>> = vec![None; rest.len()];
+    for (k, &[a, b]) in linkage.seams.iter().enumerate() {
+        pair_of[a] = Some(k);
+        pair_of[b] = Some(k);
+    }
+    // Every triangle at a seam copy, in the pattern's frame, with its seam corners.
+    let corners_of = |t: usize| {
+        linkage.triangles[t].map(|v| rest[v] + pattern.part_shift_mm[t] + pattern.offset_mm)
+    };
+    let seam_triangles: Vec<usize> = (0..linkage.triangles.len())
+        .filter(|&t| linkage.triangles[t].iter().any(|&v| pair_of[v].is_some()))
+        .collect();
+    if seam_triangles.is_empty() {
+        return Ok((
+            pattern,
+            SeamJoints {
+                pairs: 0,
+                hole_diameter_mm: 0.0,
+            },
+        ));
+    }
+    let parts: Vec<([DVec2; 3], [bool; 3])> = seam_triangles
+        .iter()
+        .map(|&t| {
+            (
+                corners_of(t),
+                linkage.triangles[t].map(|v| pair_of[v].is_some()),
+            )
+        })
+        .collect();
+    let material_mm = pattern.settings.hinge_width_mm.value_mm;
+    let kerf_half = 0.5 * pattern.settings.kerf_mm.value_mm;
+    let side_max = parts
+        .iter()
+        .flat_map(|(c, _)| (0..3).map(move |k| (c[(k + 1) % 3] - c[k]).length()))
+        .fold(0.0, f64::max);
+    let hole_radius = match fab.hole_diameter_mm {
+        Some(d) => 0.5 * d,
+        None => SEAM_HOLE_FRACTION * ring_hole_radius_largest(&parts, material_mm, side_max),
+    };
+    if !(hole_radius.is_finite() && hole_radius > kerf_half) {
+        return Err(ExportError::HoleSmallerThanKerf {
+            hole_diameter_mm: 2.0 * hole_radius,
+            kerf_mm: 2.0 * kerf_half,
+        });
+    }
+    let mut tagged = BTreeSet::new();
+    for (&t, &(corners, is_seam)) in seam_triangles.iter().zip(&parts) {
+        let Some(centres) = ring_holes(corners, is_seam, hole_radius, material_mm) else {
+            let largest = ring_hole_radius_largest(&parts, material_mm, side_max);
+            return Err(ExportError::TriangleTooSmallForHoles {
+                at: super::fit::tightest(linkage, t),
+                hole_diameter_mm: 2.0 * hole_radius,
+                material_mm,
+                required_side_mm: super::fit::ring_side_required(hole_radius, material_mm),
+                hole_diameter_largest_mm: 2.0 * largest,
+            });
+        };
+        let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
+        let label = t.to_string();
+        pattern
+            .engrave
+            .retain(|l| !(l.text == label && (l.centre - centroid).length() < 1e-9));
+        let seam_corners: Vec<usize> = linkage.triangles[t]
+            .iter()
+            .filter_map(|&v| pair_of[v])
+            .collect();
+        let at: Vec<DVec2> = centres.iter().map(|&c| 0.5 * (c + centroid)).collect();
+        for ((&centre, &k), &tag_centre) in centres.iter().zip(&seam_corners).zip(&at) {
+            pattern.holes.push(Circle {
+                centre,
+                radius_mm: hole_radius - kerf_half,
+            });
+            let text = format!("S{k}");
+            // The tag's box stays inside a disc clear of the triangle's sides, of its holes and
+            // of the disc of the other tag in the same triangle.
+            let room = (0..3)
+                .map(|i| {
+                    super::fit::distance_to_segment(tag_centre, corners[i], corners[(i + 1) % 3])
+                })
+                .chain(
+                    centres
+                        .iter()
+                        .map(|&h| (tag_centre - h).length() - hole_radius),
+                )
+                .chain(
+                    at.iter()
+                        .filter(|&&o| o != tag_centre)
+                        .map(|&o| 0.5 * (o - tag_centre).length()),
+                )
+                .fold(f64::INFINITY, f64::min);
+            let box_diagonal_per_height = (1.0 + (0.6 * text.len() as f64).powi(2)).sqrt();
+            let height_mm = (SEAM_TAG_FRACTION * label_height(corners, text.len()))
+                .min(2.0 * room.max(0.0) / box_diagonal_per_height);
+            pattern.engrave.push(Label {
+                text,
+                centre: tag_centre,
+                height_mm,
+            });
+            tagged.insert(k);
+        }
+    }
+    Ok((
+        pattern,
+        SeamJoints {
+            pairs: tagged.len(),
+            hole_diameter_mm: 2.0 * hole_radius,
+        },
+    ))
 }

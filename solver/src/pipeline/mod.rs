@@ -6,7 +6,7 @@ use crate::analysis::orientation::{hanging_check, oriented_mesh};
 use crate::analysis::{AnalysisResult, analysis};
 use crate::export::dxf::dxf_of_pattern;
 use crate::export::svg::svg_of_pattern;
-use crate::export::tube_pattern::tube_cut_pattern;
+use crate::export::tube_pattern::{tube_cut_pattern, tube_flat_pattern};
 use crate::export::{cut_pattern, deployed_glb_bytes, summary_of};
 use crate::input::formats::RawMesh;
 use crate::input::formats::obj_bytes;
@@ -508,6 +508,19 @@ pub fn design_source(
     };
     let pattern_svg = svg_of_pattern(&pattern, &params.fabrication.colours).into_bytes();
     let pattern_dxf = dxf_of_pattern(&pattern, &params.fabrication)?;
+    // A tube may also be cut from flat sheet and rolled: the sheet open along its seam, with
+    // joint holes and tags at both copies of every seam hinge.
+    let flat = match &linkage.periodic {
+        Some(_) => {
+            let (flat, joints) = tube_flat_pattern(&linkage.linkage, &params.fabrication)?;
+            Some((
+                svg_of_pattern(&flat, &params.fabrication.colours).into_bytes(),
+                dxf_of_pattern(&flat, &params.fabrication)?,
+                tube::flat_sheet_section(&flat, joints),
+            ))
+        }
+        None => None,
+    };
     monitor.report(Stage::Export, 0.5, None, None);
     let distances_mm: Vec<f64> = linkage
         .linkage
@@ -525,7 +538,13 @@ pub fn design_source(
     let verification = verification_of(simulated.as_ref().ok_or(skipped));
     let report = DesignReport {
         tube: analysis.periodic.as_ref().and_then(|strip| {
-            tube::tube_section(strip, &linkage, params.triangles_target, tube.as_ref())
+            tube::tube_section(
+                strip,
+                &linkage,
+                params.triangles_target,
+                tube.as_ref(),
+                flat.as_ref().map(|f| f.2),
+            )
         }),
         ..DesignReport::of(
             &analysis,
@@ -539,41 +558,56 @@ pub fn design_source(
     };
     let report_bytes = json_bytes(&report);
     monitor.report(Stage::Export, 1.0, None, None);
+    let mut artifacts = vec![
+        Artifact {
+            name: "linkage.json",
+            media_type: "application/json",
+            bytes: linkage_json,
+        },
+        Artifact {
+            name: "pattern.svg",
+            media_type: "image/svg+xml",
+            bytes: pattern_svg,
+        },
+        Artifact {
+            name: "pattern.dxf",
+            media_type: "application/dxf",
+            bytes: pattern_dxf,
+        },
+        Artifact {
+            name: "deployed.glb",
+            media_type: "model/gltf-binary",
+            bytes: deployed_glb,
+        },
+        Artifact {
+            name: "target.obj",
+            media_type: "model/obj",
+            bytes: target_obj,
+        },
+        Artifact {
+            name: "report.json",
+            media_type: "application/json",
+            bytes: report_bytes,
+        },
+    ];
+    if let Some((svg, dxf, _)) = flat {
+        artifacts.extend([
+            Artifact {
+                name: "pattern_flat.svg",
+                media_type: "image/svg+xml",
+                bytes: svg,
+            },
+            Artifact {
+                name: "pattern_flat.dxf",
+                media_type: "application/dxf",
+                bytes: dxf,
+            },
+        ]);
+    }
     Ok(Design {
         verification,
         report,
-        artifacts: vec![
-            Artifact {
-                name: "linkage.json",
-                media_type: "application/json",
-                bytes: linkage_json,
-            },
-            Artifact {
-                name: "pattern.svg",
-                media_type: "image/svg+xml",
-                bytes: pattern_svg,
-            },
-            Artifact {
-                name: "pattern.dxf",
-                media_type: "application/dxf",
-                bytes: pattern_dxf,
-            },
-            Artifact {
-                name: "deployed.glb",
-                media_type: "model/gltf-binary",
-                bytes: deployed_glb,
-            },
-            Artifact {
-                name: "target.obj",
-                media_type: "model/obj",
-                bytes: target_obj,
-            },
-            Artifact {
-                name: "report.json",
-                media_type: "application/json",
-                bytes: report_bytes,
-            },
-        ],
+        artifacts,
     })
 }
 

@@ -1,11 +1,13 @@
 //! The `tube` section of a tube design's `report.json`: the figures a stent engineer needs to decide whether the stent can be delivered and deployed.
 
 use crate::analysis::annulus::PeriodicFlattening;
+use crate::export::Pattern;
+use crate::export::tube_pattern::SeamJoints;
 use crate::input::tube::TubeSurface;
 use crate::linkage::Linkage;
 use crate::linkage::design::{LinkageDesign, PeriodicFigures};
 use crate::linkage::lift::{FlatLocator, lifted_point};
-use crate::report::{CentrelineSection, TubeSection, finite};
+use crate::report::{CentrelineSection, FlatSheetSection, TubeSection, finite};
 use glam::{DVec2, DVec3};
 use std::f64::consts::PI;
 
@@ -93,6 +95,7 @@ pub fn tube_section(
     design: &LinkageDesign,
     triangles_target: usize,
     centreline: Option<&TubeSurface>,
+    flat_sheet: Option<FlatSheetSection>,
 ) -> Option<TubeSection> {
     let p = design.periodic.as_ref()?;
     let linkage = &design.linkage;
@@ -128,6 +131,7 @@ pub fn tube_section(
         triangles_target,
         triangles,
         triangle_count: count_note(p, triangles, triangles_target),
+        flat_sheet,
         // A straight centreline bends nowhere: its smallest bend radius is infinite, `null`.
         centreline: centreline.map(|t| CentrelineSection {
             length_mm: t.figures.length_mm,
@@ -141,4 +145,15 @@ pub fn tube_section(
             rings: t.resolution.bands + 1,
         }),
     })
+}
+
+/// The figures of the flat-sheet variant (`pattern_flat.svg`).
+pub fn flat_sheet_section(flat: &Pattern, joints: SeamJoints) -> FlatSheetSection {
+    FlatSheetSection {
+        seam_pairs_tagged: joints.pairs,
+        joint_hole_diameter_mm: joints.hole_diameter_mm,
+        joint_holes: flat.holes.len(),
+        width_mm: flat.width_mm,
+        height_mm: flat.height_mm,
+    }
 }

@@ -190,6 +190,16 @@ fn designed_pattern_is_cuttable(
     .unwrap();
     let wrap = report["tube"]["period_mm"].as_f64();
     let (closest, rings) = assert_cuttable(svg, spacing, wrap, what);
+    // A tube's flat-sheet variant is cut as a plain sheet, joint holes and all.
+    if let Some(flat) = d.artifacts.iter().find(|a| a.name == "pattern_flat.svg") {
+        let file = format!("laser_{}_{:?}_flat.svg", what.replace(' ', "_"), joint).to_lowercase();
+        std::fs::write(
+            std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(file),
+            &flat.bytes,
+        )
+        .unwrap();
+        assert_cuttable(&flat.bytes, spacing, None, &format!("{what}, flat sheet"));
+    }
     println!(
         "{what}: {} triangles, {rings} cuts, kerf {kerf:.5} mm, hinge {hinge:.5} mm, closest cuts {closest:.5} mm (at least {spacing:.5})",
         report["triangles"]

@@ -154,6 +154,55 @@ fn a_straight_cylinder_designs_to_a_seamless_tube_with_the_ring_polygon_as_perio
     assert_eq!(linkage["anchors"].as_array().map(Vec::len), Some(0));
     let openings = q["openings"].as_u64().unwrap() as usize;
     assert_unrolled_pattern(&d, openings, period, rest_spacing);
+    assert_flat_sheet(&d, seams.len(), period, rest_spacing);
+
+    // Tubes are not simulated yet, and the report says so rather than claim a verification.
+    assert_eq!(report["simulation"]["run"], false);
+    assert!(!d.verification.verified);
+}
+
+/// The flat-sheet variant: a joint hole at both copies of every seam hinge, and each pair's
+/// tag `S<k>` engraved twice, the two one rest period apart across the sheet (within a cell).
+fn assert_flat_sheet(d: &Design, seams: usize, period: f64, cell: f64) {
+    let svg = parse_svg(artifact(&d.artifacts, "pattern_flat.svg"));
+    let report = json_artifact(&d.artifacts, "report.json");
+    let flat = &report["tube"]["flat_sheet"];
+    assert_eq!(flat["seam_pairs_tagged"].as_u64(), Some(seams as u64));
+    assert_eq!(flat["joint_holes"].as_u64(), Some(2 * seams as u64));
+    assert!(
+        svg.open.is_empty(),
+        "a flat sheet has no rims that wrap round"
+    );
+    assert!(f(&flat["joint_hole_diameter_mm"]) > f(&report["fabrication"]["kerf_mm"]["value_mm"]));
+    // Holes of the flat sheet are only the joints (bridge style has no others).
+    assert_eq!(svg.holes.len(), 2 * seams);
+    for k in 0..seams {
+        let tag = format!("S{k}");
+        let at: Vec<_> = svg
+            .labels
+            .iter()
+            .filter(|(t, _)| *t == tag)
+            .map(|l| l.1)
+            .collect();
+        assert_eq!(at.len(), 2, "{tag} is engraved {} times", at.len());
+        let apart = (at[1] - at[0]).length();
+        assert!(
+            (apart - period).abs() < 2.0 * cell,
+            "{tag}: {apart} apart, period {period}"
+        );
+        // Each tag sits next to a joint hole, inside the same triangle.
+        for p in &at {
+            let nearest = svg
+                .holes
+                .iter()
+                .map(|(c, _)| (*c - *p).length())
+                .fold(f64::INFINITY, f64::min);
+            assert!(nearest < cell, "{tag} at {p:?} is {nearest} mm from a hole");
+        }
+    }
+    let dxf = std::str::from_utf8(artifact(&d.artifacts, "pattern_flat.dxf")).unwrap();
+    assert!(dxf.contains("CIRCLE") && dxf.contains("S0"));
+    assert!(!dxf.contains("SEAM"));
 }
 
 #[test]
@@ -208,9 +257,18 @@ fn a_stent_description_designs_with_sizes_for_a_fibre_laser() {
     assert_eq!(report["verified"], false);
     assert_eq!(report["simulation"]["run"], false);
     assert!(!d.verification.verified);
+    let seams = report["tube"]["seams"].as_u64().unwrap() as usize;
+    assert_flat_sheet(&d, seams, f(&t["period_mm"]), cell);
     // The same description and parameters give the same files.
     let again = design_source(Source::Tube(STENT.as_bytes()), &params, &Monitor::silent()).unwrap();
-    for name in ["linkage.json", "pattern.svg", "pattern.dxf", "deployed.glb"] {
+    for name in [
+        "linkage.json",
+        "pattern.svg",
+        "pattern.dxf",
+        "pattern_flat.svg",
+        "pattern_flat.dxf",
+        "deployed.glb",
+    ] {
         assert!(
             artifact(&d.artifacts, name) == artifact(&again.artifacts, name),
             "{name} differs"
