@@ -263,6 +263,11 @@ pub struct SimulationRun {
     /// How the check solves, and where it starts, in words.
     pub method: String,
     pub start: String,
+    /// The equilibrium was rigidly aligned with the design before it was measured: true for
+    /// a tube, which nothing holds in place.
+    pub aligned_rigidly: bool,
+    /// Seam pairs joined into one hinge each.
+    pub seams_merged: usize,
     pub load: Deployment,
     /// The check proved the design: a stable equilibrium within the deviation limit.
     pub verified: bool,
@@ -323,8 +328,6 @@ pub struct SimulationSkipped {
 pub enum SkipReason {
     #[serde(rename = "solver.iterations_max_simulation is 0")]
     NoSteps,
-    #[serde(rename = "the deployment check does not simulate tubes yet")]
-    Tube,
 }
 
 impl SkipReason {
@@ -332,7 +335,6 @@ impl SkipReason {
     pub fn words(self) -> &'static str {
         match self {
             SkipReason::NoSteps => "solver.iterations_max_simulation is 0",
-            SkipReason::Tube => "the deployment check does not simulate tubes yet",
         }
     }
 }
@@ -427,7 +429,9 @@ impl SimulationSection {
             Ok(s) => SimulationSection::Run(Box::new(SimulationRun {
                 run: true,
                 method: simulation::METHOD.into(),
-                start: simulation::start_words(),
+                start: s.start.words(),
+                aligned_rigidly: s.aligned,
+                seams_merged: s.seams_merged,
                 load: s.load,
                 verified: s.verified(),
                 converged: s.converged,

@@ -427,12 +427,16 @@ def test_a_dropped_stent_description_is_checked_designed_and_shown(server, brows
     job = api(server, "GET", f"/v1/jobs/{job_id}")
     assert job["mesh"]["file_name"] == "stent.json"
 
-    # Tubes are not simulated yet, and the page says so as plainly as the job does.
+    # The stent's deployment check ran from its crimped state; the page says what it proved as
+    # plainly as the job does.
     verification = visible(d, "#job-verification")
-    assert not job["verification"]["verified"]
-    assert verification.text == job["verification"]["warning"]
-    assert verification.text.startswith("NOT VERIFIED")
-    assert "unverified" in verification.get_attribute("class")
+    verified = job["verification"]["verified"]
+    if verified:
+        assert verification.text.startswith("Verified: "), verification.text
+    else:
+        assert verification.text == job["verification"]["warning"]
+        assert verification.text.startswith("NOT VERIFIED")
+    assert ("verified" if verified else "unverified") in verification.get_attribute("class").split()
 
     # The report's tube section is a table; the seams colour mode marks the seam vertices.
     visible(d, "#result")
@@ -447,10 +451,10 @@ def test_a_dropped_stent_description_is_checked_designed_and_shown(server, brows
     assert seams > 0 and f"({seams} seam pairs)" in legend, legend
     assert distinct_colours(area(d, d.find_element(By.ID, "deployed-view"))) > 50
 
-    # The job list marks the design as not verified.
+    # The job list marks the design if it is not verified, and only then.
     job_list(d, server)
     row = visible(d, f"a[href='#/jobs/{job_id}']").find_element(By.XPATH, "./ancestor::tr")
-    assert "not verified" in row.text
+    assert ("not verified" in row.text) == (not verified), row.text
     assert_no_console_errors(d)
 
 

@@ -73,10 +73,13 @@ const STENT: &str = r#"{"centreline_mm": [[0, 0, 0], [0.5, 0, 6], [1.5, 0, 12], 
 
 #[test]
 fn a_tubes_report_validates_against_the_published_schema() {
-    let params = DesignParams {
+    // The check is skipped: a run's section is validated on the disk design, and this keeps
+    // the skipped variant and its reason enum validated too.
+    let mut params = DesignParams {
         triangles_target: 4000,
         ..DesignParams::default()
     };
+    params.solver.iterations_max_simulation = 0;
     let design = solver::pipeline::design_source(
         Source::Tube(STENT.as_bytes()),
         &params,

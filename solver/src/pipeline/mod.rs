@@ -478,13 +478,8 @@ pub fn design_source(
     let clock = Instant::now();
     let diagonal = analysis.mesh.bbox_diagonal();
     let surface = SurfaceIndex::new(&analysis.mesh);
-    let skipped = if analysis.periodic.is_some() {
-        SkipReason::Tube
-    } else {
-        SkipReason::NoSteps
-    };
+    let skipped = SkipReason::NoSteps;
     let simulated = match params.solver.iterations_max_simulation {
-        _ if analysis.periodic.is_some() => None,
         0 => None,
         steps_max => Some(simulation(
             &linkage.linkage,

@@ -22,6 +22,14 @@
 //! The start is the deployed state pulled halfway towards the best-fit plane of the anchors,
 //! made rigid again by Newton on the springs alone (the same matrix, no load). Stability is
 //! the definiteness of the exact Hessian at the equilibrium (`stability`).
+//!
+//! A tube has no anchors: it is held by its balloon. Its seam pairs are one hinge each, and
+//! the start is the rest state rolled onto a cylinder, as the stent is crimped onto the
+//! balloon, placed in the design's frame. A free rim has no equilibrium under pressure (see
+//! `rim_corners`), so the rims' free corners are carried open first, as a balloon's ends
+//! inflate first, to where the design has them, the tube analogue of a sheet's anchors; then
+//! the pressure alone deploys the rest, and the equilibrium is rigidly aligned with the
+//! design before it is measured.
 
 mod sheet;
 mod stability;
@@ -31,10 +39,11 @@ use crate::mesh::closest_point::SurfaceIndex;
 use crate::params::Deployment;
 use crate::progress::{Cancelled, Monitor, Stage, StageError, Stop};
 use crate::targets::DEVIATION_MAX;
-use glam::DVec3;
+use glam::{DMat3, DVec2, DVec3};
 pub use sheet::SheetError;
 use sheet::{Curvature, Load, Sheet};
 pub use stability::Stability;
+use std::f64::consts::PI;
 
 /// The load is sized by the edge strain it causes at equilibrium: the membrane tension of a
 /// cap of radius R under pressure p is about p R / 2, which an edge of length h carries as a
@@ -62,6 +71,18 @@ const RESIDUAL_TOLERANCE: f64 = 1e-6;
 const START_STRAIN_MAX: f64 = 0.1 * LOAD_STRAIN;
 /// The start is the deployed state moved this fraction of the way to the anchors' plane.
 const START_PULL: f64 = 0.5;
+/// A tube's rims are carried from the crimped start to the design in this many stages, each
+/// an equilibrium, so that no stage asks the springs for more than a small step.
+const CARRY_STAGES: usize = 8;
+/// Residual of the carry stages before the last, relative to their load: they are a path to
+/// the last, not answers.
+const CARRY_TOLERANCE: f64 = 0.3;
+/// The load of the carry stages strains the sheet this much. A Newton step along the
+/// mechanism is cut by the springs to a length that grows with the load's strain, and the
+/// carry moves the sheet from the crimped radius to the design's: measured on the 4000-triangle
+/// stent, the carry stages take 5660 steps under a strain of 1e-3, 1173 under 3e-2 and 657
+/// under 1e-1, and reach the same equilibrium. The load continuation then starts from 1e-3.
+const CARRY_STRAIN: f64 = 1e-1;
 /// The damping shift starts at the geometric stiffness scale of the load (strain over edge
 /// length), may shrink to this fraction of it, and grows by `SHIFT_FACTOR` after a cut step.
 const SHIFT_MIN_RATIO: f64 = 1e-8;
@@ -99,6 +120,12 @@ pub struct Simulation {
     pub worst_vertex: usize,
     pub worst_designed: DVec3,
     pub worst_equilibrium: DVec3,
+    /// Where the run started (`Start::words` for the report).
+    pub start: Start,
+    /// The equilibrium was rigidly aligned with the design before it was measured (a tube,
+    /// whose position is its balloon's), and the seam pairs merged into one hinge each.
+    pub aligned: bool,
+    pub seams_merged: usize,
     /// Distance of the equilibrium's vertices to the target surface, over the bbox diagonal.
     pub target_distance_max: f64,
     pub target_distance_mean: f64,
@@ -148,18 +175,42 @@ impl SimulationStop {
 /// How the check solves, and where it starts, in words for `report.json`.
 pub const METHOD: &str = "static equilibrium: damped Newton on stiff edge springs";
 
-/// Where the check starts, in words for `report.json`.
-pub fn start_words() -> String {
-    format!(
-        "the deployed state pulled {START_PULL} of the way to the anchors' best-fit plane, made rigid"
-    )
+/// Where a deployment check starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Start {
+    /// The deployed state pulled towards the anchors' best-fit plane (a sheet on its frame).
+    Pulled,
+    /// The rest state rolled onto a cylinder whose circumference is the period, its rims then
+    /// carried open (a tube on its balloon).
+    Rolled,
+}
+
+impl Start {
+    /// Where the check starts, in words for `report.json`.
+    pub fn words(self) -> String {
+        match self {
+            Start::Pulled => format!(
+                "the deployed state pulled {START_PULL} of the way to the anchors' best-fit \
+                 plane, made rigid"
+            ),
+            Start::Rolled => format!(
+                "the flat rest state rolled onto a cylinder of the period's circumference (the \
+                 crimped stent), made rigid; the rims' free corners carried to the design in \
+                 {CARRY_STAGES} stages, as the balloon's ends open first"
+            ),
+        }
+    }
 }
 
 /// Why a simulation could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum SimulationError {
-    #[error("the linkage has no anchors, so nothing holds it to the support frame")]
+    #[error("the linkage has no anchors and no seams, so nothing holds it to the support frame")]
     NoAnchors,
+    #[error("a linkage held by nothing can only be inflated: gravity needs a support frame")]
+    GravityUnsupported,
+    #[error("the tube's linkage has no free corners at its rims for the balloon to carry")]
+    NoRim,
     #[error("the bounding-box diagonal {0} is not a positive finite length")]
     Scale(f64),
     #[error("deployment simulation: {0}")]
@@ -194,7 +245,10 @@ impl FrameLog {
         if self.frames.len() == FRAMES_MAX - 1 {
             self.stride *= 2;
             let stride = self.stride;
-            self.frames.retain(|(s, _)| s.is_multiple_of(stride));
+            // The start is kept whatever its step: the animation begins where the run did.
+            let first = self.frames.first().map(|(s, _)| *s);
+            self.frames
+                .retain(|(s, _)| Some(*s) == first || s.is_multiple_of(stride));
             if !step.is_multiple_of(stride) {
                 return;
             }
@@ -380,6 +434,213 @@ impl Run<'_, '_> {
     }
 }
 
+/// The deployed state pulled `START_PULL` of the way towards the anchors' best-fit plane, the
+/// anchors where they are.
+fn pulled(linkage: &Linkage) -> Vec<DVec3> {
+    let deployed = &linkage.vertices_deployed;
+    let mut is_anchor = vec![false; deployed.len()];
+    for &a in &linkage.anchors {
+        is_anchor[a] = true;
+    }
+    let anchor_points: Vec<DVec3> = linkage.anchors.iter().map(|&a| deployed[a]).collect();
+    let (centre, normal) = best_fit_plane(&anchor_points);
+    deployed
+        .iter()
+        .enumerate()
+        .map(|(v, &p)| {
+            if is_anchor[v] {
+                p
+            } else {
+                p - normal * (START_PULL * (p - centre).dot(normal))
+            }
+        })
+        .collect()
+}
+
+/// The flat frame of a tube's rest state: the period T (the rest offset across its first
+/// seam pair, which is the same for every pair of a periodic rest state) as the unit `along`
+/// the circumference and its length.
+fn period_frame(linkage: &Linkage) -> Option<(DVec2, f64)> {
+    let [a, b] = *linkage.seams.first()?;
+    let t = linkage.vertices_rest[b] - linkage.vertices_rest[a];
+    let length = t.length();
+    (length > 0.0 && length.is_finite()).then(|| (t / length, length))
+}
+
+/// The rest state rolled onto a cylinder about the z axis whose circumference is the period:
+/// the rest coordinate along T becomes the angle, the one across it the height. Rolled one
+/// way or the other, the triangles face outwards or inwards; the roll is chosen so that they
+/// face as they do in the design (`outward` is +1 where the design's normals point away from
+/// the tube's axis), since a mirror image cannot deploy into the design.
+fn rolled(linkage: &Linkage, outward: f64) -> Vec<DVec3> {
+    let rest = &linkage.vertices_rest;
+    let Some((along, period)) = period_frame(linkage) else {
+        return linkage.vertices_deployed.clone();
+    };
+    let radius = period / (2.0 * PI);
+    let origin = rest[0];
+    let roll = |mirror: f64| -> Vec<DVec3> {
+        rest.iter()
+            .map(|&p| {
+                let d = p - origin;
+                let angle = mirror * 2.0 * PI * d.dot(along) / period;
+                DVec3::new(
+                    radius * angle.cos(),
+                    radius * angle.sin(),
+                    d.dot(along.perp()),
+                )
+            })
+            .collect()
+    };
+    let facing = |x: &[DVec3]| -> f64 {
+        linkage
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|v| x[v]);
+                let centroid = (a + b + c) / 3.0;
+                (b - a)
+                    .cross(c - a)
+                    .dot(DVec3::new(centroid.x, centroid.y, 0.0))
+            })
+            .sum()
+    };
+    let x = roll(1.0);
+    if facing(&x) * outward >= 0.0 {
+        x
+    } else {
+        roll(-1.0)
+    }
+}
+
+/// Rings of the tube, across the period, for `outward_sign`.
+const OUTWARD_RINGS: usize = 16;
+
+/// +1 if the design's triangle normals point away from the tube's axis, -1 if towards it.
+/// The axis is where each ring's centroid is: the triangles are grouped by their rest
+/// coordinate across the period (a ring around the tube, bent or tapered as it may be), and
+/// each triangle's normal is compared with its offset from its ring's centroid.
+fn outward_sign(linkage: &Linkage) -> f64 {
+    let Some((along, _)) = period_frame(linkage) else {
+        return 1.0;
+    };
+    let across = along.perp();
+    let deployed = &linkage.vertices_deployed;
+    let height = |t: &[usize; 3]| {
+        t.iter()
+            .map(|&v| linkage.vertices_rest[v].dot(across))
+            .sum::<f64>()
+            / 3.0
+    };
+    let (lo, hi) = linkage
+        .triangles
+        .iter()
+        .map(height)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), h| {
+            (lo.min(h), hi.max(h))
+        });
+    let ring = |t: &[usize; 3]| {
+        let f = (height(t) - lo) / (hi - lo).max(f64::MIN_POSITIVE);
+        ((f * OUTWARD_RINGS as f64) as usize).min(OUTWARD_RINGS - 1)
+    };
+    let centroid = |t: &[usize; 3]| t.iter().map(|&v| deployed[v]).sum::<DVec3>() / 3.0;
+    let mut sums = [(DVec3::ZERO, 0usize); OUTWARD_RINGS];
+    for t in &linkage.triangles {
+        let s = &mut sums[ring(t)];
+        s.0 += centroid(t);
+        s.1 += 1;
+    }
+    let facing: f64 = linkage
+        .triangles
+        .iter()
+        .map(|t| {
+            let (sum, count) = sums[ring(t)];
+            let axis = sum / count.max(1) as f64;
+            let [a, b, c] = t.map(|v| deployed[v]);
+            (b - a).cross(c - a).dot(centroid(t) - axis)
+        })
+        .sum();
+    if facing >= 0.0 { 1.0 } else { -1.0 }
+}
+
+/// The free corners of a tube's rims: the vertices in one triangle only that are not seam
+/// copies (a seam copy is one side of a hinge). Each is the midpoint of a rim edge of the
+/// lattice, so every rim triangle has one; held by its two hinges alone, a rim triangle could
+/// turn about the line through them, and a pressure normal to it always has a moment about
+/// that line, so a free rim has no equilibrium under pressure. The balloon's ends carry them.
+fn rim_corners(linkage: &Linkage) -> Vec<usize> {
+    let n = linkage.n_vertices();
+    let mut triangles_at = vec![0usize; n];
+    for t in &linkage.triangles {
+        for &v in t {
+            triangles_at[v] += 1;
+        }
+    }
+    for &[a, b] in &linkage.seams {
+        triangles_at[a] += 1;
+        triangles_at[b] += 1;
+    }
+    (0..n).filter(|&v| triangles_at[v] == 1).collect()
+}
+
+/// The rigid motion that takes one set of points closest to another in the least squares
+/// sense (Kabsch: the rotation from the SVD of their cross-covariance, no reflection).
+struct Alignment {
+    rotation: DMat3,
+    from_centre: DVec3,
+    to_centre: DVec3,
+}
+
+impl Alignment {
+    fn of(from: &[DVec3], to: &[DVec3]) -> Self {
+        let count = from.len().max(1) as f64;
+        let from_centre = from.iter().sum::<DVec3>() / count;
+        let to_centre = to.iter().sum::<DVec3>() / count;
+        let mut h = faer::Mat::<f64>::zeros(3, 3);
+        for (p, q) in from.iter().zip(to) {
+            let (p, q) = ((*p - from_centre).to_array(), (*q - to_centre).to_array());
+            for r in 0..3 {
+                for c in 0..3 {
+                    h[(r, c)] += p[r] * q[c];
+                }
+            }
+        }
+        let rotation = h
+            .svd()
+            .ok()
+            .map(|svd| {
+                let m = |a: faer::MatRef<f64>| {
+                    DMat3::from_cols_array(&std::array::from_fn(|k| a[(k % 3, k / 3)]))
+                };
+                let (u, v) = (m(svd.U()), m(svd.V()));
+                // H = U S V^T maps `from` onto `to` by R = V U^T, with the last axis turned
+                // over if that would be a reflection.
+                let d = (v * u.transpose()).determinant().signum();
+                v * DMat3::from_diagonal(DVec3::new(1.0, 1.0, d)) * u.transpose()
+            })
+            .filter(|r| r.is_finite())
+            .unwrap_or(DMat3::IDENTITY);
+        Self {
+            rotation,
+            from_centre,
+            to_centre,
+        }
+    }
+
+    fn apply(&self, x: &[DVec3]) -> Vec<DVec3> {
+        x.iter()
+            .map(|&p| self.rotation * (p - self.from_centre) + self.to_centre)
+            .collect()
+    }
+}
+
+fn distance_max(a: &[DVec3], b: &[DVec3]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (*p - *q).length())
+        .fold(0.0, f64::max)
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -400,8 +661,12 @@ pub fn simulation(
     monitor: &Monitor,
 ) -> Result<Simulation, Stop<SimulationError>> {
     let n = linkage.n_vertices();
-    if linkage.anchors.is_empty() {
+    let free_body = linkage.anchors.is_empty();
+    if free_body && linkage.seams.is_empty() {
         return Err(SimulationError::NoAnchors.into());
+    }
+    if free_body && linkage.deployment == Deployment::Gravity {
+        return Err(SimulationError::GravityUnsupported.into());
     }
     if !(diagonal.is_finite() && diagonal > 0.0) {
         return Err(SimulationError::Scale(diagonal).into());
@@ -409,11 +674,28 @@ pub fn simulation(
     monitor.check()?;
     monitor.report(Stage::Simulate, 0.0, None, None);
     let deployed = &linkage.vertices_deployed;
-    let sheet = Sheet::new(linkage).map_err(SimulationError::from)?;
+    // A tube is carried by its balloon at its rims; a sheet by its anchors.
+    let held = if free_body {
+        let rim = rim_corners(linkage);
+        if rim.is_empty() {
+            return Err(SimulationError::NoRim.into());
+        }
+        rim
+    } else {
+        linkage.anchors.clone()
+    };
+    let sheet = Sheet::new(linkage, &held).map_err(SimulationError::from)?;
     let edge_mean = sheet.edge_length_mean().max(f64::MIN_POSITIVE);
+    // Pressure pushes along each triangle's normal; a tube's triangles may face inwards, and
+    // its balloon pushes outwards.
+    let outward = if free_body {
+        outward_sign(linkage)
+    } else {
+        1.0
+    };
     let load = Load {
         deployment: linkage.deployment,
-        per_area: 2.0 * LOAD_STRAIN / (diagonal * edge_mean),
+        per_area: outward * 2.0 * LOAD_STRAIN / (diagonal * edge_mean),
     };
     let no_load = Load {
         per_area: 0.0,
@@ -428,37 +710,66 @@ pub fn simulation(
         stiffness_unit: LOAD_STRAIN / edge_mean,
     };
 
-    // The start: pulled towards the anchors' plane, then made rigid again.
-    let mut is_anchor = vec![false; n];
-    for &a in &linkage.anchors {
-        is_anchor[a] = true;
-    }
-    let anchor_points: Vec<DVec3> = linkage.anchors.iter().map(|&a| deployed[a]).collect();
-    let (centre, normal) = best_fit_plane(&anchor_points);
-    let mut x: Vec<DVec3> = deployed
-        .iter()
-        .enumerate()
-        .map(|(v, &p)| {
-            if is_anchor[v] {
-                p
-            } else {
-                p - normal * (START_PULL * (p - centre).dot(normal))
-            }
-        })
-        .collect();
+    // The start: pulled towards the anchors' plane, or rolled up (in the design's frame),
+    // then made rigid again.
+    let (start_kind, mut x) = if free_body {
+        let x = rolled(linkage, outward);
+        (Start::Rolled, Alignment::of(&x, deployed).apply(&x))
+    } else {
+        (Start::Pulled, pulled(linkage))
+    };
+    run.sheet.merge(&mut x);
     let start = run.newton(&mut x, &no_load, Goal::Rigid, &mut None)?;
-    let start_deviation_max = x
-        .iter()
-        .zip(deployed)
-        .map(|(a, b)| (*a - *b).length())
-        .fold(0.0, f64::max)
-        / diagonal;
+    let start_deviation_max = distance_max(&x, deployed) / diagonal;
 
     let mut frames = FrameLog::new();
     frames.offer(run.steps_total, &x);
-    let mut end = start;
-    if start.reached {
+    // A tube's rims open first, as a balloon's ends do: their free corners are carried from
+    // the rigid start to the design in stages, each an equilibrium under the carry load,
+    // before the load continuation deploys the rest with the rims where the design has them.
+    // The carry's steps are counted with the deployment's, not with the start's.
+    let mut carried = PhaseEnd { steps: 0, ..start };
+    if free_body && start.reached {
         let mut steps = 0;
+        let from: Vec<DVec3> = held.iter().map(|&v| x[v]).collect();
+        let strain = CARRY_STRAIN;
+        let stage = Load {
+            per_area: load.per_area * strain / LOAD_STRAIN,
+            ..load
+        };
+        run.stiffness_unit = strain / edge_mean;
+        for k in 1..=CARRY_STAGES {
+            let f = k as f64 / CARRY_STAGES as f64;
+            for (&v, p) in held.iter().zip(&from) {
+                x[v] = if k == CARRY_STAGES {
+                    deployed[v]
+                } else {
+                    p.lerp(deployed[v], f)
+                };
+            }
+            run.sheet.merge(&mut x);
+            // Only the last stage must be near its answer: the others are a path to it.
+            let tolerance = if k == CARRY_STAGES {
+                STAGE_TOLERANCE
+            } else {
+                CARRY_TOLERANCE
+            };
+            carried = run.newton(
+                &mut x,
+                &stage,
+                Goal::Equilibrium(tolerance),
+                &mut Some(&mut frames),
+            )?;
+            steps += carried.steps;
+            if !carried.reached {
+                break;
+            }
+        }
+        carried.steps = steps;
+    }
+    let mut end = carried;
+    if carried.reached {
+        let mut steps = carried.steps;
         for (k, strain) in CONTINUATION_STRAINS.into_iter().enumerate() {
             let last = k + 1 == CONTINUATION_STRAINS.len();
             let stage = Load {
@@ -484,8 +795,18 @@ pub fn simulation(
         }
         end.steps = steps;
     }
-    let converged = end.reached && start.reached;
+    let converged = end.reached && carried.reached && start.reached;
     let stability = converged.then(|| stability::stability(&mut run.sheet, &x, &load));
+    let mut frames = frames.finish(run.steps_total, &x);
+    // A tube's position is the balloon's, so it is measured, and shown, after a rigid
+    // alignment with the design (which moves it little: its rims end where the design has them).
+    if free_body {
+        let alignment = Alignment::of(&x, deployed);
+        x = alignment.apply(&x);
+        for f in &mut frames {
+            *f = alignment.apply(f);
+        }
+    }
 
     let deviations: Vec<f64> = x
         .iter()
@@ -523,7 +844,10 @@ pub fn simulation(
         target_distance_mean: mean(&distances),
         edge_strain_max: run.sheet.strain_max(&x),
         start_deviation_max,
-        frames: frames.finish(run.steps_total, &x),
+        start: start_kind,
+        aligned: free_body,
+        seams_merged: run.sheet.merged(),
+        frames,
         equilibrium: x,
     })
 }

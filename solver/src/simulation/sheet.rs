@@ -1,11 +1,16 @@
 //! The linkage as an elastic system: rigid triangles as stiff edge springs, fixed anchors, the load, and its sparse Newton matrix on one symbolic analysis.
 //!
-//! The unknowns are the positions of the free (non-anchor) vertices, three per vertex. The
+//! The unknowns are the positions of the free (non-fixed) vertices, three per vertex. The
 //! energy is the spring energy sum_e k_e / 2 (l_e - L_e)^2 with k_e = 1 / L_e (an axial
 //! stiffness of one force unit, so the edge force is the strain), minus the work of the
 //! load. The matrix has the sparsity of the triangles' edges whatever the positions are,
 //! so its symbolic Cholesky analysis is done once and every Newton step repeats only the
 //! numeric factorisation.
+//!
+//! The two vertices of a seam pair (a tube's cut) are one hinge: every edge and triangle
+//! refers to the pair's representative (its smaller index), whose position the other copies
+//! take. Each triangle keeps the rest lengths of its own corners, so merging changes no
+//! length.
 
 use crate::linkage::Linkage;
 use crate::params::Deployment;
@@ -54,8 +59,10 @@ struct Edge {
 /// The elastic system of one linkage with its matrix and factor.
 pub(super) struct Sheet {
     pub n_vertices: usize,
-    /// Free block of every vertex, or `FIXED`.
+    /// Free block of every vertex, or `FIXED` (held, or a merged copy of its representative).
     block_of: Vec<usize>,
+    /// The vertex whose position each vertex takes: itself, or its seam pair's representative.
+    representative: Vec<usize>,
     n_free: usize,
     triangles: Vec<[usize; 3]>,
     rest_areas: Vec<f64>,
@@ -81,14 +88,21 @@ pub(super) struct Sheet {
 pub struct SheetError(String);
 
 impl Sheet {
-    /// Sets up the springs of `linkage`'s rest triangles and the matrix pattern; the anchors
-    /// are fixed. The linkage's indices must already be checked.
-    pub fn new(linkage: &Linkage) -> Result<Self, SheetError> {
+    /// Sets up the springs of `linkage`'s rest triangles and the matrix pattern, with its
+    /// seam pairs merged and the vertices `held` fixed where they are. The linkage's indices
+    /// must already be checked.
+    pub fn new(linkage: &Linkage, held: &[usize]) -> Result<Self, SheetError> {
         let n = linkage.n_vertices();
         let rest = &linkage.vertices_rest;
+        let representative = representatives(n, &linkage.seams);
         let mut block_of = vec![0; n];
-        for &a in &linkage.anchors {
-            block_of[a] = FIXED;
+        for &a in held {
+            block_of[representative[a]] = FIXED;
+        }
+        for (v, &r) in representative.iter().enumerate() {
+            if r != v {
+                block_of[v] = FIXED;
+            }
         }
         let mut n_free = 0;
         for b in block_of.iter_mut() {
@@ -112,15 +126,20 @@ impl Sheet {
                 let (a, b) = (tri[k], tri[(k + 1) % 3]);
                 let length = (rest[a] - rest[b]).length();
                 edges.push(Edge {
-                    a,
-                    b,
+                    a: representative[a],
+                    b: representative[b],
                     length,
                     stiffness: 1.0 / length.max(f64::MIN_POSITIVE),
                 });
             }
         }
+        let triangles: Vec<[usize; 3]> = linkage
+            .triangles
+            .iter()
+            .map(|t| t.map(|v| representative[v]))
+            .collect();
         let mut mass = vec![0.0; n_free];
-        for (t, tri) in linkage.triangles.iter().enumerate() {
+        for (t, tri) in triangles.iter().enumerate() {
             for &v in tri {
                 if block_of[v] != FIXED {
                     mass[block_of[v]] += rest_areas[t] / 3.0;
@@ -186,8 +205,9 @@ impl Sheet {
         Ok(Self {
             n_vertices: n,
             block_of,
+            representative,
             n_free,
-            triangles: linkage.triangles.clone(),
+            triangles,
             rest_areas,
             edges,
             mass,
@@ -267,7 +287,8 @@ impl Sheet {
         }
     }
 
-    /// Moves the free vertices of `x` by `step` times `alpha` into `out`.
+    /// Moves the free vertices of `x` by `step` times `alpha` into `out`; merged copies follow
+    /// their representatives.
     pub fn moved(&self, x: &[DVec3], step: &[f64], alpha: f64, out: &mut [DVec3]) {
         for (v, p) in x.iter().enumerate() {
             let i = self.block_of[v];
@@ -277,6 +298,25 @@ impl Sheet {
                 *p + DVec3::new(step[3 * i], step[3 * i + 1], step[3 * i + 2]) * alpha
             };
         }
+        self.merge(out);
+    }
+
+    /// Puts every merged copy at its representative's position.
+    pub fn merge(&self, x: &mut [DVec3]) {
+        for (v, &r) in self.representative.iter().enumerate() {
+            if r != v {
+                x[v] = x[r];
+            }
+        }
+    }
+
+    /// Number of seam pairs merged into one hinge.
+    pub fn merged(&self) -> usize {
+        self.representative
+            .iter()
+            .enumerate()
+            .filter(|(v, r)| *v != **r)
+            .count()
     }
 
     /// The change of the spring energy from `x` to `y`, summed per edge as
@@ -418,6 +458,25 @@ impl Sheet {
             MemStack::new(&mut self.solve_scratch),
         );
     }
+}
+
+/// The representative of every vertex once the seam pairs are joined: the smallest index of
+/// its class (union-find with path halving).
+fn representatives(n: usize, seams: &[[usize; 2]]) -> Vec<usize> {
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut v: usize) -> usize {
+        while parent[v] != v {
+            parent[v] = parent[parent[v]];
+            v = parent[v];
+        }
+        v
+    }
+    for &[a, b] in seams {
+        let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+        let (lo, hi) = (ra.min(rb), ra.max(rb));
+        parent[hi] = lo;
+    }
+    (0..n).map(|v| root(&mut parent, v)).collect()
 }
 
 /// Adds `block` to the stored lower-triangle block whose columns start at `slots`.

@@ -3,15 +3,19 @@
 use crate::common::flat_maps;
 
 use glam::{DVec2, DVec3};
+use solver::analysis::annulus::periodic_flattening;
+use solver::input::tube::{self, TubeEnds};
+use solver::linkage::design::periodic_linkage_design;
 use solver::linkage::kagome::kagome_linkage;
 use solver::linkage::rest::rest_positions;
 use solver::linkage::{Linkage, LinkageError};
 use solver::mesh::TriMesh;
 use solver::mesh::closest_point::SurfaceIndex;
+use solver::mesh::topology::topology;
 use solver::params::{Deployment, DesignParams};
 use solver::progress::{Monitor, Stop};
 use solver::report::SimulationSection;
-use solver::simulation::{Simulation, SimulationError, SimulationStop, simulation};
+use solver::simulation::{Simulation, SimulationError, SimulationStop, Start, simulation};
 use solver::targets::{DEVIATION_MAX, REST_EDGE_ERROR_MAX};
 use std::sync::atomic::AtomicBool;
 
@@ -253,4 +257,80 @@ fn cancellation_and_bad_linkages_are_typed_errors() {
     assert!(!capped.converged && capped.start_steps + capped.steps == 3);
     assert_eq!(capped.stopped, SimulationStop::StepCap);
     assert!(capped.stability.is_none() && !capped.verified());
+}
+
+/// A straight 3 mm tube's linkage (its design target) and the rest period's length.
+fn cylinder_linkage(triangles_target: usize) -> (TriMesh, Linkage, f64) {
+    let (r, n) = (1.5, 128);
+    let mesh = tube::cylinder(r, 6.0, n);
+    let flat = periodic_flattening(
+        &mesh,
+        &topology(&mesh).unwrap(),
+        TubeEnds::KeepLength,
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let params = DesignParams {
+        triangles_target,
+        ..DesignParams::default()
+    };
+    let design = periodic_linkage_design(&mesh, &flat, &params, &Monitor::silent()).unwrap();
+    let period = design.periodic.as_ref().unwrap().period_rest.length();
+    (mesh, design.linkage, period)
+}
+
+/// Distance of every point from the z axis (the cylinder's), smallest and largest.
+fn radius_range(points: &[DVec3]) -> (f64, f64) {
+    points
+        .iter()
+        .map(|p| p.truncate().length())
+        .fold((f64::INFINITY, 0.0), |(lo, hi), r| (lo.min(r), hi.max(r)))
+}
+
+#[test]
+fn a_tube_inflates_from_its_rolled_rest_state_to_the_design_on_its_balloon() {
+    let (mesh, linkage, period) = cylinder_linkage(800);
+    assert!(linkage.anchors.is_empty() && !linkage.seams.is_empty());
+    let sim = simulated(&mesh, &linkage);
+    assert_equilibrium("cylinder", &sim);
+    assert!(sim.aligned);
+    assert_eq!(sim.start, Start::Rolled);
+    assert_eq!(sim.seams_merged, linkage.seams.len());
+    // The seam pairs are one hinge: they end where the other copy ends.
+    for &[a, b] in &linkage.seams {
+        assert_eq!(sim.equilibrium[a], sim.equilibrium[b]);
+    }
+    // The run starts from the crimped stent: the rest state rolled onto a cylinder whose
+    // circumference is the rest period (shown in the design's frame), and ends on the
+    // deployed tube of radius 1.5 mm (its ring polygon's, within the hexagons' sag).
+    let rolled = period / (2.0 * std::f64::consts::PI);
+    let (lo, hi) = radius_range(&sim.frames[0]);
+    assert!(
+        lo > 0.97 * rolled && hi < 1.03 * rolled,
+        "the first frame spans radii {lo} to {hi}, the rolled radius is {rolled}"
+    );
+    let (lo, hi) = radius_range(sim.frames.last().unwrap());
+    assert!(
+        lo > 1.45 && hi < 1.51,
+        "the last frame spans radii {lo} to {hi}"
+    );
+    assert!(rolled < 0.8 * lo, "the stent expands: {rolled} to {lo}");
+    assert_eq!(sim.frames.last(), Some(&sim.equilibrium));
+}
+
+#[test]
+fn a_tube_under_gravity_is_refused() {
+    let (mesh, mut linkage, _) = cylinder_linkage(300);
+    linkage.deployment = Deployment::Gravity;
+    let surface = SurfaceIndex::new(&mesh);
+    assert!(matches!(
+        simulation(
+            &linkage,
+            &surface,
+            mesh.bbox_diagonal(),
+            10,
+            &Monitor::silent()
+        ),
+        Err(Stop::Failed(SimulationError::GravityUnsupported))
+    ));
 }

@@ -8,7 +8,8 @@ use solver::params::DesignParams;
 use solver::pipeline::{Design, DesignError, Source, analyze, check_source, design_source};
 use solver::progress::Monitor;
 use solver::targets::{
-    COCIRCULARITY_ERROR_MAX, EQUILATERAL_ERROR_MAX, REST_EDGE_ERROR_MAX, SURFACE_DISTANCE_MAX,
+    COCIRCULARITY_ERROR_MAX, DEVIATION_MAX, EQUILATERAL_ERROR_MAX, REST_EDGE_ERROR_MAX,
+    SURFACE_DISTANCE_MAX,
 };
 use std::f64::consts::PI;
 
@@ -156,9 +157,22 @@ fn a_straight_cylinder_designs_to_a_seamless_tube_with_the_ring_polygon_as_perio
     assert_unrolled_pattern(&d, openings, period, rest_spacing);
     assert_flat_sheet(&d, seams.len(), period, rest_spacing);
 
-    // Tubes are not simulated yet, and the report says so rather than claim a verification.
-    assert_eq!(report["simulation"]["run"], false);
-    assert!(!d.verification.verified);
+    // The deployment check: the seam pairs merged, from the rolled rest state with the rims
+    // carried open, and the equilibrium (rigidly aligned) within 0.001 of the design.
+    let sim = &report["simulation"];
+    assert_eq!(sim["run"], true);
+    assert!(sim["start"].as_str().unwrap().contains("rolled"), "{sim}");
+    assert_eq!(sim["aligned_rigidly"], true);
+    assert_eq!(sim["seams_merged"].as_u64(), Some(seams.len() as u64));
+    assert_eq!(sim["converged"], true, "{sim}");
+    assert!(f(&sim["deviation_max"]) <= DEVIATION_MAX, "{sim}");
+    assert!(
+        f(&sim["start_deviation_max"]) > 10.0 * DEVIATION_MAX,
+        "{sim}"
+    );
+    assert_eq!(sim["stability"]["stable"], true, "{sim}");
+    assert_eq!(report["verified"], true, "{}", report["warnings"]);
+    assert!(d.verification.verified);
 }
 
 /// The flat-sheet variant: a joint hole at both copies of every seam hinge, and each pair's
@@ -253,10 +267,20 @@ fn a_stent_description_designs_with_sizes_for_a_fibre_laser() {
     assert!(f(&q["surface_distance"]) < SURFACE_DISTANCE_MAX);
     assert!(f(&q["rest_edge_error"]) < REST_EDGE_ERROR_MAX);
     assert_eq!(q["overlapping_pairs"].as_u64(), Some(0));
-    // Tubes are not simulated yet, and the report says so rather than claim a verification.
-    assert_eq!(report["verified"], false);
-    assert_eq!(report["simulation"]["run"], false);
-    assert!(!d.verification.verified);
+    // The stent is simulated from its crimped state, and the report and the job's
+    // verification say what that proved: within the default step cap the check reports where
+    // it stopped rather than claim a verification (the stent needs more steps than the cap).
+    let sim = &report["simulation"];
+    assert_eq!(sim["run"], true);
+    assert!(sim["start"].as_str().unwrap().contains("rolled"), "{sim}");
+    assert_eq!(sim["aligned_rigidly"], true);
+    assert_eq!(sim["seams_merged"], report["tube"]["seams"]);
+    assert_eq!(report["verified"], sim["verified"]);
+    assert_eq!(d.verification.verified, sim["verified"] == true);
+    if !d.verification.verified {
+        let warning = d.verification.warning.as_deref().unwrap();
+        assert!(warning.starts_with("NOT VERIFIED"), "{warning}");
+    }
     let seams = report["tube"]["seams"].as_u64().unwrap() as usize;
     assert_flat_sheet(&d, seams, f(&t["period_mm"]), cell);
     // The same description and parameters give the same files.
