@@ -64,7 +64,8 @@ const CONTINUATION_STRAINS: [f64; 4] = [1e-3, 1e-4, 1e-5, LOAD_STRAIN];
 /// stage to start next to its answer.
 const STAGE_TOLERANCE: f64 = 1e-3;
 /// Converged when the force residual on the free vertices is below this fraction of the load
-/// on them (Euclidean norms over all free coordinates).
+/// on them (Euclidean norms over all free coordinates), or below the rounding floor of the
+/// spring forces where that is higher (`Sheet::residual_floor`, reported as the tolerance).
 const RESIDUAL_TOLERANCE: f64 = 1e-6;
 /// The start is rigid again when no edge is strained more than this (a tenth of the strain
 /// the load causes).
@@ -351,7 +352,14 @@ impl Run<'_, '_> {
             let residual_relative = residual_norm / load_norm.max(f64::MIN_POSITIVE);
             let reached = match goal {
                 Goal::Rigid => self.sheet.strain_max(x) <= START_STRAIN_MAX,
-                Goal::Equilibrium(tolerance) => residual_relative <= tolerance,
+                Goal::Equilibrium(tolerance) => {
+                    let floor = if load_norm > 0.0 {
+                        self.sheet.residual_floor(x) / load_norm
+                    } else {
+                        0.0
+                    };
+                    residual_relative <= tolerance.max(floor)
+                }
             };
             let end = |stopped, steps| PhaseEnd {
                 reached,
@@ -641,6 +649,22 @@ fn distance_max(a: &[DVec3], b: &[DVec3]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The residual a converged run must reach, relative to the load: `RESIDUAL_TOLERANCE`, or
+/// the rounding floor of the spring forces at `x` where that is higher (fine sheets with large
+/// coordinates under the small final load).
+fn residual_tolerance(sheet: &Sheet, x: &[DVec3], load: &Load) -> f64 {
+    let mut forces = vec![DVec3::ZERO; sheet.n_vertices];
+    sheet.load_forces(x, load, &mut forces);
+    let mut free_load = vec![0.0; sheet.n_unknowns()];
+    sheet.free_part(&forces, &mut free_load);
+    let load_norm = norm(&free_load);
+    if load_norm > 0.0 {
+        RESIDUAL_TOLERANCE.max(sheet.residual_floor(x) / load_norm)
+    } else {
+        RESIDUAL_TOLERANCE
+    }
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -833,7 +857,7 @@ pub fn simulation(
         start_steps: start.steps,
         factorisations: run.factorisations,
         residual_relative: end.residual_relative,
-        residual_tolerance: RESIDUAL_TOLERANCE,
+        residual_tolerance: residual_tolerance(&run.sheet, &x, &load),
         stability,
         deviation_max: max(&deviations),
         deviation_mean: mean(&deviations),

@@ -332,6 +332,26 @@ impl Sheet {
             .sum()
     }
 
+    /// An upper estimate of the force residual that rounding alone leaves at `x` (Euclidean
+    /// norm over the free unknowns). An edge's length is a difference of coordinates of size
+    /// |x|, so it is known to about EPSILON (|x_a| + |x_b| + L) and its force to that times its
+    /// stiffness; the errors of the edges at a vertex are added as independent ones. Measured:
+    /// Newton stalls a few times below it (the 4000-triangle stent at 1.9e-6 of the load under
+    /// an estimate of 1.4e-5), so no residual below it can be asked for.
+    pub fn residual_floor(&self, x: &[DVec3]) -> f64 {
+        let mut squares = vec![0.0; self.n_vertices];
+        for e in &self.edges {
+            let error = e.stiffness * f64::EPSILON * (x[e.a].length() + x[e.b].length() + e.length);
+            squares[e.a] += error * error;
+            squares[e.b] += error * error;
+        }
+        (0..self.n_vertices)
+            .filter(|&v| self.block_of[v] != FIXED)
+            .map(|v| squares[v])
+            .sum::<f64>()
+            .sqrt()
+    }
+
     /// Largest relative edge-length change at `x`.
     pub fn strain_max(&self, x: &[DVec3]) -> f64 {
         self.edges

@@ -96,6 +96,45 @@ fn optimised_domes_are_equilibria_under_inflation() {
 }
 
 #[test]
+fn far_from_the_origin_the_tolerance_is_the_rounding_floor_and_the_answer_the_same() {
+    // The same paraboloid design moved 100 bbox diagonals away: its coordinates are 100 times
+    // larger, so the spring forces are known to about 100 times less, and no Newton step can
+    // lower the residual below that. The check asks for that floor, not for the impossible,
+    // and finds the same equilibrium.
+    let (mesh, linkage) = designed(flat_maps::shallow_dome(), Deployment::Inflation);
+    let near = simulated(&mesh, &linkage);
+    let offset = DVec3::new(1.0, 2.0, 2.0) / 3.0 * 100.0 * mesh.bbox_diagonal();
+    let moved_mesh = TriMesh::new(
+        mesh.positions.iter().map(|&p| p + offset).collect(),
+        mesh.faces.clone(),
+    );
+    let moved = linkage
+        .with_positions(
+            linkage
+                .vertices_deployed
+                .iter()
+                .map(|&p| p + offset)
+                .collect(),
+            linkage.vertices_rest.clone(),
+        )
+        .unwrap();
+    let far = simulated(&moved_mesh, &moved);
+    assert_equilibrium("paraboloid far from the origin", &far);
+    assert!(
+        far.residual_tolerance > 10.0 * near.residual_tolerance,
+        "tolerance {} far, {} near",
+        far.residual_tolerance,
+        near.residual_tolerance
+    );
+    assert!(
+        (far.deviation_max - near.deviation_max).abs() < 0.1 * DEVIATION_MAX,
+        "deviation {} far, {} near",
+        far.deviation_max,
+        near.deviation_max
+    );
+}
+
+#[test]
 fn a_hanging_cap_is_an_equilibrium_under_gravity() {
     let (mesh, linkage) = designed(
         flat_maps::upside_down(flat_maps::sphere_cap_60()),

@@ -221,10 +221,13 @@ fn assert_flat_sheet(d: &Design, seams: usize, period: f64, cell: f64) {
 
 #[test]
 fn a_stent_description_designs_with_sizes_for_a_fibre_laser() {
-    let params = DesignParams {
+    // The stent's check needs about 700 Newton steps (its rims carried from the crimped
+    // radius), more than the default cap of 400.
+    let mut params = DesignParams {
         triangles_target: 4000,
         ..DesignParams::default()
     };
+    params.solver.iterations_max_simulation = 1000;
     let summary = check_source(Source::Tube(STENT.as_bytes()), &params).unwrap();
     assert!(summary.n_faces > 0);
     let d = design_source(Source::Tube(STENT.as_bytes()), &params, &Monitor::silent()).unwrap();
@@ -267,20 +270,22 @@ fn a_stent_description_designs_with_sizes_for_a_fibre_laser() {
     assert!(f(&q["surface_distance"]) < SURFACE_DISTANCE_MAX);
     assert!(f(&q["rest_edge_error"]) < REST_EDGE_ERROR_MAX);
     assert_eq!(q["overlapping_pairs"].as_u64(), Some(0));
-    // The stent is simulated from its crimped state, and the report and the job's
-    // verification say what that proved: within the default step cap the check reports where
-    // it stopped rather than claim a verification (the stent needs more steps than the cap).
+    // The stent is simulated from its crimped state and proved: a stable equilibrium within
+    // 0.001 of the design.
     let sim = &report["simulation"];
     assert_eq!(sim["run"], true);
     assert!(sim["start"].as_str().unwrap().contains("rolled"), "{sim}");
     assert_eq!(sim["aligned_rigidly"], true);
     assert_eq!(sim["seams_merged"], report["tube"]["seams"]);
-    assert_eq!(report["verified"], sim["verified"]);
-    assert_eq!(d.verification.verified, sim["verified"] == true);
-    if !d.verification.verified {
-        let warning = d.verification.warning.as_deref().unwrap();
-        assert!(warning.starts_with("NOT VERIFIED"), "{warning}");
-    }
+    assert_eq!(sim["converged"], true, "{sim}");
+    assert_eq!(sim["stability"]["stable"], true, "{sim}");
+    assert!(f(&sim["deviation_max"]) <= DEVIATION_MAX, "{sim}");
+    assert!(
+        f(&sim["start_deviation_max"]) > 10.0 * DEVIATION_MAX,
+        "{sim}"
+    );
+    assert_eq!(report["verified"], true, "{}", report["warnings"]);
+    assert!(d.verification.verified);
     let seams = report["tube"]["seams"].as_u64().unwrap() as usize;
     assert_flat_sheet(&d, seams, f(&t["period_mm"]), cell);
     // The same description and parameters give the same files.
