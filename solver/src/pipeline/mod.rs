@@ -32,6 +32,20 @@ use std::time::Instant;
 
 pub use crate::error::DesignError;
 
+/// The artifacts every design writes, by name (DESIGN.md's file contract).
+pub const DESIGN_ARTIFACTS: [&str; 6] = [
+    "linkage.json",
+    "pattern.svg",
+    "pattern.dxf",
+    "deployed.glb",
+    "target.obj",
+    "report.json",
+];
+/// The artifacts a tube's design writes besides: the flat-sheet variant of its pattern.
+pub const TUBE_ARTIFACTS: [&str; 2] = ["pattern_flat.svg", "pattern_flat.dxf"];
+/// The one artifact whose bytes differ between two runs of the same design: its timings.
+pub const TIMED_ARTIFACT: &str = "report.json";
+
 /// One output file of a design; `name` is part of the API (for example `pattern.svg`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Artifact {
@@ -478,7 +492,6 @@ pub fn design_source(
     let clock = Instant::now();
     let diagonal = analysis.mesh.bbox_diagonal();
     let surface = SurfaceIndex::new(&analysis.mesh);
-    let skipped = SkipReason::NoSteps;
     let simulated = match params.solver.iterations_max_simulation {
         0 => None,
         steps_max => Some(simulation(
@@ -530,7 +543,7 @@ pub fn design_source(
         simulated.as_ref().map_or(&[][..], |s| &s.frames),
     )?;
     let export_s = clock.elapsed().as_secs_f64();
-    let verification = verification_of(simulated.as_ref().ok_or(skipped));
+    let verification = verification_of(simulated.as_ref().ok_or(SkipReason::NoSteps));
     let report = DesignReport {
         tube: analysis.periodic.as_ref().and_then(|strip| {
             tube::tube_section(
@@ -544,7 +557,7 @@ pub fn design_source(
         ..DesignReport::of(
             &analysis,
             &linkage,
-            simulated.as_ref().ok_or(skipped),
+            simulated.as_ref().ok_or(SkipReason::NoSteps),
             verification.verified,
             summary_of(&pattern),
             design_warnings(&analysis, &linkage, &verification, input_warnings),

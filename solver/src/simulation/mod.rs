@@ -300,6 +300,14 @@ enum Goal {
     Equilibrium(f64),
 }
 
+/// One stage of the deployment after the start: the load's strain, the residual it must reach,
+/// and for a tube's carry the fraction of the way its rims are carried to the design.
+struct Phase {
+    strain: f64,
+    tolerance: f64,
+    carried: Option<f64>,
+}
+
 /// How a Newton phase ended.
 #[derive(Clone, Copy)]
 struct PhaseEnd {
@@ -353,12 +361,7 @@ impl Run<'_, '_> {
             let reached = match goal {
                 Goal::Rigid => self.sheet.strain_max(x) <= START_STRAIN_MAX,
                 Goal::Equilibrium(tolerance) => {
-                    let floor = if load_norm > 0.0 {
-                        self.sheet.residual_floor(x) / load_norm
-                    } else {
-                        0.0
-                    };
-                    residual_relative <= tolerance.max(floor)
+                    residual_relative <= tolerance_at(&self.sheet, x, load_norm, tolerance)
                 }
             };
             let end = |stopped, steps| PhaseEnd {
@@ -649,20 +652,24 @@ fn distance_max(a: &[DVec3], b: &[DVec3]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The residual a converged run must reach, relative to the load: `RESIDUAL_TOLERANCE`, or
-/// the rounding floor of the spring forces at `x` where that is higher (fine sheets with large
-/// coordinates under the small final load).
+/// The residual a phase must reach at `x`, relative to the load (of norm `load_norm` on the
+/// free unknowns): `tolerance`, or the rounding floor of the spring forces where that is higher
+/// (fine sheets with large coordinates under the small final load).
+fn tolerance_at(sheet: &Sheet, x: &[DVec3], load_norm: f64, tolerance: f64) -> f64 {
+    if load_norm > 0.0 {
+        tolerance.max(sheet.residual_floor(x) / load_norm)
+    } else {
+        tolerance
+    }
+}
+
+/// The final phase's tolerance at the equilibrium `x`, for the report.
 fn residual_tolerance(sheet: &Sheet, x: &[DVec3], load: &Load) -> f64 {
     let mut forces = vec![DVec3::ZERO; sheet.n_vertices];
     sheet.load_forces(x, load, &mut forces);
     let mut free_load = vec![0.0; sheet.n_unknowns()];
     sheet.free_part(&forces, &mut free_load);
-    let load_norm = norm(&free_load);
-    if load_norm > 0.0 {
-        RESIDUAL_TOLERANCE.max(sheet.residual_floor(x) / load_norm)
-    } else {
-        RESIDUAL_TOLERANCE
-    }
+    tolerance_at(sheet, x, norm(&free_load), RESIDUAL_TOLERANCE)
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -748,68 +755,57 @@ pub fn simulation(
 
     let mut frames = FrameLog::new();
     frames.offer(run.steps_total, &x);
-    // A tube's rims open first, as a balloon's ends do: their free corners are carried from
-    // the rigid start to the design in stages, each an equilibrium under the carry load,
-    // before the load continuation deploys the rest with the rims where the design has them.
-    // The carry's steps are counted with the deployment's, not with the start's.
-    let mut carried = PhaseEnd { steps: 0, ..start };
-    if free_body && start.reached {
-        let mut steps = 0;
-        let from: Vec<DVec3> = held.iter().map(|&v| x[v]).collect();
-        let strain = CARRY_STRAIN;
-        let stage = Load {
-            per_area: load.per_area * strain / LOAD_STRAIN,
-            ..load
-        };
-        run.stiffness_unit = strain / edge_mean;
-        for k in 1..=CARRY_STAGES {
-            let f = k as f64 / CARRY_STAGES as f64;
-            for (&v, p) in held.iter().zip(&from) {
-                x[v] = if k == CARRY_STAGES {
-                    deployed[v]
-                } else {
-                    p.lerp(deployed[v], f)
-                };
-            }
-            run.sheet.merge(&mut x);
-            // Only the last stage must be near its answer: the others are a path to it.
-            let tolerance = if k == CARRY_STAGES {
-                STAGE_TOLERANCE
-            } else {
-                CARRY_TOLERANCE
-            };
-            carried = run.newton(
-                &mut x,
-                &stage,
-                Goal::Equilibrium(tolerance),
-                &mut Some(&mut frames),
-            )?;
-            steps += carried.steps;
-            if !carried.reached {
-                break;
-            }
-        }
-        carried.steps = steps;
-    }
-    let mut end = carried;
-    if carried.reached {
-        let mut steps = carried.steps;
-        for (k, strain) in CONTINUATION_STRAINS.into_iter().enumerate() {
-            let last = k + 1 == CONTINUATION_STRAINS.len();
-            let stage = Load {
-                per_area: load.per_area * strain / LOAD_STRAIN,
-                ..load
-            };
-            run.stiffness_unit = strain / edge_mean;
-            let tolerance = if last {
+    // The phases after the start. A tube's rims open first, as a balloon's ends do: their free
+    // corners are carried from the rigid start to the design in stages, each an equilibrium
+    // under the carry load. Then the load continuation deploys the rest (with a tube's rims
+    // where the design has them). Only the last stage of each must be near its answer: the
+    // others are a path to it.
+    let carry = (1..=CARRY_STAGES).filter(|_| free_body).map(|k| Phase {
+        strain: CARRY_STRAIN,
+        tolerance: if k == CARRY_STAGES {
+            STAGE_TOLERANCE
+        } else {
+            CARRY_TOLERANCE
+        },
+        carried: Some(k as f64 / CARRY_STAGES as f64),
+    });
+    let continuation = CONTINUATION_STRAINS
+        .into_iter()
+        .enumerate()
+        .map(|(k, strain)| Phase {
+            strain,
+            tolerance: if k + 1 == CONTINUATION_STRAINS.len() {
                 RESIDUAL_TOLERANCE
             } else {
                 STAGE_TOLERANCE
+            },
+            carried: None,
+        });
+    // The phases' steps are counted as the deployment's, not with the start's.
+    let mut end = PhaseEnd { steps: 0, ..start };
+    if start.reached {
+        let from: Vec<DVec3> = held.iter().map(|&v| x[v]).collect();
+        let mut steps = 0;
+        for phase in carry.chain(continuation) {
+            if let Some(f) = phase.carried {
+                for (&v, p) in held.iter().zip(&from) {
+                    x[v] = if f == 1.0 {
+                        deployed[v]
+                    } else {
+                        p.lerp(deployed[v], f)
+                    };
+                }
+                run.sheet.merge(&mut x);
+            }
+            let stage = Load {
+                per_area: load.per_area * phase.strain / LOAD_STRAIN,
+                ..load
             };
+            run.stiffness_unit = phase.strain / edge_mean;
             end = run.newton(
                 &mut x,
                 &stage,
-                Goal::Equilibrium(tolerance),
+                Goal::Equilibrium(phase.tolerance),
                 &mut Some(&mut frames),
             )?;
             steps += end.steps;
@@ -819,7 +815,7 @@ pub fn simulation(
         }
         end.steps = steps;
     }
-    let converged = end.reached && carried.reached && start.reached;
+    let converged = end.reached && start.reached;
     let stability = converged.then(|| stability::stability(&mut run.sheet, &x, &load));
     let mut frames = frames.finish(run.steps_total, &x);
     // A tube's position is the balloon's, so it is measured, and shown, after a rigid
