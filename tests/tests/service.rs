@@ -407,16 +407,10 @@ async fn a_stent_description_ends_in_a_succeeded_job_with_every_artifact() {
     let (_, done) = all_events(client, job.id, None).await;
     assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
     let names: BTreeSet<&str> = done.artifacts.iter().map(|a| a.name.as_str()).collect();
-    for name in [
-        "linkage.json",
-        "pattern.svg",
-        "pattern.dxf",
-        "deployed.glb",
-        "target.obj",
-        "report.json",
-        "pattern_flat.svg",
-        "pattern_flat.dxf",
-    ] {
+    for name in solver::pipeline::DESIGN_ARTIFACTS
+        .iter()
+        .chain(&solver::pipeline::TUBE_ARTIFACTS)
+    {
         assert!(names.contains(name), "{name} not in {names:?}");
     }
     let report: serde_json::Value =

@@ -213,18 +213,7 @@ fn the_same_input_gives_byte_identical_geometry() {
         &Monitor::silent(),
     )
     .unwrap();
-    for name in [
-        "linkage.json",
-        "pattern.svg",
-        "pattern.dxf",
-        "deployed.glb",
-        "target.obj",
-    ] {
-        assert!(
-            artifact(&a.artifacts, name) == artifact(&b.artifacts, name),
-            "{name} differs between two runs"
-        );
-    }
+    crate::common::assert_same_artifacts(&a.artifacts, &b.artifacts);
 }
 
 #[test]

@@ -290,19 +290,7 @@ fn a_stent_description_designs_with_sizes_for_a_fibre_laser() {
     assert_flat_sheet(&d, seams, f(&t["period_mm"]), cell);
     // The same description and parameters give the same files.
     let again = design_source(Source::Tube(STENT.as_bytes()), &params, &Monitor::silent()).unwrap();
-    for name in [
-        "linkage.json",
-        "pattern.svg",
-        "pattern.dxf",
-        "pattern_flat.svg",
-        "pattern_flat.dxf",
-        "deployed.glb",
-    ] {
-        assert!(
-            artifact(&d.artifacts, name) == artifact(&again.artifacts, name),
-            "{name} differs"
-        );
-    }
+    crate::common::assert_same_artifacts(&d.artifacts, &again.artifacts);
 }
 
 #[test]

@@ -8,15 +8,26 @@ pub mod svg;
 
 /// Asserts that a design wrote every artifact DESIGN.md names (`names`: what it wrote).
 pub fn assert_every_artifact(names: &[&str]) {
-    for name in [
-        "linkage.json",
-        "pattern.svg",
-        "pattern.dxf",
-        "deployed.glb",
-        "target.obj",
-        "report.json",
-    ] {
+    for name in solver::pipeline::DESIGN_ARTIFACTS {
         assert!(names.contains(&name), "{name} not in {names:?}");
+    }
+}
+
+/// Asserts that two runs of one design wrote the same bytes in every artifact but the timed one.
+pub fn assert_same_artifacts(a: &[solver::pipeline::Artifact], b: &[solver::pipeline::Artifact]) {
+    assert_eq!(
+        a.iter().map(|x| x.name).collect::<Vec<_>>(),
+        b.iter().map(|x| x.name).collect::<Vec<_>>()
+    );
+    for x in a
+        .iter()
+        .filter(|x| x.name != solver::pipeline::TIMED_ARTIFACT)
+    {
+        assert!(
+            x.bytes == artifact(b, x.name),
+            "{} differs between two runs",
+            x.name
+        );
     }
 }
 
