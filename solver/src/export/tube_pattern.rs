@@ -361,6 +361,10 @@ pub fn tube_flat_pattern(
             kerf_mm: 2.0 * kerf_half,
         });
     }
+    // A seam triangle carries its tags instead of its number (the sheet's only labels so far
+    // are the triangles' numbers).
+    let numbers: BTreeSet<String> = seam_triangles.iter().map(|t| t.to_string()).collect();
+    pattern.engrave.retain(|l| !numbers.contains(&l.text));
     let mut tagged = BTreeSet::new();
     for (&t, &(corners, is_seam)) in seam_triangles.iter().zip(&parts) {
         let Some(centres) = ring_holes(corners, is_seam, hole_radius, material_mm) else {
@@ -374,10 +378,6 @@ pub fn tube_flat_pattern(
             });
         };
         let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
-        let label = t.to_string();
-        pattern
-            .engrave
-            .retain(|l| !(l.text == label && (l.centre - centroid).length() < 1e-9));
         let seam_corners: Vec<usize> = linkage.triangles[t]
             .iter()
             .filter_map(|&v| pair_of[v])
