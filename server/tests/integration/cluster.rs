@@ -162,18 +162,6 @@ async fn two_workers_never_run_the_same_attempt(database_url: Option<&str>) {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn killed_worker_sqlite() {
-    killed_worker_job_is_finished_by_another(None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn killed_worker_postgres() {
-    if let Some(url) = common::postgres_schema_url().await {
-        killed_worker_job_is_finished_by_another(Some(&url)).await;
-    }
-}
-
 /// An API process killed while it checks a submission leaves no job and no claim behind: a
 /// retry with the same idempotency key, to the restarted service, makes exactly one job.
 async fn api_killed_mid_check_leaves_the_key_free(database_url: Option<&str>) {
@@ -232,30 +220,6 @@ async fn api_killed_mid_check_leaves_the_key_free(database_url: Option<&str>) {
         vec![job.id],
         "exactly one job"
     );
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn api_killed_mid_check_sqlite() {
-    api_killed_mid_check_leaves_the_key_free(None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn api_killed_mid_check_postgres() {
-    if let Some(url) = common::postgres_schema_url().await {
-        api_killed_mid_check_leaves_the_key_free(Some(&url)).await;
-    }
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn two_workers_sqlite() {
-    two_workers_never_run_the_same_attempt(None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn two_workers_postgres() {
-    if let Some(url) = common::postgres_schema_url().await {
-        two_workers_never_run_the_same_attempt(Some(&url)).await;
-    }
 }
 
 /// The S3 endpoint of the test server (moto, started by `.ci/run`); required in CI.
@@ -670,4 +634,10 @@ async fn a_failing_webhook_is_tried_twelve_times_on_the_documented_schedule() {
         last_error.as_deref().is_some_and(|e| e.contains("503")),
         "{last_error:?}"
     );
+}
+
+both_databases! {
+    killed_worker => killed_worker_job_is_finished_by_another();
+    api_killed_mid_check => api_killed_mid_check_leaves_the_key_free();
+    two_workers => two_workers_never_run_the_same_attempt();
 }

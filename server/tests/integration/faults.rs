@@ -5,8 +5,6 @@
 //! long after its first progress event, so a test that saw the event acts while that stage runs;
 //! the stop then comes from the stage's own next cancellation check.
 
-use crate::common;
-
 use std::time::{Duration, Instant};
 
 use api::{JobEvent, JobStatus};
@@ -133,18 +131,6 @@ async fn cancel_in_every_stage(database_url: Option<&str>) {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn cancel_in_every_stage_sqlite() {
-    cancel_in_every_stage(None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn cancel_in_every_stage_postgres() {
-    if let Some(url) = common::postgres_schema_url().await {
-        cancel_in_every_stage(Some(&url)).await;
-    }
-}
-
 /// A cancel inside a simulation that lasts by itself (no test pauses): 2000 triangles.
 async fn cancel_inside_a_long_simulation(database_url: Option<&str>) {
     let server = Server::start(
@@ -167,18 +153,6 @@ async fn cancel_inside_a_long_simulation(database_url: Option<&str>) {
         latency.as_millis()
     );
     client.delete(job.id).await.unwrap();
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn cancel_inside_a_long_simulation_sqlite() {
-    cancel_inside_a_long_simulation(None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn cancel_inside_a_long_simulation_postgres() {
-    if let Some(url) = common::postgres_schema_url().await {
-        cancel_inside_a_long_simulation(Some(&url)).await;
-    }
 }
 
 /// The `--database-url` arguments of a test server: none for SQLite in its data dir.
@@ -342,18 +316,6 @@ async fn sigterm_during_simulate_hands_the_job_back(database_url: Option<&str>) 
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn sigterm_during_simulate_hands_the_job_back_sqlite() {
-    sigterm_during_simulate_hands_the_job_back(None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn sigterm_during_simulate_hands_the_job_back_postgres() {
-    if let Some(url) = common::postgres_schema_url().await {
-        sigterm_during_simulate_hands_the_job_back(Some(&url)).await;
-    }
-}
-
 /// How a test stops the process that runs a job.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Stop {
@@ -439,30 +401,6 @@ async fn stop_in_every_stage(stop: Stop, database_url: Option<&str>) {
     assert_eq!(statuses, expected, "{stop:?}");
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn sigterm_in_every_stage_hands_the_job_back_sqlite() {
-    stop_in_every_stage(Stop::Term, None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn sigterm_in_every_stage_hands_the_job_back_postgres() {
-    if let Some(url) = common::postgres_schema_url().await {
-        stop_in_every_stage(Stop::Term, Some(&url)).await;
-    }
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn sigkill_in_every_stage_loses_no_job_sqlite() {
-    stop_in_every_stage(Stop::Kill, None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn sigkill_in_every_stage_loses_no_job_postgres() {
-    if let Some(url) = common::postgres_schema_url().await {
-        stop_in_every_stage(Stop::Kill, Some(&url)).await;
-    }
-}
-
 /// How long the drain test gives a load balancer after SIGTERM.
 const DRAIN: Duration = Duration::from_millis(1500);
 
@@ -532,4 +470,12 @@ async fn an_idle_process_drains_before_it_closes_with_workers() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_api_only_process_drains_before_it_closes() {
     an_idle_process_drains_before_it_closes("0").await;
+}
+
+both_databases! {
+    cancel_in_every_stage => cancel_in_every_stage();
+    cancel_inside_a_long_simulation => cancel_inside_a_long_simulation();
+    sigterm_during_simulate_hands_the_job_back => sigterm_during_simulate_hands_the_job_back();
+    sigterm_in_every_stage_hands_the_job_back => stop_in_every_stage(Stop::Term);
+    sigkill_in_every_stage_loses_no_job => stop_in_every_stage(Stop::Kill);
 }

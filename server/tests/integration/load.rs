@@ -68,18 +68,6 @@ async fn concurrent_submissions_all_succeed(database_url: Option<&str>) {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn concurrent_submissions_all_succeed_sqlite() {
-    concurrent_submissions_all_succeed(None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn concurrent_submissions_all_succeed_postgres() {
-    if let Some(url) = crate::common::postgres_schema_url().await {
-        concurrent_submissions_all_succeed(Some(&url)).await;
-    }
-}
-
 /// 30 submissions at once against the default limit of 20 active jobs, with no worker to finish
 /// any: exactly 20 are accepted and the other 10 answer 429 `too_many_active_jobs`.
 async fn thirty_concurrent_submissions_meet_the_limit_of_twenty(database_url: Option<&str>) {
@@ -134,18 +122,6 @@ async fn thirty_concurrent_submissions_meet_the_limit_of_twenty(database_url: Op
         accepted.len(),
         ms(answered)
     );
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn thirty_concurrent_submissions_meet_the_limit_of_twenty_sqlite() {
-    thirty_concurrent_submissions_meet_the_limit_of_twenty(None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn thirty_concurrent_submissions_meet_the_limit_of_twenty_postgres() {
-    if let Some(url) = crate::common::postgres_schema_url().await {
-        thirty_concurrent_submissions_meet_the_limit_of_twenty(Some(&url)).await;
-    }
 }
 
 /// 16 jobs (4 running, 12 queued), each cancelled twice at once (the queued ones in a first wave): every job ends `cancelled`
@@ -219,18 +195,6 @@ async fn a_cancel_storm_cancels_every_job(database_url: Option<&str>) {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_cancel_storm_cancels_every_job_sqlite() {
-    a_cancel_storm_cancels_every_job(None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_cancel_storm_cancels_every_job_postgres() {
-    if let Some(url) = crate::common::postgres_schema_url().await {
-        a_cancel_storm_cancels_every_job(Some(&url)).await;
-    }
-}
-
 /// The events of one stream as (id, kind, data) until `done`.
 async fn recorded_stream(client: api::Client, id: uuid::Uuid) -> Vec<String> {
     let mut stream = std::pin::pin!(client.events(id, None).await.unwrap());
@@ -285,14 +249,9 @@ async fn a_hundred_subscribers_receive_the_same_stream(database_url: Option<&str
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_hundred_subscribers_receive_the_same_stream_sqlite() {
-    a_hundred_subscribers_receive_the_same_stream(None).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_hundred_subscribers_receive_the_same_stream_postgres() {
-    if let Some(url) = crate::common::postgres_schema_url().await {
-        a_hundred_subscribers_receive_the_same_stream(Some(&url)).await;
-    }
+both_databases! {
+    concurrent_submissions_all_succeed => concurrent_submissions_all_succeed();
+    thirty_concurrent_submissions_meet_the_limit_of_twenty => thirty_concurrent_submissions_meet_the_limit_of_twenty();
+    a_cancel_storm_cancels_every_job => a_cancel_storm_cancels_every_job();
+    a_hundred_subscribers_receive_the_same_stream => a_hundred_subscribers_receive_the_same_stream();
 }

@@ -62,6 +62,26 @@ pub async fn postgres_db() -> Option<Db> {
     Some(db)
 }
 
+/// Runs each behaviour that starts the server on a database URL (`None`: SQLite in its data
+/// dir) against both backends: `test_name => behaviour(leading arguments)`, the URL last.
+macro_rules! both_databases {
+    ($($name:ident => $run:ident($($arg:expr),*));* $(;)?) => {$(
+        mod $name {
+            use super::*;
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn sqlite() {
+                $run($($arg,)* None).await;
+            }
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn postgres() {
+                if let Some(url) = crate::common::postgres_schema_url().await {
+                    $run($($arg,)* Some(&url)).await;
+                }
+            }
+        }
+    )*};
+}
+
 /// Runs each behaviour against both backends.
 macro_rules! both_backends {
     ($($name:ident),* $(,)?) => {$(
