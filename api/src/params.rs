@@ -189,6 +189,14 @@ pub struct DesignParams {
     #[schema(default = 1.8, exclusive_minimum = 1.0, exclusive_maximum = 2.0)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scale_ratio_max: Option<f64>,
+    /// Remesh the input isotropically (edges of about the size that gives four faces per
+    /// linkage triangle, at least 8000 and at most 160000 faces, at most twice the input's; the
+    /// outline kept) before it is
+    /// analysed, so that the design depends on the surface, not on its triangulation.
+    /// Disks only (a tube keeps its triangles). `report.json` `remesh` says what was done.
+    #[schema(default = true)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub remesh: Option<bool>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub repair: Option<RepairParams>,
     /// 0: as closed as the largest triangles allow; 1: as open as the smallest allow.

@@ -75,6 +75,9 @@ pub fn solver_params(
             api::TubeEnds::Straight => solver::input::tube::TubeEnds::Straight,
         };
     }
+    if let Some(v) = wire.remesh {
+        p.remesh = v;
+    }
     if let Some(r) = &wire.repair {
         if let Some(v) = r.enabled {
             p.repair.enabled = v;

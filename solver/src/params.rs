@@ -183,6 +183,11 @@ pub struct DesignParams {
     pub scale: f64,
     /// Largest admissible exp(max u - min u); the mechanism's hard limit is 2.
     pub scale_ratio_max: f64,
+    /// Remesh the input isotropically at a resolution tied to the lattice before anything
+    /// else reads it (`analysis::remesh`), so that the design does not depend on how the input
+    /// was triangulated; off, every stage works on the input's own triangles. Disks only: a
+    /// tube keeps its triangles.
+    pub remesh: bool,
     pub repair: RepairParams,
     /// 0: as closed as the largest triangles allow; 1: as open as the smallest allow.
     pub pre_open: f64,
@@ -204,6 +209,7 @@ impl Default for DesignParams {
             input_units: InputUnits::Millimetres,
             scale: 1.0,
             scale_ratio_max: 1.8,
+            remesh: true,
             repair: RepairParams::default(),
             pre_open: 0.5,
             solver: SolverParams::default(),

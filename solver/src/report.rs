@@ -6,6 +6,7 @@
 //! that can be undefined are `Option`s here.
 
 use crate::analysis::feasibility::ScaleExtreme;
+use crate::analysis::remesh::RemeshReport;
 use crate::analysis::repair::RepairReport;
 use crate::analysis::{AnalysisResult, CurvatureSummary};
 use crate::export::FabricationSummary;
@@ -62,6 +63,8 @@ pub struct SurfaceSections {
     pub input: InputSection,
     pub orientation: OrientationSection,
     pub curvature: CurvatureSection,
+    /// What the isotropic remeshing did to the input; `null` when it is off, and for a tube.
+    pub remesh: Option<RemeshReport>,
     /// `null` when the repair is off.
     pub repair: Option<RepairReport>,
     pub scale: ScaleSection,
@@ -72,6 +75,7 @@ pub struct SurfaceSections {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, ToSchema)]
 pub struct AnalysisTimings {
     pub orient: f64,
+    pub remesh: f64,
     pub curvature: f64,
     pub repair: f64,
     pub flatten: f64,
@@ -83,6 +87,7 @@ pub struct AnalysisTimings {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, ToSchema)]
 pub struct DesignTimings {
     pub orient: f64,
+    pub remesh: f64,
     pub curvature: f64,
     pub repair: f64,
     pub flatten: f64,
@@ -93,7 +98,8 @@ pub struct DesignTimings {
     pub export: f64,
 }
 
-/// The target surface's size (after repair, which keeps the connectivity).
+/// The target surface's size (after the remeshing, and after the repair, which keeps the
+/// connectivity).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, ToSchema)]
 pub struct InputSection {
     pub vertices: usize,
@@ -373,6 +379,7 @@ impl SurfaceSections {
                 summary: a.curvature,
                 feasible: a.curvature_feasible,
             },
+            remesh: a.remesh,
             repair: a.repair,
             scale: ScaleSection {
                 ratio: finite(s.ratio),
@@ -410,6 +417,7 @@ impl AnalysisReport {
             scale_ratio: finite(a.scale.ratio),
             timings_s: AnalysisTimings {
                 orient: t.orient_s,
+                remesh: t.remesh_s,
                 curvature: t.curvature_s,
                 repair: t.repair_s,
                 flatten: t.flatten_s,
@@ -486,6 +494,7 @@ impl DesignReport {
             triangles: linkage.linkage.triangles.len(),
             timings_s: DesignTimings {
                 orient: t.orient_s,
+                remesh: t.remesh_s,
                 curvature: t.curvature_s,
                 repair: t.repair_s,
                 flatten: t.flatten_s + t.scale_s,

@@ -4,6 +4,7 @@ pub mod annulus;
 pub mod feasibility;
 pub mod flatten;
 pub mod orientation;
+pub mod remesh;
 pub mod repair;
 
 use crate::analysis::annulus::{PeriodicFlattening, periodic_flattening};
@@ -11,14 +12,17 @@ use crate::analysis::feasibility::{ScaleVerdict, scale_verdict};
 use crate::analysis::flatten::{
     Flattening, MapDistortion, boundary_first_flattening, map_distortion,
 };
-use crate::analysis::orientation::{hanging_check, oriented_mesh};
+use crate::analysis::orientation::{Oriented, hanging_check, oriented_mesh};
+use crate::analysis::remesh::{
+    ANGLE_MIN_DEG, RemeshOutcome, RemeshReport, angle_min, edge_length_for, remeshed, well_shaped,
+};
 use crate::analysis::repair::{RepairReport, repaired_surface};
 use crate::error::DesignError;
 use crate::mesh::TriMesh;
 use crate::mesh::operators::{
     cotan_laplacian, gaussian_curvature, mean_curvature_signed, mixed_area_mass,
 };
-use crate::mesh::topology::Topology;
+use crate::mesh::topology::{Topology, topology};
 use crate::params::{Deployment, DesignParams};
 use crate::progress::{Monitor, Stage};
 use std::time::Instant;
@@ -46,6 +50,7 @@ pub struct CurvatureSummary {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StageTimings {
     pub orient_s: f64,
+    pub remesh_s: f64,
     pub curvature_s: f64,
     pub repair_s: f64,
     pub flatten_s: f64,
@@ -59,14 +64,19 @@ pub struct AnalysisResult {
     pub feasible: bool,
     pub flipped: bool,
     pub total_mean_curvature: f64,
-    /// Curvature of the oriented input, before repair.
+    /// Present when the remeshing is enabled and the surface is a disk.
+    pub remesh: Option<RemeshReport>,
+    /// Curvature of the oriented (and remeshed) input, before repair.
     pub curvature: CurvatureSummary,
     /// Present when repair is enabled.
     pub repair: Option<RepairReport>,
     /// True when every interior vertex of `mesh` has positive mean curvature.
     pub curvature_feasible: bool,
-    /// The oriented and repaired target surface (`target.obj`).
+    /// The oriented, remeshed and repaired target surface (`target.obj`).
     pub mesh: TriMesh,
+    /// The vertex positions of `mesh` before the repair (the repair keeps the connectivity, so
+    /// vertex i here is vertex i of `mesh`).
+    pub unrepaired_positions: Vec<glam::DVec3>,
     pub topology: Topology,
     /// The flat map of `mesh` with its log conformal scale; for a tube, each vertex's position
     /// in the periodic strip before the cut (the strip itself is `periodic`).
@@ -135,14 +145,27 @@ pub fn analysis(
     if params.deployment == Deployment::Gravity {
         hanging_check(&oriented.mesh)?;
     }
-    monitor.report(Stage::Orient, 1.0, None, None);
     timings.orient_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    monitor.check()?;
+    // A tube keeps its own triangles: its rims and period are measured on them (a stent
+    // description's mesh is generated clean), and remeshing along two rims is not yet tested.
+    let (oriented, remesh) = if params.remesh && oriented.topology.boundary_loops.len() == 1 {
+        let (mesh, report) = input_remeshed(&oriented, params.triangles_target, &mut warnings);
+        (mesh, Some(report))
+    } else {
+        (oriented, None)
+    };
+    monitor.report(Stage::Orient, 1.0, None, None);
+    timings.remesh_s = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
     monitor.check()?;
     let curvature = curvature_summary(&oriented.mesh, &oriented.topology);
     timings.curvature_s = clock.elapsed().as_secs_f64();
 
+    let unrepaired_positions = oriented.mesh.positions.clone();
     let clock = Instant::now();
     let (target, repair) = if params.repair.enabled {
         let repaired =
@@ -212,10 +235,12 @@ pub fn analysis(
         feasible: scale.feasible && curvature_feasible && distortion.flipped_triangles == 0,
         flipped: oriented.flipped,
         total_mean_curvature: oriented.total_mean_curvature,
+        remesh,
         curvature,
         repair,
         curvature_feasible,
         mesh: target,
+        unrepaired_positions,
         topology: oriented.topology,
         flattening,
         periodic,
@@ -224,6 +249,52 @@ pub fn analysis(
         timings,
         warnings,
     })
+}
+
+/// The oriented input remeshed for `triangles_target` linkage triangles, with the report. An
+/// input that is well shaped already is kept (`remesh::well_shaped`). A remeshing that changed
+/// the surface's topology (which the remesher's safety checks should prevent) or pinched a
+/// triangle (`ANGLE_MIN_DEG`) is not used: the input is kept as it was, and a warning says why
+/// and where.
+fn input_remeshed(
+    oriented: &Oriented,
+    triangles_target: usize,
+    warnings: &mut Vec<String>,
+) -> (Oriented, RemeshReport) {
+    let length = edge_length_for(&oriented.mesh, triangles_target);
+    if well_shaped(&oriented.mesh) {
+        let report = RemeshReport::kept(&oriented.mesh, length, RemeshOutcome::WellShaped);
+        return (oriented.clone(), report);
+    }
+    let (mesh, report) = remeshed(&oriented.mesh, length);
+    let before = &oriented.topology;
+    let same = topology(&mesh).ok().filter(|t| {
+        t.boundary_loops.len() == before.boundary_loops.len()
+            && t.euler_characteristic() == before.euler_characteristic()
+            && t.n_vertices_referenced == mesh.n_vertices()
+    });
+    let (angle, at) = angle_min(&mesh);
+    let refusal = match same {
+        None => "changed the surface's topology".to_string(),
+        Some(_) if angle < ANGLE_MIN_DEG && angle < report.angle_min_before_deg => format!(
+            "left a triangle with a {angle:.2} degree angle at [{:.3}, {:.3}, {:.3}] mm, smaller than the input's smallest ({:.2} degrees)",
+            at.x, at.y, at.z, report.angle_min_before_deg
+        ),
+        Some(topology) => {
+            let remeshed = Oriented {
+                mesh,
+                topology,
+                ..oriented.clone()
+            };
+            return (remeshed, report);
+        }
+    };
+    warnings.push(format!(
+        "the isotropic remeshing {refusal}, so the input's own {} triangles were used; the design may depend on how they were cut",
+        oriented.mesh.n_faces()
+    ));
+    let report = RemeshReport::kept(&oriented.mesh, length, RemeshOutcome::Rejected);
+    (oriented.clone(), report)
 }
 
 #[cfg(test)]
@@ -265,7 +336,9 @@ mod tests {
             );
         }
         assert_eq!(report["feasible"], Value::Bool(true));
-        assert_eq!(result.flattening.positions.len(), mesh.n_vertices());
+        assert_eq!(result.flattening.positions.len(), result.mesh.n_vertices());
+        // Its rings of triangles are well shaped already.
+        assert_eq!(result.remesh.unwrap().outcome, RemeshOutcome::WellShaped);
     }
 
     #[test]

@@ -263,7 +263,6 @@ pub fn analyze_with_fields(
     let Prepared {
         analysis: result,
         input_warnings: warnings,
-        input_positions,
         ..
     } = analysis_of_input(source, params, monitor)?;
     let mesh = &result.mesh;
@@ -279,10 +278,8 @@ pub fn analyze_with_fields(
             .zip(&boundary)
             .map(|(&h, &on_boundary)| (!on_boundary).then_some(h))
             .collect(),
-        // Orientation and repair keep the vertex order, so the input's vertex i is the
-        // target's vertex i.
         repaired_vertices: (0..mesh.n_vertices())
-            .filter(|&v| input_positions[v] != mesh.positions[v])
+            .filter(|&v| result.unrepaired_positions[v] != mesh.positions[v])
             .collect(),
     };
     Ok((analysis_outcome(&result, warnings), fields))
@@ -292,8 +289,6 @@ pub fn analyze_with_fields(
 struct Prepared {
     analysis: AnalysisResult,
     input_warnings: Vec<String>,
-    /// The input's vertex positions in millimetres, before repair.
-    input_positions: Vec<DVec3>,
     /// The parameters of the run (`valid_source`).
     params: DesignParams,
     tube: Option<TubeSurface>,
@@ -312,7 +307,6 @@ fn analysis_of_input(
     Ok(Prepared {
         analysis,
         input_warnings: valid.warnings,
-        input_positions: valid.mesh.positions,
         params,
         tube,
     })

@@ -27,32 +27,67 @@ fn analysis_json(surface: &Surface, kind: Triangulation) -> (bool, Value) {
     (a.feasible, report)
 }
 
-/// Every surface in its clean triangulation is feasible at the default parameters, and the
-/// repair moves vertices exactly on the surfaces that need it. The CAD-like triangulations
-/// are analysed too (no error), but today the repair chases their slivers' curvature noise
-/// on surfaces that need none, and one of them ends infeasible: the corpus benchmark prints
-/// those verdicts rather than this test asserting them.
+/// Below this largest displacement (of the bbox diagonal) a repair only evens out the curvature
+/// noise of the remeshed surface: a fifth of the on-surface target.
+const REPAIR_NOISE_MAX: f64 = 1e-4;
+
+/// Every surface is feasible at the default parameters in both triangulations, the CAD-like
+/// ones are remeshed and the clean ones with angles of 20 degrees and more kept, and in its clean triangulation the repair moves
+/// vertices by more than noise exactly on the surfaces that need it. The two triangulations'
+/// scale ratios agree within 2% wherever the remeshing could be used; where it could not (the
+/// CAD-like bell, whose slit sides lie closer than an edge at the pole), the report says so.
 #[test]
-fn every_corpus_surface_gets_its_verdict_in_its_clean_triangulation() {
+fn every_corpus_surface_gets_its_verdict_in_both_triangulations() {
     let mut failures = Vec::new();
     for s in surfaces() {
+        let mut ratios = Vec::new();
         for kind in Triangulation::ALL {
             let (feasible, report) = analysis_json(&s, kind);
             let moved = report["repair"]["vertices_moved"].as_u64().unwrap_or(0);
+            let displacement = report["repair"]["displacement_max_rel"]
+                .as_f64()
+                .unwrap_or(0.0);
+            let ratio = report["scale"]["ratio"].as_f64().unwrap_or(f64::NAN);
+            let applied = report["remesh"]["outcome"] != "rejected";
+            let angle = report["remesh"]["angle_min_before_deg"].as_f64().unwrap();
+            if kind == Triangulation::CadLike && report["remesh"]["outcome"] == "well_shaped"
+                || angle >= 20.0 && report["remesh"]["outcome"] != "well_shaped"
+            {
+                failures.push(format!(
+                    "{} {}: remesh {}",
+                    s.name,
+                    kind.name(),
+                    report["remesh"]
+                ));
+            }
             let line = format!(
-                "{} {}: feasible {feasible}, {moved} vertices repaired, scale ratio {}, expected {}",
+                "{} {}: feasible {feasible}, {moved} vertices repaired (by up to {displacement:.1e}), scale ratio {ratio:.4}, remeshed {applied}, expected {}",
                 s.name,
                 kind.name(),
-                report["scale"]["ratio"],
                 s.verdict.name()
             );
             println!("{line}");
-            let repaired = moved > 0;
-            if kind == Triangulation::Clean
-                && (!feasible || repaired != (s.verdict == Verdict::NeedsRepair))
+            let repaired = displacement > REPAIR_NOISE_MAX;
+            if !feasible
+                || (kind == Triangulation::Clean && repaired != (s.verdict == Verdict::NeedsRepair))
             {
                 failures.push(line);
+            } else if !applied {
+                let said = report["warnings"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|w| w.as_str().unwrap().contains("the isotropic remeshing"));
+                if !said {
+                    failures.push(format!("{line}: no warning says why"));
+                }
             }
+            ratios.push((ratio, applied));
+        }
+        if let [(clean, true), (cad, true)] = ratios[..]
+            && (cad / clean - 1.0).abs() > 0.02
+        {
+            failures.push(format!("{}: scale ratios {clean} and {cad}", s.name));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));

@@ -346,10 +346,10 @@ fn the_analysis_fields_mark_the_repaired_dent_of_a_dome() {
         fields.repaired_vertices.len()
     );
     assert!(fields.repaired_vertices.windows(2).all(|w| w[0] < w[1]));
+    // The vertices are the remeshed surface's: the repaired ones all sit near the dent.
     for &v in &fields.repaired_vertices {
-        let p = mesh.positions[v];
+        let p = fields.positions_mm[v];
         assert!((p.x - 18.0).hypot(p.y) < 30.0, "vertex {v} at {p} moved");
-        assert_ne!(fields.positions_mm[v], p);
     }
     // The repair reached its bound, so every interior vertex ends above it.
     assert_eq!(report["repair"]["converged"], true);
