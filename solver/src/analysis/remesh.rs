@@ -320,6 +320,17 @@ mod tests {
     use crate::mesh::topology::topology;
 
     #[test]
+    fn the_same_input_remeshes_to_the_same_mesh() {
+        // The remesher's spatial grid is a std HashMap with its own random seed per instance;
+        // only lookups go through it, so the result does not depend on the seed.
+        let mesh = surface("double_dome").unwrap().mesh(Triangulation::CadLike);
+        let length = edge_length_for(&mesh, 2000);
+        let (a, _) = remeshed(&mesh, length);
+        let (b, _) = remeshed(&mesh, length);
+        assert_eq!(a, b);
+    }
+
+    #[test]
     fn a_cad_like_mesh_comes_out_isotropic_with_its_outline_and_its_orientation() {
         let s = surface("shell_l_shaped").unwrap();
         let mesh = s.mesh(Triangulation::CadLike);

@@ -147,15 +147,26 @@ fn designed_pattern_is_cuttable(
     triangles_target: usize,
     joint: JointStyle,
 ) -> serde_json::Value {
-    let mut params = DesignParams {
+    let params = DesignParams {
         triangles_target,
         ..DesignParams::default()
     };
+    let bytes = obj_bytes(&mesh.positions, &mesh.faces);
+    designed_obj_is_cuttable(what, &bytes, params, joint)
+}
+
+/// `designed_pattern_is_cuttable` for the OBJ `bytes` and the parameters `params` (with the
+/// simulation skipped, the joint style `joint` and a sheet large enough for one part).
+fn designed_obj_is_cuttable(
+    what: &str,
+    bytes: &[u8],
+    mut params: DesignParams,
+    joint: JointStyle,
+) -> serde_json::Value {
     params.solver.iterations_max_simulation = 0;
     params.fabrication.joint = joint;
     params.fabrication.sheet_size_mm = [5000.0, 5000.0];
-    let bytes = obj_bytes(&mesh.positions, &mesh.faces);
-    let d = design(&bytes, Some("surface.obj"), &params, &Monitor::silent())
+    let d = design(bytes, Some("surface.obj"), &params, &Monitor::silent())
         .unwrap_or_else(|e| panic!("{what}: {e}"));
     let report: serde_json::Value =
         serde_json::from_slice(artifact(&d.artifacts, "report.json")).unwrap();
@@ -240,6 +251,22 @@ fn default_bridge_patterns_of_domes_cut_cleanly_at_every_scale() {
         JointStyle::Bridge,
     );
     assert!(fab["kerf_mm"]["value_mm"].as_f64().unwrap() < 0.01, "{fab}");
+}
+
+/// The corpus as design tools export it: every surface's CAD-like triangulation designs at 500
+/// triangles with default parameters (its own load), and its bridge pattern cuts cleanly. (The
+/// corpus bench runs the rest: both triangulations, more sizes and the deployment check.)
+#[test]
+fn every_corpus_surface_cuts_cleanly_with_default_parameters() {
+    for s in corpus::surfaces() {
+        let params = DesignParams {
+            triangles_target: 500,
+            deployment: s.deployment,
+            ..DesignParams::default()
+        };
+        let bytes = s.obj_bytes(corpus::Triangulation::CadLike);
+        designed_obj_is_cuttable(s.name, &bytes, params, JointStyle::Bridge);
+    }
 }
 
 #[test]
