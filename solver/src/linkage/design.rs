@@ -10,13 +10,15 @@ use crate::linkage::lift::{FlatLocator, lifted_points};
 use crate::linkage::periodic::{
     Chirality, periodic_lattice, periodic_placement, quotient_kagome, unfolded_sheet,
 };
-use crate::linkage::quality::{coverage_spacings, mean_edge_length};
+use crate::linkage::quality::{coverage_spacings, equilateral_errors, mean_edge_length};
 use crate::linkage::rest::{Rest2dReport, placed_rest_positions, rest_positions};
 use crate::linkage::sizes::{SizeRatios, conformal_sides, lattice_face_corners, size_ratios};
 use crate::mesh::TriMesh;
 use crate::mesh::closest_point::SurfaceIndex;
+use crate::mesh::topology::topology;
 use crate::params::DesignParams;
 use crate::progress::{Monitor, Stage};
+use crate::targets::EQUILATERAL_ERROR_MAX;
 use glam::{DVec2, DVec3};
 use std::time::Instant;
 
@@ -44,6 +46,8 @@ pub struct LinkageQuality {
     /// Max (longest - shortest) / mean side over deployed triangles.
     #[schema(nullable)]
     pub equilateral_error: f64,
+    /// Where that maximum is.
+    pub equilateral_worst: EquilateralSite,
     /// Max distance of an opening vertex from its fitted circle over the mean edge length.
     #[schema(nullable)]
     pub cocircularity_error: f64,
@@ -82,6 +86,22 @@ pub struct LinkageQuality {
     /// Deployed side of every triangle over its conformal side (`linkage::sizes`).
     #[serde(rename = "size_ratio")]
     pub sizes: SizeRatios,
+}
+
+/// The triangle with the largest equilateral error, and how it sits on the target.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, utoipa::ToSchema)]
+pub struct EquilateralSite {
+    pub triangle: usize,
+    /// The triangle's deployed centroid, in mm.
+    pub position_mm: [f64; 3],
+    /// Distance from the centroid to the target's boundary, in mm (infinite, written `null`,
+    /// for a surface without one).
+    #[schema(nullable)]
+    pub boundary_distance_mm: f64,
+    /// The triangle's mean deployed side, in mm.
+    pub side_mm: f64,
+    /// Triangles whose error exceeds the target (`targets::EQUILATERAL_ERROR_MAX`).
+    pub triangles_over_target: usize,
 }
 
 /// The linkage and everything measured while making it.
@@ -222,6 +242,29 @@ fn linkage_quality(
     report_2d: &Rest2dReport,
 ) -> LinkageQuality {
     let mean_edge = mean_edge_length(deployed, &kagome.triangles);
+    let errors = equilateral_errors(deployed, &kagome.triangles);
+    let worst = (0..errors.len())
+        .reduce(|a, b| if errors[b] > errors[a] { b } else { a })
+        .unwrap_or(0);
+    let corners = kagome
+        .triangles
+        .get(worst)
+        .map_or([DVec3::ZERO; 3], |t| t.map(|v| deployed[v]));
+    let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
+    let side = (0..3)
+        .map(|k| corners[k].distance(corners[(k + 1) % 3]))
+        .sum::<f64>()
+        / 3.0;
+    let equilateral_worst = EquilateralSite {
+        triangle: worst,
+        position_mm: centroid.to_array(),
+        boundary_distance_mm: boundary_distance(target, centroid),
+        side_mm: side,
+        triangles_over_target: errors
+            .iter()
+            .filter(|&&e| e > EQUILATERAL_ERROR_MAX)
+            .count(),
+    };
     LinkageQuality {
         triangles: kagome.triangles.len(),
         openings: kagome.openings.len(),
@@ -229,6 +272,7 @@ fn linkage_quality(
         anchors: kagome.anchors.len(),
         lattice_spacing_flat: lattice_spacing,
         equilateral_error: report_3d.equilateral_error,
+        equilateral_worst,
         cocircularity_error: report_3d.cocircularity_error,
         surface_distance: report_3d.surface_distance,
         coverage_spacings: coverage_spacings(&target.positions, deployed, 2.0 * mean_edge),
@@ -251,6 +295,24 @@ fn linkage_quality(
         energy_2d: report_2d.phases.last().map_or(0.0, |r| r.energy_final),
         sizes: size_ratios(deployed, &kagome.triangles, conformal),
     }
+}
+
+/// Distance from `p` to the nearest boundary edge of `mesh`, in mm; infinite when it has none
+/// (or is not a manifold, which a designed target always is).
+fn boundary_distance(mesh: &TriMesh, p: DVec3) -> f64 {
+    let Ok(t) = topology(mesh) else {
+        return f64::INFINITY;
+    };
+    t.boundary_loops
+        .iter()
+        .flat_map(|lp| (0..lp.len()).map(move |i| (lp[i], lp[(i + 1) % lp.len()])))
+        .map(|(a, b)| {
+            let (a, b) = (mesh.positions[a], mesh.positions[b]);
+            let d = b - a;
+            let t = ((p - a).dot(d) / d.length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+            p.distance(a + t * d)
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Designs the seamless periodic linkage of a tube `target` (in mm) from its periodic strip:

@@ -20,8 +20,8 @@ pub fn mean_edge_length(positions: &[DVec3], triangles: &[[usize; 3]]) -> f64 {
     }
 }
 
-/// Max over triangles of (longest - shortest side) / mean side.
-pub fn equilateral_error(positions: &[DVec3], triangles: &[[usize; 3]]) -> f64 {
+/// (longest - shortest side) / mean side of every triangle, infinite for a degenerate one.
+pub fn equilateral_errors(positions: &[DVec3], triangles: &[[usize; 3]]) -> Vec<f64> {
     triangles
         .iter()
         .map(|t| {
@@ -34,6 +34,13 @@ pub fn equilateral_error(positions: &[DVec3], triangles: &[[usize; 3]]) -> f64 {
                 f64::INFINITY
             }
         })
+        .collect()
+}
+
+/// Max over triangles of `equilateral_errors`.
+pub fn equilateral_error(positions: &[DVec3], triangles: &[[usize; 3]]) -> f64 {
+    equilateral_errors(positions, triangles)
+        .into_iter()
         .fold(0.0, f64::max)
 }
 

@@ -663,12 +663,28 @@ fn design_warnings(
     }
     // The quality targets of the product; a miss is a warning with the remedy, not an error,
     // because the design may still be good enough for a prototype.
+    if q.equilateral_error > EQUILATERAL_ERROR_MAX {
+        let site = &q.equilateral_worst;
+        let [x, y, z] = site.position_mm;
+        // Within four of its own sides of the boundary (the outermost triangles of a lattice
+        // clipped to the outline sit one to three sides inside it) the error is the
+        // outline's: at a corner the target's curvature grows without bound, and refining does
+        // not follow it.
+        let remedy = if site.boundary_distance_mm < 4.0 * site.side_mm {
+            format!(
+                ", {:.2} mm from the boundary: a finer lattice lowers the error only where the surface is smooth, and at a corner of the outline its curvature grows without bound (on the corpus's shells with corners the error stayed or grew from 500 to 2000 triangles); a smoother outline there would lower it",
+                site.boundary_distance_mm
+            )
+        } else {
+            ": the lattice is coarse for the surface's curvature there; raise `triangles_target`"
+                .to_string()
+        };
+        warnings.push(format!(
+            "the equilateral error {:.5} exceeds its target {EQUILATERAL_ERROR_MAX} at triangle {} near [{x:.3}, {y:.3}, {z:.3}] mm ({} of {} triangles exceed it){remedy}",
+            q.equilateral_error, site.triangle, site.triangles_over_target, q.triangles
+        ));
+    }
     for (value, limit, what) in [
-        (
-            q.equilateral_error,
-            EQUILATERAL_ERROR_MAX,
-            "equilateral error",
-        ),
         (
             q.cocircularity_error,
             COCIRCULARITY_ERROR_MAX,

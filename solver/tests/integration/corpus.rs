@@ -177,3 +177,69 @@ fn a_deployed_size_range_names_its_extreme_triangles_and_no_false_remedy() {
     assert!(blamed.contains("would not change"), "{blamed}");
     assert!(!blamed.contains("add cones") && !blamed.contains("lower scale_ratio_max"));
 }
+
+/// The design's report and warnings for corpus surface `name` (clean) at `triangles`, the
+/// deployment check skipped (it is not what is tested here).
+fn quality_of(name: &str, triangles: usize) -> (Value, Vec<String>) {
+    let s = solver::corpus::surface(name).unwrap();
+    let mut params = DesignParams {
+        triangles_target: triangles,
+        ..params_for(&s)
+    };
+    params.solver.iterations_max_simulation = 0;
+    let d = solver::pipeline::design(
+        &s.obj_bytes(Triangulation::Clean),
+        Some("corpus.obj"),
+        &params,
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let report = crate::common::json_artifact(&d.artifacts, "report.json");
+    let warnings = report["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_str().unwrap().to_string())
+        .collect();
+    (report["quality"].clone(), warnings)
+}
+
+/// The equilateral warning names the worst triangle and gives the remedy that holds where it
+/// is. On the double dome it sits inside, where the surface is smooth, and a finer lattice
+/// lowers it as the warning says; on the L-shaped shell it sits at the re-entrant corner of the
+/// outline, where the surface's curvature grows without bound and a finer lattice does not
+/// lower it, and the warning says that instead of advising one.
+#[test]
+fn the_equilateral_warning_names_the_place_and_a_remedy_that_holds_there() {
+    let warning = |warnings: &[String]| {
+        warnings
+            .iter()
+            .find(|w| w.starts_with("the equilateral error"))
+            .cloned()
+            .unwrap_or_default()
+    };
+    let (coarse, warnings) = quality_of("double_dome", 500);
+    let (fine, _) = quality_of("double_dome", 2000);
+    let w = warning(&warnings);
+    let site = &coarse["equilateral_worst"];
+    assert!(
+        w.contains(&format!("at triangle {} near", site["triangle"])),
+        "{w}"
+    );
+    assert!(w.contains("raise `triangles_target`"), "{w}");
+    let error = |q: &Value| q["equilateral_error"].as_f64().unwrap();
+    assert!(error(&fine) < 0.5 * error(&coarse), "{coarse} {fine}");
+
+    let (coarse, _) = quality_of("shell_l_shaped", 500);
+    let (fine, warnings) = quality_of("shell_l_shaped", 2000);
+    let w = warning(&warnings);
+    let site = &fine["equilateral_worst"];
+    let [x, y] = [0, 1].map(|i| site["position_mm"][i].as_f64().unwrap());
+    // The L's re-entrant corner is at (54, 54) mm: two 27 mm blocks along each side.
+    assert!((x - 54.0).hypot(y - 54.0) < 10.0, "{site}");
+    assert!(
+        w.contains("from the boundary") && !w.contains("raise"),
+        "{w}"
+    );
+    assert!(error(&fine) > 0.8 * error(&coarse), "{coarse} {fine}");
+}
