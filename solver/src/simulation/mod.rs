@@ -72,6 +72,12 @@ const RESIDUAL_TOLERANCE: f64 = 1e-6;
 const START_STRAIN_MAX: f64 = 0.1 * LOAD_STRAIN;
 /// The start is the deployed state moved this fraction of the way to the anchors' plane.
 const START_PULL: f64 = 0.5;
+/// Smaller pulls tried in turn when the sheet pulled by `START_PULL` cannot be made rigid
+/// again. A tall sheet (a vase cut open along a seam, its anchors on both rims and the seam)
+/// pulled halfway to its anchors' plane is squashed through itself, and Newton on the springs
+/// alone finds no way back out (measured: the 2000-triangle corpus vase ends "no descent"
+/// after 222 steps); a smaller pull starts it closer, still many tolerances away.
+const START_PULLS_SMALLER: [f64; 2] = [0.2, 0.05];
 /// A tube's rims are carried from the crimped start to the design in this many stages, each
 /// an equilibrium, so that no stage asks the springs for more than a small step.
 const CARRY_STAGES: usize = 8;
@@ -177,10 +183,11 @@ impl SimulationStop {
 pub const METHOD: &str = "static equilibrium: damped Newton on stiff edge springs";
 
 /// Where a deployment check starts.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Start {
-    /// The deployed state pulled towards the anchors' best-fit plane (a sheet on its frame).
-    Pulled,
+    /// The deployed state pulled this fraction of the way towards the anchors' best-fit plane
+    /// (a sheet on its frame).
+    Pulled(f64),
     /// The rest state rolled onto a cylinder whose circumference is the period, its rims then
     /// carried open (a tube on its balloon).
     Rolled,
@@ -190,9 +197,9 @@ impl Start {
     /// Where the check starts, in words for `report.json`.
     pub fn words(self) -> String {
         match self {
-            Start::Pulled => format!(
-                "the deployed state pulled {START_PULL} of the way to the anchors' best-fit \
-                 plane, made rigid"
+            Start::Pulled(pull) => format!(
+                "the deployed state pulled {pull} of the way to the anchors' best-fit plane, \
+                 made rigid"
             ),
             Start::Rolled => format!(
                 "the flat rest state rolled onto a cylinder of the period's circumference (the \
@@ -445,9 +452,9 @@ impl Run<'_, '_> {
     }
 }
 
-/// The deployed state pulled `START_PULL` of the way towards the anchors' best-fit plane, the
+/// The deployed state pulled `pull` of the way towards the anchors' best-fit plane, the
 /// anchors where they are.
-fn pulled(linkage: &Linkage) -> Vec<DVec3> {
+fn pulled(linkage: &Linkage, pull: f64) -> Vec<DVec3> {
     let deployed = &linkage.vertices_deployed;
     let mut is_anchor = vec![false; deployed.len()];
     for &a in &linkage.anchors {
@@ -462,7 +469,7 @@ fn pulled(linkage: &Linkage) -> Vec<DVec3> {
             if is_anchor[v] {
                 p
             } else {
-                p - normal * (START_PULL * (p - centre).dot(normal))
+                p - normal * (pull * (p - centre).dot(normal))
             }
         })
         .collect()
@@ -743,14 +750,27 @@ pub fn simulation(
 
     // The start: pulled towards the anchors' plane, or rolled up (in the design's frame),
     // then made rigid again.
-    let (start_kind, mut x) = if free_body {
+    let (mut start_kind, mut x) = if free_body {
         let x = rolled(linkage, outward);
         (Start::Rolled, Alignment::of(&x, deployed).apply(&x))
     } else {
-        (Start::Pulled, pulled(linkage))
+        (Start::Pulled(START_PULL), pulled(linkage, START_PULL))
     };
     run.sheet.merge(&mut x);
-    let start = run.newton(&mut x, &no_load, Goal::Rigid, &mut None)?;
+    let mut start = run.newton(&mut x, &no_load, Goal::Rigid, &mut None)?;
+    // A sheet that could not be made rigid again starts over, pulled less (the steps spent
+    // are counted with the start's).
+    for pull in START_PULLS_SMALLER {
+        if start.reached || free_body {
+            break;
+        }
+        let spent = start.steps;
+        start_kind = Start::Pulled(pull);
+        x = pulled(linkage, pull);
+        run.sheet.merge(&mut x);
+        start = run.newton(&mut x, &no_load, Goal::Rigid, &mut None)?;
+        start.steps += spent;
+    }
     let start_deviation_max = distance_max(&x, deployed) / diagonal;
 
     let mut frames = FrameLog::new();

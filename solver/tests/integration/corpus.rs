@@ -243,3 +243,33 @@ fn the_equilateral_warning_names_the_place_and_a_remedy_that_holds_there() {
     );
     assert!(error(&fine) > 0.8 * error(&coarse), "{coarse} {fine}");
 }
+
+/// A tall sheet pulled halfway to its anchors' plane is squashed through itself and cannot be
+/// made rigid again (the 2000-triangle vase, cut open along a seam and anchored on both rims
+/// and the seam, ended "no descent"); the check then starts over pulled less, and still starts
+/// far from the answer: more than ten times the deviation limit away.
+#[test]
+fn a_tall_sheet_that_cannot_start_halfway_starts_closer_and_verifies() {
+    let s = solver::corpus::surface("vase").unwrap();
+    let params = DesignParams {
+        triangles_target: 2000,
+        ..params_for(&s)
+    };
+    let d = solver::pipeline::design(
+        &s.obj_bytes(Triangulation::Clean),
+        Some("corpus.obj"),
+        &params,
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let report = crate::common::json_artifact(&d.artifacts, "report.json");
+    let sim = &report["simulation"];
+    assert_eq!(report["verified"], true, "{sim}");
+    let start = sim["start"].as_str().unwrap();
+    assert!(!start.contains("pulled 0.5 "), "{start}");
+    let deviation_max = solver::targets::DEVIATION_MAX;
+    assert!(
+        sim["start_deviation_max"].as_f64().unwrap() > 10.0 * deviation_max,
+        "{sim}"
+    );
+}
