@@ -178,15 +178,17 @@ fn a_deployed_size_range_names_its_extreme_triangles_and_no_false_remedy() {
     assert!(!blamed.contains("add cones") && !blamed.contains("lower scale_ratio_max"));
 }
 
-/// The design's report and warnings for corpus surface `name` (clean) at `triangles`, the
-/// deployment check skipped (it is not what is tested here).
-fn quality_of(name: &str, triangles: usize) -> (Value, Vec<String>) {
+/// `report.json` of corpus surface `name` (clean) designed at `triangles` with its default
+/// parameters, with the deployment check or without it.
+fn design_report(name: &str, triangles: usize, check: bool) -> Value {
     let s = solver::corpus::surface(name).unwrap();
     let mut params = DesignParams {
         triangles_target: triangles,
         ..params_for(&s)
     };
-    params.solver.iterations_max_simulation = 0;
+    if !check {
+        params.solver.iterations_max_simulation = 0;
+    }
     let d = solver::pipeline::design(
         &s.obj_bytes(Triangulation::Clean),
         Some("corpus.obj"),
@@ -194,7 +196,13 @@ fn quality_of(name: &str, triangles: usize) -> (Value, Vec<String>) {
         &Monitor::silent(),
     )
     .unwrap();
-    let report = crate::common::json_artifact(&d.artifacts, "report.json");
+    crate::common::json_artifact(&d.artifacts, "report.json")
+}
+
+/// The design's quality section and warnings for corpus surface `name` (clean) at `triangles`,
+/// the deployment check skipped (it is not what is tested here).
+fn quality_of(name: &str, triangles: usize) -> (Value, Vec<String>) {
+    let report = design_report(name, triangles, false);
     let warnings = report["warnings"]
         .as_array()
         .unwrap()
@@ -250,19 +258,7 @@ fn the_equilateral_warning_names_the_place_and_a_remedy_that_holds_there() {
 /// far from the answer: more than ten times the deviation limit away.
 #[test]
 fn a_tall_sheet_that_cannot_start_halfway_starts_closer_and_verifies() {
-    let s = solver::corpus::surface("vase").unwrap();
-    let params = DesignParams {
-        triangles_target: 2000,
-        ..params_for(&s)
-    };
-    let d = solver::pipeline::design(
-        &s.obj_bytes(Triangulation::Clean),
-        Some("corpus.obj"),
-        &params,
-        &Monitor::silent(),
-    )
-    .unwrap();
-    let report = crate::common::json_artifact(&d.artifacts, "report.json");
+    let report = design_report("vase", 2000, true);
     let sim = &report["simulation"];
     assert_eq!(report["verified"], true, "{sim}");
     let start = sim["start"].as_str().unwrap();
