@@ -93,9 +93,21 @@ fn main() {
                                 format!("**{v:.1e}**")
                             }
                         };
+                        // An unconverged check says how it ended and where its steps went.
                         let (deviation_max, converged) = match &d.report.simulation {
-                            SimulationSection::Run(run) => (run.deviation_max, run.converged),
-                            SimulationSection::Skipped(_) => (f64::NAN, false),
+                            SimulationSection::Run(run) if run.converged => {
+                                (run.deviation_max, "true".to_string())
+                            }
+                            SimulationSection::Run(run) => (
+                                run.deviation_max,
+                                format!(
+                                    "false: {} after {} start + {} steps",
+                                    run.stopped.words(),
+                                    run.start_steps,
+                                    run.steps
+                                ),
+                            ),
+                            SimulationSection::Skipped(_) => (f64::NAN, "skipped".to_string()),
                         };
                         let warnings = d.report.warnings.len();
                         println!(
