@@ -78,6 +78,9 @@ const START_PULL: f64 = 0.5;
 /// alone finds no way back out (measured: the 2000-triangle corpus vase ends "no descent"
 /// after 222 steps); a smaller pull starts it closer, still many tolerances away.
 const START_PULLS_SMALLER: [f64; 2] = [0.2, 0.05];
+/// Each start but the last may use this fraction (one over it) of the run's step cap: a rigid
+/// start normally takes 10 to 40 steps.
+const START_SHARE_DIVISOR: usize = 4;
 /// A tube's rims are carried from the crimped start to the design in this many stages, each
 /// an equilibrium, so that no stage asks the springs for more than a small step.
 const CARRY_STAGES: usize = 8;
@@ -757,13 +760,23 @@ pub fn simulation(
         (Start::Pulled(START_PULL), pulled(linkage, START_PULL))
     };
     run.sheet.merge(&mut x);
+    // A sheet's start that cannot be made rigid again within its share of the steps starts
+    // over, pulled less (the steps spent are counted with the start's): a halfway pull that
+    // fails must not leave the smaller ones no steps (the 8000-triangle vase used all 400).
+    let steps_max = run.steps_max;
+    if !free_body {
+        run.steps_max = steps_max.div_ceil(START_SHARE_DIVISOR);
+    }
     let mut start = run.newton(&mut x, &no_load, Goal::Rigid, &mut None)?;
-    // A sheet that could not be made rigid again starts over, pulled less (the steps spent
-    // are counted with the start's).
-    for pull in START_PULLS_SMALLER {
+    for (k, pull) in START_PULLS_SMALLER.into_iter().enumerate() {
         if start.reached || free_body {
             break;
         }
+        run.steps_max = if k + 1 == START_PULLS_SMALLER.len() {
+            steps_max
+        } else {
+            (run.steps_total + steps_max.div_ceil(START_SHARE_DIVISOR)).min(steps_max)
+        };
         let spent = start.steps;
         start_kind = Start::Pulled(pull);
         x = pulled(linkage, pull);
@@ -771,6 +784,7 @@ pub fn simulation(
         start = run.newton(&mut x, &no_load, Goal::Rigid, &mut None)?;
         start.steps += spent;
     }
+    run.steps_max = steps_max;
     let start_deviation_max = distance_max(&x, deployed) / diagonal;
 
     let mut frames = FrameLog::new();
