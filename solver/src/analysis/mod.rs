@@ -14,7 +14,7 @@ use crate::analysis::flatten::{
 };
 use crate::analysis::orientation::{Oriented, hanging_check, oriented_mesh};
 use crate::analysis::remesh::{
-    ANGLE_MIN_DEG, RemeshOutcome, RemeshReport, angle_min, edge_length_for, remeshed, well_shaped,
+    ANGLE_MIN_DEG, RemeshOutcome, RemeshReport, TriangleShape, edge_length_for, remeshed,
 };
 use crate::analysis::repair::{RepairReport, repaired_surface};
 use crate::error::DesignError;
@@ -152,7 +152,7 @@ pub fn analysis(
     // A tube keeps its own triangles: its rims and period are measured on them (a stent
     // description's mesh is generated clean), and remeshing along two rims is not yet tested.
     let (oriented, remesh) = if params.remesh && oriented.topology.boundary_loops.len() == 1 {
-        let (mesh, report) = input_remeshed(&oriented, params.triangles_target, &mut warnings);
+        let (mesh, report) = input_remeshed(oriented, params.triangles_target, &mut warnings);
         (mesh, Some(report))
     } else {
         (oriented, None)
@@ -252,39 +252,55 @@ pub fn analysis(
 }
 
 /// The oriented input remeshed for `triangles_target` linkage triangles, with the report. An
-/// input that is well shaped already is kept (`remesh::well_shaped`). A remeshing that changed
-/// the surface's topology (which the remesher's safety checks should prevent) or pinched a
-/// triangle (`ANGLE_MIN_DEG`) is not used: the input is kept as it was, and a warning says why
-/// and where.
+/// input that is well shaped already is kept (`TriangleShape::well_shaped`). A remeshing that
+/// changed the surface's topology (which the remesher's safety checks should prevent) or
+/// pinched a triangle (`ANGLE_MIN_DEG`) is not used: the input is kept as it was, and a warning
+/// says why and where.
 fn input_remeshed(
-    oriented: &Oriented,
+    oriented: Oriented,
     triangles_target: usize,
     warnings: &mut Vec<String>,
 ) -> (Oriented, RemeshReport) {
     let length = edge_length_for(&oriented.mesh, triangles_target);
-    if well_shaped(&oriented.mesh) {
-        let report = RemeshReport::kept(&oriented.mesh, length, RemeshOutcome::WellShaped);
-        return (oriented.clone(), report);
+    let shape = TriangleShape::of(&oriented.mesh);
+    let kept = |oriented: Oriented, outcome| {
+        let report = RemeshReport::new(
+            outcome,
+            length,
+            (&oriented.mesh, &shape),
+            (&oriented.mesh, &shape),
+        );
+        (oriented, report)
+    };
+    if shape.well_shaped() {
+        return kept(oriented, RemeshOutcome::WellShaped);
     }
-    let (mesh, report) = remeshed(&oriented.mesh, length);
+    let mesh = remeshed(&oriented.mesh, length);
+    let shape_after = TriangleShape::of(&mesh);
     let before = &oriented.topology;
     let same = topology(&mesh).ok().filter(|t| {
         t.boundary_loops.len() == before.boundary_loops.len()
             && t.euler_characteristic() == before.euler_characteristic()
             && t.n_vertices_referenced == mesh.n_vertices()
     });
-    let (angle, at) = angle_min(&mesh);
+    let (angle, at) = (shape_after.angle_min_deg, shape_after.angle_min_at);
     let refusal = match same {
         None => "changed the surface's topology".to_string(),
-        Some(_) if angle < ANGLE_MIN_DEG && angle < report.angle_min_before_deg => format!(
+        Some(_) if angle < ANGLE_MIN_DEG && angle < shape.angle_min_deg => format!(
             "left a triangle with a {angle:.2} degree angle at [{:.3}, {:.3}, {:.3}] mm, smaller than the input's smallest ({:.2} degrees)",
-            at.x, at.y, at.z, report.angle_min_before_deg
+            at.x, at.y, at.z, shape.angle_min_deg
         ),
         Some(topology) => {
+            let report = RemeshReport::new(
+                RemeshOutcome::Remeshed,
+                length,
+                (&oriented.mesh, &shape),
+                (&mesh, &shape_after),
+            );
             let remeshed = Oriented {
                 mesh,
                 topology,
-                ..oriented.clone()
+                ..oriented
             };
             return (remeshed, report);
         }
@@ -293,8 +309,7 @@ fn input_remeshed(
         "the isotropic remeshing {refusal}, so the input's own {} triangles were used; the design may depend on how they were cut",
         oriented.mesh.n_faces()
     ));
-    let report = RemeshReport::kept(&oriented.mesh, length, RemeshOutcome::Rejected);
-    (oriented.clone(), report)
+    kept(oriented, RemeshOutcome::Rejected)
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@
 //! The remesher projects onto the input's flat facets. Where the remeshed surface is finer
 //! than the input (a CAD export's coarse cells), its vertices would then sit on flat facets with
 //! zero mean curvature and all the bending in creases along the input's edges, which the repair
-//! would take for regions to lift. So the interior vertices are finally placed on the input's
+//! would take for regions to lift. So every vertex is finally placed on the input's
 //! Phong surface (Boubekeur and Alexa 2008): the facet point pulled towards the tangent planes
 //! of the facet's corners with the input's angle-weighted vertex normals, a quadratic patch
 //! that follows a smooth surface to third order in the facet size, against second order for
@@ -37,7 +37,8 @@ pub const FACES_PER_TRIANGLE: f64 = 4.0;
 pub const FACES_MIN: f64 = 8000.0;
 /// Most faces remeshed: beyond this the flattening's cost grows faster than the lift gains.
 pub const FACES_MAX: f64 = 160_000.0;
-/// A remeshed surface with a smaller angle than this, and smaller than the input's, is not used. The remesher projects onto the closest input facet, and where two parts of the input
+/// A remeshed surface with a smaller angle than this, and smaller than the input's, is not
+/// used. The remesher projects onto the closest input facet, and where two parts of the input
 /// lie closer than an edge (the two sides of a slit cut to open a surface of revolution) it can
 /// pull a vertex across to the other part and pinch a triangle there.
 pub const ANGLE_MIN_DEG: f64 = 10.0;
@@ -112,9 +113,9 @@ pub fn edge_length_for(mesh: &TriMesh, triangles_target: usize) -> f64 {
     (4.0 * area_mm2 / (3f64.sqrt() * faces)).sqrt()
 }
 
-/// `mesh` remeshed isotropically to edges of about `edge_length_mm`, with its boundary kept,
-/// and the report of what changed. The faces keep their orientation.
-pub fn remeshed(mesh: &TriMesh, edge_length_mm: f64) -> (TriMesh, RemeshReport) {
+/// `mesh` remeshed isotropically to edges of about `edge_length_mm`, with its boundary kept.
+/// The faces keep their orientation.
+pub fn remeshed(mesh: &TriMesh, edge_length_mm: f64) -> TriMesh {
     let positions: Vec<Vector3<f64>> = mesh
         .positions
         .iter()
@@ -128,19 +129,7 @@ pub fn remeshed(mesh: &TriMesh, edge_length_mm: f64) -> (TriMesh, RemeshReport) 
         .remesh(&mut table, edge_length_mm);
     let mut result = compacted(&table);
     phong_projected(&mut result, mesh);
-    let report = RemeshReport {
-        outcome: RemeshOutcome::Remeshed,
-        edge_length_mm,
-        vertices_before: mesh.n_vertices(),
-        faces_before: mesh.n_faces(),
-        vertices_after: result.n_vertices(),
-        faces_after: result.n_faces(),
-        angle_min_before_deg: angle_min(mesh).0,
-        angle_min_after_deg: angle_min(&result).0,
-        edge_ratio_before: edge_ratio(mesh),
-        edge_ratio_after: edge_ratio(&result),
-    };
-    (result, report)
+    result
 }
 
 /// Moves every vertex of `out` (each lies on a facet or a boundary edge of `input`, where the
@@ -184,29 +173,55 @@ fn barycentric(p: DVec3, [a, b, c]: [DVec3; 3]) -> Option<[f64; 3]> {
     Some([wa, wb, 1.0 - wa - wb])
 }
 
-impl RemeshReport {
-    /// The report of an input kept as it was, for the reason `outcome`.
-    pub fn kept(mesh: &TriMesh, edge_length_mm: f64, outcome: RemeshOutcome) -> Self {
-        let angle = angle_min(mesh).0;
-        let ratio = edge_ratio(mesh);
-        RemeshReport {
-            outcome,
-            edge_length_mm,
-            vertices_before: mesh.n_vertices(),
-            faces_before: mesh.n_faces(),
-            vertices_after: mesh.n_vertices(),
-            faces_after: mesh.n_faces(),
-            angle_min_before_deg: angle,
-            angle_min_after_deg: angle,
-            edge_ratio_before: ratio,
-            edge_ratio_after: ratio,
+/// How well shaped a mesh's triangles are: the figures that decide whether it is remeshed and
+/// whether the remeshed surface is used.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TriangleShape {
+    /// The smallest interior angle of any face, in degrees, and the corner where it is.
+    pub angle_min_deg: f64,
+    pub angle_min_at: DVec3,
+    /// The longest edge over the shortest.
+    pub edge_ratio: f64,
+}
+
+impl TriangleShape {
+    pub fn of(mesh: &TriMesh) -> Self {
+        let (angle_min_deg, angle_min_at) = angle_min(mesh);
+        TriangleShape {
+            angle_min_deg,
+            angle_min_at,
+            edge_ratio: edge_ratio(mesh),
         }
+    }
+
+    /// True when the triangles are good enough as they are (`WELL_SHAPED_ANGLE_DEG`).
+    pub fn well_shaped(&self) -> bool {
+        self.angle_min_deg >= WELL_SHAPED_ANGLE_DEG && self.edge_ratio <= EDGE_RATIO_MAX
     }
 }
 
-/// True when `mesh`'s triangles are good enough as they are (`WELL_SHAPED_ANGLE_DEG`).
-pub fn well_shaped(mesh: &TriMesh) -> bool {
-    angle_min(mesh).0 >= WELL_SHAPED_ANGLE_DEG && edge_ratio(mesh) <= EDGE_RATIO_MAX
+impl RemeshReport {
+    /// The report of `outcome` for the input `before` and the surface used, `after` (the
+    /// input again unless `outcome` is `Remeshed`), with their shapes.
+    pub fn new(
+        outcome: RemeshOutcome,
+        edge_length_mm: f64,
+        (before, shape_before): (&TriMesh, &TriangleShape),
+        (after, shape_after): (&TriMesh, &TriangleShape),
+    ) -> Self {
+        RemeshReport {
+            outcome,
+            edge_length_mm,
+            vertices_before: before.n_vertices(),
+            faces_before: before.n_faces(),
+            vertices_after: after.n_vertices(),
+            faces_after: after.n_faces(),
+            angle_min_before_deg: shape_before.angle_min_deg,
+            angle_min_after_deg: shape_after.angle_min_deg,
+            edge_ratio_before: shape_before.edge_ratio,
+            edge_ratio_after: shape_after.edge_ratio,
+        }
+    }
 }
 
 /// The live vertices and faces of `table`, numbered in the table's order (which is
@@ -230,7 +245,7 @@ fn compacted(table: &CornerTable<f64>) -> TriMesh {
 }
 
 /// The smallest interior angle of any face of `mesh` in degrees, and the corner where it is.
-pub fn angle_min(mesh: &TriMesh) -> (f64, DVec3) {
+fn angle_min(mesh: &TriMesh) -> (f64, DVec3) {
     (0..mesh.n_faces())
         .flat_map(|f| {
             let p = mesh.face_corners(f);
@@ -247,7 +262,7 @@ pub fn angle_min(mesh: &TriMesh) -> (f64, DVec3) {
 }
 
 /// The longest edge of `mesh` over its shortest.
-pub fn edge_ratio(mesh: &TriMesh) -> f64 {
+fn edge_ratio(mesh: &TriMesh) -> f64 {
     let (lo, hi) = mesh
         .faces
         .iter()
@@ -262,6 +277,18 @@ pub fn edge_ratio(mesh: &TriMesh) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `remeshed` with the report of its outcome.
+    fn remeshed_with_report(mesh: &TriMesh, length: f64) -> (TriMesh, RemeshReport) {
+        let out = remeshed(mesh, length);
+        let report = RemeshReport::new(
+            RemeshOutcome::Remeshed,
+            length,
+            (mesh, &TriangleShape::of(mesh)),
+            (&out, &TriangleShape::of(&out)),
+        );
+        (out, report)
+    }
     use crate::corpus::sphere_cap;
     use crate::mesh::operators::{cotan_laplacian, mean_curvature_signed, mixed_area_mass};
 
@@ -273,7 +300,7 @@ mod tests {
         let radius = 50.0;
         let mesh = sphere_cap(radius, 0.7, 10).flipped();
         let length = (4.0 * mesh.total_area() / (3f64.sqrt() * 8000.0)).sqrt();
-        let (out, report) = remeshed(&mesh, length);
+        let (out, report) = remeshed_with_report(&mesh, length);
         assert!(report.faces_after > 5 * report.faces_before, "{report:?}");
         let t = crate::mesh::topology::topology(&out).unwrap();
         let mass = mixed_area_mass(&out);
@@ -325,8 +352,8 @@ mod tests {
         // only lookups go through it, so the result does not depend on the seed.
         let mesh = surface("double_dome").unwrap().mesh(Triangulation::CadLike);
         let length = edge_length_for(&mesh, 2000);
-        let (a, _) = remeshed(&mesh, length);
-        let (b, _) = remeshed(&mesh, length);
+        let a = remeshed(&mesh, length);
+        let b = remeshed(&mesh, length);
         assert_eq!(a, b);
     }
 
@@ -335,7 +362,7 @@ mod tests {
         let s = surface("shell_l_shaped").unwrap();
         let mesh = s.mesh(Triangulation::CadLike);
         let length = edge_length_for(&mesh, 2000);
-        let (out, report) = remeshed(&mesh, length);
+        let (out, report) = remeshed_with_report(&mesh, length);
         eprintln!("{report:?}");
         let before = topology(&mesh).unwrap();
         let after = topology(&out).unwrap();

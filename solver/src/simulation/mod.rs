@@ -19,9 +19,10 @@
 //! under no load in every rigid configuration, and the equilibrium's shape does not depend on
 //! the load's size, so there is no family of equilibria to follow from the start.
 //!
-//! The start is the deployed state pulled halfway towards the best-fit plane of the anchors,
-//! made rigid again by Newton on the springs alone (the same matrix, no load). Stability is
-//! the definiteness of the exact Hessian at the equilibrium (`stability`).
+//! The start is the deployed state pulled halfway towards the best-fit plane of the anchors
+//! (less, where that cannot be made rigid: `START_PULLS`), made rigid again by Newton on the
+//! springs alone (the same matrix, no load). Stability is the definiteness of the exact
+//! Hessian at the equilibrium (`stability`).
 //!
 //! A tube has no anchors: it is held by its balloon. Its seam pairs are one hinge each, and
 //! the start is the rest state rolled onto a cylinder, as the stent is crimped onto the
@@ -70,14 +71,13 @@ const RESIDUAL_TOLERANCE: f64 = 1e-6;
 /// The start is rigid again when no edge is strained more than this (a tenth of the strain
 /// the load causes).
 const START_STRAIN_MAX: f64 = 0.1 * LOAD_STRAIN;
-/// The start is the deployed state moved this fraction of the way to the anchors' plane.
-const START_PULL: f64 = 0.5;
-/// Smaller pulls tried in turn when the sheet pulled by `START_PULL` cannot be made rigid
-/// again. A tall sheet (a vase cut open along a seam, its anchors on both rims and the seam)
-/// pulled halfway to its anchors' plane is squashed through itself, and Newton on the springs
-/// alone finds no way back out (measured: the 2000-triangle corpus vase ends "no descent"
-/// after 222 steps); a smaller pull starts it closer, still many tolerances away.
-const START_PULLS_SMALLER: [f64; 2] = [0.2, 0.05];
+/// A sheet's start is the deployed state moved the first of these fractions of the way to the
+/// anchors' plane, and the next ones in turn when it cannot be made rigid again. A tall sheet
+/// (a vase cut open along a seam, its anchors on both rims and the seam) pulled halfway to its
+/// anchors' plane is squashed through itself, and Newton on the springs alone finds no way back
+/// out (measured: the 2000-triangle corpus vase ends "no descent" after 222 steps); a smaller
+/// pull starts it closer, still many tolerances away.
+const START_PULLS: [f64; 3] = [0.5, 0.2, 0.05];
 /// Each start but the last may use this fraction (one over it) of the run's step cap: a rigid
 /// start normally takes 10 to 40 steps.
 const START_SHARE_DIVISOR: usize = 4;
@@ -752,37 +752,43 @@ pub fn simulation(
     };
 
     // The start: pulled towards the anchors' plane, or rolled up (in the design's frame),
-    // then made rigid again.
-    let (mut start_kind, mut x) = if free_body {
-        let x = rolled(linkage, outward);
-        (Start::Rolled, Alignment::of(&x, deployed).apply(&x))
+    // then made rigid again. A sheet's start that cannot be made rigid within its share of the
+    // steps starts over, pulled less (the steps spent are counted with the start's): a halfway
+    // pull that fails must not leave the smaller ones no steps (the 8000-triangle vase used
+    // all 400). The last start tried may use the rest of the cap.
+    let starts: Vec<Start> = if free_body {
+        vec![Start::Rolled]
     } else {
-        (Start::Pulled(START_PULL), pulled(linkage, START_PULL))
+        START_PULLS.into_iter().map(Start::Pulled).collect()
     };
-    run.sheet.merge(&mut x);
-    // A sheet's start that cannot be made rigid again within its share of the steps starts
-    // over, pulled less (the steps spent are counted with the start's): a halfway pull that
-    // fails must not leave the smaller ones no steps (the 8000-triangle vase used all 400).
     let steps_max = run.steps_max;
-    if !free_body {
-        run.steps_max = steps_max.div_ceil(START_SHARE_DIVISOR);
-    }
-    let mut start = run.newton(&mut x, &no_load, Goal::Rigid, &mut None)?;
-    for (k, pull) in START_PULLS_SMALLER.into_iter().enumerate() {
-        if start.reached || free_body {
-            break;
-        }
-        run.steps_max = if k + 1 == START_PULLS_SMALLER.len() {
+    let mut spent = 0;
+    let mut attempt = |run: &mut Run, k: usize| -> Result<_, Cancelled> {
+        let kind = starts[k];
+        let mut x = match kind {
+            Start::Rolled => {
+                let x = rolled(linkage, outward);
+                Alignment::of(&x, deployed).apply(&x)
+            }
+            Start::Pulled(pull) => pulled(linkage, pull),
+        };
+        run.sheet.merge(&mut x);
+        run.steps_max = if k + 1 == starts.len() {
             steps_max
         } else {
             (run.steps_total + steps_max.div_ceil(START_SHARE_DIVISOR)).min(steps_max)
         };
-        let spent = start.steps;
-        start_kind = Start::Pulled(pull);
-        x = pulled(linkage, pull);
-        run.sheet.merge(&mut x);
-        start = run.newton(&mut x, &no_load, Goal::Rigid, &mut None)?;
-        start.steps += spent;
+        let mut end = run.newton(&mut x, &no_load, Goal::Rigid, &mut None)?;
+        spent += end.steps;
+        end.steps = spent;
+        Ok((kind, x, end))
+    };
+    let (mut start_kind, mut x, mut start) = attempt(&mut run, 0)?;
+    for k in 1..starts.len() {
+        if start.reached {
+            break;
+        }
+        (start_kind, x, start) = attempt(&mut run, k)?;
     }
     run.steps_max = steps_max;
     let start_deviation_max = distance_max(&x, deployed) / diagonal;
