@@ -13,7 +13,10 @@
 //! see `sheet::Curvature`, one more factorisation); both carry a damping shift
 //! mu M (M the lumped areas) that shrinks after every full step and grows when the line
 //! search has to cut one; a step solves (K + mu M) dx = -r, which is one backward-Euler step
-//! of the sheet moving through a viscous medium with time step 1 / mu. So the iterates are
+//! of the sheet moving through a viscous medium with time step 1 / mu. Under load the line
+//! search measures each step with its second-order correction (`Sheet::second_order_correction`,
+//! one more solve with the same factor), which takes out the edges' stretch that a step along
+//! the mechanism makes to second order, so the stiff springs no longer cut the steps short. So the iterates are
 //! the path of an overdamped deployment, which is what the `deploy` animation shows. Load
 //! continuation would not give a path here: a rigid-triangle mechanism is in equilibrium
 //! under no load in every rigid configuration, and the equilibrium's shape does not depend on
@@ -78,6 +81,10 @@ const START_STRAIN_MAX: f64 = 0.1 * LOAD_STRAIN;
 /// out (measured: the 2000-triangle corpus vase ends "no descent" after 222 steps); a smaller
 /// pull starts it closer, still many tolerances away.
 const START_PULLS: [f64; 3] = [0.5, 0.2, 0.05];
+/// After the exact Hessian failed to factor, this many steps use the Newton matrix before the
+/// exact one is tried again: far from equilibrium it fails step after step (measured: every
+/// step of the 8000-triangle cap's start), and each failure costs a factorisation.
+const EXACT_RETRY_STEPS: usize = 4;
 /// Each start but the last may use this fraction (one over it) of the run's step cap: a rigid
 /// start normally takes 10 to 40 steps.
 const START_SHARE_DIVISOR: usize = 4;
@@ -95,6 +102,10 @@ const CARRY_TOLERANCE: f64 = 0.3;
 const CARRY_STRAIN: f64 = 1e-1;
 /// The damping shift starts at the geometric stiffness scale of the load (strain over edge
 /// length), may shrink to this fraction of it, and grows by `SHIFT_FACTOR` after a cut step.
+/// A continuation stage after the first starts next to its answer, so it starts with the shift
+/// the stage before ended with (times `SHIFT_FACTOR`): from the unit again, each stage spent
+/// its first four steps shrinking the shift (measured on the 8000-triangle cap: 17 steps for
+/// the three later stages, 7 now).
 const SHIFT_MIN_RATIO: f64 = 1e-8;
 const SHIFT_FACTOR: f64 = 4.0;
 /// Step halvings in the line search before the step is taken as it is, and factorisations
@@ -316,6 +327,9 @@ struct Phase {
     strain: f64,
     tolerance: f64,
     carried: Option<f64>,
+    /// The stage follows the one before it next to its answer, so it starts with the damping
+    /// shift that one ended with.
+    follows: bool,
 }
 
 /// How a Newton phase ended.
@@ -337,6 +351,8 @@ struct Run<'m, 'a> {
     /// The geometric stiffness scale of the load (strain over edge length): the damping
     /// shift's unit.
     stiffness_unit: f64,
+    /// The damping shift the last phase ended with, over its unit.
+    shift_ratio_last: f64,
 }
 
 impl Run<'_, '_> {
@@ -348,6 +364,7 @@ impl Run<'_, '_> {
         x: &mut Vec<DVec3>,
         load: &Load,
         goal: Goal,
+        shift_ratio: f64,
         frames: &mut Option<&mut FrameLog>,
     ) -> Result<PhaseEnd, Cancelled> {
         let n = self.sheet.n_vertices;
@@ -356,8 +373,17 @@ impl Run<'_, '_> {
         let mut residual = vec![0.0; dim];
         let mut free_load = vec![0.0; dim];
         let mut trial = x.clone();
+        let mut moved = x.clone();
+        let mut trial_forces = vec![DVec3::ZERO; n];
+        let mut trial_residual = vec![0.0; dim];
+        let mut correction = vec![0.0; dim];
         let mut step = vec![0.0; dim];
-        let mut shift = self.stiffness_unit;
+        let mut shift = self.stiffness_unit * shift_ratio;
+        let mut exact_after = 0;
+        // Under no load the start is strained far beyond second order, and the correction,
+        // linearised there, costs more steps than it saves (measured on the 8000-triangle cap:
+        // 16 steps to rigid instead of 12).
+        let corrected = matches!(goal, Goal::Equilibrium(_));
         let shift_min = SHIFT_MIN_RATIO * self.stiffness_unit;
         let mut steps = 0;
         loop {
@@ -380,6 +406,7 @@ impl Run<'_, '_> {
                 steps,
                 residual_relative,
             };
+            self.shift_ratio_last = shift / self.stiffness_unit;
             if reached {
                 return Ok(end(SimulationStop::Equilibrium, steps));
             }
@@ -398,11 +425,17 @@ impl Run<'_, '_> {
             let mut factored = false;
             'shifts: for _ in 0..REFACTOR_MAX {
                 for curvature in [Curvature::Exact, Curvature::Newton] {
+                    if curvature == Curvature::Exact && steps < exact_after {
+                        continue;
+                    }
                     self.sheet.assemble(x, load, curvature, shift);
                     self.factorisations += 1;
                     if self.sheet.factor() {
                         factored = true;
                         break 'shifts;
+                    }
+                    if curvature == Curvature::Exact {
+                        exact_after = steps + EXACT_RETRY_STEPS;
                     }
                 }
                 shift *= 10.0 * SHIFT_FACTOR;
@@ -417,22 +450,33 @@ impl Run<'_, '_> {
             steps += 1;
             self.steps_total += 1;
 
-            // Armijo on the frozen-load energy; a full step that lowers the force residual is
-            // taken too, because near equilibrium the energy change is below rounding.
+            // Armijo on the frozen-load energy, at the step with its second-order correction:
+            // a step along the mechanism stretches the edges to second order in its length, and
+            // without the correction the stiff springs cut every step to where that stretch
+            // costs no more than the load gains (measured on the 8000-triangle cap: 71 steps
+            // deploying under the first load, the shift swinging between two values). A full
+            // step that lowers the force residual is taken too, because near equilibrium the
+            // energy change is below rounding.
             let mut alpha = 1.0;
             let mut accepted = false;
             for halving in 0..=HALVINGS_MAX {
-                self.sheet.moved(x, &step, alpha, &mut trial);
-                let change = self.sheet.spring_energy_change(x, &trial) - alpha * load_along;
+                self.sheet.moved(x, &step, alpha, &mut moved);
+                if corrected {
+                    self.sheet
+                        .second_order_correction(x, &moved, &step, alpha, &mut correction);
+                }
+                self.sheet.moved(&moved, &correction, 1.0, &mut trial);
+                let work = alpha * load_along + dot(&free_load, &correction);
+                let change = self.sheet.spring_energy_change(x, &trial) - work;
                 if change <= 1e-4 * alpha * slope {
                     accepted = true;
                     break;
                 }
                 if halving == 0 {
-                    self.sheet.load_forces(&trial, load, &mut forces);
-                    let mut r = vec![0.0; dim];
-                    self.sheet.residual(&trial, &forces, &mut r);
-                    if norm(&r) < residual_norm {
+                    self.sheet.load_forces(&trial, load, &mut trial_forces);
+                    self.sheet
+                        .residual(&trial, &trial_forces, &mut trial_residual);
+                    if norm(&trial_residual) < residual_norm {
                         accepted = true;
                         break;
                     }
@@ -749,6 +793,7 @@ pub fn simulation(
         steps_total: 0,
         factorisations: 0,
         stiffness_unit: LOAD_STRAIN / edge_mean,
+        shift_ratio_last: 1.0,
     };
 
     // The start: pulled towards the anchors' plane, or rolled up (in the design's frame),
@@ -778,7 +823,7 @@ pub fn simulation(
         } else {
             (run.steps_total + steps_max.div_ceil(START_SHARE_DIVISOR)).min(steps_max)
         };
-        let mut end = run.newton(&mut x, &no_load, Goal::Rigid, &mut None)?;
+        let mut end = run.newton(&mut x, &no_load, Goal::Rigid, 1.0, &mut None)?;
         spent += end.steps;
         end.steps = spent;
         Ok((kind, x, end))
@@ -808,6 +853,7 @@ pub fn simulation(
             CARRY_TOLERANCE
         },
         carried: Some(k as f64 / CARRY_STAGES as f64),
+        follows: false,
     });
     let continuation = CONTINUATION_STRAINS
         .into_iter()
@@ -820,6 +866,7 @@ pub fn simulation(
                 STAGE_TOLERANCE
             },
             carried: None,
+            follows: k > 0,
         });
     // The phases' steps are counted as the deployment's, not with the start's.
     let mut end = PhaseEnd { steps: 0, ..start };
@@ -842,10 +889,16 @@ pub fn simulation(
                 ..load
             };
             run.stiffness_unit = phase.strain / edge_mean;
+            let shift_ratio = if phase.follows {
+                (run.shift_ratio_last * SHIFT_FACTOR).min(1.0)
+            } else {
+                1.0
+            };
             end = run.newton(
                 &mut x,
                 &stage,
                 Goal::Equilibrium(phase.tolerance),
+                shift_ratio,
                 &mut Some(&mut frames),
             )?;
             steps += end.steps;

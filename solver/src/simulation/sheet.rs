@@ -301,6 +301,43 @@ impl Sheet {
         self.merge(out);
     }
 
+    /// The second-order correction of a Newton step from `x` by `alpha` times `step` to
+    /// `moved`: a step along the mechanism stretches the edges to second order in its length,
+    /// which the linear model does not see. This solves the last factored matrix for the move
+    /// that takes that stretch out, into `out` (the unknowns to add): the right-hand side is
+    /// the spring force of each edge's stretch beyond its linear prediction, along the edge's
+    /// direction at `x`, so it lies in the range of the edge lengths' Jacobian and the stiff
+    /// springs turn it into the smallest move (in the matrix's soft metric) that undoes it,
+    /// not into a move along the mechanism.
+    pub fn second_order_correction(
+        &mut self,
+        x: &[DVec3],
+        moved: &[DVec3],
+        step: &[f64],
+        alpha: f64,
+        out: &mut [f64],
+    ) {
+        out.iter_mut().for_each(|g| *g = 0.0);
+        let displacement = |v: usize| match self.block_of[v] {
+            FIXED => DVec3::ZERO,
+            i => DVec3::new(step[3 * i], step[3 * i + 1], step[3 * i + 2]) * alpha,
+        };
+        for e in &self.edges {
+            let d = x[e.a] - x[e.b];
+            let l = d.length();
+            if l <= 0.0 {
+                continue;
+            }
+            let u = d / l;
+            let predicted = l + u.dot(displacement(e.a) - displacement(e.b));
+            let stretch = (moved[e.a] - moved[e.b]).length() - predicted;
+            let g = u * (e.stiffness * stretch);
+            self.add(out, e.a, -g);
+            self.add(out, e.b, g);
+        }
+        self.solve(out);
+    }
+
     /// Puts every merged copy at its representative's position.
     pub fn merge(&self, x: &mut [DVec3]) {
         for (v, &r) in self.representative.iter().enumerate() {
