@@ -95,9 +95,18 @@ fn main() {
                         };
                         // An unconverged check says how it ended and where its steps went.
                         let (deviation_max, converged) = match &d.report.simulation {
-                            SimulationSection::Run(run) if run.converged => {
-                                (run.deviation_max, "true".to_string())
-                            }
+                            SimulationSection::Run(run) if run.converged => (
+                                run.deviation_max,
+                                format!(
+                                    "true, {}, {} + {} steps",
+                                    match &run.stability {
+                                        Some(s) if s.stable => "stable",
+                                        _ => "unstable",
+                                    },
+                                    run.start_steps,
+                                    run.steps
+                                ),
+                            ),
                             SimulationSection::Run(run) => (
                                 run.deviation_max,
                                 format!(
