@@ -157,6 +157,88 @@ fn a_hanging_cap_is_an_equilibrium_under_gravity() {
     assert!(lowest < anchor_z - 0.1 * mesh.bbox_diagonal());
 }
 
+/// The hanging cap's membrane statics: a spherical shell of radius R hung from its rim under
+/// its own weight w per area carries the meridional force w R / (1 + cos phi) and the hoop
+/// force w R (cos phi - 1 / (1 + cos phi)) per length (phi from the pole; tension positive).
+/// The hoop force falls from w R / 2 at the pole and turns compressive where
+/// cos phi (1 + cos phi) = 1, at phi = 51.8 degrees; pressure puts a sphere in uniform tension
+/// instead. A compressive hoop force closes a maximally expanded linkage along its mechanism,
+/// which is why the gravity check finds ten times the inflation figure on the same cap, with
+/// the worst vertex near that ring. Here the equilibrium's edge forces (spring strains) are
+/// read back: the mean strain of the edges along the hoop direction falls from band to band
+/// away from the pole, is tensile inside 45 degrees and compressive beyond 55, and the worst
+/// vertex lies near the ring where it changes sign.
+#[test]
+fn the_hanging_caps_hoop_force_turns_compressive_where_the_membrane_statics_says() {
+    let (mesh, linkage) = designed(
+        flat_maps::upside_down(flat_maps::sphere_cap_60()),
+        Deployment::Gravity,
+    );
+    let sim = simulated(&mesh, &linkage);
+    assert!(sim.converged);
+    let x = &sim.equilibrium;
+    let rest = &linkage.vertices_rest;
+    // The cap is centred on the origin with its pole at -z: phi is the angle from -z.
+    let polar_deg = |p: DVec3| (-p.z / p.length()).acos().to_degrees();
+    let (mut inner, mut outer) = (Vec::new(), Vec::new());
+    let mut bands = [(0.0, 0usize); 7];
+    for t in &linkage.triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let length_rest = (rest[a] - rest[b]).length();
+            let d = x[a] - x[b];
+            let strain = (d.length() - length_rest) / length_rest;
+            let middle = 0.5 * (x[a] + x[b]);
+            let hoop = DVec3::Z.cross(middle).normalize();
+            if d.normalize().dot(hoop).abs() < 0.9 {
+                continue;
+            }
+            let phi = polar_deg(middle);
+            let band = ((phi / 10.0) as usize).min(6);
+            bands[band].0 += strain;
+            bands[band].1 += 1;
+            if phi < 45.0 {
+                inner.push(strain);
+            } else if phi > 55.0 {
+                outer.push(strain);
+            }
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let profile: Vec<String> = bands
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, n))| *n > 0)
+        .map(|(k, (sum, n))| {
+            format!(
+                "{}-{} deg: {:.2e} ({n})",
+                10 * k,
+                10 * k + 10,
+                sum / *n as f64
+            )
+        })
+        .collect();
+    println!("hoop strain by polar angle: {}", profile.join(", "));
+    let worst = polar_deg(sim.worst_designed);
+    println!("worst vertex at {worst:.1} degrees from the pole");
+    assert!(!inner.is_empty() && !outer.is_empty());
+    let means: Vec<f64> = bands
+        .iter()
+        .filter(|(_, n)| *n >= 10)
+        .map(|(sum, n)| sum / *n as f64)
+        .collect();
+    assert!(
+        means.windows(2).all(|w| w[1] < w[0]),
+        "the hoop strain does not fall away from the pole: {profile:?}"
+    );
+    assert!(mean(&inner) > 0.0, "inner hoop strain {:.2e}", mean(&inner));
+    assert!(mean(&outer) < 0.0, "outer hoop strain {:.2e}", mean(&outer));
+    assert!(
+        (40.0..=60.0).contains(&worst),
+        "worst vertex at {worst} degrees"
+    );
+}
+
 #[test]
 fn the_simulation_is_deterministic() {
     let (mesh, linkage) = designed(flat_maps::sphere_cap_60(), Deployment::Inflation);
