@@ -13,8 +13,8 @@
 //! see `sheet::Curvature`, one more factorisation); both carry a damping shift
 //! mu M (M the lumped areas) that shrinks after every full step and grows when the line
 //! search has to cut one; a step solves (K + mu M) dx = -r, which is one backward-Euler step
-//! of the sheet moving through a viscous medium with time step 1 / mu. Under load the line
-//! search measures each step with its second-order correction (`Sheet::second_order_correction`,
+//! of the sheet moving through a viscous medium with time step 1 / mu. The line search
+//! measures each step with its second-order correction (`Sheet::second_order_correction`,
 //! one more solve with the same factor), which takes out the edges' stretch that a step along
 //! the mechanism makes to second order, so the stiff springs no longer cut the steps short. So the iterates are
 //! the path of an overdamped deployment, which is what the `deploy` animation shows. Load
@@ -380,10 +380,6 @@ impl Run<'_, '_> {
         let mut step = vec![0.0; dim];
         let mut shift = self.stiffness_unit * shift_ratio;
         let mut exact_after = 0;
-        // Under no load the start is strained far beyond second order, and the correction,
-        // linearised there, costs more steps than it saves (measured on the 8000-triangle cap:
-        // 16 steps to rigid instead of 12).
-        let corrected = matches!(goal, Goal::Equilibrium(_));
         let shift_min = SHIFT_MIN_RATIO * self.stiffness_unit;
         let mut steps = 0;
         loop {
@@ -454,17 +450,18 @@ impl Run<'_, '_> {
             // a step along the mechanism stretches the edges to second order in its length, and
             // without the correction the stiff springs cut every step to where that stretch
             // costs no more than the load gains (measured on the 8000-triangle cap: 71 steps
-            // deploying under the first load, the shift swinging between two values). A full
+            // deploying under the first load, the shift swinging between two values). Making a
+            // start rigid gains from it too: the square hanging sheet's halfway and 0.2 pulls
+            // could not be made rigid within their share of the cap, and with it the halfway pull
+            // is rigid after 25 steps (230 before, on its 8000-triangle clean mesh). A full
             // step that lowers the force residual is taken too, because near equilibrium the
             // energy change is below rounding.
             let mut alpha = 1.0;
             let mut accepted = false;
             for halving in 0..=HALVINGS_MAX {
                 self.sheet.moved(x, &step, alpha, &mut moved);
-                if corrected {
-                    self.sheet
-                        .second_order_correction(x, &moved, &step, alpha, &mut correction);
-                }
+                self.sheet
+                    .second_order_correction(x, &moved, &step, alpha, &mut correction);
                 self.sheet.moved(&moved, &correction, 1.0, &mut trial);
                 let work = alpha * load_along + dot(&free_load, &correction);
                 let change = self.sheet.spring_energy_change(x, &trial) - work;
