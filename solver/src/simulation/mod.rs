@@ -16,8 +16,8 @@
 //! of the sheet moving through a viscous medium with time step 1 / mu. The line search
 //! measures each step with its second-order correction (`Sheet::second_order_correction`,
 //! one more solve with the same factor), which takes out the edges' stretch that a step along
-//! the mechanism makes to second order, so the stiff springs no longer cut the steps short. So the iterates are
-//! the path of an overdamped deployment, which is what the `deploy` animation shows. Load
+//! the mechanism makes to second order, so the stiff springs no longer cut the steps short.
+//! So the iterates are the path of an overdamped deployment, which is what the `deploy` animation shows. Load
 //! continuation would not give a path here: a rigid-triangle mechanism is in equilibrium
 //! under no load in every rigid configuration, and the equilibrium's shape does not depend on
 //! the load's size, so there is no family of equilibria to follow from the start.
@@ -339,6 +339,8 @@ struct PhaseEnd {
     stopped: SimulationStop,
     steps: usize,
     residual_relative: f64,
+    /// The damping shift at the end, over its unit: where a stage that follows starts.
+    shift_ratio: f64,
 }
 
 /// State shared by the phases of one run.
@@ -351,8 +353,6 @@ struct Run<'m, 'a> {
     /// The geometric stiffness scale of the load (strain over edge length): the damping
     /// shift's unit.
     stiffness_unit: f64,
-    /// The damping shift the last phase ended with, over its unit.
-    shift_ratio_last: f64,
 }
 
 impl Run<'_, '_> {
@@ -396,13 +396,14 @@ impl Run<'_, '_> {
                     residual_relative <= tolerance_at(&self.sheet, x, load_norm, tolerance)
                 }
             };
+            let shift_ratio = shift / self.stiffness_unit;
             let end = |stopped, steps| PhaseEnd {
                 reached,
                 stopped,
                 steps,
                 residual_relative,
+                shift_ratio,
             };
-            self.shift_ratio_last = shift / self.stiffness_unit;
             if reached {
                 return Ok(end(SimulationStop::Equilibrium, steps));
             }
@@ -452,8 +453,8 @@ impl Run<'_, '_> {
             // costs no more than the load gains (measured on the 8000-triangle cap: 71 steps
             // deploying under the first load, the shift swinging between two values). Making a
             // start rigid gains from it too: the square hanging sheet's halfway and 0.2 pulls
-            // could not be made rigid within their share of the cap, and with it the halfway pull
-            // is rigid after 25 steps (230 before, on its 8000-triangle clean mesh). A full
+            // could not be made rigid within their share of the cap, and with it its start takes
+            // 25 steps (230 before, on its 8000-triangle clean mesh). A full
             // step that lowers the force residual is taken too, because near equilibrium the
             // energy change is below rounding.
             let mut alpha = 1.0;
@@ -790,7 +791,6 @@ pub fn simulation(
         steps_total: 0,
         factorisations: 0,
         stiffness_unit: LOAD_STRAIN / edge_mean,
-        shift_ratio_last: 1.0,
     };
 
     // The start: pulled towards the anchors' plane, or rolled up (in the design's frame),
@@ -887,7 +887,7 @@ pub fn simulation(
             };
             run.stiffness_unit = phase.strain / edge_mean;
             let shift_ratio = if phase.follows {
-                (run.shift_ratio_last * SHIFT_FACTOR).min(1.0)
+                (end.shift_ratio * SHIFT_FACTOR).min(1.0)
             } else {
                 1.0
             };

@@ -134,13 +134,19 @@ fn far_from_the_origin_the_tolerance_is_the_rounding_floor_and_the_answer_the_sa
     );
 }
 
-#[test]
-fn a_hanging_cap_is_an_equilibrium_under_gravity() {
+/// The 60 degree cap turned upside down, designed for gravity, and its deployment check.
+fn hanging_cap() -> (TriMesh, Linkage, Simulation) {
     let (mesh, linkage) = designed(
         flat_maps::upside_down(flat_maps::sphere_cap_60()),
         Deployment::Gravity,
     );
     let sim = simulated(&mesh, &linkage);
+    (mesh, linkage, sim)
+}
+
+#[test]
+fn a_hanging_cap_is_an_equilibrium_under_gravity() {
+    let (mesh, linkage, sim) = hanging_cap();
     assert_eq!(sim.load, Deployment::Gravity);
     assert_equilibrium("hanging sphere cap", &sim);
     // The sheet hangs: the equilibrium lies below its anchors.
@@ -170,11 +176,7 @@ fn a_hanging_cap_is_an_equilibrium_under_gravity() {
 /// vertex lies near the ring where it changes sign.
 #[test]
 fn the_hanging_caps_hoop_force_turns_compressive_where_the_membrane_statics_says() {
-    let (mesh, linkage) = designed(
-        flat_maps::upside_down(flat_maps::sphere_cap_60()),
-        Deployment::Gravity,
-    );
-    let sim = simulated(&mesh, &linkage);
+    let (_, linkage, sim) = hanging_cap();
     assert!(sim.converged);
     let x = &sim.equilibrium;
     let rest = &linkage.vertices_rest;
