@@ -288,6 +288,11 @@ pub fn design(
                 if let Some(w) = &v.warning {
                     eprintln!("auxetic: {w}");
                 }
+                if let Some(w) =
+                    solver::pipeline::refine::refinement_warning(&design.report.refinement)
+                {
+                    eprintln!("auxetic: {w}");
+                }
             }
             Ok(Exit::Ok)
         }

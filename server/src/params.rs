@@ -102,6 +102,9 @@ pub fn solver_params(
         if let Some(v) = s.iterations_max_simulation {
             p.solver.iterations_max_simulation = count(v, "solver.iterations_max_simulation")?;
         }
+        if let Some(v) = s.refine_rounds_max {
+            p.solver.refine_rounds_max = count(v, "solver.refine_rounds_max")?;
+        }
         if let Some(v) = s.tolerance {
             p.solver.tolerance = v;
         }

@@ -49,9 +49,9 @@ fn main() {
         rayon::current_num_threads()
     );
     println!(
-        "| surface | mesh | vertices | expected | verdict | repaired | scale ratio | target | triangles | side max/min | equilateral | co-circular | surface | rest edges | overlaps | mirrored | deviation | converged | s | outcome |"
+        "| surface | mesh | vertices | expected | verdict | repaired | scale ratio | target | triangles | side max/min | equilateral | co-circular | surface | rest edges | overlaps | mirrored | deviation | converged | refined | s | outcome |"
     );
-    println!("|{}", " --- |".repeat(20));
+    println!("|{}", " --- |".repeat(21));
     for s in &chosen {
         for &kind in &kinds {
             let obj = s.obj_bytes(kind);
@@ -119,8 +119,18 @@ fn main() {
                             SimulationSection::Skipped(_) => (f64::NAN, "skipped".to_string()),
                         };
                         let warnings = d.report.warnings.len();
+                        // Which refinement round was delivered, of how many, and how far
+                        // its target moved from the analysed surface.
+                        let r = &d.report.refinement;
+                        let refined = match (r.round_delivered, r.rounds.len() - 1) {
+                            (_, 0) => "-".to_string(),
+                            (0, ran) => format!("none of {ran} kept"),
+                            (kept, ran) => {
+                                format!("{kept} of {ran}, {:.2} mm", r.target_moved_max_mm)
+                            }
+                        };
                         println!(
-                            "{head} {} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {seconds:.1} | ok, {warnings} warnings |",
+                            "{head} {} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {refined} | {seconds:.1} | ok, {warnings} warnings |",
                             q.triangles,
                             q.side_max / q.side_min,
                             mark(q.equilateral_error, EQUILATERAL_ERROR_MAX),
@@ -139,7 +149,7 @@ fn main() {
                             other => other.to_string(),
                         };
                         println!(
-                            "{head} | | | | | | | | | | {seconds:.1} | **{}**: {} |",
+                            "{head} | | | | | | | | | | | {seconds:.1} | **{}**: {} |",
                             e.code(),
                             message.replace('|', "/")
                         );

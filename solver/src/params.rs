@@ -98,6 +98,10 @@ pub struct SolverParams {
     /// Newton steps of the deployment check, a safety net (it normally reaches equilibrium
     /// in tens); 0 skips it, and the design is then reported unverified.
     pub iterations_max_simulation: usize,
+    /// Rounds of refinement after a check that finds a stable equilibrium off the design: the
+    /// target is moved towards that equilibrium and designed again, until the check holds
+    /// (`pipeline::refine`); 0 delivers the first design as it is.
+    pub refine_rounds_max: usize,
     /// Stop when the relative change of positions per iteration falls below this.
     pub tolerance: f64,
     /// Weights of equation 2 of the paper: co-circular openings, equilateral triangles, closeness to the surface.
@@ -112,6 +116,7 @@ impl Default for SolverParams {
             iterations_max_3d: 600,
             iterations_max_2d: 600,
             iterations_max_simulation: 400,
+            refine_rounds_max: 4,
             tolerance: 1e-7,
             weight_expand: 100.0,
             weight_equilateral: 100.0,
@@ -261,6 +266,8 @@ fn finite_in(value: f64, lo: f64, hi: f64, field: &'static str) -> Result<(), Pa
 /// Limits shared by the command line and the API.
 pub const TRIANGLES_TARGET_MIN: usize = 8;
 pub const TRIANGLES_TARGET_MAX: usize = 1_000_000;
+/// Most refinement rounds a design may ask for; each costs a design and a check.
+pub const REFINE_ROUNDS_LIMIT: usize = 20;
 
 /// Smallest length one input coordinate unit may stand for (`input_units` times `scale`): a
 /// micrometre. Below it every fabricated feature is far under the hinge width, and at extremes
@@ -347,6 +354,12 @@ impl DesignParams {
         require(steps <= 100_000, "solver.iterations_max_simulation", || {
             format!("must be between 0 (no simulation) and 100000, got {steps}")
         })?;
+        let rounds = self.solver.refine_rounds_max;
+        require(
+            rounds <= REFINE_ROUNDS_LIMIT,
+            "solver.refine_rounds_max",
+            || format!("must be between 0 (no refinement) and {REFINE_ROUNDS_LIMIT}, got {rounds}"),
+        )?;
         require(
             self.solver.tolerance.is_finite()
                 && self.solver.tolerance > 0.0
@@ -442,6 +455,9 @@ mod tests {
             ..DesignParams::default()
         };
         assert_eq!(p.validate().unwrap_err().field, "pre_open");
+        let mut p = DesignParams::default();
+        p.solver.refine_rounds_max = REFINE_ROUNDS_LIMIT + 1;
+        assert_eq!(p.validate().unwrap_err().field, "solver.refine_rounds_max");
     }
 
     #[test]

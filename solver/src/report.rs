@@ -13,6 +13,7 @@ use crate::export::FabricationSummary;
 use crate::input::tube::TubeEnds;
 use crate::linkage::design::{LinkageDesign, LinkageQuality};
 use crate::params::Deployment;
+use crate::pipeline::refine::RefinementSection;
 use crate::simulation::{self, Simulation, SimulationStop};
 use glam::DVec3;
 use serde::Serialize;
@@ -49,6 +50,9 @@ pub struct DesignReport {
     pub timings_s: DesignTimings,
     pub quality: LinkageQuality,
     pub simulation: SimulationSection,
+    /// The rounds that moved the target towards the shape its linkage deploys to, and how far
+    /// the delivered surface (`target.obj`) lies from the analysed one.
+    pub refinement: RefinementSection,
     pub fabrication: FabricationSummary,
     #[serde(flatten)]
     pub surface: SurfaceSections,
@@ -94,7 +98,11 @@ pub struct DesignTimings {
     pub lattice: f64,
     pub optimize_3d: f64,
     pub optimize_2d: f64,
+    /// The deployment check of the first design.
     pub simulate: f64,
+    /// The refinement rounds after the first design, each an analysis, a design and a check
+    /// (`refinement`); the lattice and optimisation timings are the delivered design's.
+    pub refine: f64,
     pub export: f64,
 }
 
@@ -473,17 +481,20 @@ impl SimulationSection {
 }
 
 impl DesignReport {
-    /// The report of a design from what each stage measured; `[simulate_s, export_s]` are
-    /// the two timings the pipeline itself takes. `tube` is `None`: a tube's section is the
-    /// pipeline's to add.
+    /// The report of a design from what each stage measured; `analysis` is the analysed
+    /// surface's, `linkage` and `simulated` the delivered round's, and `[simulate_s,
+    /// refine_s, export_s]` the timings the pipeline itself takes. `tube` is `None`: a
+    /// tube's section is the pipeline's to add.
+    #[allow(clippy::too_many_arguments)]
     pub fn of(
         analysis: &AnalysisResult,
         linkage: &LinkageDesign,
         simulated: Result<&Simulation, SkipReason>,
+        refinement: RefinementSection,
         verified: bool,
         fabrication: FabricationSummary,
         warnings: Vec<String>,
-        [simulate_s, export_s]: [f64; 2],
+        [simulate_s, refine_s, export_s]: [f64; 3],
     ) -> Self {
         let t = &analysis.timings;
         let lt = &linkage.timings;
@@ -502,10 +513,12 @@ impl DesignReport {
                 optimize_3d: lt.optimize_3d_s,
                 optimize_2d: lt.optimize_2d_s,
                 simulate: simulate_s,
+                refine: refine_s,
                 export: export_s,
             },
             quality: linkage.quality.clone(),
             simulation: SimulationSection::of(simulated),
+            refinement,
             fabrication,
             surface: SurfaceSections::of(analysis),
             tube: None,

@@ -26,6 +26,12 @@ pub const REST_EDGE_ERROR_MAX: f64 = 0.0005;
 /// 0.0018).
 pub const DEVIATION_MAX: f64 = 1e-3;
 
+/// The deviation a refinement aims at once it moves the target (`pipeline::refine`): half the
+/// limit, so that a refined design's proof does not rest on the last few percent of the check's
+/// own accuracy (it agreed with an independent solve to about 10% on the dimple, issue 10).
+/// A first design that meets `DEVIATION_MAX` is not refined.
+pub const REFINED_DEVIATION_MAX: f64 = 0.5 * DEVIATION_MAX;
+
 /// Largest ratio (or inverse ratio) of a deployed triangle's side to the side the conformal
 /// map gives it (`linkage::sizes`): issue 9, "within a few percent of 1". The linkage's
 /// expansion range is spent on the conformal scale ratio, so a deployed state that strays

@@ -189,6 +189,12 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
                 422,
             ),
             (r#"{"pre_open": "half"}"#, dome_obj(), "pre_open", 422),
+            (
+                r#"{"solver": {"refine_rounds_max": 21}}"#,
+                dome_obj(),
+                "solver.refine_rounds_max",
+                422,
+            ),
             (r#"{"scale": 1e308}"#, dome_obj(), "scale", 422),
             (r#"{"scale": 1e-300}"#, dome_obj(), "scale", 422),
             ("[2000, 0.5]", dome_obj(), "params", 422),

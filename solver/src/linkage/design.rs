@@ -117,6 +117,9 @@ pub struct LinkageDesign {
     pub conformal_sides: Vec<f64>,
     /// How the lattice closes around a tube; None for a disk.
     pub periodic: Option<PeriodicFigures>,
+    /// The lattice edge (its two lattice vertices) each linkage vertex sits on, for a disk;
+    /// empty for a tube, whose sheet repeats the seam's vertices.
+    pub vertex_lattice_edge: Vec<[usize; 2]>,
 }
 
 /// The lattice of a tube: its chirality, spacing and period, flat and at rest.
@@ -228,6 +231,7 @@ pub fn linkage_design(
         quality,
         conformal_sides: conformal,
         periodic: None,
+        vertex_lattice_edge: kagome.vertex_edge,
     })
 }
 
@@ -453,5 +457,6 @@ pub fn periodic_linkage_design(
         quality,
         conformal_sides: conformal,
         periodic: Some(figures),
+        vertex_lattice_edge: Vec::new(),
     })
 }

@@ -1,5 +1,6 @@
 //! The whole pipeline as one function: input bytes (a mesh file or a tube description) and parameters in, artifacts and report out.
 
+pub mod refine;
 mod tube;
 
 use crate::analysis::orientation::{hanging_check, oriented_mesh};
@@ -22,12 +23,13 @@ use crate::mesh::operators::{cotan_laplacian, mean_curvature_signed, mixed_area_
 use crate::params::{Deployment, DesignParams};
 use crate::progress::{Monitor, Stage};
 use crate::report::{AnalysisReport, DesignReport, SkipReason, json_bytes};
-use crate::simulation::{Simulation, simulation};
+use crate::simulation::Simulation;
 use crate::targets::{
     COCIRCULARITY_ERROR_MAX, DEVIATION_MAX, EQUILATERAL_ERROR_MAX, REST_EDGE_ERROR_MAX,
     SIZE_RATIO_MAX, SURFACE_DISTANCE_MAX,
 };
 use glam::DVec3;
+use refine::{Round, refined, refinement_warning};
 use std::time::Instant;
 
 pub use crate::error::DesignError;
@@ -471,7 +473,7 @@ pub fn design_source(
             input_warnings,
         ))));
     }
-    let linkage = match &analysis.periodic {
+    let first = match &analysis.periodic {
         Some(strip) => periodic_linkage_design(&analysis.mesh, strip, params, monitor),
         None => linkage_design(
             &analysis.mesh,
@@ -485,22 +487,34 @@ pub fn design_source(
 
     let clock = Instant::now();
     let diagonal = analysis.mesh.bbox_diagonal();
-    let surface = SurfaceIndex::new(&analysis.mesh);
-    let simulated = match params.solver.iterations_max_simulation {
-        0 => None,
-        steps_max => Some(simulation(
-            &linkage.linkage,
-            &surface,
-            diagonal,
-            steps_max,
-            monitor,
-        )?),
-    };
+    let analysed = SurfaceIndex::new(&analysis.mesh);
+    let simulated = refine::checked(&first, &analysed, diagonal, params, monitor)?;
     let simulate_s = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
+    let first = Round {
+        analysis: analysis.clone(),
+        linkage: first,
+        simulation: simulated,
+    };
+    let (
+        Round {
+            analysis: delivered,
+            linkage,
+            simulation: simulated,
+        },
+        refinement,
+    ) = refined(first, params, monitor)?;
+    let refine_s = clock.elapsed().as_secs_f64();
+    let surface = if refinement.round_delivered == 0 {
+        analysed
+    } else {
+        SurfaceIndex::new(&delivered.mesh)
+    };
+
+    let clock = Instant::now();
     monitor.report(Stage::Export, 0.0, None, None);
-    let target_obj = obj_bytes(&analysis.mesh.positions, &analysis.mesh.faces);
+    let target_obj = obj_bytes(&delivered.mesh.positions, &delivered.mesh.faces);
     let linkage_json = linkage_json_bytes(&linkage.linkage);
     monitor.check()?;
     // A tube is cut unrolled on a rotary laser, with no seam in the material.
@@ -532,12 +546,14 @@ pub fn design_source(
         .collect();
     let deployed_glb = deployed_glb_bytes(
         &linkage.linkage,
-        &analysis.mesh,
+        &delivered.mesh,
         &distances_mm,
         simulated.as_ref().map_or(&[][..], |s| &s.frames),
     )?;
     let export_s = clock.elapsed().as_secs_f64();
     let verification = verification_of(simulated.as_ref().ok_or(SkipReason::NoSteps));
+    let mut warnings = design_warnings(&analysis, &linkage, &verification, input_warnings);
+    warnings.extend(refinement_warning(&refinement));
     let report = DesignReport {
         tube: analysis.periodic.as_ref().and_then(|strip| {
             tube::tube_section(
@@ -552,10 +568,11 @@ pub fn design_source(
             &analysis,
             &linkage,
             simulated.as_ref().ok_or(SkipReason::NoSteps),
+            refinement,
             verification.verified,
             summary_of(&pattern),
-            design_warnings(&analysis, &linkage, &verification, input_warnings),
-            [simulate_s, export_s],
+            warnings,
+            [simulate_s, refine_s, export_s],
         )
     };
     let report_bytes = json_bytes(&report);

@@ -96,6 +96,12 @@ fn a_dome_gives_every_artifact_and_a_report_with_the_fixed_keys() {
     assert_eq!(report["verified"], true);
     assert!(d.verification.verified && d.verification.warning.is_none());
     assert!(report["timings_s"]["simulate"].as_f64().unwrap() > 0.0);
+    // A design whose first check holds is delivered as it is, on the analysed surface.
+    let refinement = &report["refinement"];
+    assert_eq!(refinement["stopped"], "not_needed", "{refinement}");
+    assert_eq!(refinement["round_delivered"], 0);
+    assert_eq!(refinement["rounds"].as_array().unwrap().len(), 1);
+    assert_eq!(refinement["target_moved_max_mm"], 0.0);
 
     // The GLB is valid and its `deploy` animation runs through the simulation's frames.
     let glb = artifact(&d.artifacts, "deployed.glb");

@@ -8,5 +8,6 @@ mod laser;
 mod linkage;
 mod meshes;
 mod never_panics;
+mod refine;
 mod simulation;
 mod tube;
