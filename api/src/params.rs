@@ -87,7 +87,7 @@ pub struct SolverParams {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub iterations_max_simulation: Option<u64>,
     /// Rounds of refinement when the check finds a stable equilibrium off the design: the target is moved towards that equilibrium and designed again until the check holds (report.json `refinement` says how far the delivered surface moved); 0 delivers the first design as it is.
-    #[schema(default = 4, minimum = 0, maximum = 20)]
+    #[schema(default = 6, minimum = 0, maximum = 20)]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refine_rounds_max: Option<u64>,
     /// Stop when the relative change of positions per iteration falls below this; 0 < t < 1.

@@ -116,7 +116,7 @@ impl Default for SolverParams {
             iterations_max_3d: 600,
             iterations_max_2d: 600,
             iterations_max_simulation: 400,
-            refine_rounds_max: 4,
+            refine_rounds_max: 6,
             tolerance: 1e-7,
             weight_expand: 100.0,
             weight_equilateral: 100.0,

@@ -26,12 +26,14 @@ use glam::{DVec2, DVec3};
 use serde::Serialize;
 use utoipa::ToSchema;
 
-/// Each round moves the target by this multiple of the check's displacement. The equilibrium
+/// Each round moves the target by the first of these multiples of the check's displacement
+/// whose target passes the analysis. The equilibrium
 /// of a linkage designed for the moved target moves on again, by less, in the same direction
 /// (the load lifts a repaired dimple a little further each round), so a full step alone
 /// converges slowly: on the corpus at 2000 triangles, twice the displacement reached the
 /// deviation limit in one to three rounds where once the displacement took three to six.
-const OVER_RELAXATION: f64 = 2.0;
+/// A step too long for the analysis (the scale ratio grows as a dimple is lifted) is halved.
+const RELAXATIONS: [f64; 3] = [2.0, 1.0, 0.5];
 
 /// What the refinement did, for `report.json` `refinement`.
 #[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
@@ -199,20 +201,35 @@ pub(super) fn refined(
             break RefinementStop::RoundsMax;
         }
         monitor.check()?;
-        let Some(moved) = displaced_target(&latest.analysis, &latest.linkage, &check.equilibrium)
-        else {
-            break RefinementStop::LinkageFailed;
-        };
-        let next = match round_of(
-            &moved,
-            &latest.analysis,
-            &round_params,
-            &analysed,
-            diagonal,
-            monitor,
-        )? {
-            Ok(round) => round,
-            Err(stop) => break stop,
+        // A target moved too far can leave the analysis's limits (its scale ratio grows as a
+        // dimple is lifted); the step is then halved, twice at most.
+        let mut attempt = None;
+        for relaxation in RELAXATIONS {
+            let Some(moved) = displaced_target(
+                &latest.analysis,
+                &latest.linkage,
+                &check.equilibrium,
+                relaxation,
+            ) else {
+                attempt = Some(Err(RefinementStop::LinkageFailed));
+                break;
+            };
+            attempt = Some(round_of(
+                &moved,
+                &latest.analysis,
+                &round_params,
+                &analysed,
+                diagonal,
+                monitor,
+            )?);
+            if !matches!(attempt, Some(Err(RefinementStop::TargetInfeasible))) {
+                break;
+            }
+        }
+        let next = match attempt {
+            Some(Ok(round)) => round,
+            Some(Err(stop)) => break stop,
+            None => break RefinementStop::LinkageFailed,
         };
         rounds.push(next.record(rounds.len(), &analysed, diagonal));
         if next.stable_equilibrium().is_none() {
@@ -334,7 +351,7 @@ fn round_of(
     }))
 }
 
-/// The target of `analysis` moved by `OVER_RELAXATION` times the check's displacement, or
+/// The target of `analysis` moved by `relaxation` times the check's displacement, or
 /// None when the design has no lattice edges to carry it (a tube's).
 ///
 /// The displacement is known at the linkage's vertices, which sit on the midpoints of the
@@ -350,6 +367,7 @@ fn displaced_target(
     analysis: &AnalysisResult,
     design: &LinkageDesign,
     equilibrium: &[DVec3],
+    relaxation: f64,
 ) -> Option<TriMesh> {
     let lattice = &design.lattice;
     let deployed = &design.linkage.vertices_deployed;
@@ -392,7 +410,7 @@ fn displaced_target(
                 return x;
             }
             let shift = displacement_at(&locator, lattice.faces.as_slice(), &at_lattice, flat);
-            x + OVER_RELAXATION * normals[v] * shift.dot(normals[v])
+            x + relaxation * normals[v] * shift.dot(normals[v])
         })
         .collect();
     Some(TriMesh::new(positions, mesh.faces.clone()))
