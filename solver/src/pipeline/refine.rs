@@ -61,11 +61,11 @@ pub struct RefinementRound {
     pub equilateral_error: f64,
     pub cocircularity_error: f64,
     /// The check's outcome: a stable equilibrium, and how far it lies from the round's design
-    /// (over the bbox diagonal of the analysed surface).
+    /// (over the bbox diagonal of the analysed surface; `null` when the check was not run).
     pub converged: bool,
     pub stable: bool,
-    pub deviation_max: f64,
-    pub deviation_mean: f64,
+    pub deviation_max: Option<f64>,
+    pub deviation_mean: Option<f64>,
     /// Largest distance of the round's target from the analysed surface, over its diagonal.
     pub target_moved_max: f64,
 }
@@ -122,8 +122,8 @@ impl Round {
             cocircularity_error: q.cocircularity_error,
             converged: sim.is_some_and(|s| s.converged),
             stable: self.stable_equilibrium().is_some(),
-            deviation_max: sim.map_or(f64::NAN, |s| s.deviation_max),
-            deviation_mean: sim.map_or(f64::NAN, |s| s.deviation_mean),
+            deviation_max: sim.map(|s| s.deviation_max).filter(|d| d.is_finite()),
+            deviation_mean: sim.map(|s| s.deviation_mean).filter(|d| d.is_finite()),
             target_moved_max: moved_max_mm(&self.analysis.mesh, analysed) / diagonal,
         }
     }
@@ -295,8 +295,8 @@ pub fn refinement_warning(section: &RefinementSection) -> Option<String> {
             section.stopped.words(),
             section.target_moved_max_mm,
             section.target_moved_max,
-            delivered.deviation_max,
-            section.rounds[0].deviation_max,
+            delivered.deviation_max.unwrap_or(f64::NAN),
+            section.rounds[0].deviation_max.unwrap_or(f64::NAN),
         ))
     } else if refined {
         Some(format!(

@@ -203,12 +203,7 @@ fn design_report(name: &str, triangles: usize, check: bool) -> Value {
 /// the deployment check skipped (it is not what is tested here).
 fn quality_of(name: &str, triangles: usize) -> (Value, Vec<String>) {
     let report = design_report(name, triangles, false);
-    let warnings = report["warnings"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|w| w.as_str().unwrap().to_string())
-        .collect();
+    let warnings = crate::common::warnings_of(&report);
     (report["quality"].clone(), warnings)
 }
 

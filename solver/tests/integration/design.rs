@@ -137,12 +137,7 @@ fn a_lattice_too_coarse_for_the_curvature_is_a_warning_with_the_remedy() {
     let report = report_of(&d);
     let q = &report["quality"];
     assert!(q["equilateral_error"].as_f64().unwrap() > 0.005, "{q}");
-    let warnings: Vec<&str> = report["warnings"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|w| w.as_str().unwrap())
-        .collect();
+    let warnings = crate::common::warnings_of(&report);
     assert!(
         warnings
             .iter()

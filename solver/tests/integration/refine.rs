@@ -107,12 +107,7 @@ fn a_repaired_dimple_is_refined_until_its_check_holds() {
         number(&sim["target_distance_max"]) <= 1.05 * bound,
         "{sim} {bound}"
     );
-    let warnings: Vec<&str> = report["warnings"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|w| w.as_str().unwrap())
-        .collect();
+    let warnings = crate::common::warnings_of(&report);
     assert!(
         warnings
             .iter()

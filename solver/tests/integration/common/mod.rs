@@ -45,3 +45,13 @@ pub fn json_artifact(artifacts: &[solver::pipeline::Artifact], name: &str) -> se
     serde_json::from_slice(artifact(artifacts, name))
         .unwrap_or_else(|e| panic!("{name} is not JSON: {e}"))
 }
+
+/// The `warnings` of a parsed `report.json`.
+pub fn warnings_of(report: &serde_json::Value) -> Vec<String> {
+    report["warnings"]
+        .as_array()
+        .expect("warnings is an array")
+        .iter()
+        .map(|w| w.as_str().expect("a warning is a string").to_string())
+        .collect()
+}
