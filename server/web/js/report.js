@@ -1,5 +1,5 @@
 // report.json (or analysis.json) as tables a person reads: warnings first, then one table per
-// section, nested objects as dotted rows.
+// section, nested objects as dotted rows (a list of objects, such as refinement.rounds, by index).
 
 const format = (v) => {
   if (typeof v === 'number') {
@@ -11,11 +11,18 @@ const format = (v) => {
   return String(v);
 };
 
-function rows(object, prefix, out) {
+const isObject = (v) => v !== null && typeof v === 'object' && !Array.isArray(v);
+
+/** The rows of a section: [dotted name, value] for every leaf; lists of numbers stay one row. */
+export function rows(object, prefix = '', out = []) {
   for (const [key, value] of Object.entries(object)) {
     const name = prefix ? `${prefix}.${key}` : key;
-    if (value && typeof value === 'object' && !Array.isArray(value)) rows(value, name, out);
-    else out.push([name, value]);
+    if (isObject(value)) rows(value, name, out);
+    else if (Array.isArray(value) && value.some(isObject)) {
+      value.forEach((item, i) =>
+        isObject(item) ? rows(item, `${name}.${i}`, out) : out.push([`${name}.${i}`, item]),
+      );
+    } else out.push([name, value]);
   }
   return out;
 }
@@ -73,5 +80,5 @@ export function showReport(container, report) {
     else summary.push([key, value]);
   }
   if (summary.length > 0) container.append(table('summary', summary));
-  for (const [key, value] of sections) container.append(table(key, rows(value, '', [])));
+  for (const [key, value] of sections) container.append(table(key, rows(value)));
 }
