@@ -30,6 +30,7 @@ use crate::targets::{
 };
 use glam::DVec3;
 use refine::{Round, refined, refinement_warning};
+use std::borrow::Cow;
 use std::time::Instant;
 
 pub use crate::error::DesignError;
@@ -84,7 +85,7 @@ fn verification_of(simulated: Result<&Simulation, SkipReason>) -> Verification {
             sim.start_steps + sim.steps,
             sim.residual_relative
         )),
-        Ok(sim) if !sim.stability.as_ref().is_some_and(|s| s.stable) => Some(format!(
+        Ok(sim) if !sim.at_stable_equilibrium() => Some(format!(
             "NOT VERIFIED: the deployment check found an unstable equilibrium (smallest \
              eigenvalue of its Hessian {:.3e} of the load's stiffness): the sheet would not \
              hold this shape",
@@ -493,7 +494,7 @@ pub fn design_source(
 
     let clock = Instant::now();
     let first = Round {
-        analysis: analysis.clone(),
+        analysis: Cow::Borrowed(&analysis),
         linkage: first,
         simulation: simulated,
     };
@@ -504,7 +505,7 @@ pub fn design_source(
             simulation: simulated,
         },
         refinement,
-    ) = refined(first, params, monitor)?;
+    ) = refined(first, &analysed, diagonal, params, monitor)?;
     let refine_s = clock.elapsed().as_secs_f64();
     let surface = if refinement.round_delivered == 0 {
         analysed

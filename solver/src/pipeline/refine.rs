@@ -24,15 +24,16 @@ use crate::simulation::{Simulation, SimulationError, simulation};
 use crate::targets::REFINED_DEVIATION_MAX;
 use glam::{DVec2, DVec3};
 use serde::Serialize;
+use std::borrow::Cow;
 use utoipa::ToSchema;
 
 /// Each round moves the target by the first of these multiples of the check's displacement
-/// whose target passes the analysis. The equilibrium
-/// of a linkage designed for the moved target moves on again, by less, in the same direction
-/// (the load lifts a repaired dimple a little further each round), so a full step alone
-/// converges slowly: on the corpus at 2000 triangles, twice the displacement reached the
-/// deviation limit in one to three rounds where once the displacement took three to six.
-/// A step too long for the analysis (the scale ratio grows as a dimple is lifted) is halved.
+/// whose target passes the analysis. The equilibrium of a linkage designed for the moved
+/// target moves on again, by less, in the same direction (the load lifts a repaired dimple a
+/// little further each round), so a full step alone converges slowly: on the corpus at 2000
+/// triangles, twice the displacement reached the deviation limit in one to three rounds where
+/// once the displacement took three to six. A step too long for the analysis (the scale ratio
+/// grows as a dimple is lifted) is halved.
 const RELAXATIONS: [f64; 3] = [2.0, 1.0, 0.5];
 
 /// What the refinement did, for `report.json` `refinement`.
@@ -95,13 +96,15 @@ pub enum RefinementStop {
 }
 
 /// A design with its analysis and check, as one round made it.
-pub(super) struct Round {
-    pub analysis: AnalysisResult,
+pub(super) struct Round<'a> {
+    /// Borrowed for the first design, whose analysis is the pipeline's own: most designs are
+    /// never refined, and a copy of a fine surface's analysis is not free.
+    pub analysis: Cow<'a, AnalysisResult>,
     pub linkage: LinkageDesign,
     pub simulation: Option<Simulation>,
 }
 
-impl Round {
+impl Round<'_> {
     fn holds(&self) -> bool {
         self.simulation.as_ref().is_some_and(Simulation::verified)
     }
@@ -109,10 +112,12 @@ impl Round {
     fn stable_equilibrium(&self) -> Option<&Simulation> {
         self.simulation
             .as_ref()
-            .filter(|s| s.converged && s.stability.as_ref().is_some_and(|st| st.stable))
+            .filter(|s| s.at_stable_equilibrium())
     }
 
-    fn record(&self, round: usize, analysed: &SurfaceIndex, diagonal: f64) -> RefinementRound {
+    /// The round's figures; `target_moved_max` is its target's distance from the analysed
+    /// surface, over the diagonal.
+    fn record(&self, round: usize, target_moved_max: f64) -> RefinementRound {
         let q = &self.linkage.quality;
         let sim = self.simulation.as_ref();
         RefinementRound {
@@ -124,7 +129,7 @@ impl Round {
             stable: self.stable_equilibrium().is_some(),
             deviation_max: sim.map(|s| s.deviation_max).filter(|d| d.is_finite()),
             deviation_mean: sim.map(|s| s.deviation_mean).filter(|d| d.is_finite()),
-            target_moved_max: moved_max_mm(&self.analysis.mesh, analysed) / diagonal,
+            target_moved_max,
         }
     }
 }
@@ -154,19 +159,19 @@ pub(super) fn checked(
 }
 
 /// Refines `first` (a disk's design and its check) when its check does not hold, until a
-/// round's holds within half the limit, and returns the round to deliver (the first that
-/// does, or the one nearest its design) with what the refinement did. Only a cancellation is an error: a round
-/// that fails ends the refinement with the best round so far.
-pub(super) fn refined(
-    first: Round,
+/// round's holds within half the limit, and returns the round to deliver (the one nearest its
+/// design) with what the refinement did. `analysed` is the analysed surface and `diagonal` its
+/// bbox diagonal. Only a cancellation is an error: a round that fails ends the refinement with
+/// the best round so far.
+pub(super) fn refined<'a>(
+    first: Round<'a>,
+    analysed: &SurfaceIndex,
+    diagonal: f64,
     params: &DesignParams,
     monitor: &Monitor,
-) -> Result<(Round, RefinementSection), DesignError> {
-    let analysed_mesh = first.analysis.mesh.clone();
-    let analysed = SurfaceIndex::new(&analysed_mesh);
-    let diagonal = analysed_mesh.bbox_diagonal();
+) -> Result<(Round<'a>, RefinementSection), DesignError> {
     let rounds_max = params.solver.refine_rounds_max;
-    let mut rounds = vec![first.record(0, &analysed, diagonal)];
+    let mut rounds = vec![first.record(0, 0.0)];
     // Later rounds keep the analysed mesh's triangles: it is already remeshed, and the
     // repair still holds every moved target to H >= epsilon.
     let round_params = DesignParams {
@@ -201,37 +206,12 @@ pub(super) fn refined(
             break RefinementStop::RoundsMax;
         }
         monitor.check()?;
-        // A target moved too far can leave the analysis's limits (its scale ratio grows as a
-        // dimple is lifted); the step is then halved, twice at most.
-        let mut attempt = None;
-        for relaxation in RELAXATIONS {
-            let Some(moved) = displaced_target(
-                &latest.analysis,
-                &latest.linkage,
-                &check.equilibrium,
-                relaxation,
-            ) else {
-                attempt = Some(Err(RefinementStop::LinkageFailed));
-                break;
-            };
-            attempt = Some(round_of(
-                &moved,
-                &latest.analysis,
-                &round_params,
-                &analysed,
-                diagonal,
-                monitor,
-            )?);
-            if !matches!(attempt, Some(Err(RefinementStop::TargetInfeasible))) {
-                break;
-            }
-        }
-        let next = match attempt {
-            Some(Ok(round)) => round,
-            Some(Err(stop)) => break stop,
-            None => break RefinementStop::LinkageFailed,
+        let next = match next_round(latest, check, &round_params, analysed, diagonal, monitor)? {
+            Ok(round) => round,
+            Err(stop) => break stop,
         };
-        rounds.push(next.record(rounds.len(), &analysed, diagonal));
+        let moved = moved_max_mm(&next.analysis.mesh, analysed) / diagonal;
+        rounds.push(next.record(rounds.len(), moved));
         if next.stable_equilibrium().is_none() {
             break RefinementStop::NoStableEquilibrium;
         }
@@ -241,11 +221,7 @@ pub(super) fn refined(
         best = (rounds.len() - 1, next);
     };
     let (round_delivered, delivered) = best;
-    let target_moved_max_mm = if round_delivered == 0 {
-        0.0
-    } else {
-        moved_max_mm(&delivered.analysis.mesh, &analysed)
-    };
+    let target_moved_max = rounds[round_delivered].target_moved_max;
     Ok((
         delivered,
         RefinementSection {
@@ -253,8 +229,8 @@ pub(super) fn refined(
             rounds,
             round_delivered,
             stopped,
-            target_moved_max_mm,
-            target_moved_max: target_moved_max_mm / diagonal,
+            target_moved_max_mm: target_moved_max * diagonal,
+            target_moved_max,
         },
     ))
 }
@@ -309,17 +285,55 @@ pub fn refinement_warning(section: &RefinementSection) -> Option<String> {
     }
 }
 
+/// The round after `latest`, whose check found the stable equilibrium `check`: its target
+/// moved by the first of `RELAXATIONS` whose target passes the analysis, designed and checked.
+/// The inner result is the reason to stop; the outer error is a cancellation.
+fn next_round<'a>(
+    latest: &Round,
+    check: &Simulation,
+    params: &DesignParams,
+    analysed: &SurfaceIndex,
+    diagonal: f64,
+    monitor: &Monitor,
+) -> Result<Result<Round<'a>, RefinementStop>, DesignError> {
+    let Some(shifts) = normal_shifts(&latest.analysis, &latest.linkage, &check.equilibrium) else {
+        return Ok(Err(RefinementStop::LinkageFailed));
+    };
+    let mesh = &latest.analysis.mesh;
+    for relaxation in RELAXATIONS {
+        let positions = mesh
+            .positions
+            .iter()
+            .zip(&shifts)
+            .map(|(&x, &shift)| x + relaxation * shift)
+            .collect();
+        let moved = TriMesh::new(positions, mesh.faces.clone());
+        match round_of(
+            &moved,
+            &latest.analysis,
+            params,
+            analysed,
+            diagonal,
+            monitor,
+        )? {
+            Err(RefinementStop::TargetInfeasible) => continue,
+            outcome => return Ok(outcome),
+        }
+    }
+    Ok(Err(RefinementStop::TargetInfeasible))
+}
+
 /// One refinement round on a moved target: its analysis, design and check. The inner result
 /// is the reason to stop when the target fails the analysis or its linkage cannot be made;
 /// the outer error is a cancellation.
-fn round_of(
+fn round_of<'a>(
     moved: &TriMesh,
     previous: &AnalysisResult,
     params: &DesignParams,
     analysed: &SurfaceIndex,
     diagonal: f64,
     monitor: &Monitor,
-) -> Result<Result<Round, RefinementStop>, DesignError> {
+) -> Result<Result<Round<'a>, RefinementStop>, DesignError> {
     let analysis = match analysis(moved, &previous.topology, params, monitor) {
         Ok(a) if a.feasible => a,
         Ok(_) => return Ok(Err(RefinementStop::TargetInfeasible)),
@@ -345,14 +359,15 @@ fn round_of(
         Err(Stop::Failed(_)) => return Ok(Err(RefinementStop::NoStableEquilibrium)),
     };
     Ok(Ok(Round {
-        analysis,
+        analysis: Cow::Owned(analysis),
         linkage,
         simulation,
     }))
 }
 
-/// The target of `analysis` moved by `relaxation` times the check's displacement, or
-/// None when the design has no lattice edges to carry it (a tube's).
+/// The check's displacement carried onto the target of `analysis`, one move per vertex, or
+/// None when the design has no lattice edges to carry it (a tube's). A round moves the target
+/// by a multiple of it (`RELAXATIONS`).
 ///
 /// The displacement is known at the linkage's vertices, which sit on the midpoints of the
 /// lattice's edges. Each lattice vertex takes the mean of its edges' displacements, and each
@@ -363,12 +378,11 @@ fn round_of(
 /// along the surface, which the next flattening reparametrises anyway, and it would shear the
 /// target's triangles. Boundary vertices stay: the outline is the user's, and the check holds
 /// the anchors on it fixed.
-fn displaced_target(
+fn normal_shifts(
     analysis: &AnalysisResult,
     design: &LinkageDesign,
     equilibrium: &[DVec3],
-    relaxation: f64,
-) -> Option<TriMesh> {
+) -> Option<Vec<DVec3>> {
     let lattice = &design.lattice;
     let deployed = &design.linkage.vertices_deployed;
     if design.vertex_lattice_edge.len() != deployed.len() || equilibrium.len() != deployed.len() {
@@ -400,20 +414,20 @@ fn displaced_target(
     let mesh = &analysis.mesh;
     let boundary = analysis.topology.boundary_vertex_flags(mesh.n_vertices());
     let normals = vertex_normals(mesh);
-    let positions = mesh
+    let shifts = analysis
+        .flattening
         .positions
         .iter()
-        .zip(&analysis.flattening.positions)
         .enumerate()
-        .map(|(v, (&x, &flat))| {
+        .map(|(v, &flat)| {
             if boundary[v] {
-                return x;
+                return DVec3::ZERO;
             }
             let shift = displacement_at(&locator, lattice.faces.as_slice(), &at_lattice, flat);
-            x + relaxation * normals[v] * shift.dot(normals[v])
+            normals[v] * shift.dot(normals[v])
         })
         .collect();
-    Some(TriMesh::new(positions, mesh.faces.clone()))
+    Some(shifts)
 }
 
 /// The lattice's piecewise-linear interpolation of `at_lattice` at flat point `p` (a point

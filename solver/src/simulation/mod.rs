@@ -161,12 +161,15 @@ pub struct Simulation {
 }
 
 impl Simulation {
+    /// The check ended at an equilibrium, and a stable one.
+    pub fn at_stable_equilibrium(&self) -> bool {
+        self.converged && self.stability.as_ref().is_some_and(|s| s.stable)
+    }
+
     /// The check proved the design: an equilibrium was found, it is stable, and it lies
     /// within `DEVIATION_MAX` of the designed shape.
     pub fn verified(&self) -> bool {
-        self.converged
-            && self.stability.as_ref().is_some_and(|s| s.stable)
-            && self.deviation_max <= DEVIATION_MAX
+        self.at_stable_equilibrium() && self.deviation_max <= DEVIATION_MAX
     }
 }
 
