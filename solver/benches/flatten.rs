@@ -81,7 +81,7 @@ fn main() {
     row("BFF solve", min, med);
     let (distortion, min, med) = timed(|| map_distortion(target, &flat.positions));
     row("distortion check", min, med);
-    let verdict = scale_verdict(target, &flat.log_scale, 1.8);
+    let verdict = scale_verdict(target, &flat.log_scale, &[], 1.8);
     println!(
         "scale ratio {:.4}, quasi-conformal mean {:.5} max {:.5}, flipped {}",
         verdict.ratio,

@@ -1,6 +1,7 @@
 //! The pipeline's one error: a variant per way a stage fails, each carrying its data, and the cancellation.
 
 use crate::analysis::annulus::PeriodicFlattenError;
+use crate::analysis::cones::ConeError;
 use crate::analysis::flatten::FlattenError;
 use crate::analysis::orientation::GravityError;
 use crate::analysis::repair::RepairError;
@@ -40,6 +41,9 @@ pub enum DesignError {
     /// A tube's flat periodic strip could not be made.
     #[error(transparent)]
     PeriodicFlatten(#[from] PeriodicFlattenError),
+    /// The disk could not be flattened with its cones (cones placed wrongly are `Params`).
+    #[error(transparent)]
+    Cones(ConeError),
     /// The surface cannot be realised by the linkage; the analysis says why and where.
     #[error("{}", .0.summary)]
     Infeasible(Box<Analysis>),
@@ -67,6 +71,17 @@ pub enum DesignError {
     Cancelled(#[from] Cancelled),
 }
 
+/// A cone on the boundary, two on one vertex or cones on a tube are the parameter's fault;
+/// the rest is the flattening's.
+impl From<ConeError> for DesignError {
+    fn from(e: ConeError) -> Self {
+        match e.as_param_error() {
+            Some(p) => DesignError::Params(p),
+            None => DesignError::Cones(e),
+        }
+    }
+}
+
 /// A stage's stop becomes its failure's variant, or the one cancellation.
 impl<E> From<Stop<E>> for DesignError
 where
@@ -91,6 +106,7 @@ impl DesignError {
             DesignError::Repair(e) => e.code(),
             DesignError::Flatten(e) => e.code(),
             DesignError::PeriodicFlatten(e) => e.code(),
+            DesignError::Cones(e) => e.code(),
             DesignError::Infeasible(_) => "infeasible_surface",
             DesignError::Lift(e) => e.code(),
             DesignError::Lattice(e) => e.code(),

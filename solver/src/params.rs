@@ -202,7 +202,26 @@ pub struct DesignParams {
     pub faces_max: usize,
     /// How the rims of a tube develop in the flat pattern (a tube file's `ends` wins).
     pub tube_ends: TubeEnds,
+    /// Cone singularities the user places on a disk (`analysis::cones`); empty for none.
+    pub cones: Vec<ConeSpec>,
 }
+
+/// A cone singularity asked for by the user: a point near the surface, snapped to the nearest
+/// interior vertex, and the flat angle around it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ConeSpec {
+    pub position_mm: [f64; 3],
+    /// The total flat angle around the cone: 300 degrees opens a pentagon, 240 a square.
+    pub angle_deg: f64,
+}
+
+/// Flat angles a cone may have: multiples of 60 degrees (so the lattice maps onto itself
+/// across the cut) in [240, 360). At 180 degrees and below the opening at the cone is a
+/// triangle of three rigid sides, which can never change shape and locks the linkage.
+pub const CONE_ANGLES_DEG: [f64; 2] = [240.0, 300.0];
+/// Most cones on one disk: one or two can be made lattice nodes exactly by choosing the
+/// lattice's origin, rotation and spacing; more need a snapping solve not built yet.
+pub const CONES_MAX: usize = 2;
 
 impl Default for DesignParams {
     fn default() -> Self {
@@ -221,6 +240,7 @@ impl Default for DesignParams {
             fabrication: FabricationParams::default(),
             faces_max: 1_000_000,
             tube_ends: TubeEnds::KeepLength,
+            cones: Vec::new(),
         }
     }
 }
@@ -278,6 +298,34 @@ pub const MILLIMETRES_PER_UNIT_MIN: f64 = 1e-3;
 pub const MILLIMETRES_PER_UNIT_MAX: f64 = 1e6;
 
 impl DesignParams {
+    /// Checks the cones: at most `CONES_MAX`, finite positions, angles from `CONE_ANGLES_DEG`.
+    fn validate_cones(&self) -> Result<(), ParamError> {
+        require(self.cones.len() <= CONES_MAX, "cones", || {
+            format!(
+                "may hold at most {CONES_MAX} cones on a disk (each one or two is made a \
+                 lattice node exactly; more are not supported yet), got {}",
+                self.cones.len()
+            )
+        })?;
+        for (i, c) in self.cones.iter().enumerate() {
+            require(c.position_mm.iter().all(|x| x.is_finite()), "cones", || {
+                format!(
+                    "[{i}].position_mm must be three finite numbers, got {:?}",
+                    c.position_mm
+                )
+            })?;
+            require(CONE_ANGLES_DEG.contains(&c.angle_deg), "cones", || {
+                format!(
+                    "[{i}].angle_deg must be 240 or 300 (a multiple of 60 in [240, 360): at 180 \
+                     and below the opening at the cone is a rigid triangle that locks the \
+                     linkage), got {}",
+                    c.angle_deg
+                )
+            })?;
+        }
+        Ok(())
+    }
+
     /// Millimetres per input coordinate unit.
     pub fn millimetres_per_unit(&self) -> f64 {
         self.input_units.millimetres_per_unit() * self.scale
@@ -317,6 +365,7 @@ impl DesignParams {
                 )
             },
         )?;
+        self.validate_cones()?;
         require(
             self.scale_ratio_max.is_finite()
                 && self.scale_ratio_max > 1.0

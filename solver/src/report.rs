@@ -58,6 +58,8 @@ pub struct DesignReport {
     pub surface: SurfaceSections,
     /// A tube's figures; `null` for a disk.
     pub tube: Option<TubeSection>,
+    /// How the lattice sits on the cones and the seams it leaves; `null` without cones.
+    pub cone_lattice: Option<ConeLatticeSection>,
     pub warnings: Vec<String>,
 }
 
@@ -73,6 +75,54 @@ pub struct SurfaceSections {
     pub repair: Option<RepairReport>,
     pub scale: ScaleSection,
     pub flattening: FlatteningSection,
+    /// The cones the user placed, where they snapped and the cut through them; `null`
+    /// without cones.
+    pub cones: Option<ConesSection>,
+}
+
+/// A disk's cones as the analysis placed them (`analysis::cones`).
+#[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
+pub struct ConesSection {
+    pub cones: Vec<ConeSite>,
+    /// Vertices on the cut from the cones to the boundary, and its length on the surface.
+    pub cut_vertices: usize,
+    pub seam_length_mm: f64,
+    /// Largest difference between a cut edge's two flat copies after the rotation across the
+    /// cut, in mm (rounding only: the two sides are congruent by construction).
+    pub seam_mismatch_flat_mm: f64,
+    /// The scale verdict leaves out the vertices this close to a cone's image (half the
+    /// lattice spacing, flat mm), where the scale follows the mesh's resolution.
+    pub scale_excluded_radius_mm: f64,
+}
+
+/// One cone: where it was asked for, the vertex it snapped to, its flat angle.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, ToSchema)]
+pub struct ConeSite {
+    pub vertex: usize,
+    pub position_mm: [f64; 3],
+    pub asked_mm: [f64; 3],
+    pub snap_distance_mm: f64,
+    pub angle_deg: f64,
+}
+
+/// How the lattice sits on a disk's cones and what its seams are (`linkage::cones`).
+#[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
+pub struct ConeLatticeSection {
+    /// The degree of the lattice vertex at each cone: 5 at 300 degrees, 4 at 240.
+    pub cone_degrees: Vec<usize>,
+    pub lattice_spacing_flat_mm: f64,
+    /// The conformal scale ratio measured on the lattice's faces (largest over smallest
+    /// conformal side), which near a cone depends on the lattice's resolution.
+    pub scale_ratio_lattice: f64,
+    /// Pairs of sheet vertices (`linkage.json` `seams`) that the deployed state joins.
+    pub seam_pairs: usize,
+    /// The rotations across the seams, in degrees, each once.
+    pub seam_turns_deg: Vec<f64>,
+    /// Whether every seam can be joined while the sheet is closed: a turn by 120 degrees
+    /// keeps up and down triangles apart, 60 (at a 300 degree cone) swaps them.
+    pub joinable_closed: bool,
+    /// Largest distance between the two vertices of a seam pair when deployed, in mm.
+    pub seam_gap_deployed_max_mm: f64,
 }
 
 /// Seconds spent in each stage of part one.
@@ -173,6 +223,9 @@ pub enum FlatteningMethod {
     BoundaryFirst,
     /// A tube cut open into a strip whose two cut sides differ by the period.
     PeriodicStrip,
+    /// A disk with cones cut open from each cone to the boundary, Boundary First Flattening
+    /// of the cut disk with prescribed cone angles.
+    BoundaryFirstWithCones,
 }
 
 /// A tube's periodic strip: how its rims develop, the period and the cut.
@@ -397,9 +450,10 @@ impl SurfaceSections {
                 u_max_at: site(&s.u_max_at),
             },
             flattening: FlatteningSection {
-                method: match a.periodic {
-                    Some(_) => FlatteningMethod::PeriodicStrip,
-                    None => FlatteningMethod::BoundaryFirst,
+                method: match (&a.periodic, &a.cones) {
+                    (Some(_), _) => FlatteningMethod::PeriodicStrip,
+                    (None, Some(_)) => FlatteningMethod::BoundaryFirstWithCones,
+                    (None, None) => FlatteningMethod::BoundaryFirst,
                 },
                 quasi_conformal_mean: a.distortion.quasi_conformal_mean,
                 quasi_conformal_max: a.distortion.quasi_conformal_max,
@@ -412,6 +466,23 @@ impl SurfaceSections {
                     cut_vertices: p.cut_path.len(),
                 }),
             },
+            cones: a.cones.as_ref().map(|c| ConesSection {
+                cones: c
+                    .cones
+                    .iter()
+                    .map(|k| ConeSite {
+                        vertex: k.vertex,
+                        position_mm: k.position_mm.to_array(),
+                        asked_mm: k.asked_mm.to_array(),
+                        snap_distance_mm: k.snap_distance_mm,
+                        angle_deg: k.angle_deg,
+                    })
+                    .collect(),
+                cut_vertices: c.cut_paths.iter().map(Vec::len).sum(),
+                seam_length_mm: c.seam_length_mm(&a.mesh),
+                seam_mismatch_flat_mm: c.seam_mismatch_flat_mm,
+                scale_excluded_radius_mm: a.scale_excluded_radius_mm,
+            }),
         }
     }
 }
@@ -522,6 +593,15 @@ impl DesignReport {
             fabrication,
             surface: SurfaceSections::of(analysis),
             tube: None,
+            cone_lattice: linkage.cones.as_ref().map(|c| ConeLatticeSection {
+                cone_degrees: c.cone_degrees.clone(),
+                lattice_spacing_flat_mm: c.spacing_flat,
+                scale_ratio_lattice: c.scale_ratio_lattice,
+                seam_pairs: linkage.linkage.seams.len(),
+                seam_turns_deg: c.seam_turns_distinct_deg(),
+                joinable_closed: c.joinable_closed(),
+                seam_gap_deployed_max_mm: c.seam_gap_deployed_max,
+            }),
             warnings,
         }
     }

@@ -735,7 +735,7 @@ mod tests {
         let mesh = tube::frustum(r1, r2, 5.0, 48);
         for ends in [TubeEnds::KeepLength, TubeEnds::Straight] {
             let flat = flatten(&mesh, ends);
-            let v = scale_verdict(&mesh, &flat.log_scale, 1.8);
+            let v = scale_verdict(&mesh, &flat.log_scale, &[], 1.8);
             let d = map_distortion(&flat.cut_mesh, &flat.positions);
             eprintln!(
                 "{ends:?}: ratio {} c {} {d:?}",
@@ -760,7 +760,7 @@ mod tests {
         let exact = (bend + r) / (bend - r);
         for ends in [TubeEnds::KeepLength, TubeEnds::Straight] {
             let flat = flatten(&mesh, ends);
-            let v = scale_verdict(&mesh, &flat.log_scale, 1.8);
+            let v = scale_verdict(&mesh, &flat.log_scale, &[], 1.8);
             let d = map_distortion(&flat.cut_mesh, &flat.positions);
             eprintln!("{ends:?}: ratio {} (exact {exact}) {d:?}", v.ratio);
             assert!((v.ratio - exact).abs() < 0.05 * exact, "{v:?}");

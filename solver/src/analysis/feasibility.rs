@@ -22,13 +22,20 @@ pub struct ScaleVerdict {
     pub u_max_at: ScaleExtreme,
 }
 
-/// Compares exp(max u - min u) with `ratio_max`. Ties go to the lowest vertex index, and an
-/// empty or non-finite scale field is reported as infeasible with an infinite ratio.
-pub fn scale_verdict(mesh: &TriMesh, log_scale: &[f64], ratio_max: f64) -> ScaleVerdict {
+/// Compares exp(max u - min u) over the vertices `counted` says (all when it is empty) with
+/// `ratio_max`. Ties go to the lowest vertex index, and an empty or non-finite scale field is
+/// reported as infeasible with an infinite ratio.
+pub fn scale_verdict(
+    mesh: &TriMesh,
+    log_scale: &[f64],
+    counted: &[bool],
+    ratio_max: f64,
+) -> ScaleVerdict {
+    let is_counted = |v: usize| counted.get(v).copied().unwrap_or(true);
     let extreme = |better: fn(f64, f64) -> bool| {
         let mut best: Option<(usize, f64)> = None;
         for (v, &u) in log_scale.iter().enumerate() {
-            if best.is_none_or(|(_, b)| better(u, b)) {
+            if is_counted(v) && best.is_none_or(|(_, b)| better(u, b)) {
                 best = Some((v, u));
             }
         }
@@ -68,7 +75,7 @@ mod tests {
     fn verdict(mesh: &TriMesh, ratio_max: f64) -> ScaleVerdict {
         let flat =
             boundary_first_flattening(mesh, &topology(mesh).unwrap(), &Monitor::silent()).unwrap();
-        scale_verdict(mesh, &flat.log_scale, ratio_max)
+        scale_verdict(mesh, &flat.log_scale, &[], ratio_max)
     }
 
     #[test]
@@ -108,7 +115,7 @@ mod tests {
         let mesh = corpus::flat_disk(1.0, 1);
         let mut u = vec![0.0; mesh.n_vertices()];
         u[0] = f64::NAN;
-        assert!(!scale_verdict(&mesh, &u, 1.8).feasible);
-        assert!(!scale_verdict(&mesh, &[], 1.8).feasible);
+        assert!(!scale_verdict(&mesh, &u, &[], 1.8).feasible);
+        assert!(!scale_verdict(&mesh, &[], &[], 1.8).feasible);
     }
 }

@@ -283,7 +283,20 @@ pub fn flattening_with_factor(
 /// 2 by 2 linear system for the Lagrange multipliers. Weighting by inverse length lets long
 /// edges absorb most of the change, as in BFF.
 pub fn closed_boundary_curve(turning: &[f64], lengths: &[f64]) -> Vec<DVec2> {
-    let m = turning.len().min(lengths.len());
+    let groups: Vec<usize> = (0..lengths.len()).collect();
+    closed_boundary_curve_grouped(turning, lengths, &groups)
+}
+
+/// `closed_boundary_curve` where the edges of one group (`groups[i]` for edge i) share their
+/// change of length: the two copies of a cut edge of a cut disk keep equal lengths, as BFF's
+/// `closeLengths` does by summing a pair's tangents. Edges of one group have the same
+/// target length.
+pub fn closed_boundary_curve_grouped(
+    turning: &[f64],
+    lengths: &[f64],
+    groups: &[usize],
+) -> Vec<DVec2> {
+    let m = turning.len().min(lengths.len()).min(groups.len());
     let mut angle = 0.0;
     let tangents: Vec<DVec2> = (0..m)
         .map(|i| {
@@ -293,9 +306,17 @@ pub fn closed_boundary_curve(turning: &[f64], lengths: &[f64]) -> Vec<DVec2> {
             DVec2::new(angle.cos(), angle.sin())
         })
         .collect();
-    // Normal equations of the constrained least squares: (T^T D T) lambda = -T^T l with D = diag(l).
+    let group_count = groups[..m].iter().max().map_or(0, |g| g + 1);
+    let mut tangent_sum = vec![DVec2::ZERO; group_count];
+    let mut length = vec![0.0; group_count];
+    for i in 0..m {
+        tangent_sum[groups[i]] += tangents[i];
+        length[groups[i]] = lengths[i];
+    }
+    // Normal equations of the constrained least squares over groups:
+    // (S^T D S) lambda = -S^T l with D = diag(l) and S the groups' tangent sums.
     let (mut a11, mut a12, mut a22, mut b1, mut b2) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for (t, &l) in tangents.iter().zip(lengths) {
+    for (t, &l) in tangent_sum.iter().zip(&length) {
         a11 += l * t.x * t.x;
         a12 += l * t.x * t.y;
         a22 += l * t.y * t.y;
@@ -310,9 +331,10 @@ pub fn closed_boundary_curve(turning: &[f64], lengths: &[f64]) -> Vec<DVec2> {
     };
     let mut p = DVec2::ZERO;
     let mut curve = Vec::with_capacity(m);
-    for (t, &l) in tangents.iter().zip(lengths) {
+    for i in 0..m {
         curve.push(p);
-        p += (l + l * t.dot(lambda)) * *t;
+        let g = groups[i];
+        p += (length[g] + length[g] * tangent_sum[g].dot(lambda)) * tangents[i];
     }
     curve
 }

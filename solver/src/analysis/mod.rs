@@ -1,6 +1,7 @@
 //! Part one of the pipeline after validation: orientation, curvature summary, feasibility repair, flattening (a disk by BFF, a tube to a periodic strip) and the scale verdict.
 
 pub mod annulus;
+pub mod cones;
 pub mod feasibility;
 pub mod flatten;
 pub mod orientation;
@@ -8,6 +9,7 @@ pub mod remesh;
 pub mod repair;
 
 use crate::analysis::annulus::{PeriodicFlattening, periodic_flattening};
+use crate::analysis::cones::{ConeError, ConeFlattening, away_from_cones, cone_flattening};
 use crate::analysis::feasibility::{ScaleVerdict, scale_verdict};
 use crate::analysis::flatten::{
     Flattening, MapDistortion, boundary_first_flattening, map_distortion,
@@ -83,6 +85,11 @@ pub struct AnalysisResult {
     pub flattening: Flattening,
     /// A tube's periodic strip; None for a disk.
     pub periodic: Option<PeriodicFlattening>,
+    /// A disk with cones, cut open and flattened; None without cones.
+    pub cones: Option<ConeFlattening>,
+    /// The scale verdict left out vertices this close to a cone's image (flat mm; 0 without
+    /// cones).
+    pub scale_excluded_radius_mm: f64,
     pub distortion: MapDistortion,
     pub scale: ScaleVerdict,
     pub timings: StageTimings,
@@ -200,18 +207,30 @@ pub fn analysis(
 
     let clock = Instant::now();
     monitor.check()?;
-    let (flattening, periodic, distortion) = if oriented.topology.boundary_loops.len() == 2 {
+    let is_tube = oriented.topology.boundary_loops.len() == 2;
+    if is_tube && !params.cones.is_empty() {
+        return Err(ConeError::Tube.into());
+    }
+    let (flattening, periodic, cones, distortion) = if is_tube {
         let strip = periodic_flattening(&target, &oriented.topology, params.tube_ends, monitor)?;
         let distortion = map_distortion(&strip.cut_mesh, &strip.positions);
         let flattening = Flattening {
             positions: strip.positions[..target.n_vertices()].to_vec(),
             log_scale: strip.log_scale.clone(),
         };
-        (flattening, Some(strip), distortion)
+        (flattening, Some(strip), None, distortion)
+    } else if !params.cones.is_empty() {
+        let cut = cone_flattening(&target, &oriented.topology, &params.cones, monitor)?;
+        let distortion = map_distortion(&cut.cut_mesh, &cut.positions);
+        let flattening = Flattening {
+            positions: cut.positions[..target.n_vertices()].to_vec(),
+            log_scale: cut.log_scale.clone(),
+        };
+        (flattening, None, Some(cut), distortion)
     } else {
         let flattening = boundary_first_flattening(&target, &oriented.topology, monitor)?;
         let distortion = map_distortion(&target, &flattening.positions);
-        (flattening, None, distortion)
+        (flattening, None, None, distortion)
     };
     if distortion.flipped_triangles > 0 {
         warnings.push(format!(
@@ -222,10 +241,36 @@ pub fn analysis(
     timings.flatten_s = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
-    let scale = scale_verdict(&target, &flattening.log_scale, params.scale_ratio_max);
+    // Around a cone the scale follows the mesh's resolution, not the surface; the lattice's
+    // first ring sits a spacing away, so the verdict leaves out half a spacing round each.
+    let scale_excluded_radius_mm = cones
+        .as_ref()
+        .map_or(0.0, |c| 0.5 * c.spacing_target(params.triangles_target));
+    let counted = cones
+        .as_ref()
+        .map_or_else(Vec::new, |c| away_from_cones(c, scale_excluded_radius_mm));
+    let scale = scale_verdict(
+        &target,
+        &flattening.log_scale,
+        &counted,
+        params.scale_ratio_max,
+    );
     if !scale.feasible {
+        let remedy = if params.cones.is_empty() {
+            format!(
+                "a cone (parameter `cones`, 300 degrees) where the scale is smallest, near vertex {}, or a smaller surface would reduce it",
+                scale.u_min_at.vertex
+            )
+        } else {
+            // Near a cone of defect d sixths the scale goes like r^(-d/6), so the ratio grows
+            // as the lattice refines, fastest round a square (d = 2).
+            "near a cone the scale grows as the lattice refines (like r^(-1/6) round a 300 \
+             degree cone, r^(-1/3) round a 240 degree cone): a 240 degree cone fits only \
+             coarse lattices, so use a 300 degree cone, fewer triangles, or move the cones"
+                .to_string()
+        };
         warnings.push(format!(
-            "the conformal scale ratio {:.3} exceeds the limit {:.3}: lengths must grow from vertex {} to vertex {}; cone singularities (a later release) or a smaller surface would reduce it",
+            "the conformal scale ratio {:.3} exceeds the limit {:.3}: lengths must grow from vertex {} to vertex {}; {remedy}",
             scale.ratio, scale.ratio_max, scale.u_max_at.vertex, scale.u_min_at.vertex
         ));
     }
@@ -244,6 +289,8 @@ pub fn analysis(
         topology: oriented.topology,
         flattening,
         periodic,
+        cones,
+        scale_excluded_radius_mm,
         distortion,
         scale,
         timings,

@@ -3,6 +3,7 @@
 use crate::analysis::annulus::PeriodicFlattening;
 use crate::error::DesignError;
 use crate::linkage::Linkage;
+use crate::linkage::cones::ConeFigures;
 use crate::linkage::deployed::{Optimize3dReport, deployed_positions};
 use crate::linkage::kagome::{Kagome, kagome_linkage};
 use crate::linkage::lattice::{Lattice, triangle_lattice};
@@ -117,6 +118,8 @@ pub struct LinkageDesign {
     pub conformal_sides: Vec<f64>,
     /// How the lattice closes around a tube; None for a disk.
     pub periodic: Option<PeriodicFigures>,
+    /// How the lattice sits on a disk's cones; None without cones.
+    pub cones: Option<ConeFigures>,
     /// The lattice edge (its two lattice vertices) each linkage vertex sits on, for a disk;
     /// empty for a tube, whose sheet repeats the seam's vertices.
     pub vertex_lattice_edge: Vec<[usize; 2]>,
@@ -231,12 +234,13 @@ pub fn linkage_design(
         quality,
         conformal_sides: conformal,
         periodic: None,
+        cones: None,
         vertex_lattice_edge: kagome.vertex_edge,
     })
 }
 
 /// The quality figures of a linkage from its stage reports.
-fn linkage_quality(
+pub(crate) fn linkage_quality(
     target: &TriMesh,
     kagome: &Kagome,
     lattice_spacing: f64,
@@ -342,7 +346,9 @@ pub fn periodic_linkage_design(
         params.lattice_rotation_deg,
         monitor,
     )?;
-    let kagome = quotient_kagome(&periodic.quotient, &locator)?;
+    let mut kagome = quotient_kagome(&periodic.quotient, &locator)?;
+    // A tube is held by nothing: its rim corners are free, not anchors.
+    kagome.anchors.clear();
     let placement = periodic_placement(&periodic.quotient, &kagome, flat.period);
     let lattice = periodic.quotient.as_lattice();
     // A placed face may sit one or more periods beyond the strip; its conformal scale is the
@@ -457,6 +463,7 @@ pub fn periodic_linkage_design(
         quality,
         conformal_sides: conformal,
         periodic: Some(figures),
+        cones: None,
         vertex_lattice_edge: Vec::new(),
     })
 }

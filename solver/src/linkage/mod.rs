@@ -1,5 +1,6 @@
 //! The triangular (Kagome) auxetic linkage: rigid triangles joined at hinges, in its deployed and rest states.
 
+pub mod cones;
 pub mod deployed;
 pub mod design;
 pub mod kagome;

@@ -164,6 +164,7 @@ pub fn periodic_domain<'a>(
         |(lo, hi), p| (lo.min(*p), hi.max(*p)),
     );
     Ok(QuotientDomain {
+        cuts: Vec::new(),
         locator,
         boundary,
         transitions: vec![transition],
@@ -230,8 +231,6 @@ pub fn quotient_kagome(
             kagome.vertex_flat[e] = lattice.point_in_domain(locator, mid);
         }
     }
-    // A tube is held by nothing: its rim corners are free, not anchors.
-    kagome.anchors.clear();
     Ok(kagome)
 }
 
@@ -454,7 +453,6 @@ mod tests {
                 assert!(((b - a).length() - q.frame.spacing).abs() < 1e-12);
             }
             let kagome = quotient_kagome(q, &locator).unwrap();
-            assert!(kagome.anchors.is_empty());
             assert!(kagome.openings.iter().all(|o| o.len() == 6));
             assert_eq!(kagome.triangles.len(), q.faces.len());
             // Every linkage vertex lies in the flat domain, so it lifts to the tube.

@@ -148,6 +148,14 @@ impl LatticeTransition {
     }
 }
 
+/// One side of a cut in the flat domain, with the transition that carries the plane just
+/// beyond it back into the domain (across the cut's other side).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CutSide {
+    pub segment: [DVec2; 2],
+    pub transition: LatticeTransition,
+}
+
 /// The flat cut domain the quotient lattice lives on.
 pub struct QuotientDomain<'a> {
     /// Point location in the flat cut mesh.
@@ -157,6 +165,12 @@ pub struct QuotientDomain<'a> {
     pub boundary: Vec<[DVec2; 2]>,
     /// The transitions across the cuts (each cut pair once; inverses are added here).
     pub transitions: Vec<LatticeTransition>,
+    /// The sides of the cuts with their transitions, for a domain whose transitions rotate
+    /// (a disk with cones); empty for a tube. A rotation group maps points of the domain onto
+    /// other points of the domain (around a cone of 300 degrees the 60 degree gap is covered
+    /// from both sides), so a node outside is not identified by its orbit but through the
+    /// cut side that the face holding it crosses to reach it.
+    pub cuts: Vec<CutSide>,
     /// Bounding box of the flat domain.
     pub lo: DVec2,
     pub hi: DVec2,
@@ -247,12 +261,59 @@ impl Builder<'_> {
         best
     }
 
+    /// The class of corner `n` of a face whose centroid `centroid` lies in a domain with cut
+    /// sides: itself inside (or the smaller of itself and its image when it lies on a cut
+    /// side), else its image through the first cut side that the segment from the centroid
+    /// crosses, if that lies inside. Returns the class and the transition used.
+    fn across(&self, centroid: DVec2, n: Node) -> Option<(Node, LatticeTransition)> {
+        let p = self.frame.position(n);
+        if self.inside(n) {
+            return Some((self.on_cut_class(n), LatticeTransition::IDENTITY));
+        }
+        let side = self
+            .domain
+            .cuts
+            .iter()
+            .filter(|c| segments_touch(centroid, p, c.segment[0], c.segment[1]))
+            .min_by(|a, b| {
+                let d = |c: &CutSide| distance_to_segment(centroid, c.segment);
+                d(a).total_cmp(&d(b))
+            })?;
+        let image = side.transition.apply(n);
+        self.inside(image)
+            .then(|| (self.on_cut_class(image), side.transition))
+    }
+
+    /// A node inside the domain, identified with its image when it lies on a cut side (its
+    /// two copies are then both in the domain, one on each side): the smaller by (j, i).
+    fn on_cut_class(&self, n: Node) -> Node {
+        let p = self.frame.position(n);
+        let tolerance = 1e-6 * self.frame.spacing;
+        let mut best = n;
+        for c in &self.domain.cuts {
+            if distance_to_segment(p, c.segment) <= tolerance {
+                let image = c.transition.apply(n);
+                if (image[1], image[0]) < (best[1], best[0]) && self.inside(image) {
+                    best = image;
+                }
+            }
+        }
+        best
+    }
+
     fn crosses_boundary(&self, p: DVec2, q: DVec2) -> bool {
         let env = rstar::AABB::from_corners(p.min(q).to_array(), p.max(q).to_array());
         self.boundary
             .locate_in_envelope_intersecting(env)
             .any(|l| segments_touch(p, q, DVec2::from_array(l.from), DVec2::from_array(l.to)))
     }
+}
+
+/// Distance from `p` to the segment `s`.
+fn distance_to_segment(p: DVec2, s: [DVec2; 2]) -> f64 {
+    let d = s[1] - s[0];
+    let t = ((p - s[0]).dot(d) / d.length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+    p.distance(s[0] + t * d)
 }
 
 /// The corners of lattice face (i, j, up), counter-clockwise.
@@ -286,6 +347,10 @@ pub fn quotient_lattice(
     let mut lines = Vec::new();
     for [a, b] in &domain.boundary {
         lines.push(Line::new(a.to_array(), b.to_array()));
+        // A domain with cut sides tests each edge where its corners really lie instead.
+        if !domain.cuts.is_empty() {
+            continue;
+        }
         for g in &group {
             lines.push(Line::new(
                 g.apply_flat(&frame, *a).to_array(),
@@ -318,7 +383,7 @@ pub fn quotient_lattice(
 
     // Candidate faces keyed by their canonical corners (rotated to start at the smallest
     // class so that a face found twice, on both sides of a cut, is kept once).
-    let mut found: BTreeMap<[Node; 3], ([Node; 3], bool)> = BTreeMap::new();
+    let mut found: BTreeMap<[Node; 3], ([Node; 3], bool, usize)> = BTreeMap::new();
     for j in j0..j1 {
         if (j - j0) % 32 == 0 {
             monitor.check()?;
@@ -331,21 +396,50 @@ pub fn quotient_lattice(
                 if domain.locator.locate(centroid).is_none() {
                     continue;
                 }
-                let Some(classes) = nodes
-                    .iter()
-                    .map(|&n| builder.canonical(n))
-                    .collect::<Option<Vec<Node>>>()
-                else {
-                    continue;
+                let classes: Vec<Node> = if domain.cuts.is_empty() {
+                    let Some(classes) = nodes
+                        .iter()
+                        .map(|&n| builder.canonical(n))
+                        .collect::<Option<Vec<Node>>>()
+                    else {
+                        continue;
+                    };
+                    if (0..3).any(|k| builder.crosses_boundary(p[k], p[(k + 1) % 3])) {
+                        continue;
+                    }
+                    classes
+                } else {
+                    let Some(across) = nodes
+                        .iter()
+                        .map(|&n| builder.across(centroid, n))
+                        .collect::<Option<Vec<(Node, LatticeTransition)>>>()
+                    else {
+                        continue;
+                    };
+                    // Each edge where it lies, and where a corner taken across a cut puts it.
+                    let crosses = (0..3).any(|k| {
+                        let (a, b) = (p[k], p[(k + 1) % 3]);
+                        builder.crosses_boundary(a, b)
+                            || [across[k].1, across[(k + 1) % 3].1]
+                                .iter()
+                                .filter(|g| **g != LatticeTransition::IDENTITY)
+                                .any(|g| {
+                                    builder.crosses_boundary(
+                                        g.apply_flat(&frame, a),
+                                        g.apply_flat(&frame, b),
+                                    )
+                                })
+                    });
+                    if crosses {
+                        continue;
+                    }
+                    across.into_iter().map(|(c, _)| c).collect()
                 };
-                if (0..3).any(|k| builder.crosses_boundary(p[k], p[(k + 1) % 3])) {
-                    continue;
-                }
                 let start = (0..3)
                     .min_by_key(|&k| (classes[k][1], classes[k][0]))
                     .unwrap_or(0);
                 let key = [0, 1, 2].map(|k| classes[(start + k) % 3]);
-                found.entry(key).or_insert((nodes, up));
+                found.entry(key).or_insert((nodes, up, start));
             }
         }
     }
@@ -362,13 +456,10 @@ pub fn quotient_lattice(
     let mut faces = Vec::with_capacity(found.len());
     let mut face_corners = Vec::with_capacity(found.len());
     let mut face_up = Vec::with_capacity(found.len());
-    for (key, (nodes, up)) in &found {
+    for (key, (nodes, up, start)) in &found {
         faces.push(key.map(|n| index_of(&n)));
         // The placed copy's corners in the order of the key.
-        let start = nodes
-            .iter()
-            .position(|&n| builder.canonical(n) == Some(key[0]))
-            .unwrap_or(0);
+        let start = *start;
         face_corners.push([0, 1, 2].map(|k| nodes[(start + k) % 3]));
         face_up.push(*up);
     }

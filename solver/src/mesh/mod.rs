@@ -58,6 +58,15 @@ impl TriMesh {
         it.fold((first, first), |(lo, hi), &p| (lo.min(p), hi.max(p)))
     }
 
+    /// Index of the vertex nearest to `p` (the first of equals); None for no vertices.
+    pub fn nearest_vertex(&self, p: DVec3) -> Option<usize> {
+        self.positions
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.distance_squared(p).total_cmp(&b.1.distance_squared(p)))
+            .map(|(v, _)| v)
+    }
+
     pub fn bbox_diagonal(&self) -> f64 {
         let (lo, hi) = self.bounding_box();
         (hi - lo).length()

@@ -3,6 +3,7 @@
 pub mod refine;
 mod tube;
 
+use crate::analysis::cones::{ConeError, snapped_cones};
 use crate::analysis::orientation::{hanging_check, oriented_mesh};
 use crate::analysis::{AnalysisResult, analysis};
 use crate::export::dxf::dxf_of_pattern;
@@ -15,6 +16,7 @@ use crate::input::tube::{TubeSurface, tube_spec_from_bytes, tube_surface};
 use crate::input::validate::{
     InputError, ValidMesh, ValidationLimits, valid_mesh_from_bytes, validated_mesh,
 };
+use crate::linkage::cones::{ConeFigures, cone_linkage_design};
 use crate::linkage::design::{LinkageDesign, linkage_design, periodic_linkage_design};
 use crate::linkage::linkage_json_bytes;
 use crate::linkage::rest::Rest2dError;
@@ -167,6 +169,14 @@ pub fn check_input(
 /// on bad input fails here first.
 pub fn check_source(source: Source, params: &DesignParams) -> Result<InputSummary, DesignError> {
     let (valid, _, _) = valid_source(source, params)?;
+    // Cones are snapped again after the remeshing, which keeps the outline, so a cone
+    // nearest to the boundary here is nearest to it there.
+    if !params.cones.is_empty() {
+        if valid.topology.boundary_loops.len() != 1 {
+            return Err(ConeError::Tube.into());
+        }
+        snapped_cones(&valid.mesh, &valid.topology, &params.cones)?;
+    }
     if params.deployment == Deployment::Gravity {
         // Orienting costs about as much as validating; it lets a surface that cannot hang be
         // refused at submission instead of failing on a worker.
@@ -474,9 +484,10 @@ pub fn design_source(
             input_warnings,
         ))));
     }
-    let first = match &analysis.periodic {
-        Some(strip) => periodic_linkage_design(&analysis.mesh, strip, params, monitor),
-        None => linkage_design(
+    let first = match (&analysis.periodic, &analysis.cones) {
+        (Some(strip), _) => periodic_linkage_design(&analysis.mesh, strip, params, monitor),
+        (None, Some(cut)) => cone_linkage_design(&analysis.mesh, cut, params, monitor),
+        (None, None) => linkage_design(
             &analysis.mesh,
             &analysis.flattening.positions,
             &analysis.flattening.log_scale,
@@ -519,9 +530,12 @@ pub fn design_source(
     let linkage_json = linkage_json_bytes(&linkage.linkage);
     monitor.check()?;
     // A tube is cut unrolled on a rotary laser, with no seam in the material.
-    let pattern = match &linkage.periodic {
-        Some(p) => tube_cut_pattern(&linkage.linkage, p.period_rest, &params.fabrication)?,
-        None => cut_pattern(&linkage.linkage, &params.fabrication)?,
+    // A disk with cones is cut as a sheet open along its seams, with the same joint hole
+    // and tag at both copies of every seam hinge.
+    let pattern = match (&linkage.periodic, &linkage.cones) {
+        (Some(p), _) => tube_cut_pattern(&linkage.linkage, p.period_rest, &params.fabrication)?,
+        (None, Some(_)) => tube_flat_pattern(&linkage.linkage, &params.fabrication)?.0,
+        (None, None) => cut_pattern(&linkage.linkage, &params.fabrication)?,
     };
     let pattern_svg = svg_of_pattern(&pattern, &params.fabrication.colours).into_bytes();
     let pattern_dxf = dxf_of_pattern(&pattern, &params.fabrication)?;
@@ -555,6 +569,7 @@ pub fn design_source(
     let verification = verification_of(simulated.as_ref().ok_or(SkipReason::NoSteps));
     let mut warnings = design_warnings(&analysis, &linkage, &verification, input_warnings);
     warnings.extend(refinement_warning(&refinement));
+    warnings.extend(linkage.cones.as_ref().and_then(cone_seam_warning));
     let report = DesignReport {
         tube: analysis.periodic.as_ref().and_then(|strip| {
             tube::tube_section(
@@ -639,7 +654,7 @@ fn located_on_surface(e: DesignError, analysis: &AnalysisResult) -> DesignError 
         DesignError::Rest2d(Rest2dError::ScaleRange(mut range)) => {
             range.scale_ratio = Some((analysis.scale.ratio, analysis.scale.ratio_max));
             for at in [&mut range.smallest, &mut range.largest] {
-                at.surface_vertex = nearest_vertex(&analysis.mesh.positions, at.centroid_mm);
+                at.surface_vertex = analysis.mesh.nearest_vertex(at.centroid_mm);
             }
             DesignError::Rest2d(Rest2dError::ScaleRange(range))
         }
@@ -647,13 +662,20 @@ fn located_on_surface(e: DesignError, analysis: &AnalysisResult) -> DesignError 
     }
 }
 
-/// Index of the position nearest to `p` (the first of equals); None for no positions.
-fn nearest_vertex(positions: &[DVec3], p: DVec3) -> Option<usize> {
-    positions
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.distance_squared(p).total_cmp(&b.1.distance_squared(p)))
-        .map(|(v, _)| v)
+/// The warning for seams that cannot be joined while the sheet is closed.
+fn cone_seam_warning(cones: &ConeFigures) -> Option<String> {
+    (!cones.joinable_closed()).then(|| {
+        let odd = cones
+            .seam_turns_deg
+            .iter()
+            .filter(|t| t.rem_euclid(120.0).abs() >= 1e-9)
+            .count();
+        format!(
+            "{odd} seam pairs turn by 60 degrees (a 300 degree cone), which takes up triangles to \
+             down triangles: they cannot be joined while the sheet is closed; join them as the \
+             sheet opens, or use 240 degree cones, whose seams turn by 120 degrees and join closed"
+        )
+    })
 }
 
 /// The warnings of `report.json`: validation's, the analysis's, then every design figure that

@@ -93,6 +93,9 @@ pub enum RefinementStop {
     NoCheck,
     /// A tube is designed once: its rims are its balloon's and stay where they are.
     Tube,
+    /// A disk with cones is designed once: moving its target through the lattice needs the
+    /// lattice across the cuts, which the refinement does not follow yet.
+    Cones,
 }
 
 /// A design with its analysis and check, as one round made it.
@@ -199,6 +202,9 @@ pub(super) fn refined<'a>(
         if latest.linkage.periodic.is_some() {
             break RefinementStop::Tube;
         }
+        if latest.linkage.cones.is_some() {
+            break RefinementStop::Cones;
+        }
         let Some(check) = latest.stable_equilibrium() else {
             break RefinementStop::NoStableEquilibrium;
         };
@@ -254,6 +260,7 @@ impl RefinementStop {
             RefinementStop::LinkageFailed => "a moved target's linkage could not be made",
             RefinementStop::NoCheck => "the check is off",
             RefinementStop::Tube => "a tube is not refined",
+            RefinementStop::Cones => "a disk with cones is not refined yet",
         }
     }
 }

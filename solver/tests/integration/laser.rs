@@ -219,6 +219,23 @@ fn designed_obj_is_cuttable(
 }
 
 #[test]
+fn a_hemisphere_with_a_pole_cone_cuts_cleanly_open_along_its_seam() {
+    // The sheet is open along the lattice cut from the pole: both copies of every seam hinge
+    // carry a joint hole and a tag, and nothing may cross across the gap.
+    let mesh = solver::corpus::sphere_cap(50.0, std::f64::consts::FRAC_PI_2, 48);
+    let params = DesignParams {
+        triangles_target: 2000,
+        cones: vec![solver::params::ConeSpec {
+            position_mm: [0.0, 0.0, 52.0],
+            angle_deg: 300.0,
+        }],
+        ..DesignParams::default()
+    };
+    let bytes = obj_bytes(&mesh.positions, &mesh.faces);
+    designed_obj_is_cuttable("hemisphere with a cone", &bytes, params, JointStyle::Bridge);
+}
+
+#[test]
 fn a_tapered_stent_cuts_cleanly_round_its_tube() {
     // 3.0 mm tapering to 2.7 mm over 10 mm: cut unrolled on a rotary laser, its openings and
     // rims are checked against each other across the seam too.

@@ -1,6 +1,7 @@
 //! The solver's integration tests, one module per area, linked as one binary (linking is what costs on two cores).
 
 mod common;
+mod cones;
 mod corpus;
 mod design;
 mod export;

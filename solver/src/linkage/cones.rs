@@ -1,0 +1,429 @@
+//! The linkage of a disk with cones: a lattice with a node at every cone's image, closed across the cuts by the quotient lattice, deployed on the uncut surface, and laid flat as a sheet split where a lattice edge's two faces lie on either side of a cut.
+//!
+//! A rotation by 60 degrees about a lattice node maps the lattice onto itself, so with the
+//! lattice origin at the cone's image every transition of `analysis::cones` is a lattice
+//! symmetry, and the quotient lattice has one vertex of degree 6 - d at the cone (a pentagon
+//! opening for 300 degrees, a square for 240). Two cones are both nodes when their images
+//! differ by a lattice vector, which fixes the spacing to |z2 - z1| / |a + b omega| for
+//! integers (a, b), chosen as for a tube's period (`periodic::periodic_frame`).
+//!
+//! The rest state is flat and cannot close around a cone: each linkage vertex whose two
+//! triangles lie on either side of a cut becomes two sheet vertices, a seam pair (`seams` in
+//! `linkage.json`) that the deployed state joins. A seam across a 300 degree cone turns by
+//! 60 degrees, which takes up triangles to down triangles, so its pairs cannot be joined
+//! while the sheet is closed; across a 240 degree cone it turns by 120 degrees and they can.
+
+use crate::analysis::cones::ConeFlattening;
+use crate::error::DesignError;
+use crate::linkage::Linkage;
+use crate::linkage::deployed::deployed_positions;
+use crate::linkage::design::{LinkageDesign, LinkageTimings, linkage_quality};
+use crate::linkage::kagome::{Kagome, TriangleOfPair};
+use crate::linkage::lift::{FlatLocator, lifted_points};
+use crate::linkage::periodic::{periodic_frame, quotient_kagome};
+use crate::linkage::quotient::{
+    CutSide, LatticeFrame, LatticeTransition, Node, QuotientDomain, QuotientError, QuotientLattice,
+    quotient_lattice,
+};
+use crate::linkage::rest::{RestPlacement, placed_rest_positions};
+use crate::linkage::sizes::conformal_sides;
+use crate::mesh::TriMesh;
+use crate::mesh::closest_point::SurfaceIndex;
+use crate::params::DesignParams;
+use crate::progress::{Monitor, Stage, Stop};
+use glam::{DVec2, DVec3};
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// How the lattice sits on the cones and what the seams measure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConeFigures {
+    /// The lattice vertex at each cone and its degree (6 - d).
+    pub cone_degrees: Vec<usize>,
+    /// Lattice spacing in the flat domain, and what `triangles_target` asked for.
+    pub spacing_flat: f64,
+    pub spacing_target_flat: f64,
+    /// The seamless linkage's vertex count (the sheet has one more per seam pair).
+    pub vertices_seamless: usize,
+    /// Per seam pair, the rotation across it in degrees (a multiple of 60).
+    pub seam_turns_deg: Vec<f64>,
+    /// Largest distance between the two vertices of a seam pair when deployed, in mm (they
+    /// are one vertex of the seamless linkage, so 0).
+    pub seam_gap_deployed_max: f64,
+    /// Largest over smallest conformal side of the lattice's faces.
+    pub scale_ratio_lattice: f64,
+}
+
+impl ConeFigures {
+    /// The rotations across the seams, each once, ascending.
+    pub fn seam_turns_distinct_deg(&self) -> Vec<f64> {
+        let mut turns = self.seam_turns_deg.clone();
+        turns.sort_by(f64::total_cmp);
+        turns.dedup();
+        turns
+    }
+
+    /// Whether every seam keeps up and down triangles apart (a turn by a multiple of 120
+    /// degrees), so that its pairs can be joined while the sheet is closed.
+    pub fn joinable_closed(&self) -> bool {
+        self.seam_turns_deg
+            .iter()
+            .all(|t| (t.rem_euclid(120.0)).abs() < 1e-9)
+    }
+}
+
+/// The lattice frame with a node at every cone image: the origin at the first, and for two
+/// cones the second a lattice vector away.
+pub fn cone_frame(images: &[DVec2], spacing_target: f64, rotation_deg: f64) -> LatticeFrame {
+    match images {
+        [first, second, ..] => {
+            let (frame, _) = periodic_frame(*second - *first, spacing_target, rotation_deg);
+            LatticeFrame {
+                origin: *first,
+                ..frame
+            }
+        }
+        [first] => LatticeFrame {
+            origin: *first,
+            spacing: spacing_target,
+            rotation: rotation_deg.to_radians(),
+        },
+        [] => LatticeFrame {
+            origin: DVec2::ZERO,
+            spacing: spacing_target,
+            rotation: rotation_deg.to_radians(),
+        },
+    }
+}
+
+/// The quotient lattice of a disk with cones for about `triangles_target` triangles, and the
+/// spacing asked for.
+pub fn cone_lattice(
+    flat: &ConeFlattening,
+    locator: &FlatLocator,
+    triangles_target: usize,
+    rotation_deg: f64,
+    monitor: &Monitor,
+) -> Result<(QuotientLattice, f64), Stop<QuotientError>> {
+    let spacing_target = flat.spacing_target(triangles_target);
+    let frame = cone_frame(&flat.cone_images, spacing_target, rotation_deg);
+    let mut transitions = Vec::with_capacity(flat.transitions.len());
+    for (index, &(turns, translation)) in flat.transitions.iter().enumerate() {
+        let g = LatticeTransition::of_flat_map(&frame, turns, translation, 1e-6)
+            .ok_or(QuotientError::NotASymmetry { index })?;
+        transitions.push(g);
+    }
+    let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+    for p in &flat.positions {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    let mut cuts = Vec::with_capacity(flat.cut_sides.len());
+    for &([a, b], turns, translation) in &flat.cut_sides {
+        let index = flat
+            .transitions
+            .iter()
+            .position(|t| t.0 == turns || (6 - t.0) % 6 == turns)
+            .unwrap_or(0);
+        let transition = LatticeTransition::of_flat_map(&frame, turns, translation, 1e-6)
+            .ok_or(QuotientError::NotASymmetry { index })?;
+        cuts.push(CutSide {
+            segment: [flat.positions[a], flat.positions[b]],
+            transition,
+        });
+    }
+    let domain = QuotientDomain {
+        cuts,
+        locator,
+        boundary: flat
+            .true_boundary
+            .iter()
+            .map(|&[a, b]| [flat.positions[a], flat.positions[b]])
+            .collect(),
+        transitions,
+        lo,
+        hi,
+    };
+    Ok((quotient_lattice(&domain, frame, monitor)?, spacing_target))
+}
+
+/// A seamless linkage laid flat: each linkage vertex once per distinct placement its two
+/// triangles give it.
+struct SplitSheet {
+    kagome: Kagome,
+    /// The seamless vertex of each sheet vertex (home copies keep their index).
+    origin: Vec<usize>,
+    /// [home copy, other copy], and the rotation between their faces in turns of 60 degrees.
+    seams: Vec<[usize; 2]>,
+    seam_turns: Vec<u8>,
+}
+
+/// Twice the midpoint of slot k of a placed face, in integer lattice coordinates.
+fn slot_key(corners: &[Node; 3], k: usize) -> Node {
+    let (a, b) = (corners[k], corners[(k + 1) % 3]);
+    [a[0] + b[0], a[1] + b[1]]
+}
+
+/// Splits the seamless Kagome linkage of `lattice` where a vertex's two triangles place it
+/// at different points of the plane (on either side of a cut).
+fn split_sheet(lattice: &QuotientLattice, kagome: &Kagome) -> SplitSheet {
+    let n = kagome.n_vertices();
+    let mut home: Vec<Option<Node>> = vec![None; n];
+    let mut copies: BTreeMap<(usize, Node), usize> = BTreeMap::new();
+    let mut origin: Vec<usize> = (0..n).collect();
+    let mut seams = Vec::new();
+    let mut seam_turns = Vec::new();
+    let mut home_face = vec![0usize; n];
+    let mut triangles = Vec::with_capacity(kagome.triangles.len());
+    for (f, t) in kagome.triangles.iter().enumerate() {
+        let corners = &lattice.face_corners[f];
+        let mut sheet = [0usize; 3];
+        for (k, &v) in t.iter().enumerate() {
+            let key = slot_key(corners, k);
+            let h = *home[v].get_or_insert_with(|| {
+                home_face[v] = f;
+                key
+            });
+            sheet[k] = if h == key {
+                v
+            } else {
+                *copies.entry((v, key)).or_insert_with(|| {
+                    origin.push(v);
+                    let copy = origin.len() - 1;
+                    seams.push([v, copy]);
+                    // The two faces' placed copies differ by the rotation that carries one
+                    // orientation of the shared edge onto the other.
+                    let turns = turns_between(lattice, home_face[v], f);
+                    seam_turns.push(turns);
+                    copy
+                })
+            };
+        }
+        triangles.push(sheet);
+    }
+    let m = origin.len();
+    let pairs = TriangleOfPair::new(&kagome.triangles);
+    // A gap survives where both its triangles use the same copy of the hinge.
+    let copy_in = |f: usize, slot: usize| triangles[f][slot];
+    let mut hinge_gaps = Vec::new();
+    for &[hinge, next, previous] in &kagome.hinge_gaps {
+        if let (Some((f1, h1, n1)), Some((f2, h2, p2))) =
+            (pairs.get(hinge, next), pairs.get(hinge, previous))
+            && copy_in(f1, h1) == copy_in(f2, h2)
+        {
+            hinge_gaps.push([copy_in(f1, h1), copy_in(f1, n1), copy_in(f2, p2)]);
+        }
+    }
+    // An opening's vertices as its triangles place them; one cut by a seam is no longer a
+    // cycle of triangle edges, and the pattern treats it as part of the outline.
+    let openings = kagome
+        .openings
+        .iter()
+        .map(|cycle| {
+            let k = cycle.len();
+            (0..k)
+                .map(|i| match pairs.get(cycle[i], cycle[(i + 1) % k]) {
+                    Some((f, slot, _)) => copy_in(f, slot),
+                    None => cycle[i],
+                })
+                .collect()
+        })
+        .collect();
+    let sheet = Kagome {
+        vertex_edge: origin.iter().map(|&v| kagome.vertex_edge[v]).collect(),
+        vertex_flat: origin.iter().map(|&v| kagome.vertex_flat[v]).collect(),
+        triangles,
+        openings,
+        opening_centre: kagome.opening_centre.clone(),
+        anchors: kagome.anchors.clone(),
+        hinge_gaps,
+    };
+    debug_assert_eq!(sheet.n_vertices(), m);
+    SplitSheet {
+        kagome: sheet,
+        origin,
+        seams,
+        seam_turns,
+    }
+}
+
+/// The rotation (turns of 60 degrees) between the placed copies of faces f and g, read off
+/// the direction of a lattice edge they share: the same class edge, placed in each.
+fn turns_between(lattice: &QuotientLattice, f: usize, g: usize) -> u8 {
+    let (a, b) = (lattice.faces[f], lattice.faces[g]);
+    for i in 0..3 {
+        for j in 0..3 {
+            // The shared edge runs a[i] -> a[i + 1] in f and the other way in g.
+            if a[i] == b[(j + 1) % 3] && a[(i + 1) % 3] == b[j] {
+                let pf = lattice.face_positions(f);
+                let pg = lattice.face_positions(g);
+                let df = pf[(i + 1) % 3] - pf[i];
+                let dg = pg[j] - pg[(j + 1) % 3];
+                let angle = dg.to_angle() - df.to_angle();
+                return ((angle / std::f64::consts::FRAC_PI_3).round() as i64).rem_euclid(6) as u8;
+            }
+        }
+    }
+    0
+}
+
+/// Designs the linkage of a disk `target` (in mm) with cones from its cut flattening: the
+/// quotient lattice with a node at each cone, lifted through the cut mesh, deployed on the
+/// uncut surface, and laid flat as a sheet with a seam pair wherever a cut separates a
+/// vertex's two triangles. The rim corners are anchors, as on any disk.
+pub fn cone_linkage_design(
+    target: &TriMesh,
+    flat: &ConeFlattening,
+    params: &DesignParams,
+    monitor: &Monitor,
+) -> Result<LinkageDesign, DesignError> {
+    let mut timings = LinkageTimings::default();
+    monitor.check()?;
+    monitor.report(Stage::Lattice, 0.0, None, None);
+    let start = Instant::now();
+    let locator = FlatLocator::new(&flat.cut_mesh, &flat.positions)?;
+    let (quotient, spacing_target) = cone_lattice(
+        flat,
+        &locator,
+        params.triangles_target,
+        params.lattice_rotation_deg,
+        monitor,
+    )?;
+    let kagome = quotient_kagome(&quotient, &locator)?;
+    let lattice = quotient.as_lattice();
+    let face_corners: Vec<[DVec2; 3]> = (0..quotient.faces.len())
+        .map(|f| quotient.face_positions(f))
+        .collect();
+    // A face placed across a cut takes the conformal scale of its copy inside.
+    let corners_inside: Vec<[DVec2; 3]> = face_corners
+        .iter()
+        .map(|c| c.map(|p| quotient.point_in_domain(&locator, p)))
+        .collect();
+    let cut_log_scale: Vec<f64> = flat
+        .cut_original
+        .iter()
+        .map(|&v| flat.log_scale[v])
+        .collect();
+    let conformal = conformal_sides(
+        &flat.cut_mesh,
+        &locator,
+        &corners_inside,
+        quotient.frame.spacing,
+        &cut_log_scale,
+    );
+    timings.lattice_s = start.elapsed().as_secs_f64();
+
+    monitor.check()?;
+    let start = Instant::now();
+    let initial = lifted_points(&flat.cut_mesh, &locator, &kagome.vertex_flat)?;
+    let surface = SurfaceIndex::new(target);
+    timings.lift_s = start.elapsed().as_secs_f64();
+    monitor.report(Stage::Lattice, 1.0, None, None);
+
+    let start = Instant::now();
+    let diagonal = target.bbox_diagonal();
+    let (deployed, report_3d) = deployed_positions(
+        &kagome,
+        &initial,
+        &conformal,
+        &surface,
+        diagonal,
+        &params.solver,
+        monitor,
+    )?;
+    timings.optimize_3d_s = start.elapsed().as_secs_f64();
+
+    let start = Instant::now();
+    let sheet = split_sheet(&quotient, &kagome);
+    let sheet_deployed: Vec<DVec3> = sheet.origin.iter().map(|&v| deployed[v]).collect();
+    let placement = RestPlacement {
+        face_corners,
+        face_up: quotient.face_up.clone(),
+        slot_shifts: Vec::new(),
+        period: DVec2::ZERO,
+        lattice_spacing: quotient.frame.spacing,
+    };
+    let (rest, report_2d) = placed_rest_positions(
+        &sheet.kagome,
+        &placement,
+        &sheet_deployed,
+        params.pre_open,
+        &params.solver,
+        monitor,
+    )?;
+    timings.optimize_2d_s = start.elapsed().as_secs_f64();
+
+    let quality = linkage_quality(
+        target,
+        &kagome,
+        quotient.frame.spacing,
+        &deployed,
+        &conformal,
+        &report_3d,
+        &report_2d,
+    );
+    let mut degree = vec![0usize; quotient.nodes.len()];
+    for f in &quotient.faces {
+        for &c in f {
+            degree[c] += 1;
+        }
+    }
+    let cone_degrees = flat
+        .cone_images
+        .iter()
+        .map(|z| {
+            (0..quotient.nodes.len())
+                .min_by(|&a, &b| {
+                    quotient
+                        .node_position(a)
+                        .distance(*z)
+                        .total_cmp(&quotient.node_position(b).distance(*z))
+                })
+                .map_or(0, |c| degree[c])
+        })
+        .collect();
+    let seam_gap_deployed_max = sheet
+        .seams
+        .iter()
+        .map(|&[a, b]| sheet_deployed[a].distance(sheet_deployed[b]))
+        .fold(0.0, f64::max);
+    let (lo, hi) = conformal
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), &s| {
+            (lo.min(s), hi.max(s))
+        });
+    let figures = ConeFigures {
+        cone_degrees,
+        spacing_flat: quotient.frame.spacing,
+        spacing_target_flat: spacing_target,
+        vertices_seamless: kagome.n_vertices(),
+        seam_turns_deg: sheet
+            .seam_turns
+            .iter()
+            .map(|&t| f64::from(t) * 60.0)
+            .collect(),
+        seam_gap_deployed_max,
+        scale_ratio_lattice: hi / lo,
+    };
+    let linkage = Linkage::new(
+        params.deployment,
+        sheet_deployed,
+        rest,
+        sheet.kagome.triangles,
+        sheet.kagome.openings,
+        sheet.kagome.anchors,
+        sheet.seams,
+    )?;
+    Ok(LinkageDesign {
+        linkage,
+        lattice,
+        timings,
+        optimize_3d: report_3d,
+        rest_2d: report_2d,
+        quality,
+        conformal_sides: conformal,
+        periodic: None,
+        cones: Some(figures),
+        vertex_lattice_edge: Vec::new(),
+    })
+}
