@@ -215,4 +215,25 @@ pub struct DesignParams {
     #[schema(default = "keep_length")]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tube_ends: Option<TubeEnds>,
+    /// Disks only: cone singularities, at most two. Each snaps to the interior vertex nearest
+    /// to its position (`report.json` `cones` says which); a cone nearest to the boundary, or
+    /// two on one vertex, are refused. A 300 degree cone at the pole brings a hemisphere's
+    /// scale ratio from 2 to 1.5.
+    #[schema(max_items = 2)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cones: Option<Vec<Cone>>,
+}
+
+/// A cone singularity: where, and the flat angle around it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Cone {
+    /// A point on or near the surface, in millimetres (after `input_units` and `scale`).
+    #[schema(min_items = 3, max_items = 3)]
+    pub position_mm: Vec<f64>,
+    /// The flat angle around the cone: 300 opens a pentagon, 240 a square (whose scale grows
+    /// fast near it, so it fits only coarse lattices). At 180 and below the opening would be a
+    /// rigid triangle that locks the linkage.
+    #[schema(minimum = 240.0, maximum = 300.0, multiple_of = 60.0)]
+    pub angle_deg: f64,
 }

@@ -78,6 +78,25 @@ pub fn solver_params(
     if let Some(v) = wire.remesh {
         p.remesh = v;
     }
+    if let Some(cones) = &wire.cones {
+        p.cones = cones
+            .iter()
+            .enumerate()
+            .map(|(i, c)| match c.position_mm[..] {
+                [x, y, z] => Ok(sp::ConeSpec {
+                    position_mm: [x, y, z],
+                    angle_deg: c.angle_deg,
+                }),
+                _ => Err(ParamError {
+                    field: "cones".into(),
+                    reason: format!(
+                        "[{i}].position_mm must be three numbers, got {}",
+                        c.position_mm.len()
+                    ),
+                }),
+            })
+            .collect::<Result<_, _>>()?;
+    }
     if let Some(r) = &wire.repair {
         if let Some(v) = r.enabled {
             p.repair.enabled = v;

@@ -195,6 +195,25 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
                 "solver.refine_rounds_max",
                 422,
             ),
+            (
+                r#"{"cones": [{"position_mm": [0, 0, 15], "angle_deg": 180}]}"#,
+                dome_obj(),
+                "cones",
+                422,
+            ),
+            (
+                r#"{"cones": [{"position_mm": [0, 0], "angle_deg": 300}]}"#,
+                dome_obj(),
+                "cones",
+                422,
+            ),
+            // Nearest to a rim vertex: refused at submission, before any worker snaps it.
+            (
+                r#"{"cones": [{"position_mm": [50, 0, 0], "angle_deg": 300}]}"#,
+                dome_obj(),
+                "cones",
+                422,
+            ),
             (r#"{"scale": 1e308}"#, dome_obj(), "scale", 422),
             (r#"{"scale": 1e-300}"#, dome_obj(), "scale", 422),
             ("[2000, 0.5]", dome_obj(), "params", 422),
@@ -512,6 +531,45 @@ async fn an_infeasible_surface_fails_with_its_analysis() {
         "scale ratio {ratio}"
     );
     assert!(error.message.contains("scale ratio"), "{}", error.message);
+}
+
+/// The infeasible hemisphere above designs with a 300 degree cone at its pole: the cone
+/// travels in the job's parameters and comes back snapped in the report.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_hemisphere_designs_with_a_cone_at_its_pole() {
+    let server = Server::start(&[], &[]);
+    let client = &server.client;
+    let params = api::DesignParams {
+        cones: Some(vec![api::Cone {
+            position_mm: vec![0.0, 0.0, 41.0],
+            angle_deg: 300.0,
+        }]),
+        ..small_params()
+    };
+    let job = client
+        .submit(
+            hemisphere_obj(),
+            "hemisphere.obj",
+            Some(&params),
+            &SubmitOptions::default(),
+        )
+        .await
+        .unwrap();
+    assert_eq!(job.params.cones.as_ref().map(Vec::len), Some(1));
+    let (_, done) = all_events(client, job.id, None).await;
+    assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&client.artifact(job.id, "report.json").await.unwrap().bytes)
+            .unwrap();
+    let cone = &report["cones"]["cones"][0];
+    assert_eq!(cone["angle_deg"], 300.0, "{}", report["cones"]);
+    assert_eq!(cone["position_mm"][2], 40.0, "{cone}");
+    assert_eq!(
+        report["cone_lattice"]["cone_degrees"],
+        serde_json::json!([5])
+    );
+    let ratio = report["scale_ratio"].as_f64().unwrap();
+    assert!(ratio < 1.6, "{ratio}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -67,6 +67,39 @@ fn a_designs_report_validates_against_the_published_schema() {
     assert!(!violations(&schema, &unknown_stop).is_empty());
 }
 
+#[test]
+fn a_report_with_cones_validates_against_the_published_schema() {
+    // A hemisphere with a 300 degree cone at its pole: the cone and seam sections filled.
+    let mesh = corpus::sphere_cap(40.0, std::f64::consts::FRAC_PI_2, 16);
+    let params = DesignParams {
+        triangles_target: 300,
+        cones: vec![solver::params::ConeSpec {
+            position_mm: [0.0, 0.0, 40.0],
+            angle_deg: 300.0,
+        }],
+        ..DesignParams::default()
+    };
+    let bytes = obj_bytes(&mesh.positions, &mesh.faces);
+    let design =
+        solver::pipeline::design(&bytes, Some("hemisphere.obj"), &params, &Monitor::silent())
+            .unwrap();
+    let report = artifact_json(&design.artifacts, "report.json");
+    assert!(
+        report["cones"]["cones"][0]["vertex"].is_u64(),
+        "{}",
+        report["cones"]
+    );
+    assert_eq!(report["cone_lattice"]["cone_degrees"], json!([5]));
+    let broken = violations(&published_schema("DesignReport"), &report);
+    assert!(broken.is_empty(), "{broken:#?}");
+    let analysis =
+        solver::pipeline::analyze(&bytes, Some("hemisphere.obj"), &params, &Monitor::silent())
+            .unwrap();
+    let analysis_json = artifact_json(&analysis.artifacts, "analysis.json");
+    let broken = violations(&published_schema("AnalysisReport"), &analysis_json);
+    assert!(broken.is_empty(), "{broken:#?}");
+}
+
 /// A 3 mm by 18 mm coronary stent, gently curved and tapering from 3.0 to 2.7 mm.
 const STENT: &str = r#"{"centreline_mm": [[0, 0, 0], [0.5, 0, 6], [1.5, 0, 12], [3, 0, 17.5]],
     "radius_mm": [1.5, 1.45, 1.4, 1.35], "ends": "straight"}"#;
