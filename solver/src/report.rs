@@ -118,8 +118,10 @@ pub struct ConeLatticeSection {
     pub seam_pairs: usize,
     /// The rotations across the seams, in degrees, each once.
     pub seam_turns_deg: Vec<f64>,
-    /// Whether every seam can be joined while the sheet is closed: a turn by 120 degrees
-    /// keeps up and down triangles apart, 60 (at a 300 degree cone) swaps them.
+    /// Whether every seam's rotation allows joining its pairs while the sheet is closed: a
+    /// turn by 120 degrees keeps up and down triangles apart, 60 (at a 300 degree cone) swaps
+    /// them. A necessary condition only: the rest state does not yet place the pairs of a
+    /// 120 degree seam where they meet.
     pub joinable_closed: bool,
     /// Largest distance between the two vertices of a seam pair when deployed, in mm.
     pub seam_gap_deployed_max_mm: f64,

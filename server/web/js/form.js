@@ -133,8 +133,27 @@ export function paramsForm(container, openapi, schemaName = 'DesignParams') {
       if (s.maximum !== undefined) control.max = s.maximum;
       read = () => (control.value === '' ? undefined : Number(control.value));
       write = (v) => { control.value = v ?? ''; };
+    } else if (s.type === 'array' && s.items?.type !== 'number') {
+      // A list of objects (the cones): written as JSON, empty for none. Text that is not a
+      // JSON list is marked invalid here rather than sent.
+      control = document.createElement('textarea');
+      control.rows = 2;
+      control.placeholder = '[{"position_mm": [0, 0, 50], "angle_deg": 300}]';
+      const parsed = () => {
+        const text = control.value.trim();
+        if (text === '') return { value: undefined };
+        try {
+          const value = JSON.parse(text);
+          return Array.isArray(value) ? { value } : { error: 'must be a JSON list' };
+        } catch {
+          return { error: 'is not valid JSON' };
+        }
+      };
+      control.addEventListener('input', () => control.setCustomValidity(parsed().error ?? ''));
+      read = () => parsed().value;
+      write = (v) => { control.value = v === undefined ? '' : JSON.stringify(v); };
     } else if (s.type === 'array') {
-      // A pair of numbers, [width, height] (the one array parameter).
+      // A pair of numbers, [width, height] (the sheet size).
       control = document.createElement('div');
       control.className = 'pair';
       control.setAttribute('role', 'group');
@@ -158,9 +177,9 @@ export function paramsForm(container, openapi, schemaName = 'DesignParams') {
       read = () => control.value;
       write = (v) => { control.value = v ?? ''; };
     }
-    if (s.type !== 'array') control.id = id;
+    if (s.type !== 'array' || control.matches('textarea')) control.id = id;
     control.dataset.path = path;
-    for (const el of control.matches('input, select') ? [control] : control.querySelectorAll('input')) {
+    for (const el of control.matches('input, select, textarea') ? [control] : control.querySelectorAll('input')) {
       el.setAttribute('aria-describedby', `${hint.id} ${error.id}`);
     }
     write(s.default);
@@ -191,7 +210,7 @@ export function paramsForm(container, openapi, schemaName = 'DesignParams') {
     clearErrors() {
       for (const f of fields) {
         f.error.textContent = '';
-        for (const el of f.control.matches('input, select') ? [f.control] : f.control.querySelectorAll('input')) {
+        for (const el of f.control.matches('input, select, textarea') ? [f.control] : f.control.querySelectorAll('input')) {
           el.removeAttribute('aria-invalid');
         }
       }
@@ -200,7 +219,7 @@ export function paramsForm(container, openapi, schemaName = 'DesignParams') {
       const f = fields.find((x) => x.path === path);
       if (!f) return false;
       f.error.textContent = message;
-      const first = f.control.matches('input, select') ? f.control : f.control.querySelector('input');
+      const first = f.control.matches('input, select, textarea') ? f.control : f.control.querySelector('input');
       first.setAttribute('aria-invalid', 'true');
       for (let d = f.control.closest('details'); d; d = d.parentElement.closest('details')) d.open = true;
       first.focus();
@@ -208,7 +227,7 @@ export function paramsForm(container, openapi, schemaName = 'DesignParams') {
     },
     invalid() {
       for (const f of fields) {
-        const inputs = f.control.matches('input, select') ? [f.control] : [...f.control.querySelectorAll('input')];
+        const inputs = f.control.matches('input, select, textarea') ? [f.control] : [...f.control.querySelectorAll('input')];
         const bad = inputs.find((i) => !i.validity.valid);
         if (bad) {
           this.showError(f.path, `${labelOf(f.path.split('.').pop())}: ${bad.validationMessage}`);

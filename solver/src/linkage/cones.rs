@@ -294,11 +294,8 @@ pub fn cone_linkage_design(
     let face_corners: Vec<[DVec2; 3]> = (0..quotient.faces.len())
         .map(|f| quotient.face_positions(f))
         .collect();
-    // A face placed across a cut takes the conformal scale of its copy inside.
-    let corners_inside: Vec<[DVec2; 3]> = face_corners
-        .iter()
-        .map(|c| c.map(|p| quotient.point_in_domain(&locator, p)))
-        .collect();
+    // Every placed face has its centroid in the cut disk (or on a cut), so its conformal
+    // scale is read there; mapping its corners one by one would tear a face across a cut.
     let cut_log_scale: Vec<f64> = flat
         .cut_original
         .iter()
@@ -307,7 +304,7 @@ pub fn cone_linkage_design(
     let conformal = conformal_sides(
         &flat.cut_mesh,
         &locator,
-        &corners_inside,
+        &face_corners,
         quotient.frame.spacing,
         &cut_log_scale,
     );

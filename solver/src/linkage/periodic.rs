@@ -216,19 +216,26 @@ pub fn quotient_kagome(
     locator: &FlatLocator,
 ) -> Result<Kagome, KagomeError> {
     let mut kagome = kagome_linkage(&lattice.as_lattice())?;
-    let mut placed = vec![None; kagome.n_vertices()];
+    // Per linkage vertex, its midpoint in the placed copy of each face that holds it; one
+    // that lies in the domain is used as it is. Only where none does is a transition asked
+    // for: around a cone two transitions may both bring a point into the domain, and only
+    // the placement of a face says which side of the cut the point belongs to.
+    let mut placed: Vec<Vec<DVec2>> = vec![Vec::new(); kagome.n_vertices()];
     for (f, face) in lattice.faces.iter().enumerate() {
         let p = lattice.face_positions(f);
         for k in 0..3 {
             let (a, b) = (face[k], face[(k + 1) % 3]);
             if let Ok(e) = kagome.vertex_edge.binary_search(&[a.min(b), a.max(b)]) {
-                placed[e].get_or_insert(0.5 * (p[k] + p[(k + 1) % 3]));
+                placed[e].push(0.5 * (p[k] + p[(k + 1) % 3]));
             }
         }
     }
-    for (e, slot) in placed.into_iter().enumerate() {
-        if let Some(mid) = slot {
-            kagome.vertex_flat[e] = lattice.point_in_domain(locator, mid);
+    for (e, mids) in placed.into_iter().enumerate() {
+        let inside = mids.iter().copied().find(|m| locator.locate(*m).is_some());
+        if let Some(mid) =
+            inside.or_else(|| mids.first().map(|m| lattice.point_in_domain(locator, *m)))
+        {
+            kagome.vertex_flat[e] = mid;
         }
     }
     Ok(kagome)

@@ -262,14 +262,17 @@ impl Builder<'_> {
     }
 
     /// The class of corner `n` of a face whose centroid `centroid` lies in a domain with cut
-    /// sides: itself inside (or the smaller of itself and its image when it lies on a cut
-    /// side), else its image through the first cut side that the segment from the centroid
-    /// crosses, if that lies inside. Returns the class and the transition used.
+    /// sides: itself inside (or its class on a cut side), else its image through the first
+    /// cut side that the segment from the centroid crosses, if that lies inside. Returns the
+    /// class and the transition used.
     fn across(&self, centroid: DVec2, n: Node) -> Option<(Node, LatticeTransition)> {
-        let p = self.frame.position(n);
-        if self.inside(n) {
-            return Some((self.on_cut_class(n), LatticeTransition::IDENTITY));
+        if let Some(class) = self.on_cut_class(n) {
+            return Some((class, LatticeTransition::IDENTITY));
         }
+        if self.inside(n) {
+            return Some((n, LatticeTransition::IDENTITY));
+        }
+        let p = self.frame.position(n);
         let side = self
             .domain
             .cuts
@@ -280,25 +283,104 @@ impl Builder<'_> {
                 d(a).total_cmp(&d(b))
             })?;
         let image = side.transition.apply(n);
-        self.inside(image)
-            .then(|| (self.on_cut_class(image), side.transition))
+        let class = match self.on_cut_class(image) {
+            Some(class) => class,
+            None => self.inside(image).then_some(image)?,
+        };
+        Some((class, side.transition))
     }
 
-    /// A node inside the domain, identified with its image when it lies on a cut side (its
-    /// two copies are then both in the domain, one on each side): the smaller by (j, i).
-    fn on_cut_class(&self, n: Node) -> Node {
+    /// The point of a face that decides whether it is in the domain: its centroid, or, for a
+    /// centroid on a cut side (a cut along a lattice line of centroids, as on a symmetric
+    /// surface, puts it on both sides or neither to rounding), a point just inside the face
+    /// towards a corner that lies in the domain.
+    fn reference_point(&self, centroid: DVec2, corners: &[DVec2; 3]) -> Option<DVec2> {
+        if self.domain.locator.locate(centroid).is_some() {
+            return Some(centroid);
+        }
+        let tolerance = 1e-6 * self.frame.spacing;
+        let on_cut = self
+            .domain
+            .cuts
+            .iter()
+            .any(|c| distance_to_segment(centroid, c.segment) <= tolerance);
+        if !on_cut {
+            return None;
+        }
+        corners
+            .iter()
+            .map(|&q| centroid + 0.01 * (q - centroid))
+            .find(|&r| self.domain.locator.locate(r).is_some())
+    }
+
+    /// For a node on a cut side (to rounding; a cut along a lattice line runs through nodes,
+    /// which point location may put on either side), the smaller by (j, i) of itself and its
+    /// images across the sides it lies on: its two copies are one node of the surface.
+    fn on_cut_class(&self, n: Node) -> Option<Node> {
         let p = self.frame.position(n);
         let tolerance = 1e-6 * self.frame.spacing;
-        let mut best = n;
+        let mut best: Option<Node> = None;
         for c in &self.domain.cuts {
             if distance_to_segment(p, c.segment) <= tolerance {
-                let image = c.transition.apply(n);
-                if (image[1], image[0]) < (best[1], best[0]) && self.inside(image) {
-                    best = image;
+                for m in [n, c.transition.apply(n)] {
+                    if best.is_none_or(|b| (m[1], m[0]) < (b[1], b[0])) {
+                        best = Some(m);
+                    }
                 }
             }
         }
         best
+    }
+
+    /// Whether the lattice edge `ends` of a face, whose corners were
+    /// brought into the domain by `through`, crosses the true boundary where it lies on the
+    /// surface: a corner beyond a cut splits the edge where it crosses that cut, the far part
+    /// tested at its image.
+    fn edge_crosses_boundary(&self, ends: [DVec2; 2], through: [LatticeTransition; 2]) -> bool {
+        let identity = LatticeTransition::IDENTITY;
+        let image = |g: &LatticeTransition, p: DVec2| g.apply_flat(&self.frame, p);
+        let [g0, g1] = through;
+        if g0 == g1 {
+            self.crosses_boundary(image(&g0, ends[0]), image(&g0, ends[1]))
+        } else if g0 == identity || g1 == identity {
+            let (inside, outside, g) = if g0 == identity {
+                (ends[0], ends[1], g1)
+            } else {
+                (ends[1], ends[0], g0)
+            };
+            match self.cut_crossing(inside, outside) {
+                Some(x) => {
+                    self.crosses_boundary(inside, x)
+                        || self.crosses_boundary(image(&g, x), image(&g, outside))
+                }
+                None => self.crosses_boundary(inside, outside),
+            }
+        } else {
+            // Corners beyond two different cuts (near where cuts meet): each image whole.
+            through
+                .iter()
+                .any(|g| self.crosses_boundary(image(g, ends[0]), image(g, ends[1])))
+        }
+    }
+
+    /// Where the segment from `p` to `q` first crosses a cut side.
+    fn cut_crossing(&self, p: DVec2, q: DVec2) -> Option<DVec2> {
+        self.domain
+            .cuts
+            .iter()
+            .filter_map(|c| {
+                let [a, b] = c.segment;
+                let (d, e) = (q - p, b - a);
+                let denominator = d.perp_dot(e);
+                if denominator == 0.0 {
+                    return None;
+                }
+                let t = (a - p).perp_dot(e) / denominator;
+                let u = (a - p).perp_dot(d) / denominator;
+                ((0.0..=1.0).contains(&t) && (0.0..=1.0).contains(&u)).then_some(t)
+            })
+            .min_by(f64::total_cmp)
+            .map(|t| p + (q - p) * t)
     }
 
     fn crosses_boundary(&self, p: DVec2, q: DVec2) -> bool {
@@ -393,9 +475,9 @@ pub fn quotient_lattice(
                 let nodes = face_nodes(i, j, up);
                 let p = nodes.map(|n| frame.position(n));
                 let centroid = (p[0] + p[1] + p[2]) / 3.0;
-                if domain.locator.locate(centroid).is_none() {
+                let Some(reference) = builder.reference_point(centroid, &p) else {
                     continue;
-                }
+                };
                 let classes: Vec<Node> = if domain.cuts.is_empty() {
                     let Some(classes) = nodes
                         .iter()
@@ -411,24 +493,16 @@ pub fn quotient_lattice(
                 } else {
                     let Some(across) = nodes
                         .iter()
-                        .map(|&n| builder.across(centroid, n))
+                        .map(|&n| builder.across(reference, n))
                         .collect::<Option<Vec<(Node, LatticeTransition)>>>()
                     else {
                         continue;
                     };
-                    // Each edge where it lies, and where a corner taken across a cut puts it.
+                    // Each edge where it really lies: the part in the domain where it is, the
+                    // part beyond a cut where that cut's transition takes it.
                     let crosses = (0..3).any(|k| {
-                        let (a, b) = (p[k], p[(k + 1) % 3]);
-                        builder.crosses_boundary(a, b)
-                            || [across[k].1, across[(k + 1) % 3].1]
-                                .iter()
-                                .filter(|g| **g != LatticeTransition::IDENTITY)
-                                .any(|g| {
-                                    builder.crosses_boundary(
-                                        g.apply_flat(&frame, a),
-                                        g.apply_flat(&frame, b),
-                                    )
-                                })
+                        let l = (k + 1) % 3;
+                        builder.edge_crosses_boundary([p[k], p[l]], [across[k].1, across[l].1])
                     });
                     if crosses {
                         continue;

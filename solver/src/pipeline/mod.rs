@@ -331,10 +331,12 @@ fn analysis_outcome(result: &AnalysisResult, input_warnings: Vec<String>) -> Ana
     let mut warnings = input_warnings;
     warnings.extend(result.warnings.iter().cloned());
     let report = AnalysisReport::of(result, warnings);
-    // A tube's flat map is its periodic strip, the tube cut open along `cut_path`.
-    let (flat_positions, flat_faces) = match &result.periodic {
-        Some(strip) => (&strip.positions, &strip.cut_mesh.faces),
-        None => (&result.flattening.positions, &result.mesh.faces),
+    // A tube's flat map is its periodic strip, the tube cut open along `cut_path`; a disk
+    // with cones is cut open from each cone to the boundary.
+    let (flat_positions, flat_faces) = match (&result.periodic, &result.cones) {
+        (Some(strip), _) => (&strip.positions, &strip.cut_mesh.faces),
+        (None, Some(cut)) => (&cut.positions, &cut.cut_mesh.faces),
+        (None, None) => (&result.flattening.positions, &result.mesh.faces),
     };
     let flat: Vec<DVec3> = flat_positions
         .iter()

@@ -365,3 +365,62 @@ fn cone_parameters_out_of_range_are_refused() {
     .unwrap_err();
     assert_eq!(e.code(), "invalid_parameters", "{e}");
 }
+
+/// Two 300 degree cones 35 degrees either side of the hemisphere's pole: the lattice's
+/// spacing is chosen so that both cone images are nodes (the second a lattice vector from
+/// the first), each cut to the rim is a seam of its own, turning one way at one cone and the
+/// other way at the other, and the quotient lattice is a disk with exactly two pentagons
+/// (the two cuts run along a symmetry line of the mesh, through lattice nodes and face
+/// centroids, which the identification must take as on the cut).
+#[test]
+fn two_cones_are_both_lattice_nodes_and_each_cut_is_a_seam() {
+    let (s, c) = (
+        50.0 * 35f64.to_radians().sin(),
+        50.0 * 35f64.to_radians().cos(),
+    );
+    let params = DesignParams {
+        triangles_target: 2000,
+        cones: vec![cone_at([s, 0.0, c], 300.0), cone_at([-s, 0.0, c], 300.0)],
+        ..DesignParams::default()
+    };
+    let d = design(
+        &hemisphere(),
+        Some("hemisphere.obj"),
+        &params,
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let report = json_artifact(&d.artifacts, "report.json");
+    let lattice = &report["cone_lattice"];
+    assert_eq!(
+        lattice["cone_degrees"],
+        serde_json::json!([5, 5]),
+        "{lattice}"
+    );
+    assert_eq!(
+        lattice["seam_turns_deg"],
+        serde_json::json!([60.0, 300.0]),
+        "{lattice}"
+    );
+    assert_eq!(number(&lattice["seam_gap_deployed_max_mm"]), 0.0);
+    // The spacing is quantised to make the second cone a node: within half a step of the
+    // target's.
+    let ratio = number(&report["scale"]["ratio"]);
+    assert!(ratio < 1.8, "{ratio}");
+    // Two cuts from 35 degrees off the pole to the rim, each 55 degrees of a great circle
+    // (as edge paths along the mesh's chords, a little shorter).
+    let seam = number(&report["cones"]["seam_length_mm"]);
+    let expected = 2.0 * 50.0 * 55f64.to_radians();
+    assert!((seam / expected - 1.0).abs() < 0.02, "{seam} {expected}");
+    // The check runs to an equilibrium; how close it comes is the README's finding.
+    assert_eq!(
+        report["simulation"]["converged"], true,
+        "{}",
+        report["simulation"]
+    );
+    let q = &report["quality"];
+    assert_eq!(
+        (q["overlapping_pairs"].as_u64(), q["mirrored"].as_u64()),
+        (Some(0), Some(0))
+    );
+}
