@@ -247,6 +247,29 @@ fn split_sheet(lattice: &QuotientLattice, kagome: &Kagome) -> SplitSheet {
     }
 }
 
+/// Orders the seam pairs along each seam from its cone: by the cone nearest to the pair
+/// (deployed), then by the distance from it, so the pattern's tags `S<k>` count outwards
+/// from each cone, the order in which the seam is joined.
+fn order_seams_from_cones(sheet: &mut SplitSheet, deployed: &[DVec3], flat: &ConeFlattening) {
+    let cones: Vec<DVec3> = flat.cones.iter().map(|c| c.position_mm).collect();
+    let key = |pair: &[usize; 2]| -> (usize, f64) {
+        let p = deployed[pair[0]];
+        cones
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (i, p.distance(*c)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, 0.0))
+    };
+    let mut order: Vec<usize> = (0..sheet.seams.len()).collect();
+    order.sort_by(|&a, &b| {
+        let (ka, kb) = (key(&sheet.seams[a]), key(&sheet.seams[b]));
+        ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1)).then(a.cmp(&b))
+    });
+    sheet.seams = order.iter().map(|&i| sheet.seams[i]).collect();
+    sheet.seam_turns = order.iter().map(|&i| sheet.seam_turns[i]).collect();
+}
+
 /// The rotation (turns of 60 degrees) between the placed copies of faces f and g, read off
 /// the direction of a lattice edge they share: the same class edge, placed in each.
 fn turns_between(lattice: &QuotientLattice, f: usize, g: usize) -> u8 {
@@ -331,8 +354,9 @@ pub fn cone_linkage_design(
     timings.optimize_3d_s = start.elapsed().as_secs_f64();
 
     let start = Instant::now();
-    let sheet = split_sheet(&quotient, &kagome);
+    let mut sheet = split_sheet(&quotient, &kagome);
     let sheet_deployed: Vec<DVec3> = sheet.origin.iter().map(|&v| deployed[v]).collect();
+    order_seams_from_cones(&mut sheet, &sheet_deployed, flat);
     let placement = RestPlacement {
         face_corners,
         face_up: quotient.face_up.clone(),

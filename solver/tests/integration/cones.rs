@@ -258,6 +258,16 @@ fn a_hemisphere_designs_with_one_pentagon_cone_at_its_pole() {
         let apart = ((ra[0] - rb[0]).powi(2) + (ra[1] - rb[1]).powi(2)).sqrt();
         assert!(apart > 0.1, "seam {s} at rest {apart} mm apart");
     }
+    // Ordered along the seam from the cone: each pair farther from the pole than the last.
+    let pole = [0.0, 0.0, 50.0];
+    let from_pole: Vec<f64> = seams
+        .iter()
+        .map(|s| {
+            let p = point(deployed, s[0].as_u64().unwrap() as usize);
+            (0..3).map(|k| (p[k] - pole[k]).powi(2)).sum::<f64>().sqrt()
+        })
+        .collect();
+    assert!(from_pole.windows(2).all(|w| w[0] <= w[1]), "{from_pole:?}");
     let svg = std::str::from_utf8(crate::common::artifact(&d.artifacts, "pattern.svg")).unwrap();
     for k in [0, pairs - 1] {
         assert_eq!(svg.matches(&format!(">S{k}<")).count(), 2, "tag S{k}");
