@@ -215,13 +215,32 @@ pub struct DesignParams {
     #[schema(default = "keep_length")]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tube_ends: Option<TubeEnds>,
-    /// Disks only: cone singularities, at most two. Each snaps to the interior vertex nearest
-    /// to its position (`report.json` `cones` says which); a cone nearest to the boundary, or
-    /// two on one vertex, are refused. A 300 degree cone at the pole brings a hemisphere's
-    /// scale ratio from 2 to 1.5.
-    #[schema(max_items = 2)]
+    /// Disks only: cone singularities, a list of at most two, or `"auto"`. Each listed cone
+    /// snaps to the interior vertex nearest to its position (`report.json` `cones` says
+    /// which); a cone nearest to the boundary, or two on one vertex, are refused. A 300 degree
+    /// cone at the pole brings a hemisphere's scale ratio from 2 to 1.5. `"auto"` places 300
+    /// degree cones where the scale is smallest, one at a time while each lowers the ratio,
+    /// until it is within `scale_ratio_max` or two are placed; none if the surface is
+    /// feasible without.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub cones: Option<Vec<Cone>>,
+    pub cones: Option<Cones>,
+}
+
+/// The cones of a disk: listed, or placed automatically.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(untagged)]
+pub enum Cones {
+    /// At most two cones placed by the user.
+    Listed(Vec<Cone>),
+    /// `"auto"`.
+    Automatic(AutomaticCones),
+}
+
+/// The word `auto`: cones placed by the solver.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum AutomaticCones {
+    Auto,
 }
 
 /// A cone singularity: where, and the flat angle around it.

@@ -78,24 +78,28 @@ pub fn solver_params(
     if let Some(v) = wire.remesh {
         p.remesh = v;
     }
-    if let Some(cones) = &wire.cones {
-        p.cones = cones
-            .iter()
-            .enumerate()
-            .map(|(i, c)| match c.position_mm[..] {
-                [x, y, z] => Ok(sp::ConeSpec {
-                    position_mm: [x, y, z],
-                    angle_deg: c.angle_deg,
-                }),
-                _ => Err(ParamError {
-                    field: "cones".into(),
-                    reason: format!(
-                        "[{i}].position_mm must be three numbers, got {}",
-                        c.position_mm.len()
-                    ),
-                }),
-            })
-            .collect::<Result<_, _>>()?;
+    match &wire.cones {
+        None => {}
+        Some(api::Cones::Automatic(api::AutomaticCones::Auto)) => p.cones_auto = true,
+        Some(api::Cones::Listed(cones)) => {
+            p.cones = cones
+                .iter()
+                .enumerate()
+                .map(|(i, c)| match c.position_mm[..] {
+                    [x, y, z] => Ok(sp::ConeSpec {
+                        position_mm: [x, y, z],
+                        angle_deg: c.angle_deg,
+                    }),
+                    _ => Err(ParamError {
+                        field: "cones".into(),
+                        reason: format!(
+                            "[{i}].position_mm must be three numbers, got {}",
+                            c.position_mm.len()
+                        ),
+                    }),
+                })
+                .collect::<Result<_, _>>()?;
+        }
     }
     if let Some(r) = &wire.repair {
         if let Some(v) = r.enabled {

@@ -204,6 +204,8 @@ pub struct DesignParams {
     pub tube_ends: TubeEnds,
     /// Cone singularities the user places on a disk (`analysis::cones`); empty for none.
     pub cones: Vec<ConeSpec>,
+    /// Place cones automatically where the scale ratio needs them (`cones` must be empty).
+    pub cones_auto: bool,
 }
 
 /// A cone singularity asked for by the user: a point near the surface, snapped to the nearest
@@ -241,6 +243,7 @@ impl Default for DesignParams {
             faces_max: 1_000_000,
             tube_ends: TubeEnds::KeepLength,
             cones: Vec::new(),
+            cones_auto: false,
         }
     }
 }
@@ -300,6 +303,11 @@ pub const MILLIMETRES_PER_UNIT_MAX: f64 = 1e6;
 impl DesignParams {
     /// Checks the cones: at most `CONES_MAX`, finite positions, angles from `CONE_ANGLES_DEG`.
     fn validate_cones(&self) -> Result<(), ParamError> {
+        require(
+            !self.cones_auto || self.cones.is_empty(),
+            "cones",
+            || "is either a list of cones or \"auto\", not both".to_string(),
+        )?;
         require(self.cones.len() <= CONES_MAX, "cones", || {
             format!(
                 "may hold at most {CONES_MAX} cones on a disk (each one or two is made a \

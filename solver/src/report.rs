@@ -83,6 +83,8 @@ pub struct SurfaceSections {
 /// A disk's cones as the analysis placed them (`analysis::cones`).
 #[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
 pub struct ConesSection {
+    /// The cones were placed automatically (`"cones": "auto"`), not by the user.
+    pub automatic: bool,
     pub cones: Vec<ConeSite>,
     /// Vertices on the cut from the cones to the boundary, and its length on the surface.
     pub cut_vertices: usize,
@@ -469,6 +471,7 @@ impl SurfaceSections {
                 }),
             },
             cones: a.cones.as_ref().map(|c| ConesSection {
+                automatic: a.cones_automatic,
                 cones: c
                     .cones
                     .iter()

@@ -201,6 +201,7 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
                 "cones",
                 422,
             ),
+            (r#"{"cones": "automatic"}"#, dome_obj(), "cones", 422),
             (
                 r#"{"cones": [{"position_mm": [0, 0], "angle_deg": 300}]}"#,
                 dome_obj(),
@@ -540,10 +541,10 @@ async fn a_hemisphere_designs_with_a_cone_at_its_pole() {
     let server = Server::start(&[], &[]);
     let client = &server.client;
     let params = api::DesignParams {
-        cones: Some(vec![api::Cone {
+        cones: Some(api::Cones::Listed(vec![api::Cone {
             position_mm: vec![0.0, 0.0, 41.0],
             angle_deg: 300.0,
-        }]),
+        }])),
         ..small_params()
     };
     let job = client
@@ -555,7 +556,11 @@ async fn a_hemisphere_designs_with_a_cone_at_its_pole() {
         )
         .await
         .unwrap();
-    assert_eq!(job.params.cones.as_ref().map(Vec::len), Some(1));
+    assert!(
+        matches!(&job.params.cones, Some(api::Cones::Listed(c)) if c.len() == 1),
+        "{:?}",
+        job.params.cones
+    );
     let (_, done) = all_events(client, job.id, None).await;
     assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
     let report: serde_json::Value =
@@ -570,6 +575,16 @@ async fn a_hemisphere_designs_with_a_cone_at_its_pole() {
     );
     let ratio = report["scale_ratio"].as_f64().unwrap();
     assert!(ratio < 1.6, "{ratio}");
+    // "auto" finds the pole itself; an unknown word names the field.
+    let auto = api::DesignParams {
+        cones: Some(api::Cones::Automatic(api::AutomaticCones::Auto)),
+        ..small_params()
+    };
+    let analysis = client
+        .analyze(hemisphere_obj(), "hemisphere.obj", Some(&auto))
+        .await
+        .unwrap();
+    assert!(analysis.feasible, "{}", analysis.summary);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -134,24 +134,25 @@ export function paramsForm(container, openapi, schemaName = 'DesignParams') {
       read = () => (control.value === '' ? undefined : Number(control.value));
       write = (v) => { control.value = v ?? ''; };
     } else if (s.type === 'array' && s.items?.type !== 'number') {
-      // A list of objects (the cones): written as JSON, empty for none. Text that is not a
-      // JSON list is marked invalid here rather than sent.
+      // A list of objects (the cones): written as JSON, or the word auto, empty for none.
+      // Text that is neither is marked invalid here rather than sent.
       control = document.createElement('textarea');
       control.rows = 2;
-      control.placeholder = '[{"position_mm": [0, 0, 50], "angle_deg": 300}]';
+      control.placeholder = 'auto, or [{"position_mm": [0, 0, 50], "angle_deg": 300}]';
       const parsed = () => {
         const text = control.value.trim();
         if (text === '') return { value: undefined };
+        if (text === 'auto' || text === '"auto"') return { value: 'auto' };
         try {
           const value = JSON.parse(text);
-          return Array.isArray(value) ? { value } : { error: 'must be a JSON list' };
+          return Array.isArray(value) ? { value } : { error: 'must be auto or a JSON list' };
         } catch {
           return { error: 'is not valid JSON' };
         }
       };
       control.addEventListener('input', () => control.setCustomValidity(parsed().error ?? ''));
       read = () => parsed().value;
-      write = (v) => { control.value = v === undefined ? '' : JSON.stringify(v); };
+      write = (v) => { control.value = v === undefined ? '' : v === 'auto' ? 'auto' : JSON.stringify(v); };
     } else if (s.type === 'array') {
       // A pair of numbers, [width, height] (the sheet size).
       control = document.createElement('div');

@@ -483,6 +483,62 @@ fn topology_of_cut(cut_mesh: &TriMesh) -> Result<Topology, ConeError> {
     Ok(t)
 }
 
+/// Cones placed greedily where the scale is smallest (where the deployed triangles are
+/// largest), in the manner of CETM's placement in the BFF code: each round puts a 300 degree
+/// cone at the interior vertex of least log scale with positive Gaussian curvature, away from
+/// the cones so far, flattens again and keeps the cone only if the scale ratio (away from
+/// the cones, as the verdict measures it) fell. It stops at `ratio_max` or at `CONES_MAX`
+/// cones. Only 300 degree cones are placed: round a 240 degree cone the scale grows like
+/// r^(-1/3), which only coarse lattices tolerate. Returns the cones (none when the first did
+/// not help) and the ratio they reach.
+pub fn automatic_cones(
+    mesh: &TriMesh,
+    topology: &Topology,
+    plain_log_scale: &[f64],
+    ratio_max: f64,
+    triangles_target: usize,
+    monitor: &Monitor,
+) -> Result<(Vec<ConeSpec>, f64), Stop<ConeError>> {
+    let curvature = gaussian_curvature(mesh, topology);
+    let boundary = topology.boundary_vertex_flags(mesh.n_vertices());
+    let mut cones: Vec<ConeSpec> = Vec::new();
+    let mut log_scale = plain_log_scale.to_vec();
+    let mut counted = vec![true; mesh.n_vertices()];
+    let mut best =
+        crate::analysis::feasibility::scale_verdict(mesh, &log_scale, &[], ratio_max).ratio;
+    while cones.len() < crate::params::CONES_MAX && best > ratio_max {
+        let candidate = (0..mesh.n_vertices())
+            .filter(|&v| !boundary[v] && counted[v] && curvature[v] > 0.0)
+            .min_by(|&a, &b| log_scale[a].total_cmp(&log_scale[b]).then(a.cmp(&b)));
+        let Some(v) = candidate else {
+            break;
+        };
+        let mut trial = cones.clone();
+        trial.push(ConeSpec {
+            position_mm: mesh.positions[v].to_array(),
+            angle_deg: 300.0,
+        });
+        let flat = match cone_flattening(mesh, topology, &trial, monitor) {
+            Ok(flat) => flat,
+            Err(Stop::Cancelled(c)) => return Err(Stop::Cancelled(c)),
+            Err(Stop::Failed(_)) => break,
+        };
+        let away = away_from_cones(&flat, 0.5 * flat.spacing_target(triangles_target));
+        let ratio =
+            crate::analysis::feasibility::scale_verdict(mesh, &flat.log_scale, &away, ratio_max)
+                .ratio;
+        if ratio.is_nan() || ratio >= best {
+            break;
+        }
+        best = ratio;
+        cones = trial;
+        // The next cone goes elsewhere: not within a lattice spacing of one placed.
+        counted = away_from_cones(&flat, flat.spacing_target(triangles_target));
+        log_scale = flat.log_scale;
+    }
+    Ok((cones, best))
+}
+
 /// Per input vertex, whether it is farther than `radius` (flat, mm) from every cone image:
 /// the scale verdict leaves out the cones' neighbourhoods, where e^u ~ r^(-d/6) follows the
 /// mesh's resolution rather than the surface (the lattice's first ring sits a spacing away).

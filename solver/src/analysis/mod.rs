@@ -9,7 +9,9 @@ pub mod remesh;
 pub mod repair;
 
 use crate::analysis::annulus::{PeriodicFlattening, periodic_flattening};
-use crate::analysis::cones::{ConeError, ConeFlattening, away_from_cones, cone_flattening};
+use crate::analysis::cones::{
+    ConeError, ConeFlattening, automatic_cones, away_from_cones, cone_flattening,
+};
 use crate::analysis::feasibility::{ScaleVerdict, scale_verdict};
 use crate::analysis::flatten::{
     Flattening, MapDistortion, boundary_first_flattening, map_distortion,
@@ -87,6 +89,8 @@ pub struct AnalysisResult {
     pub periodic: Option<PeriodicFlattening>,
     /// A disk with cones, cut open and flattened; None without cones.
     pub cones: Option<ConeFlattening>,
+    /// The cones were placed automatically (`cones: "auto"`).
+    pub cones_automatic: bool,
     /// The scale verdict left out vertices this close to a cone's image (flat mm; 0 without
     /// cones).
     pub scale_excluded_radius_mm: f64,
@@ -208,9 +212,25 @@ pub fn analysis(
     let clock = Instant::now();
     monitor.check()?;
     let is_tube = oriented.topology.boundary_loops.len() == 2;
-    if is_tube && !params.cones.is_empty() {
+    if is_tube && (!params.cones.is_empty() || params.cones_auto) {
         return Err(ConeError::Tube.into());
     }
+    // Automatic cones only where the surface needs them: none when the plain flattening is
+    // feasible already.
+    let chosen_cones = if params.cones_auto && !is_tube {
+        let plain = boundary_first_flattening(&target, &oriented.topology, monitor)?;
+        automatic_cones(
+            &target,
+            &oriented.topology,
+            &plain.log_scale,
+            params.scale_ratio_max,
+            params.triangles_target,
+            monitor,
+        )?
+        .0
+    } else {
+        params.cones.clone()
+    };
     let (flattening, periodic, cones, distortion) = if is_tube {
         let strip = periodic_flattening(&target, &oriented.topology, params.tube_ends, monitor)?;
         let distortion = map_distortion(&strip.cut_mesh, &strip.positions);
@@ -219,8 +239,8 @@ pub fn analysis(
             log_scale: strip.log_scale.clone(),
         };
         (flattening, Some(strip), None, distortion)
-    } else if !params.cones.is_empty() {
-        let cut = cone_flattening(&target, &oriented.topology, &params.cones, monitor)?;
+    } else if !chosen_cones.is_empty() {
+        let cut = cone_flattening(&target, &oriented.topology, &chosen_cones, monitor)?;
         let distortion = map_distortion(&cut.cut_mesh, &cut.positions);
         let flattening = Flattening {
             positions: cut.positions[..target.n_vertices()].to_vec(),
@@ -256,9 +276,32 @@ pub fn analysis(
         params.scale_ratio_max,
     );
     if !scale.feasible {
-        let remedy = if params.cones.is_empty() {
+        let remedy = if chosen_cones.is_empty() && !is_tube {
+            // Whether automatic cones would help, and how many: the question a user asks next.
+            let (auto, ratio) = automatic_cones(
+                &target,
+                &oriented.topology,
+                &flattening.log_scale,
+                params.scale_ratio_max,
+                params.triangles_target,
+                monitor,
+            )?;
+            let automatic = if auto.is_empty() {
+                "automatic cones would not lower it".to_string()
+            } else if ratio <= params.scale_ratio_max {
+                format!(
+                    "automatic cones (`\"cones\": \"auto\"`) make it feasible with {} cone{} (ratio {ratio:.3})",
+                    auto.len(),
+                    if auto.len() == 1 { "" } else { "s" }
+                )
+            } else {
+                format!(
+                    "automatic cones (`\"cones\": \"auto\"`) lower it to {ratio:.3} with {} cones, still above the limit",
+                    auto.len()
+                )
+            };
             format!(
-                "a cone (parameter `cones`, 300 degrees) where the scale is smallest, near vertex {}, or a smaller surface would reduce it",
+                "a cone (parameter `cones`, 300 degrees) where the scale is smallest, near vertex {}, or a smaller surface would reduce it; {automatic}",
                 scale.u_min_at.vertex
             )
         } else {
@@ -290,6 +333,7 @@ pub fn analysis(
         flattening,
         periodic,
         cones,
+        cones_automatic: params.cones_auto,
         scale_excluded_radius_mm,
         distortion,
         scale,

@@ -171,7 +171,7 @@ pub fn check_source(source: Source, params: &DesignParams) -> Result<InputSummar
     let (valid, _, _) = valid_source(source, params)?;
     // Cones are snapped again after the remeshing, which keeps the outline, so a cone
     // nearest to the boundary here is nearest to it there.
-    if !params.cones.is_empty() {
+    if !params.cones.is_empty() || params.cones_auto {
         if valid.topology.boundary_loops.len() != 1 {
             return Err(ConeError::Tube.into());
         }

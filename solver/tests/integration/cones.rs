@@ -434,3 +434,55 @@ fn two_cones_are_both_lattice_nodes_and_each_cut_is_a_seam() {
         (Some(0), Some(0))
     );
 }
+
+/// `"cones": "auto"` places a 300 degree cone where the scale is smallest, which on a
+/// hemisphere is its pole: the same design as the user's pole cone. On a surface that is
+/// feasible already it places none.
+#[test]
+fn automatic_cones_find_the_hemispheres_pole_and_leave_a_feasible_dome_alone() {
+    let auto = DesignParams {
+        triangles_target: 2000,
+        cones_auto: true,
+        ..DesignParams::default()
+    };
+    let a = analyze(
+        &hemisphere(),
+        Some("hemisphere.obj"),
+        &auto,
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let report = serde_json::to_value(&a.report).unwrap();
+    assert!(a.report.feasible, "{:?}", a.report.warnings);
+    let cones = &report["cones"];
+    assert_eq!(cones["automatic"], true);
+    assert_eq!(cones["cones"].as_array().unwrap().len(), 1, "{cones}");
+    let p: Vec<f64> = cones["cones"][0]["position_mm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(number)
+        .collect();
+    // Within a few mesh edges of the pole: the least scale of the plain map is there.
+    let off_axis = (p[0] * p[0] + p[1] * p[1]).sqrt();
+    assert!(off_axis < 3.0 && p[2] > 49.0, "{p:?}");
+    let ratio = number(&report["scale"]["ratio"]);
+    assert!(ratio < 1.55, "{ratio}");
+
+    let dome = solver::corpus::sphere_cap(50.0, std::f64::consts::FRAC_PI_3, 24);
+    let a = analyze(
+        &obj_bytes(&dome.positions, &dome.faces),
+        Some("dome.obj"),
+        &auto,
+        &Monitor::silent(),
+    )
+    .unwrap();
+    assert!(a.report.feasible);
+    assert!(a.report.surface.cones.is_none());
+    // Both at once is refused.
+    let both = DesignParams {
+        cones: vec![cone_at([0.0, 0.0, 50.0], 300.0)],
+        ..auto
+    };
+    assert_eq!(both.validate().unwrap_err().field, "cones");
+}
