@@ -303,11 +303,9 @@ pub const MILLIMETRES_PER_UNIT_MAX: f64 = 1e6;
 impl DesignParams {
     /// Checks the cones: at most `CONES_MAX`, finite positions, angles from `CONE_ANGLES_DEG`.
     fn validate_cones(&self) -> Result<(), ParamError> {
-        require(
-            !self.cones_auto || self.cones.is_empty(),
-            "cones",
-            || "is either a list of cones or \"auto\", not both".to_string(),
-        )?;
+        require(!self.cones_auto || self.cones.is_empty(), "cones", || {
+            "is either a list of cones or \"auto\", not both".to_string()
+        })?;
         require(self.cones.len() <= CONES_MAX, "cones", || {
             format!(
                 "may hold at most {CONES_MAX} cones on a disk (each one or two is made a \

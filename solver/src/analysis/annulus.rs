@@ -148,13 +148,14 @@ impl PartialOrd for Queued {
     }
 }
 
-/// The shortest edge path (3D lengths) from any vertex of `from` to any vertex of `to`, as
-/// vertices from the `from` end.
+/// The shortest edge path (3D lengths) from any vertex of `from` to any vertex of `to`
+/// through no vertex that `blocked` marks (empty: none), as vertices from the `from` end.
 pub fn shortest_path_between(
     mesh: &TriMesh,
     topology: &Topology,
     from: &[usize],
     to: &[usize],
+    blocked: &[bool],
 ) -> Option<Vec<usize>> {
     let n = mesh.n_vertices();
     let mut neighbours: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
@@ -189,6 +190,9 @@ pub fn shortest_path_between(
             return Some(path);
         }
         for &(w, l) in &neighbours[v] {
+            if blocked.get(w).copied().unwrap_or(false) {
+                continue;
+            }
             let dw = d + l;
             if dw < distance[w] {
                 distance[w] = dw;
@@ -467,7 +471,7 @@ pub fn periodic_flattening(
     let n = mesh.n_vertices();
     let first_rim = topology.boundary_loops[0].clone();
     let second_rim = topology.boundary_loops[1].clone();
-    let path = shortest_path_between(mesh, topology, &first_rim, &second_rim)
+    let path = shortest_path_between(mesh, topology, &first_rim, &second_rim, &[])
         .ok_or(PeriodicFlattenError::NoCut)?;
     let shifts = cut_shifts(mesh, topology, &path, &first_rim)?;
     monitor.check()?;

@@ -8,8 +8,8 @@
 //!    angle theta keeps the curvature 2 pi - theta there (60 degrees for 300): the Poisson
 //!    problem (L u)_I = K~_I - K_I with K~ = 0 inside except at the cones and u = 0 on the
 //!    boundary (the same factorisation as a disk's).
-//! 2. The cut: the shortest edge path (3D lengths) from each cone to the boundary or to an
-//!    earlier cut. The mesh is split along it: a vertex on the cut gets one copy per wedge of
+//! 2. The cut: the shortest edge path (3D lengths) from each cone to the boundary that keeps
+//!    off the earlier cuts and the other cones. The mesh is split along it: a vertex on the cut gets one copy per wedge of
 //!    faces between cut edges, so the cut mesh is a disk whose boundary runs along the
 //!    surface's boundary and down and up each cut.
 //! 3. The boundary curve of the cut disk (as in BFF's `flattenWithCones`): turning angles
@@ -26,7 +26,7 @@
 
 use crate::analysis::annulus::shortest_path_between;
 use crate::analysis::flatten::{
-    FactorisationError, closed_boundary_curve_grouped, interior_laplacian, require_disk,
+    FactorisationError, closed_boundary_curve_grouped, flat_area, interior_laplacian, require_disk,
 };
 use crate::mesh::TriMesh;
 use crate::mesh::operators::{cotan_laplacian, gaussian_curvature, laplacian_times};
@@ -65,7 +65,7 @@ pub struct ConeFlattening {
     pub positions: Vec<DVec2>,
     /// Log conformal scale per input vertex.
     pub log_scale: Vec<f64>,
-    /// Per cone, its cut as input vertices from the cone to the boundary (or an earlier cut).
+    /// Per cone, its cut as input vertices from the cone to the boundary.
     pub cut_paths: Vec<Vec<usize>>,
     /// The flat image of each cone.
     pub cone_images: Vec<DVec2>,
@@ -85,15 +85,7 @@ pub struct ConeFlattening {
 impl ConeFlattening {
     /// Area of the flat cut disk.
     pub fn area_flat(&self) -> f64 {
-        self.cut_mesh
-            .faces
-            .iter()
-            .map(|&[a, b, c]| {
-                let p = &self.positions;
-                0.5 * (p[b] - p[a]).perp_dot(p[c] - p[a])
-            })
-            .sum::<f64>()
-            .abs()
+        flat_area(&self.cut_mesh.faces, &self.positions)
     }
 
     /// Length of the cut on the surface `mesh` (the analysed one), in mm.
@@ -131,7 +123,9 @@ pub enum ConeError {
         second: usize,
         vertex: usize,
     },
-    #[error("no edge path leads from cone {index} to the boundary")]
+    #[error(
+        "no edge path leads from cone {index} to the boundary clear of the other cones and their cuts"
+    )]
     NoCut { index: usize },
     #[error(
         "the surface cut open along the cone cuts is not a disk (Euler characteristic {euler_characteristic}, {boundary_loops} boundary loops)"
@@ -315,12 +309,19 @@ pub fn cone_flattening(
     let n = mesh.n_vertices();
     let snapped = snapped_cones(mesh, topology, cones)?;
 
-    // The cut: each cone to the boundary or to a cut already made.
-    let mut reached: Vec<usize> = topology.boundary_loops[0].clone();
+    // The cut: each cone to the boundary, through no vertex of an earlier cut nor another
+    // cone, so that every branch turns about its own cone only. (A cut that ran into an
+    // earlier one would make a tree whose trunk turns about both, and a cone on it would
+    // be split in two; a forest keeps every cone whole.)
+    let boundary_loop = &topology.boundary_loops[0];
+    let mut blocked = vec![false; n];
+    for c in &snapped {
+        blocked[c.vertex] = true;
+    }
     let mut is_cut = vec![false; topology.n_edges()];
     let mut cut_paths = Vec::with_capacity(snapped.len());
     for (index, c) in snapped.iter().enumerate() {
-        let path = shortest_path_between(mesh, topology, &[c.vertex], &reached)
+        let path = shortest_path_between(mesh, topology, &[c.vertex], boundary_loop, &blocked)
             .ok_or(ConeError::NoCut { index })?;
         for w in path.windows(2) {
             if let Ok(e) = topology
@@ -330,7 +331,10 @@ pub fn cone_flattening(
                 is_cut[e] = true;
             }
         }
-        reached.extend(path.iter().copied());
+        // Later cuts keep off this one, its end on the boundary included.
+        for &v in &path {
+            blocked[v] = true;
+        }
         cut_paths.push(path);
     }
     let (cut_mesh, cut_original) = cut_open(mesh, topology, &is_cut);

@@ -339,6 +339,18 @@ pub fn closed_boundary_curve_grouped(
     curve
 }
 
+/// Area of a flat map: the absolute sum of its triangles' signed areas.
+pub fn flat_area(faces: &[[usize; 3]], positions: &[DVec2]) -> f64 {
+    faces
+        .iter()
+        .map(|&[a, b, c]| {
+            let p = positions;
+            0.5 * (p[b] - p[a]).perp_dot(p[c] - p[a])
+        })
+        .sum::<f64>()
+        .abs()
+}
+
 /// Quality of a flat map measured per triangle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MapDistortion {

@@ -16,10 +16,9 @@
 use crate::analysis::cones::ConeFlattening;
 use crate::error::DesignError;
 use crate::linkage::Linkage;
-use crate::linkage::deployed::deployed_positions;
-use crate::linkage::design::{LinkageDesign, LinkageTimings, linkage_quality};
+use crate::linkage::design::{LinkageDesign, LinkageTimings, lifted_and_deployed, linkage_quality};
 use crate::linkage::kagome::{Kagome, TriangleOfPair};
-use crate::linkage::lift::{FlatLocator, lifted_points};
+use crate::linkage::lift::FlatLocator;
 use crate::linkage::periodic::{periodic_frame, quotient_kagome};
 use crate::linkage::quotient::{
     CutSide, LatticeFrame, LatticeTransition, Node, QuotientDomain, QuotientError, QuotientLattice,
@@ -28,7 +27,6 @@ use crate::linkage::quotient::{
 use crate::linkage::rest::{RestPlacement, placed_rest_positions};
 use crate::linkage::sizes::conformal_sides;
 use crate::mesh::TriMesh;
-use crate::mesh::closest_point::SurfaceIndex;
 use crate::params::DesignParams;
 use crate::progress::{Monitor, Stage, Stop};
 use glam::{DVec2, DVec3};
@@ -333,25 +331,16 @@ pub fn cone_linkage_design(
     );
     timings.lattice_s = start.elapsed().as_secs_f64();
 
-    monitor.check()?;
-    let start = Instant::now();
-    let initial = lifted_points(&flat.cut_mesh, &locator, &kagome.vertex_flat)?;
-    let surface = SurfaceIndex::new(target);
-    timings.lift_s = start.elapsed().as_secs_f64();
-    monitor.report(Stage::Lattice, 1.0, None, None);
-
-    let start = Instant::now();
-    let diagonal = target.bbox_diagonal();
-    let (deployed, report_3d) = deployed_positions(
+    let (deployed, report_3d) = lifted_and_deployed(
+        target,
+        &flat.cut_mesh,
+        &locator,
         &kagome,
-        &initial,
         &conformal,
-        &surface,
-        diagonal,
-        &params.solver,
+        params,
         monitor,
+        &mut timings,
     )?;
-    timings.optimize_3d_s = start.elapsed().as_secs_f64();
 
     let start = Instant::now();
     let mut sheet = split_sheet(&quotient, &kagome);
@@ -389,18 +378,26 @@ pub fn cone_linkage_design(
             degree[c] += 1;
         }
     }
+    // A cone's image is a node; its class may be canonical at another copy (a cone on a
+    // later cone's cut has two), so the class is found through the transitions.
+    let class_of = |n: Node| -> Option<usize> {
+        let mut candidates = vec![n];
+        for g in &quotient.transitions {
+            candidates.push(g.apply(n));
+            for h in &quotient.transitions {
+                candidates.push(h.apply(g.apply(n)));
+            }
+        }
+        candidates
+            .iter()
+            .find_map(|m| quotient.nodes.iter().position(|k| k == m))
+    };
     let cone_degrees = flat
         .cone_images
         .iter()
         .map(|z| {
-            (0..quotient.nodes.len())
-                .min_by(|&a, &b| {
-                    quotient
-                        .node_position(a)
-                        .distance(*z)
-                        .total_cmp(&quotient.node_position(b).distance(*z))
-                })
-                .map_or(0, |c| degree[c])
+            let c = quotient.frame.coordinates(*z);
+            class_of([c.x.round() as i64, c.y.round() as i64]).map_or(0, |c| degree[c])
         })
         .collect();
     let seam_gap_deployed_max = sheet

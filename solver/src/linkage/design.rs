@@ -176,25 +176,16 @@ pub fn linkage_design(
     );
     timings.lattice_s = start.elapsed().as_secs_f64();
 
-    monitor.check()?;
-    let start = Instant::now();
-    let initial = lifted_points(target, &locator, &kagome.vertex_flat)?;
-    let surface = SurfaceIndex::new(target);
-    timings.lift_s = start.elapsed().as_secs_f64();
-    monitor.report(Stage::Lattice, 1.0, None, None);
-
-    let start = Instant::now();
-    let diagonal = target.bbox_diagonal();
-    let (deployed, report_3d) = deployed_positions(
+    let (deployed, report_3d) = lifted_and_deployed(
+        target,
+        target,
+        &locator,
         &kagome,
-        &initial,
         &conformal,
-        &surface,
-        diagonal,
-        &params.solver,
+        params,
         monitor,
+        &mut timings,
     )?;
-    timings.optimize_3d_s = start.elapsed().as_secs_f64();
 
     let start = Instant::now();
     let (rest, report_2d) = rest_positions(
@@ -237,6 +228,40 @@ pub fn linkage_design(
         cones: None,
         vertex_lattice_edge: kagome.vertex_edge,
     })
+}
+
+/// The linkage lifted from the flat domain through `flat_mesh` (the target itself, or its cut
+/// open copy), then optimised to its deployed state on `target` (paper equation 2), timed.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn lifted_and_deployed(
+    target: &TriMesh,
+    flat_mesh: &TriMesh,
+    locator: &FlatLocator,
+    kagome: &Kagome,
+    conformal: &[f64],
+    params: &DesignParams,
+    monitor: &Monitor,
+    timings: &mut LinkageTimings,
+) -> Result<(Vec<DVec3>, Optimize3dReport), DesignError> {
+    monitor.check()?;
+    let start = Instant::now();
+    let initial = lifted_points(flat_mesh, locator, &kagome.vertex_flat)?;
+    let surface = SurfaceIndex::new(target);
+    timings.lift_s = start.elapsed().as_secs_f64();
+    monitor.report(Stage::Lattice, 1.0, None, None);
+
+    let start = Instant::now();
+    let deployed = deployed_positions(
+        kagome,
+        &initial,
+        conformal,
+        &surface,
+        target.bbox_diagonal(),
+        &params.solver,
+        monitor,
+    )?;
+    timings.optimize_3d_s = start.elapsed().as_secs_f64();
+    Ok(deployed)
 }
 
 /// The quality figures of a linkage from its stage reports.
@@ -379,25 +404,16 @@ pub fn periodic_linkage_design(
     );
     timings.lattice_s = start.elapsed().as_secs_f64();
 
-    monitor.check()?;
-    let start = Instant::now();
-    let initial = lifted_points(&flat.cut_mesh, &locator, &kagome.vertex_flat)?;
-    let surface = SurfaceIndex::new(target);
-    timings.lift_s = start.elapsed().as_secs_f64();
-    monitor.report(Stage::Lattice, 1.0, None, None);
-
-    let start = Instant::now();
-    let diagonal = target.bbox_diagonal();
-    let (deployed, report_3d) = deployed_positions(
+    let (deployed, report_3d) = lifted_and_deployed(
+        target,
+        &flat.cut_mesh,
+        &locator,
         &kagome,
-        &initial,
         &conformal,
-        &surface,
-        diagonal,
-        &params.solver,
+        params,
         monitor,
+        &mut timings,
     )?;
-    timings.optimize_3d_s = start.elapsed().as_secs_f64();
 
     let start = Instant::now();
     let (rest, report_2d) = placed_rest_positions(

@@ -175,15 +175,7 @@ pub fn periodic_domain<'a>(
 
 /// Area of the flat strip (the cut mesh's flat faces).
 pub fn flat_area(flat: &PeriodicFlattening) -> f64 {
-    flat.cut_mesh
-        .faces
-        .iter()
-        .map(|&[a, b, c]| {
-            let p = &flat.positions;
-            0.5 * (p[b] - p[a]).perp_dot(p[c] - p[a])
-        })
-        .sum::<f64>()
-        .abs()
+    crate::analysis::flatten::flat_area(&flat.cut_mesh.faces, &flat.positions)
 }
 
 /// The quotient lattice of a tube for about `triangles_target` triangles.

@@ -486,3 +486,38 @@ fn automatic_cones_find_the_hemispheres_pole_and_leave_a_feasible_dome_alone() {
     };
     assert_eq!(both.validate().unwrap_err().field, "cones");
 }
+
+/// A semi-spheroid 70 mm tall on a 50 mm disk has a scale ratio of 3; automatic cones make
+/// it feasible with two, one at the pole and one near it, each cut to the rim on its own
+/// (a cut that ran into the pole cone's would split that cone in two), and the design
+/// deploys within the limit.
+#[test]
+fn a_tall_dome_designs_with_two_automatic_cones() {
+    let mut mesh = solver::corpus::sphere_cap(50.0, FRAC_PI_2, 40);
+    for p in &mut mesh.positions {
+        p.z *= 1.4;
+    }
+    let obj = obj_bytes(&mesh.positions, &mesh.faces);
+    let plain = DesignParams {
+        triangles_target: 2000,
+        ..DesignParams::default()
+    };
+    let a = analyze(&obj, Some("tall.obj"), &plain, &Monitor::silent()).unwrap();
+    assert!(!a.report.feasible);
+    assert!(a.report.surface.scale.ratio.unwrap() > 2.5);
+    let auto = DesignParams {
+        cones_auto: true,
+        ..plain
+    };
+    let d = design(&obj, Some("tall.obj"), &auto, &Monitor::silent()).unwrap();
+    let report = json_artifact(&d.artifacts, "report.json");
+    assert!(number(&report["scale"]["ratio"]) < 1.8);
+    assert_eq!(report["cones"]["cones"].as_array().unwrap().len(), 2);
+    assert_eq!(
+        report["cone_lattice"]["cone_degrees"],
+        serde_json::json!([5, 5]),
+        "{}",
+        report["cone_lattice"]
+    );
+    assert_eq!(report["verified"], true, "{}", report["simulation"]);
+}
