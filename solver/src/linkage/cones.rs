@@ -15,7 +15,6 @@
 
 use crate::analysis::cones::ConeFlattening;
 use crate::error::DesignError;
-use crate::linkage::Linkage;
 use crate::linkage::design::{LinkageDesign, LinkageTimings, lifted_and_deployed, linkage_quality};
 use crate::linkage::kagome::{Kagome, TriangleOfPair};
 use crate::linkage::lift::FlatLocator;
@@ -26,6 +25,7 @@ use crate::linkage::quotient::{
 };
 use crate::linkage::rest::{RestPlacement, placed_rest_positions};
 use crate::linkage::sizes::conformal_sides;
+use crate::linkage::{Linkage, SeamKind, SeamPath};
 use crate::mesh::TriMesh;
 use crate::params::DesignParams;
 use crate::progress::{Monitor, Stage, Stop};
@@ -248,7 +248,12 @@ fn split_sheet(lattice: &QuotientLattice, kagome: &Kagome) -> SplitSheet {
 /// Orders the seam pairs along each seam from its cone: by the cone nearest to the pair
 /// (deployed), then by the distance from it, so the pattern's tags `S<k>` count outwards
 /// from each cone, the order in which the seam is joined.
-fn order_seams_from_cones(sheet: &mut SplitSheet, deployed: &[DVec3], flat: &ConeFlattening) {
+/// Returns the cone of each pair in the new order.
+fn order_seams_from_cones(
+    sheet: &mut SplitSheet,
+    deployed: &[DVec3],
+    flat: &ConeFlattening,
+) -> Vec<usize> {
     let cones: Vec<DVec3> = flat.cones.iter().map(|c| c.position_mm).collect();
     let key = |pair: &[usize; 2]| -> (usize, f64) {
         let p = deployed[pair[0]];
@@ -264,8 +269,29 @@ fn order_seams_from_cones(sheet: &mut SplitSheet, deployed: &[DVec3], flat: &Con
         let (ka, kb) = (key(&sheet.seams[a]), key(&sheet.seams[b]));
         ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1)).then(a.cmp(&b))
     });
+    let cone_of = order.iter().map(|&i| key(&sheet.seams[i]).0).collect();
     sheet.seams = order.iter().map(|&i| sheet.seams[i]).collect();
     sheet.seam_turns = order.iter().map(|&i| sheet.seam_turns[i]).collect();
+    cone_of
+}
+
+/// One seam path per cone: its pairs in joining order and the rotation across them.
+fn seam_paths(cone_of: &[usize], seam_turns: &[u8], cones: usize) -> Vec<SeamPath> {
+    (0..cones)
+        .filter_map(|c| {
+            let pairs: Vec<usize> = (0..cone_of.len()).filter(|&k| cone_of[k] == c).collect();
+            let turns = seam_turns.get(*pairs.first()?).copied().unwrap_or(0);
+            Some(SeamPath {
+                kind: SeamKind::Cone,
+                cones: vec![c],
+                rotation_deg: f64::from(turns) * 60.0,
+                rest_period_mm: None,
+                // A turn by 120 or 240 degrees keeps up and down triangles apart.
+                joinable_closed: pairs.iter().all(|&k| seam_turns[k].is_multiple_of(2)),
+                pairs,
+            })
+        })
+        .collect()
 }
 
 /// The rotation (turns of 60 degrees) between the placed copies of faces f and g, read off
@@ -345,7 +371,8 @@ pub fn cone_linkage_design(
     let start = Instant::now();
     let mut sheet = split_sheet(&quotient, &kagome);
     let sheet_deployed: Vec<DVec3> = sheet.origin.iter().map(|&v| deployed[v]).collect();
-    order_seams_from_cones(&mut sheet, &sheet_deployed, flat);
+    let cone_of = order_seams_from_cones(&mut sheet, &sheet_deployed, flat);
+    let paths = seam_paths(&cone_of, &sheet.seam_turns, flat.cones.len());
     let placement = RestPlacement {
         face_corners,
         face_up: quotient.face_up.clone(),
@@ -431,7 +458,8 @@ pub fn cone_linkage_design(
         sheet.kagome.openings,
         sheet.kagome.anchors,
         sheet.seams,
-    )?;
+    )?
+    .with_seam_paths(paths)?;
     Ok(LinkageDesign {
         linkage,
         lattice,

@@ -2,7 +2,6 @@
 
 use crate::analysis::annulus::PeriodicFlattening;
 use crate::error::DesignError;
-use crate::linkage::Linkage;
 use crate::linkage::cones::ConeFigures;
 use crate::linkage::deployed::{Optimize3dReport, deployed_positions};
 use crate::linkage::kagome::{Kagome, kagome_linkage};
@@ -14,6 +13,7 @@ use crate::linkage::periodic::{
 use crate::linkage::quality::{coverage_spacings, equilateral_errors, mean_edge_length};
 use crate::linkage::rest::{Rest2dReport, placed_rest_positions, rest_positions};
 use crate::linkage::sizes::{SizeRatios, conformal_sides, lattice_face_corners, size_ratios};
+use crate::linkage::{Linkage, SeamKind, SeamPath};
 use crate::mesh::TriMesh;
 use crate::mesh::closest_point::SurfaceIndex;
 use crate::mesh::topology::topology;
@@ -470,6 +470,16 @@ pub fn periodic_linkage_design(
         Vec::new(),
         sheet.seams,
     )?;
+    // One seam, rim to rim: a pair's second copy lies whole rest periods from its first.
+    let pairs = (0..linkage.seams.len()).collect();
+    let linkage = linkage.with_seam_paths(vec![SeamPath {
+        kind: SeamKind::Period,
+        cones: Vec::new(),
+        pairs,
+        rotation_deg: 0.0,
+        rest_period_mm: Some(period_rest),
+        joinable_closed: true,
+    }])?;
     Ok(LinkageDesign {
         linkage,
         lattice,

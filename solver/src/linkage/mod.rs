@@ -35,6 +35,46 @@ pub struct Linkage {
     pub openings: Vec<Vec<usize>>,
     pub anchors: Vec<usize>,
     pub seams: Vec<[usize; 2]>,
+    /// The seams grouped into the cuts they join (`with_seam_paths`); empty when there are no
+    /// seams or nobody grouped them.
+    pub seam_paths: Vec<SeamPath>,
+}
+
+/// One cut of the sheet and the seam pairs that join across it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SeamPath {
+    pub kind: SeamKind,
+    /// The cones the cut starts from (indices into `report.json` `cones`); empty for a period.
+    pub cones: Vec<usize>,
+    /// Indices into `seams`, in joining order (from the cone outward).
+    pub pairs: Vec<usize>,
+    /// Rotation from a pair's first vertex's triangle to its second's, in degrees.
+    pub rotation_deg: f64,
+    /// A tube's rest period: the second vertex of every pair lies a whole number of periods
+    /// (plus or minus) from the first at rest; None for a cone's seam, which the rest state
+    /// leaves open.
+    pub rest_period_mm: Option<DVec2>,
+    /// Whether the pairs can be joined while the sheet is closed (a necessary condition for
+    /// a cone's seam, see `report.json` `cone_lattice`).
+    pub joinable_closed: bool,
+}
+
+/// What a seam closes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SeamKind {
+    /// The cut from a cone to the boundary.
+    Cone,
+    /// A tube's cut from rim to rim, across which the sheet repeats by its period.
+    Period,
+}
+
+impl SeamKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            SeamKind::Cone => "cone",
+            SeamKind::Period => "period",
+        }
+    }
 }
 
 /// Why the arrays given to `Linkage::new` are not a linkage.
@@ -57,6 +97,8 @@ pub enum LinkageError {
     RepeatedVertex { triangle: usize },
     #[error("vertex {vertex} belongs to {triangles} triangles; a hinge joins exactly two")]
     Valence { vertex: usize, triangles: usize },
+    #[error("seam pair {pair} is in {paths} seam paths; each is in exactly one")]
+    SeamPath { pair: usize, paths: usize },
 }
 
 impl LinkageError {
@@ -135,7 +177,31 @@ impl Linkage {
             openings,
             anchors,
             seams,
+            seam_paths: Vec::new(),
         })
+    }
+
+    /// The same linkage with its seams grouped into `paths`: every seam pair in exactly one.
+    pub fn with_seam_paths(mut self, paths: Vec<SeamPath>) -> Result<Linkage, LinkageError> {
+        let mut uses = vec![0usize; self.seams.len()];
+        for path in &paths {
+            for &k in &path.pairs {
+                match uses.get_mut(k) {
+                    Some(u) => *u += 1,
+                    None => {
+                        return Err(LinkageError::SeamPath { pair: k, paths: 0 });
+                    }
+                }
+            }
+        }
+        if let Some(pair) = uses.iter().position(|&u| u != 1) {
+            return Err(LinkageError::SeamPath {
+                pair,
+                paths: uses[pair],
+            });
+        }
+        self.seam_paths = paths;
+        Ok(self)
     }
 
     pub fn n_vertices(&self) -> usize {
@@ -157,6 +223,7 @@ impl Linkage {
             self.anchors.clone(),
             self.seams.clone(),
         )
+        .and_then(|l| l.with_seam_paths(self.seam_paths.clone()))
     }
 }
 
@@ -237,6 +304,28 @@ pub fn linkage_json_bytes(linkage: &Linkage) -> Vec<u8> {
     json_rows(&mut out, "seams", &linkage.seams, |o, s| {
         json_index_list(o, s)
     });
+    if !linkage.seam_paths.is_empty() {
+        json_rows(&mut out, "seam_paths", &linkage.seam_paths, |o, p| {
+            o.push_str(&format!("{{\"kind\":\"{}\",\"cones\":", p.kind.name()));
+            json_index_list(o, &p.cones);
+            o.push_str(",\"pairs\":");
+            json_index_list(o, &p.pairs);
+            o.push_str(",\"rotation_deg\":");
+            json_number(o, p.rotation_deg);
+            o.push_str(",\"rest_period_mm\":");
+            match p.rest_period_mm {
+                Some(t) => {
+                    o.push('[');
+                    json_number(o, t.x);
+                    o.push(',');
+                    json_number(o, t.y);
+                    o.push(']');
+                }
+                None => o.push_str("null"),
+            }
+            o.push_str(&format!(",\"joinable_closed\":{}}}", p.joinable_closed));
+        });
+    }
     out.push_str("\n}\n");
     out.into_bytes()
 }

@@ -519,6 +519,13 @@ mod tests {
         assert!((p.period_rest - rest_period).length() < 1e-9 * rest_period.length());
         // Seams: the pairs coincide when deployed and lie one period apart at rest.
         assert!(!l.seams.is_empty() && l.anchors.is_empty());
+        // One seam path holding every pair, one rest period across.
+        let [path] = &l.seam_paths[..] else {
+            panic!("{:?}", l.seam_paths);
+        };
+        assert_eq!(path.pairs.len(), l.seams.len());
+        let t = path.rest_period_mm.expect("a tube's seam has its period");
+        assert!((t.length() - rest_period.length()).abs() < 1e-9 * rest_period.length());
         assert_eq!(p.seam_gap_deployed_max, 0.0);
         assert!(p.seam_gap_rest_max < 1e-9 * rest_period.length(), "{p:?}");
         assert_eq!(

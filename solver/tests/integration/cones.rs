@@ -258,6 +258,19 @@ fn a_hemisphere_designs_with_one_pentagon_cone_at_its_pole() {
         let apart = ((ra[0] - rb[0]).powi(2) + (ra[1] - rb[1]).powi(2)).sqrt();
         assert!(apart > 0.1, "seam {s} at rest {apart} mm apart");
     }
+    // One seam path, from the cone, with every pair in joining order.
+    let paths = linkage["seam_paths"].as_array().unwrap();
+    assert_eq!(paths.len(), 1, "{paths:?}");
+    assert_eq!(paths[0]["kind"], "cone");
+    assert_eq!(paths[0]["cones"], serde_json::json!([0]));
+    assert_eq!(
+        paths[0]["pairs"],
+        serde_json::json!((0..pairs).collect::<Vec<_>>())
+    );
+    let rotation = number(&paths[0]["rotation_deg"]);
+    assert!(rotation == 60.0 || rotation == 300.0, "{rotation}");
+    assert_eq!(paths[0]["joinable_closed"], false);
+    assert!(paths[0]["rest_period_mm"].is_null());
     // Ordered along the seam from the cone: each pair farther from the pole than the last.
     let pole = [0.0, 0.0, 50.0];
     let from_pole: Vec<f64> = seams
@@ -422,6 +435,14 @@ fn two_cones_are_both_lattice_nodes_and_each_cut_is_a_seam() {
     let seam = number(&report["cones"]["seam_length_mm"]);
     let expected = 2.0 * 50.0 * 55f64.to_radians();
     assert!((seam / expected - 1.0).abs() < 0.02, "{seam} {expected}");
+    let linkage = json_artifact(&d.artifacts, "linkage.json");
+    let paths = linkage["seam_paths"].as_array().unwrap();
+    assert_eq!(paths.len(), 2, "{paths:?}");
+    let covered: usize = paths
+        .iter()
+        .map(|p| p["pairs"].as_array().unwrap().len())
+        .sum();
+    assert_eq!(covered, linkage["seams"].as_array().unwrap().len());
     // The check runs to an equilibrium; how close it comes is the README's finding.
     assert_eq!(
         report["simulation"]["converged"], true,
