@@ -127,6 +127,49 @@ pub struct ConeLatticeSection {
     pub joinable_closed: bool,
     /// Largest distance between the two vertices of a seam pair when deployed, in mm.
     pub seam_gap_deployed_max_mm: f64,
+    /// Each seam (`linkage.json` `seam_paths`): how its pairs meet when deployed and how far
+    /// apart they lie in the flat sheet.
+    pub seams: Vec<SeamFigures>,
+}
+
+/// One seam's pairs: the mismatch where they join and the distance the sheet closes there.
+#[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
+pub struct SeamFigures {
+    pub cones: Vec<usize>,
+    pub pairs: usize,
+    pub rotation_deg: f64,
+    /// Largest distance between a pair's two vertices in the deployed state, in mm.
+    pub deployed_gap_max_mm: f64,
+    /// Smallest and largest distance between a pair's two vertices at rest, in mm.
+    pub rest_gap_min_mm: f64,
+    pub rest_gap_max_mm: f64,
+}
+
+/// The figures of every seam path of `linkage`.
+fn seam_figures(linkage: &crate::linkage::Linkage) -> Vec<SeamFigures> {
+    linkage
+        .seam_paths
+        .iter()
+        .map(|path| {
+            let (mut deployed, mut rest_min, mut rest_max) = (0.0f64, f64::INFINITY, 0.0f64);
+            for &k in &path.pairs {
+                let [a, b] = linkage.seams[k];
+                deployed = deployed
+                    .max(linkage.vertices_deployed[a].distance(linkage.vertices_deployed[b]));
+                let rest = linkage.vertices_rest[a].distance(linkage.vertices_rest[b]);
+                rest_min = rest_min.min(rest);
+                rest_max = rest_max.max(rest);
+            }
+            SeamFigures {
+                cones: path.cones.clone(),
+                pairs: path.pairs.len(),
+                rotation_deg: path.rotation_deg,
+                deployed_gap_max_mm: deployed,
+                rest_gap_min_mm: if path.pairs.is_empty() { 0.0 } else { rest_min },
+                rest_gap_max_mm: rest_max,
+            }
+        })
+        .collect()
 }
 
 /// Seconds spent in each stage of part one.
@@ -606,6 +649,7 @@ impl DesignReport {
                 seam_turns_deg: c.seam_turns_distinct_deg(),
                 joinable_closed: c.joinable_closed(),
                 seam_gap_deployed_max_mm: c.seam_gap_deployed_max,
+                seams: seam_figures(&linkage.linkage),
             }),
             warnings,
         }

@@ -217,6 +217,16 @@ fn a_hemisphere_designs_with_one_pentagon_cone_at_its_pole() {
     assert_eq!(lattice["seam_turns_deg"], serde_json::json!([60.0]));
     assert_eq!(lattice["joinable_closed"], false);
     assert_eq!(number(&lattice["seam_gap_deployed_max_mm"]), 0.0);
+    let seam_figures = &lattice["seams"][0];
+    assert_eq!(
+        number(&seam_figures["deployed_gap_max_mm"]),
+        0.0,
+        "{seam_figures}"
+    );
+    assert!(
+        number(&seam_figures["rest_gap_min_mm"]) > 0.1,
+        "{seam_figures}"
+    );
     assert!(
         warnings_of(&report)
             .iter()
@@ -282,8 +292,15 @@ fn a_hemisphere_designs_with_one_pentagon_cone_at_its_pole() {
         .collect();
     assert!(from_pole.windows(2).all(|w| w[0] <= w[1]), "{from_pole:?}");
     let svg = std::str::from_utf8(crate::common::artifact(&d.artifacts, "pattern.svg")).unwrap();
+    let dxf = String::from_utf8_lossy(crate::common::artifact(&d.artifacts, "pattern.dxf"));
     for k in [0, pairs - 1] {
         assert_eq!(svg.matches(&format!(">S{k}<")).count(), 2, "tag S{k}");
+        let tag = format!("S{k}");
+        assert_eq!(
+            dxf.lines().filter(|l| l.trim() == tag).count(),
+            2,
+            "DXF tag {tag}"
+        );
     }
     crate::common::gltf_validator::assert_valid(
         crate::common::artifact(&d.artifacts, "deployed.glb"),
