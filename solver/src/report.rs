@@ -641,15 +641,21 @@ impl DesignReport {
             fabrication,
             surface: SurfaceSections::of(analysis),
             tube: None,
-            cone_lattice: linkage.cones.as_ref().map(|c| ConeLatticeSection {
-                cone_degrees: c.cone_degrees.clone(),
-                lattice_spacing_flat_mm: c.spacing_flat,
-                scale_ratio_lattice: c.scale_ratio_lattice,
-                seam_pairs: linkage.linkage.seams.len(),
-                seam_turns_deg: c.seam_turns_distinct_deg(),
-                joinable_closed: c.joinable_closed(),
-                seam_gap_deployed_max_mm: c.seam_gap_deployed_max,
-                seams: seam_figures(&linkage.linkage),
+            cone_lattice: linkage.cones.as_ref().map(|c| {
+                let seams = seam_figures(&linkage.linkage);
+                ConeLatticeSection {
+                    cone_degrees: c.cone_degrees.clone(),
+                    lattice_spacing_flat_mm: c.spacing_flat,
+                    scale_ratio_lattice: c.scale_ratio_lattice,
+                    seam_pairs: linkage.linkage.seams.len(),
+                    seam_turns_deg: c.seam_turns_distinct_deg(),
+                    joinable_closed: c.joinable_closed(),
+                    seam_gap_deployed_max_mm: seams
+                        .iter()
+                        .map(|s| s.deployed_gap_max_mm)
+                        .fold(0.0, f64::max),
+                    seams,
+                }
             }),
             warnings,
         }

@@ -493,8 +493,8 @@ fn topology_of_cut(cut_mesh: &TriMesh) -> Result<Topology, ConeError> {
 /// the cones so far, flattens again and keeps the cone only if the scale ratio (away from
 /// the cones, as the verdict measures it) fell. It stops at `ratio_max` or at `CONES_MAX`
 /// cones. Only 300 degree cones are placed: round a 240 degree cone the scale grows like
-/// r^(-1/3), which only coarse lattices tolerate. Returns the cones (none when the first did
-/// not help) and the ratio they reach.
+/// r^(-1/3), which only coarse lattices tolerate. Returns the flattening with the cones kept
+/// (none when the first did not help) and the ratio they reach.
 pub fn automatic_cones(
     mesh: &TriMesh,
     topology: &Topology,
@@ -502,10 +502,11 @@ pub fn automatic_cones(
     ratio_max: f64,
     triangles_target: usize,
     monitor: &Monitor,
-) -> Result<(Vec<ConeSpec>, f64), Stop<ConeError>> {
+) -> Result<(Option<ConeFlattening>, f64), Stop<ConeError>> {
     let curvature = gaussian_curvature(mesh, topology);
     let boundary = topology.boundary_vertex_flags(mesh.n_vertices());
     let mut cones: Vec<ConeSpec> = Vec::new();
+    let mut kept: Option<ConeFlattening> = None;
     let mut log_scale = plain_log_scale.to_vec();
     let mut counted = vec![true; mesh.n_vertices()];
     let mut best =
@@ -538,9 +539,10 @@ pub fn automatic_cones(
         cones = trial;
         // The next cone goes elsewhere: not within a lattice spacing of one placed.
         counted = away_from_cones(&flat, flat.spacing_target(triangles_target));
-        log_scale = flat.log_scale;
+        log_scale = flat.log_scale.clone();
+        kept = Some(flat);
     }
-    Ok((cones, best))
+    Ok((kept, best))
 }
 
 /// Per input vertex, whether it is farther than `radius` (flat, mm) from every cone image:

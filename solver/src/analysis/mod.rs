@@ -216,20 +216,25 @@ pub fn analysis(
         return Err(ConeError::Tube.into());
     }
     // Automatic cones only where the surface needs them: none when the plain flattening is
-    // feasible already.
-    let chosen_cones = if params.cones_auto && !is_tube {
+    // feasible already, which is then the one used.
+    let (plain, with_cones) = if is_tube {
+        (None, None)
+    } else if params.cones_auto {
         let plain = boundary_first_flattening(&target, &oriented.topology, monitor)?;
-        automatic_cones(
+        let (with_cones, _) = automatic_cones(
             &target,
             &oriented.topology,
             &plain.log_scale,
             params.scale_ratio_max,
             params.triangles_target,
             monitor,
-        )?
-        .0
+        )?;
+        (Some(plain), with_cones)
+    } else if !params.cones.is_empty() {
+        let cut = cone_flattening(&target, &oriented.topology, &params.cones, monitor)?;
+        (None, Some(cut))
     } else {
-        params.cones.clone()
+        (None, None)
     };
     let (flattening, periodic, cones, distortion) = if is_tube {
         let strip = periodic_flattening(&target, &oriented.topology, params.tube_ends, monitor)?;
@@ -239,8 +244,7 @@ pub fn analysis(
             log_scale: strip.log_scale.clone(),
         };
         (flattening, Some(strip), None, distortion)
-    } else if !chosen_cones.is_empty() {
-        let cut = cone_flattening(&target, &oriented.topology, &chosen_cones, monitor)?;
+    } else if let Some(cut) = with_cones {
         let distortion = map_distortion(&cut.cut_mesh, &cut.positions);
         let flattening = Flattening {
             positions: cut.positions[..target.n_vertices()].to_vec(),
@@ -248,7 +252,10 @@ pub fn analysis(
         };
         (flattening, None, Some(cut), distortion)
     } else {
-        let flattening = boundary_first_flattening(&target, &oriented.topology, monitor)?;
+        let flattening = match plain {
+            Some(plain) => plain,
+            None => boundary_first_flattening(&target, &oriented.topology, monitor)?,
+        };
         let distortion = map_distortion(&target, &flattening.positions);
         (flattening, None, None, distortion)
     };
@@ -276,28 +283,32 @@ pub fn analysis(
         params.scale_ratio_max,
     );
     if !scale.feasible {
-        let remedy = if chosen_cones.is_empty() && !is_tube {
+        let remedy = if cones.is_none() && !is_tube {
             // Whether automatic cones would help, and how many: the question a user asks next.
-            let (auto, ratio) = automatic_cones(
-                &target,
-                &oriented.topology,
-                &flattening.log_scale,
-                params.scale_ratio_max,
-                params.triangles_target,
-                monitor,
-            )?;
-            let automatic = if auto.is_empty() {
+            // With `"auto"` asked for and no cone kept, the answer is known already.
+            let (auto, ratio) = if params.cones_auto {
+                (None, scale.ratio)
+            } else {
+                automatic_cones(
+                    &target,
+                    &oriented.topology,
+                    &flattening.log_scale,
+                    params.scale_ratio_max,
+                    params.triangles_target,
+                    monitor,
+                )?
+            };
+            let placed = auto.map_or(0, |c| c.cones.len());
+            let automatic = if placed == 0 {
                 "automatic cones would not lower it".to_string()
             } else if ratio <= params.scale_ratio_max {
                 format!(
-                    "automatic cones (`\"cones\": \"auto\"`) make it feasible with {} cone{} (ratio {ratio:.3})",
-                    auto.len(),
-                    if auto.len() == 1 { "" } else { "s" }
+                    "automatic cones (`\"cones\": \"auto\"`) make it feasible with {placed} cone{} (ratio {ratio:.3})",
+                    if placed == 1 { "" } else { "s" }
                 )
             } else {
                 format!(
-                    "automatic cones (`\"cones\": \"auto\"`) lower it to {ratio:.3} with {} cones, still above the limit",
-                    auto.len()
+                    "automatic cones (`\"cones\": \"auto\"`) lower it to {ratio:.3} with {placed} cones, still above the limit"
                 )
             };
             format!(

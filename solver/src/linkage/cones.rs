@@ -43,11 +43,8 @@ pub struct ConeFigures {
     pub spacing_target_flat: f64,
     /// The seamless linkage's vertex count (the sheet has one more per seam pair).
     pub vertices_seamless: usize,
-    /// Per seam pair, the rotation across it in degrees (a multiple of 60).
-    pub seam_turns_deg: Vec<f64>,
-    /// Largest distance between the two vertices of a seam pair when deployed, in mm (they
-    /// are one vertex of the seamless linkage, so 0).
-    pub seam_gap_deployed_max: f64,
+    /// Per seam pair, the rotation across it in turns of 60 degrees.
+    pub seam_turns: Vec<u8>,
     /// Largest over smallest conformal side of the lattice's faces.
     pub scale_ratio_lattice: f64,
 }
@@ -55,19 +52,31 @@ pub struct ConeFigures {
 impl ConeFigures {
     /// The rotations across the seams, each once, ascending.
     pub fn seam_turns_distinct_deg(&self) -> Vec<f64> {
-        let mut turns = self.seam_turns_deg.clone();
-        turns.sort_by(f64::total_cmp);
+        let mut turns = self.seam_turns.clone();
+        turns.sort_unstable();
         turns.dedup();
-        turns
+        turns.into_iter().map(|t| f64::from(t) * 60.0).collect()
     }
 
-    /// Whether every seam keeps up and down triangles apart (a turn by a multiple of 120
-    /// degrees), so that its pairs can be joined while the sheet is closed.
+    /// Whether every seam pair can be joined while the sheet is closed (`joins_closed`).
     pub fn joinable_closed(&self) -> bool {
-        self.seam_turns_deg
-            .iter()
-            .all(|t| (t.rem_euclid(120.0)).abs() < 1e-9)
+        self.seam_turns.iter().all(|&t| joins_closed(t))
     }
+
+    /// The seam pairs that cannot be joined while the sheet is closed.
+    pub fn pairs_not_joinable_closed(&self) -> usize {
+        self.seam_turns
+            .iter()
+            .filter(|&&t| !joins_closed(t))
+            .count()
+    }
+}
+
+/// Whether a seam that turns by `turns` steps of 60 degrees can be joined while the sheet is
+/// closed: an even number of steps (120 degrees at a 240 degree cone) keeps up and down
+/// triangles apart, an odd number (60 at a 300 degree cone) takes one to the other.
+pub fn joins_closed(turns: u8) -> bool {
+    turns.is_multiple_of(2)
 }
 
 /// The lattice frame with a node at every cone image: the origin at the first, and for two
@@ -199,7 +208,6 @@ fn split_sheet(lattice: &QuotientLattice, kagome: &Kagome) -> SplitSheet {
         }
         triangles.push(sheet);
     }
-    let m = origin.len();
     let pairs = TriangleOfPair::new(&kagome.triangles);
     // A gap survives where both its triangles use the same copy of the hinge.
     let copy_in = |f: usize, slot: usize| triangles[f][slot];
@@ -236,7 +244,6 @@ fn split_sheet(lattice: &QuotientLattice, kagome: &Kagome) -> SplitSheet {
         anchors: kagome.anchors.clone(),
         hinge_gaps,
     };
-    debug_assert_eq!(sheet.n_vertices(), m);
     SplitSheet {
         kagome: sheet,
         origin,
@@ -286,8 +293,7 @@ fn seam_paths(cone_of: &[usize], seam_turns: &[u8], cones: usize) -> Vec<SeamPat
                 cones: vec![c],
                 rotation_deg: f64::from(turns) * 60.0,
                 rest_period_mm: None,
-                // A turn by 120 or 240 degrees keeps up and down triangles apart.
-                joinable_closed: pairs.iter().all(|&k| seam_turns[k].is_multiple_of(2)),
+                joinable_closed: pairs.iter().all(|&k| joins_closed(seam_turns[k])),
                 pairs,
             })
         })
@@ -405,33 +411,21 @@ pub fn cone_linkage_design(
             degree[c] += 1;
         }
     }
-    // A cone's image is a node; its class may be canonical at another copy (a cone on a
-    // later cone's cut has two), so the class is found through the transitions.
-    let class_of = |n: Node| -> Option<usize> {
-        let mut candidates = vec![n];
-        for g in &quotient.transitions {
-            candidates.push(g.apply(n));
-            for h in &quotient.transitions {
-                candidates.push(h.apply(g.apply(n)));
-            }
-        }
-        candidates
-            .iter()
-            .find_map(|m| quotient.nodes.iter().position(|k| k == m))
-    };
+    // A cone's image is a node, and its own class: each cut keeps off the other cones, and
+    // the rotation across a cone's own cut leaves its node where it is.
     let cone_degrees = flat
         .cone_images
         .iter()
         .map(|z| {
             let c = quotient.frame.coordinates(*z);
-            class_of([c.x.round() as i64, c.y.round() as i64]).map_or(0, |c| degree[c])
+            let node = [c.x.round() as i64, c.y.round() as i64];
+            quotient
+                .nodes
+                .iter()
+                .position(|k| *k == node)
+                .map_or(0, |c| degree[c])
         })
         .collect();
-    let seam_gap_deployed_max = sheet
-        .seams
-        .iter()
-        .map(|&[a, b]| sheet_deployed[a].distance(sheet_deployed[b]))
-        .fold(0.0, f64::max);
     let (lo, hi) = conformal
         .iter()
         .fold((f64::INFINITY, 0.0f64), |(lo, hi), &s| {
@@ -442,12 +436,7 @@ pub fn cone_linkage_design(
         spacing_flat: quotient.frame.spacing,
         spacing_target_flat: spacing_target,
         vertices_seamless: kagome.n_vertices(),
-        seam_turns_deg: sheet
-            .seam_turns
-            .iter()
-            .map(|&t| f64::from(t) * 60.0)
-            .collect(),
-        seam_gap_deployed_max,
+        seam_turns: sheet.seam_turns.clone(),
         scale_ratio_lattice: hi / lo,
     };
     let linkage = Linkage::new(

@@ -666,12 +666,8 @@ fn located_on_surface(e: DesignError, analysis: &AnalysisResult) -> DesignError 
 
 /// The warning for seams that cannot be joined while the sheet is closed.
 fn cone_seam_warning(cones: &ConeFigures) -> Option<String> {
-    (!cones.joinable_closed()).then(|| {
-        let odd = cones
-            .seam_turns_deg
-            .iter()
-            .filter(|t| t.rem_euclid(120.0).abs() >= 1e-9)
-            .count();
+    let odd = cones.pairs_not_joinable_closed();
+    (odd > 0).then(|| {
         format!(
             "{odd} seam pairs turn by 60 degrees (a 300 degree cone), which takes up triangles to \
              down triangles: they cannot be joined while the sheet is closed; join them as the \
