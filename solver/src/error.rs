@@ -14,6 +14,7 @@ use crate::linkage::lattice::LatticeError;
 use crate::linkage::lift::LiftError;
 use crate::linkage::quotient::QuotientError;
 use crate::linkage::rest::Rest2dError;
+use crate::linkage::snap::SnapError;
 use crate::mesh::topology::TopologyError;
 use crate::params::ParamError;
 use crate::pipeline::Analysis;
@@ -58,6 +59,9 @@ pub enum DesignError {
     Linkage(#[from] LinkageError),
     #[error("cannot close the lattice around the tube: {0}")]
     Quotient(#[from] QuotientError),
+    /// A closed surface's cone images could not be moved onto lattice nodes.
+    #[error("cannot fit the lattice to the cones: {0}")]
+    Snap(#[from] SnapError),
     #[error("deployed state: {0}")]
     Optimize3d(#[from] Optimize3dError),
     #[error("rest state: {0}")]
@@ -113,6 +117,7 @@ impl DesignError {
             DesignError::Kagome(e) => e.code(),
             DesignError::Linkage(e) => e.code(),
             DesignError::Quotient(e) => e.code(),
+            DesignError::Snap(_) => "linkage_failed",
             DesignError::Optimize3d(e) => e.code(),
             DesignError::Rest2d(e) => e.code(),
             DesignError::Simulation(e) => e.code(),

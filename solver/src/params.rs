@@ -224,6 +224,9 @@ pub const CONE_ANGLES_DEG: [f64; 2] = [240.0, 300.0];
 /// Most cones on one disk: one or two can be made lattice nodes exactly by choosing the
 /// lattice's origin, rotation and spacing; more need a snapping solve not built yet.
 pub const CONES_MAX: usize = 2;
+/// Most cones on a closed surface: their defects sum to 720 degrees, so twelve 300 degree
+/// cones, or six 240 degree ones, or a mix.
+pub const CONES_MAX_CLOSED: usize = 12;
 
 impl Default for DesignParams {
     fn default() -> Self {
@@ -306,10 +309,12 @@ impl DesignParams {
         require(!self.cones_auto || self.cones.is_empty(), "cones", || {
             "is either a list of cones or \"auto\", not both".to_string()
         })?;
-        require(self.cones.len() <= CONES_MAX, "cones", || {
+        // How many a surface takes depends on its kind (two on a disk), checked where the
+        // surface is known (`analysis::cones::snapped_cones`).
+        require(self.cones.len() <= CONES_MAX_CLOSED, "cones", || {
             format!(
-                "may hold at most {CONES_MAX} cones on a disk (each one or two is made a \
-                 lattice node exactly; more are not supported yet), got {}",
+                "may hold at most {CONES_MAX_CLOSED} cones (a closed surface's defects sum to \
+                 720 degrees; a disk takes at most {CONES_MAX}), got {}",
                 self.cones.len()
             )
         })?;

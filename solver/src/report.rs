@@ -130,6 +130,16 @@ pub struct ConeLatticeSection {
     /// Each seam (`linkage.json` `seam_paths`): how its pairs meet when deployed and how far
     /// apart they lie in the flat sheet.
     pub seams: Vec<SeamFigures>,
+    /// A closed surface: its cone images were moved onto lattice nodes (`linkage::snap`);
+    /// null on a disk, whose one or two cones are nodes by the lattice's choice.
+    pub snap: Option<SnapSection>,
+}
+
+/// What moving a closed surface's cone images onto lattice nodes moved, in lattice spacings.
+#[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
+pub struct SnapSection {
+    pub cone_shift_max_spacings: f64,
+    pub shift_max_spacings: f64,
 }
 
 /// One seam's pairs: the mismatch where they join and the distance the sheet closes there.
@@ -655,6 +665,10 @@ impl DesignReport {
                         .map(|s| s.deployed_gap_max_mm)
                         .fold(0.0, f64::max),
                     seams,
+                    snap: c.snap.map(|f| SnapSection {
+                        cone_shift_max_spacings: f.cone_shift_max_spacings,
+                        shift_max_spacings: f.shift_max_spacings,
+                    }),
                 }
             }),
             warnings,

@@ -26,12 +26,12 @@
 
 use crate::analysis::annulus::shortest_path_between;
 use crate::analysis::flatten::{
-    FactorisationError, closed_boundary_curve_grouped, flat_area, interior_laplacian, require_disk,
+    FactorisationError, closed_boundary_curve_grouped, flat_area, laplacian_without,
 };
 use crate::mesh::TriMesh;
 use crate::mesh::operators::{cotan_laplacian, gaussian_curvature, laplacian_times};
 use crate::mesh::topology::{DisjointSets, NO_FACE, Topology, topology};
-use crate::params::{ConeSpec, ParamError};
+use crate::params::{CONES_MAX, CONES_MAX_CLOSED, ConeSpec, ParamError};
 use crate::progress::{Monitor, Stage, StageError, Stop};
 use faer::Mat;
 use glam::{DVec2, DVec3};
@@ -65,8 +65,11 @@ pub struct ConeFlattening {
     pub positions: Vec<DVec2>,
     /// Log conformal scale per input vertex.
     pub log_scale: Vec<f64>,
-    /// Per cone, its cut as input vertices from the cone to the boundary.
+    /// The cuts as input vertices: on a disk per cone from the cone to the boundary; on a
+    /// closed surface per cone after the first the path that joined it to the cut tree.
     pub cut_paths: Vec<Vec<usize>>,
+    /// The surface is closed: its cut disk's boundary is all cut.
+    pub closed: bool,
     /// The flat image of each cone.
     pub cone_images: Vec<DVec2>,
     /// The flat maps across the cuts, x -> R(turns pi / 3) x + translation, each taking one
@@ -115,8 +118,16 @@ pub enum ConeError {
         asked: [f64; 3],
         vertex: usize,
     },
-    #[error("is for disks: a tube's lattice closes around it without cones")]
+    #[error("is for disks and closed surfaces: a tube's lattice closes around it without cones")]
     Tube,
+    #[error(
+        "may hold at most {max} cones on a disk (one or two are made lattice nodes exactly; more are not supported yet), got {count}"
+    )]
+    TooManyOnDisk { count: usize, max: usize },
+    #[error(
+        "on a closed surface the cones' defects (360 minus the angle) must sum to 720 degrees (Gauss-Bonnet for a sphere), got {sum_deg} degrees from {count} cones"
+    )]
+    DefectSum { sum_deg: f64, count: usize },
     #[error("cones {first} and {second} snap to the same vertex {vertex}")]
     SameVertex {
         first: usize,
@@ -124,7 +135,7 @@ pub enum ConeError {
         vertex: usize,
     },
     #[error(
-        "no edge path leads from cone {index} to the boundary clear of the other cones and their cuts"
+        "no edge path leads from cone {index} to the boundary (or, on a closed surface, to the cut so far) clear of the other cones and their cuts"
     )]
     NoCut { index: usize },
     #[error(
@@ -153,24 +164,33 @@ impl From<FactorisationError> for ConeError {
 impl ConeError {
     /// Where the cones themselves are at fault: the parameter error naming `cones`.
     pub fn as_param_error(&self) -> Option<ParamError> {
-        matches!(
-            self,
-            ConeError::OnBoundary { .. } | ConeError::SameVertex { .. } | ConeError::Tube
-        )
-        .then(|| ParamError {
+        self.is_about_cones().then(|| ParamError {
             field: "cones",
             reason: self.to_string(),
         })
     }
 }
 
+impl ConeError {
+    /// The cones asked for are at fault, not the surface or the numerics.
+    fn is_about_cones(&self) -> bool {
+        matches!(
+            self,
+            ConeError::OnBoundary { .. }
+                | ConeError::SameVertex { .. }
+                | ConeError::Tube
+                | ConeError::TooManyOnDisk { .. }
+                | ConeError::DefectSum { .. }
+        )
+    }
+}
+
 impl StageError for ConeError {
     fn code(&self) -> &'static str {
-        match self {
-            ConeError::OnBoundary { .. } | ConeError::SameVertex { .. } | ConeError::Tube => {
-                "invalid_parameters"
-            }
-            _ => "flattening_failed",
+        if self.is_about_cones() {
+            "invalid_parameters"
+        } else {
+            "flattening_failed"
         }
     }
 }
@@ -181,6 +201,22 @@ pub fn snapped_cones(
     topology: &Topology,
     cones: &[ConeSpec],
 ) -> Result<Vec<SnappedCone>, ConeError> {
+    let closed = topology.boundary_loops.is_empty();
+    if !closed && cones.len() > CONES_MAX {
+        return Err(ConeError::TooManyOnDisk {
+            count: cones.len(),
+            max: CONES_MAX,
+        });
+    }
+    if closed {
+        let sum_deg: f64 = cones.iter().map(|c| 360.0 - c.angle_deg).sum();
+        if (sum_deg - 720.0).abs() > 1e-9 {
+            return Err(ConeError::DefectSum {
+                sum_deg,
+                count: cones.len(),
+            });
+        }
+    }
     let boundary = topology.boundary_vertex_flags(mesh.n_vertices());
     let mut snapped: Vec<SnappedCone> = Vec::with_capacity(cones.len());
     for (index, c) in cones.iter().enumerate() {
@@ -301,49 +337,46 @@ pub fn cone_flattening(
     cones: &[ConeSpec],
     monitor: &Monitor,
 ) -> Result<ConeFlattening, Stop<ConeError>> {
-    require_disk(topology).map_err(|_| ConeError::CutNotADisk {
-        boundary_loops: topology.boundary_loops.len(),
-        euler_characteristic: topology.euler_characteristic(),
-    })?;
+    let closed = topology.boundary_loops.is_empty();
+    let genus_zero = if closed {
+        topology.euler_characteristic() == 2
+    } else {
+        topology.boundary_loops.len() == 1 && topology.euler_characteristic() == 1
+    };
+    if !genus_zero {
+        return Err(ConeError::CutNotADisk {
+            boundary_loops: topology.boundary_loops.len(),
+            euler_characteristic: topology.euler_characteristic(),
+        }
+        .into());
+    }
     monitor.report(Stage::Flatten, 0.0, None, None);
     let n = mesh.n_vertices();
     let snapped = snapped_cones(mesh, topology, cones)?;
-
-    // The cut: each cone to the boundary, through no vertex of an earlier cut nor another
-    // cone, so that every branch turns about its own cone only. (A cut that ran into an
-    // earlier one would make a tree whose trunk turns about both, and a cone on it would
-    // be split in two; a forest keeps every cone whole.)
-    let boundary_loop = &topology.boundary_loops[0];
-    let mut blocked = vec![false; n];
-    for c in &snapped {
-        blocked[c.vertex] = true;
-    }
-    let mut is_cut = vec![false; topology.n_edges()];
-    let mut cut_paths = Vec::with_capacity(snapped.len());
-    for (index, c) in snapped.iter().enumerate() {
-        let path = shortest_path_between(mesh, topology, &[c.vertex], boundary_loop, &blocked)
-            .ok_or(ConeError::NoCut { index })?;
-        for w in path.windows(2) {
-            if let Ok(e) = topology
-                .edges
-                .binary_search(&[w[0].min(w[1]), w[0].max(w[1])])
-            {
-                is_cut[e] = true;
-            }
-        }
-        // Later cuts keep off this one, its end on the boundary included.
-        for &v in &path {
-            blocked[v] = true;
-        }
-        cut_paths.push(path);
-    }
+    let (is_cut, cut_paths) = if closed {
+        cut_tree(mesh, topology, &snapped)?
+    } else {
+        cut_forest(mesh, topology, &snapped)?
+    };
     let (cut_mesh, cut_original) = cut_open(mesh, topology, &is_cut);
     let cut_topology = topology_of_cut(&cut_mesh)?;
     monitor.check()?;
 
-    // The scale: (L u)_I = K~_I - K_I, u = 0 on the boundary.
+    // The scale: (L u)_I = K~_I - K_I, u = 0 on the boundary. A closed surface has none: its
+    // right-hand side sums to zero when the defects sum to 720 degrees (Gauss-Bonnet), so u is
+    // fixed up to a constant, which one pinned vertex (the first that is not a cone) settles
+    // exactly; the constant does not matter, since the spacing follows `triangles_target`.
     let laplacian = cotan_laplacian(mesh);
-    let system = interior_laplacian(mesh, topology);
+    let fixed = if closed {
+        let mut fixed = vec![false; n];
+        if let Some(p) = (0..n).find(|&v| snapped.iter().all(|c| c.vertex != v)) {
+            fixed[p] = true;
+        }
+        fixed
+    } else {
+        topology.boundary_vertex_flags(n)
+    };
+    let system = laplacian_without(mesh, &fixed);
     let cholesky = system
         .numeric_cholesky(system.symbolic_cholesky().map_err(ConeError::from)?)
         .map_err(ConeError::from)?;
@@ -369,23 +402,21 @@ pub fn cone_flattening(
         .iter()
         .map(|&w| cut_curvature[w] + cut_lu[(w, 0)])
         .collect();
-    let mut group_of_edge: BTreeMap<[usize; 2], usize> = BTreeMap::new();
-    let mut groups = Vec::with_capacity(b);
-    let mut lengths = Vec::with_capacity(b);
-    for i in 0..b {
-        let (p, q) = (boundary_loop[i], boundary_loop[(i + 1) % b]);
-        let (a, c) = (cut_original[p], cut_original[q]);
-        let next = group_of_edge.len();
-        groups.push(*group_of_edge.entry([a.min(c), a.max(c)]).or_insert(next));
-        lengths.push(
-            ((u[(a, 0)] + u[(c, 0)]) / 2.0).exp() * mesh.positions[a].distance(mesh.positions[c]),
-        );
-    }
+    let groups = boundary_edge_groups(&boundary_loop, &cut_original);
+    let lengths: Vec<f64> = (0..b)
+        .map(|i| {
+            let (a, c) = (
+                cut_original[boundary_loop[i]],
+                cut_original[boundary_loop[(i + 1) % b]],
+            );
+            ((u[(a, 0)] + u[(c, 0)]) / 2.0).exp() * mesh.positions[a].distance(mesh.positions[c])
+        })
+        .collect();
     let curve = closed_boundary_curve_grouped(&turning, &lengths, &groups);
     monitor.report(Stage::Flatten, 0.6, None, None);
 
     // The interior: harmonic extension on the cut mesh.
-    let cut_system = interior_laplacian(&cut_mesh, &cut_topology);
+    let cut_system = laplacian_without(&cut_mesh, &cut_topology.boundary_vertex_flags(m));
     let cut_cholesky = cut_system
         .numeric_cholesky(cut_system.symbolic_cholesky().map_err(ConeError::from)?)
         .map_err(ConeError::from)?;
@@ -402,7 +433,63 @@ pub fn cone_flattening(
         return Err(ConeError::NonFinite.into());
     }
 
-    // The transitions: each pair of boundary edges that are copies of one cut edge.
+    let FlatMaps {
+        transitions,
+        true_boundary,
+        cut_sides,
+        mismatch,
+    } = flat_maps(&boundary_loop, &groups, &positions);
+    let cone_images = snapped.iter().map(|c| positions[c.vertex]).collect();
+    monitor.report(Stage::Flatten, 1.0, None, None);
+    Ok(ConeFlattening {
+        cones: snapped,
+        cut_mesh,
+        cut_original,
+        positions,
+        log_scale,
+        cut_paths,
+        closed,
+        cone_images,
+        transitions,
+        true_boundary,
+        cut_sides,
+        seam_mismatch_flat_mm: mismatch,
+    })
+}
+
+/// The flat maps across a cut disk's boundary: per pair of boundary edges that are copies
+/// of one cut edge (`groups` numbers the loop's edges by their input edge), the rotation by a
+/// multiple of 60 degrees and translation taking one onto the other.
+pub(crate) struct FlatMaps {
+    pub transitions: Vec<(u8, DVec2)>,
+    pub true_boundary: Vec<[usize; 2]>,
+    pub cut_sides: Vec<([usize; 2], u8, DVec2)>,
+    pub mismatch: f64,
+}
+
+/// The boundary edge groups of a cut disk: loop edge i gets the number of its input edge,
+/// so the two copies of a cut edge share one.
+pub(crate) fn boundary_edge_groups(boundary_loop: &[usize], cut_original: &[usize]) -> Vec<usize> {
+    let b = boundary_loop.len();
+    let mut group_of_edge: BTreeMap<[usize; 2], usize> = BTreeMap::new();
+    (0..b)
+        .map(|i| {
+            let (a, c) = (
+                cut_original[boundary_loop[i]],
+                cut_original[boundary_loop[(i + 1) % b]],
+            );
+            let next = group_of_edge.len();
+            *group_of_edge.entry([a.min(c), a.max(c)]).or_insert(next)
+        })
+        .collect()
+}
+
+pub(crate) fn flat_maps(
+    boundary_loop: &[usize],
+    groups: &[usize],
+    positions: &[DVec2],
+) -> FlatMaps {
+    let b = boundary_loop.len();
     let mut first_copy: BTreeMap<usize, usize> = BTreeMap::new();
     let mut transitions: Vec<(u8, DVec2)> = Vec::new();
     let mut true_boundary = Vec::new();
@@ -456,21 +543,102 @@ pub fn cone_flattening(
             transitions.push(map);
         }
     }
-    let cone_images = snapped.iter().map(|c| positions[c.vertex]).collect();
-    monitor.report(Stage::Flatten, 1.0, None, None);
-    Ok(ConeFlattening {
-        cones: snapped,
-        cut_mesh,
-        cut_original,
-        positions,
-        log_scale,
-        cut_paths,
-        cone_images,
+    FlatMaps {
         transitions,
         true_boundary,
         cut_sides,
-        seam_mismatch_flat_mm: mismatch,
-    })
+        mismatch,
+    }
+}
+
+/// Marks the edges of `path` (vertices) in `is_cut`.
+fn mark_cut(topology: &Topology, path: &[usize], is_cut: &mut [bool]) {
+    for w in path.windows(2) {
+        if let Ok(e) = topology
+            .edges
+            .binary_search(&[w[0].min(w[1]), w[0].max(w[1])])
+        {
+            is_cut[e] = true;
+        }
+    }
+}
+
+/// A disk's cut: each cone to the boundary, through no vertex of an earlier cut nor another
+/// cone, so that every branch turns about its own cone only. (A cut that ran into an earlier
+/// one would make a tree whose trunk turns about both, and a cone on it would be split in
+/// two; a forest keeps every cone whole.) Returns the cut edges and each cone's path.
+fn cut_forest(
+    mesh: &TriMesh,
+    topology: &Topology,
+    snapped: &[SnappedCone],
+) -> Result<(Vec<bool>, Vec<Vec<usize>>), ConeError> {
+    let boundary_loop = &topology.boundary_loops[0];
+    let mut blocked = vec![false; mesh.n_vertices()];
+    for c in snapped {
+        blocked[c.vertex] = true;
+    }
+    let mut is_cut = vec![false; topology.n_edges()];
+    let mut cut_paths = Vec::with_capacity(snapped.len());
+    for (index, c) in snapped.iter().enumerate() {
+        let path = shortest_path_between(mesh, topology, &[c.vertex], boundary_loop, &blocked)
+            .ok_or(ConeError::NoCut { index })?;
+        mark_cut(topology, &path, &mut is_cut);
+        // Later cuts keep off this one, its end on the boundary included.
+        for &v in &path {
+            blocked[v] = true;
+        }
+        cut_paths.push(path);
+    }
+    Ok((is_cut, cut_paths))
+}
+
+/// A closed surface's cut: a tree through all cones whose branch points are cones (Prim's
+/// order: the cone nearest to the tree joins it next, by the shortest edge path from a cone of
+/// the tree that touches the tree nowhere else). With every branch point a cone, every side of
+/// the cut disk runs from one cone image to another, so the images fix every transition once
+/// they are lattice nodes (`linkage::snap`). Returns the cut edges and the path that joined
+/// each cone after the first, from the tree's end.
+fn cut_tree(
+    mesh: &TriMesh,
+    topology: &Topology,
+    snapped: &[SnappedCone],
+) -> Result<(Vec<bool>, Vec<Vec<usize>>), ConeError> {
+    let n = mesh.n_vertices();
+    let mut is_cone = vec![false; n];
+    for c in snapped {
+        is_cone[c.vertex] = true;
+    }
+    let mut on_tree = vec![false; n];
+    let mut joined = vec![false; snapped.len()];
+    if let Some(first) = snapped.first() {
+        on_tree[first.vertex] = true;
+        joined[0] = true;
+    }
+    let mut is_cut = vec![false; topology.n_edges()];
+    let mut cut_paths = Vec::with_capacity(snapped.len().saturating_sub(1));
+    while let Some(index) = joined.iter().position(|j| !j) {
+        let from: Vec<usize> = (0..snapped.len())
+            .filter(|&k| joined[k])
+            .map(|k| snapped[k].vertex)
+            .collect();
+        let to: Vec<usize> = (0..snapped.len())
+            .filter(|&k| !joined[k])
+            .map(|k| snapped[k].vertex)
+            .collect();
+        let blocked: Vec<bool> = (0..n).map(|v| on_tree[v] && !is_cone[v]).collect();
+        let path = shortest_path_between(mesh, topology, &from, &to, &blocked)
+            .ok_or(ConeError::NoCut { index })?;
+        let end = *path.last().unwrap_or(&snapped[index].vertex);
+        if let Some(k) = snapped.iter().position(|c| c.vertex == end) {
+            joined[k] = true;
+        }
+        mark_cut(topology, &path, &mut is_cut);
+        for &v in &path {
+            on_tree[v] = true;
+        }
+        cut_paths.push(path);
+    }
+    Ok((is_cut, cut_paths))
 }
 
 fn topology_of_cut(cut_mesh: &TriMesh) -> Result<Topology, ConeError> {
@@ -485,6 +653,55 @@ fn topology_of_cut(cut_mesh: &TriMesh) -> Result<Topology, ConeError> {
         });
     }
     Ok(t)
+}
+
+/// Cones for a closed surface, placed as CETM places them (Springborn, Schroeder and Pinkall
+/// 2008, as the BFF code does): the first at the vertex of largest Gaussian curvature, each
+/// next one where the scale of the flattening with all curvature on the cones so far (u = 0
+/// there, (L u) = -K elsewhere) is largest in magnitude, until twelve. All are 300 degree
+/// cones, whose defects sum to the 720 degrees a sphere needs: round a 240 degree cone the
+/// scale grows like r^(-1/3), which only coarse lattices tolerate.
+pub fn closed_automatic_cones(
+    mesh: &TriMesh,
+    topology: &Topology,
+    monitor: &Monitor,
+) -> Result<Vec<ConeSpec>, Stop<ConeError>> {
+    let n = mesh.n_vertices();
+    let count = CONES_MAX_CLOSED;
+    let curvature = gaussian_curvature(mesh, topology);
+    let laplacian = cotan_laplacian(mesh);
+    let source = Mat::from_fn(n, 1, |v, _| -curvature[v]);
+    let Some(first) = (0..n).max_by(|&a, &b| curvature[a].total_cmp(&curvature[b]).then(b.cmp(&a)))
+    else {
+        return Ok(Vec::new());
+    };
+    let mut fixed = vec![false; n];
+    fixed[first] = true;
+    let mut chosen = vec![first];
+    while chosen.len() < count.min(n) {
+        monitor.check()?;
+        let system = laplacian_without(mesh, &fixed);
+        let cholesky = system
+            .numeric_cholesky(system.symbolic_cholesky().map_err(ConeError::from)?)
+            .map_err(ConeError::from)?;
+        let mut u = Mat::<f64>::zeros(n, 1);
+        cholesky.solve_dirichlet(&laplacian, &mut u, &source);
+        let Some(next) = (0..n)
+            .filter(|&v| !fixed[v])
+            .max_by(|&a, &b| u[(a, 0)].abs().total_cmp(&u[(b, 0)].abs()).then(b.cmp(&a)))
+        else {
+            break;
+        };
+        fixed[next] = true;
+        chosen.push(next);
+    }
+    Ok(chosen
+        .into_iter()
+        .map(|v| ConeSpec {
+            position_mm: mesh.positions[v].to_array(),
+            angle_deg: 300.0,
+        })
+        .collect())
 }
 
 /// Cones placed greedily where the scale is smallest (where the deployed triangles are

@@ -84,7 +84,14 @@ pub struct InteriorCholesky {
 
 /// The interior block `L_II` of the cotan Laplacian of a disk.
 pub fn interior_laplacian(mesh: &TriMesh, topology: &Topology) -> InteriorLaplacian {
-    let boundary = topology.boundary_vertex_flags(mesh.n_vertices());
+    laplacian_without(mesh, &topology.boundary_vertex_flags(mesh.n_vertices()))
+}
+
+/// The cotan Laplacian restricted to the vertices that `fixed` does not mark: the matrix of
+/// the Dirichlet problems with data on the marked ones (a disk's boundary, a closed
+/// surface's pinned vertex or cones).
+pub fn laplacian_without(mesh: &TriMesh, fixed: &[bool]) -> InteriorLaplacian {
+    let boundary = fixed;
     let interior: Vec<usize> = (0..mesh.n_vertices()).filter(|&v| !boundary[v]).collect();
     let mut local_index = vec![NOT_IN_BLOCK; mesh.n_vertices()];
     for (k, &v) in interior.iter().enumerate() {

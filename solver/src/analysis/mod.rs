@@ -10,7 +10,8 @@ pub mod repair;
 
 use crate::analysis::annulus::{PeriodicFlattening, periodic_flattening};
 use crate::analysis::cones::{
-    ConeError, ConeFlattening, automatic_cones, away_from_cones, cone_flattening,
+    ConeError, ConeFlattening, automatic_cones, away_from_cones, closed_automatic_cones,
+    cone_flattening,
 };
 use crate::analysis::feasibility::{ScaleVerdict, scale_verdict};
 use crate::analysis::flatten::{
@@ -217,8 +218,18 @@ pub fn analysis(
     }
     // Automatic cones only where the surface needs them: none when the plain flattening is
     // feasible already, which is then the one used.
+    // A closed surface always has cones (Gauss-Bonnet): the user's, else automatic ones.
+    let is_closed = oriented.topology.boundary_loops.is_empty();
     let (plain, with_cones) = if is_tube {
         (None, None)
+    } else if is_closed {
+        let listed = if params.cones.is_empty() {
+            closed_automatic_cones(&target, &oriented.topology, monitor)?
+        } else {
+            params.cones.clone()
+        };
+        let cut = cone_flattening(&target, &oriented.topology, &listed, monitor)?;
+        (None, Some(cut))
     } else if params.cones_auto {
         let plain = boundary_first_flattening(&target, &oriented.topology, monitor)?;
         let (with_cones, _) = automatic_cones(
@@ -344,7 +355,7 @@ pub fn analysis(
         flattening,
         periodic,
         cones,
-        cones_automatic: params.cones_auto,
+        cones_automatic: params.cones_auto || (is_closed && params.cones.is_empty()),
         scale_excluded_radius_mm,
         distortion,
         scale,

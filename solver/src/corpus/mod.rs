@@ -176,3 +176,122 @@ pub fn enneper_patch(r: f64, rings: usize) -> TriMesh {
         .collect();
     TriMesh::new(positions, faces)
 }
+
+/// The regular solid a geodesic sphere is built on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Solid {
+    /// Six vertices of degree four (the cones of 240 degrees, T6 of the cones memo).
+    Octahedron,
+    /// Twelve vertices of degree five (the cones of 300 degrees, T7).
+    Icosahedron,
+}
+
+impl Solid {
+    /// Unit vertices and counter-clockwise (outward) faces.
+    pub fn vertices_and_faces(self) -> (Vec<DVec3>, Vec<[usize; 3]>) {
+        match self {
+            Solid::Octahedron => (
+                vec![
+                    DVec3::X,
+                    DVec3::NEG_X,
+                    DVec3::Y,
+                    DVec3::NEG_Y,
+                    DVec3::Z,
+                    DVec3::NEG_Z,
+                ],
+                vec![
+                    [0, 2, 4],
+                    [2, 1, 4],
+                    [1, 3, 4],
+                    [3, 0, 4],
+                    [2, 0, 5],
+                    [1, 2, 5],
+                    [3, 1, 5],
+                    [0, 3, 5],
+                ],
+            ),
+            Solid::Icosahedron => {
+                let t = (1.0 + 5f64.sqrt()) / 2.0;
+                let v = [
+                    [-1.0, t, 0.0],
+                    [1.0, t, 0.0],
+                    [-1.0, -t, 0.0],
+                    [1.0, -t, 0.0],
+                    [0.0, -1.0, t],
+                    [0.0, 1.0, t],
+                    [0.0, -1.0, -t],
+                    [0.0, 1.0, -t],
+                    [t, 0.0, -1.0],
+                    [t, 0.0, 1.0],
+                    [-t, 0.0, -1.0],
+                    [-t, 0.0, 1.0],
+                ];
+                let faces = vec![
+                    [0, 11, 5],
+                    [0, 5, 1],
+                    [0, 1, 7],
+                    [0, 7, 10],
+                    [0, 10, 11],
+                    [1, 5, 9],
+                    [5, 11, 4],
+                    [11, 10, 2],
+                    [10, 7, 6],
+                    [7, 1, 8],
+                    [3, 9, 4],
+                    [3, 4, 2],
+                    [3, 2, 6],
+                    [3, 6, 8],
+                    [3, 8, 9],
+                    [4, 9, 5],
+                    [2, 4, 11],
+                    [6, 2, 10],
+                    [8, 6, 7],
+                    [9, 8, 1],
+                ];
+                (
+                    v.iter()
+                        .map(|p| DVec3::from_array(*p).normalize())
+                        .collect(),
+                    faces,
+                )
+            }
+        }
+    }
+}
+
+/// A closed sphere of `radius` triangulated as the geodesic sphere of `solid` at `frequency`:
+/// each face of the solid split into frequency^2 triangles, projected onto the sphere. The
+/// solid's vertices stay vertices (where its cones go), and the faces point outwards.
+pub fn geodesic_sphere(radius: f64, solid: Solid, frequency: usize) -> TriMesh {
+    let (corners, solid_faces) = solid.vertices_and_faces();
+    let n = frequency.max(1);
+    let mut index: std::collections::BTreeMap<[i64; 3], usize> = Default::default();
+    let mut positions = Vec::new();
+    let mut faces = Vec::new();
+    // Points on shared edges are computed from different faces; a quantised key merges them.
+    let mut vertex = |p: DVec3| -> usize {
+        let key = (p * 1e9).round().to_array().map(|c| c as i64);
+        *index.entry(key).or_insert_with(|| {
+            positions.push(p.normalize() * radius);
+            positions.len() - 1
+        })
+    };
+    for f in &solid_faces {
+        let (a, b, c) = (corners[f[0]], corners[f[1]], corners[f[2]]);
+        let point = |i: usize, j: usize| {
+            a + (b - a) * (i as f64 / n as f64) + (c - a) * (j as f64 / n as f64)
+        };
+        let grid: Vec<Vec<usize>> = (0..=n)
+            .map(|i| (0..=n - i).map(|j| vertex(point(i, j))).collect())
+            .collect();
+        for i in 0..n {
+            for j in 0..n - i {
+                faces.push([grid[i][j], grid[i + 1][j], grid[i][j + 1]]);
+                if i + j + 1 < n {
+                    faces.push([grid[i + 1][j], grid[i + 1][j + 1], grid[i][j + 1]]);
+                }
+            }
+        }
+    }
+    TriMesh::new(positions, faces)
+}

@@ -1,4 +1,4 @@
-//! Mesh validation: turns a raw mesh from a file into a clean, consistently oriented manifold disk or tube, or says exactly what is wrong.
+//! Mesh validation: turns a raw mesh from a file into a clean, consistently oriented manifold disk, tube or closed genus-0 surface, or says exactly what is wrong.
 //!
 //! Inconsistent orientation is repaired, not rejected: if the surface is orientable, faces are
 //! turned (breadth-first over the face adjacency, the majority orientation winning) with a
@@ -192,7 +192,7 @@ pub enum ValidationError {
     )]
     SeveralComponents { components: usize },
     #[error(
-        "the surface is {}; only disks (one boundary loop, no handles) and tubes (two boundary loops, no handles) are supported yet{}",
+        "the surface is {}; only disks (one boundary loop, no handles), tubes (two boundary loops, no handles) and closed surfaces without handles are supported yet{}",
         .kind.description(),
         hint(.kind)
     )]
@@ -201,7 +201,9 @@ pub enum ValidationError {
 
 fn hint(kind: &SurfaceKind) -> &'static str {
     match kind {
-        SurfaceKind::Sphere => "; cutting closed surfaces open is not yet supported",
+        SurfaceKind::Other {
+            boundary_loops: 0, ..
+        } => "; a closed surface with handles needs more than cones: cut it open into a disk",
         _ => "; cut the surface open into a disk",
     }
 }
@@ -395,7 +397,10 @@ pub fn validated_mesh(
     // For a connected orientable surface, V - E + F = 2 - 2 genus - boundary loops.
     let genus = ((2 - topology.euler_characteristic() - boundary_loops as i64) / 2).max(0) as usize;
     let kind = SurfaceKind::of(genus, boundary_loops);
-    if !matches!(kind, SurfaceKind::Disk | SurfaceKind::Annulus) {
+    if !matches!(
+        kind,
+        SurfaceKind::Disk | SurfaceKind::Annulus | SurfaceKind::Sphere
+    ) {
         return Err(ValidationError::UnsupportedTopology { kind });
     }
     Ok(ValidMesh {

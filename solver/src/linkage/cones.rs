@@ -25,6 +25,7 @@ use crate::linkage::quotient::{
 };
 use crate::linkage::rest::{RestPlacement, placed_rest_positions};
 use crate::linkage::sizes::conformal_sides;
+use crate::linkage::snap::{SnapFigures, snapped_flattening};
 use crate::linkage::{Linkage, SeamKind, SeamPath};
 use crate::mesh::TriMesh;
 use crate::params::DesignParams;
@@ -47,6 +48,8 @@ pub struct ConeFigures {
     pub seam_turns: Vec<u8>,
     /// Largest over smallest conformal side of the lattice's faces.
     pub scale_ratio_lattice: f64,
+    /// What moving a closed surface's cone images onto lattice nodes moved (None on a disk).
+    pub snap: Option<SnapFigures>,
 }
 
 impl ConeFigures {
@@ -114,6 +117,20 @@ pub fn cone_lattice(
 ) -> Result<(QuotientLattice, f64), Stop<QuotientError>> {
     let spacing_target = flat.spacing_target(triangles_target);
     let frame = cone_frame(&flat.cone_images, spacing_target, rotation_deg);
+    Ok((
+        cone_quotient(flat, locator, frame, monitor)?,
+        spacing_target,
+    ))
+}
+
+/// The quotient lattice of a cut flattening on `frame`, whose nodes must include every cone
+/// image (so that every transition is a lattice symmetry).
+pub fn cone_quotient(
+    flat: &ConeFlattening,
+    locator: &FlatLocator,
+    frame: LatticeFrame,
+    monitor: &Monitor,
+) -> Result<QuotientLattice, Stop<QuotientError>> {
     let mut transitions = Vec::with_capacity(flat.transitions.len());
     for (index, &(turns, translation)) in flat.transitions.iter().enumerate() {
         let g = LatticeTransition::of_flat_map(&frame, turns, translation, 1e-6)
@@ -151,7 +168,7 @@ pub fn cone_lattice(
         lo,
         hi,
     };
-    Ok((quotient_lattice(&domain, frame, monitor)?, spacing_target))
+    quotient_lattice(&domain, frame, monitor)
 }
 
 /// A seamless linkage laid flat: each linkage vertex once per distinct placement its two
@@ -334,14 +351,25 @@ pub fn cone_linkage_design(
     monitor.check()?;
     monitor.report(Stage::Lattice, 0.0, None, None);
     let start = Instant::now();
+    // A closed surface's cones are moved onto lattice nodes first (`snap`); a disk's one or
+    // two are nodes by the choice of the lattice.
+    let spacing_target = flat.spacing_target(params.triangles_target);
+    let snapped;
+    let (flat, frame, snap) = if flat.closed {
+        let (s, frame, figures) =
+            snapped_flattening(flat, spacing_target, params.lattice_rotation_deg)?;
+        snapped = s;
+        (&snapped, frame, Some(figures))
+    } else {
+        let frame = cone_frame(
+            &flat.cone_images,
+            spacing_target,
+            params.lattice_rotation_deg,
+        );
+        (flat, frame, None)
+    };
     let locator = FlatLocator::new(&flat.cut_mesh, &flat.positions)?;
-    let (quotient, spacing_target) = cone_lattice(
-        flat,
-        &locator,
-        params.triangles_target,
-        params.lattice_rotation_deg,
-        monitor,
-    )?;
+    let quotient = cone_quotient(flat, &locator, frame, monitor)?;
     let kagome = quotient_kagome(&quotient, &locator)?;
     let lattice = quotient.as_lattice();
     let face_corners: Vec<[DVec2; 3]> = (0..quotient.faces.len())
@@ -411,18 +439,20 @@ pub fn cone_linkage_design(
             degree[c] += 1;
         }
     }
-    // A cone's image is a node, and its own class: each cut keeps off the other cones, and
-    // the rotation across a cone's own cut leaves its node where it is.
+    // Every image of a cone is a node of its class (on a disk the cone has one image; on a
+    // closed surface one per cut branch at it), and the class's canonical copy is one of
+    // them, since all lie on the cut disk.
     let cone_degrees = flat
-        .cone_images
+        .cones
         .iter()
-        .map(|z| {
-            let c = quotient.frame.coordinates(*z);
-            let node = [c.x.round() as i64, c.y.round() as i64];
-            quotient
-                .nodes
-                .iter()
-                .position(|k| *k == node)
+        .map(|cone| {
+            (0..flat.positions.len())
+                .filter(|&w| flat.cut_original[w] == cone.vertex)
+                .find_map(|w| {
+                    let c = quotient.frame.coordinates(flat.positions[w]);
+                    let node = [c.x.round() as i64, c.y.round() as i64];
+                    quotient.nodes.iter().position(|k| *k == node)
+                })
                 .map_or(0, |c| degree[c])
         })
         .collect();
@@ -438,6 +468,7 @@ pub fn cone_linkage_design(
         vertices_seamless: kagome.n_vertices(),
         seam_turns: sheet.seam_turns.clone(),
         scale_ratio_lattice: hi / lo,
+        snap,
     };
     let linkage = Linkage::new(
         params.deployment,

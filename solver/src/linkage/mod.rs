@@ -11,6 +11,7 @@ pub mod quality;
 pub mod quotient;
 pub mod rest;
 pub mod sizes;
+pub mod snap;
 
 use crate::params::Deployment;
 use glam::{DVec2, DVec3};

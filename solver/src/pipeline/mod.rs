@@ -172,10 +172,12 @@ pub fn check_source(source: Source, params: &DesignParams) -> Result<InputSummar
     // Cones are snapped again after the remeshing, which keeps the outline, so a cone
     // nearest to the boundary here is nearest to it there.
     if !params.cones.is_empty() || params.cones_auto {
-        if valid.topology.boundary_loops.len() != 1 {
+        if valid.topology.boundary_loops.len() == 2 {
             return Err(ConeError::Tube.into());
         }
-        snapped_cones(&valid.mesh, &valid.topology, &params.cones)?;
+        if !params.cones.is_empty() {
+            snapped_cones(&valid.mesh, &valid.topology, &params.cones)?;
+        }
     }
     if params.deployment == Deployment::Gravity {
         // Orienting costs about as much as validating; it lets a surface that cannot hang be

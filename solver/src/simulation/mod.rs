@@ -208,6 +208,9 @@ pub enum Start {
     /// The rest state rolled onto a cylinder whose circumference is the period, its rims then
     /// carried open (a tube on its balloon).
     Rolled,
+    /// The deployed state shrunk by this factor about its centroid (a closed linkage on its
+    /// balloon, before inflation).
+    Shrunk(f64),
 }
 
 impl Start {
@@ -222,6 +225,10 @@ impl Start {
                 "the flat rest state rolled onto a cylinder of the period's circumference (the \
                  crimped stent), made rigid; the rims' free corners carried to the design in \
                  {CARRY_STAGES} stages, as the balloon's ends open first"
+            ),
+            Start::Shrunk(factor) => format!(
+                "the deployed state shrunk to {factor} of its size about its centroid, made \
+                 rigid; no anchors, the pressure on every triangle and opening"
             ),
         }
     }
@@ -500,6 +507,34 @@ impl Run<'_, '_> {
     }
 }
 
+/// Shrink factors of a closed linkage's start, tried in turn until one is made rigid: half
+/// its size, as the memo on closed surfaces has it, then less far from the design.
+const SHRINK_FACTORS: [f64; 2] = [0.5, 0.8];
+
+/// The deployed state scaled by `factor` about its centroid.
+fn shrunk(deployed: &[DVec3], factor: f64) -> Vec<DVec3> {
+    let centre = deployed.iter().sum::<DVec3>() / deployed.len().max(1) as f64;
+    deployed
+        .iter()
+        .map(|&p| centre + (p - centre) * factor)
+        .collect()
+}
+
+/// The volume the deployed triangles and openings enclose, signed by their orientation
+/// (positive when the triangles face outwards).
+fn enclosed_volume(linkage: &Linkage) -> f64 {
+    let x = &linkage.vertices_deployed;
+    let centre = x.iter().sum::<DVec3>() / x.len().max(1) as f64;
+    linkage
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|v| x[v] - centre);
+            a.dot(b.cross(c)) / 6.0
+        })
+        .sum()
+}
+
 /// The deployed state pulled `pull` of the way towards the anchors' best-fit plane, the
 /// anchors where they are.
 fn pulled(linkage: &Linkage, pull: f64) -> Vec<DVec3> {
@@ -760,21 +795,26 @@ pub fn simulation(
     monitor.check()?;
     monitor.report(Stage::Simulate, 0.0, None, None);
     let deployed = &linkage.vertices_deployed;
-    // A tube is carried by its balloon at its rims; a sheet by its anchors.
+    // A tube is carried by its balloon at its rims; a sheet by its anchors; a closed linkage
+    // (no anchors and no rim: every corner is a hinge) by nothing but its balloon.
+    let rim = if free_body {
+        rim_corners(linkage)
+    } else {
+        Vec::new()
+    };
+    let closed = free_body && rim.is_empty();
     let held = if free_body {
-        let rim = rim_corners(linkage);
-        if rim.is_empty() {
-            return Err(SimulationError::NoRim.into());
-        }
         rim
     } else {
         linkage.anchors.clone()
     };
-    let sheet = Sheet::new(linkage, &held).map_err(SimulationError::from)?;
+    let sheet = Sheet::new(linkage, &held, closed).map_err(SimulationError::from)?;
     let edge_mean = sheet.edge_length_mean().max(f64::MIN_POSITIVE);
     // Pressure pushes along each triangle's normal; a tube's triangles may face inwards, and
     // its balloon pushes outwards.
-    let outward = if free_body {
+    let outward = if closed {
+        enclosed_volume(linkage).signum()
+    } else if free_body {
         outward_sign(linkage)
     } else {
         1.0
@@ -801,7 +841,9 @@ pub fn simulation(
     // steps starts over, pulled less (the steps spent are counted with the start's): a halfway
     // pull that fails must not leave the smaller ones no steps (the 8000-triangle vase used
     // all 400). The last start tried may use the rest of the cap.
-    let starts: Vec<Start> = if free_body {
+    let starts: Vec<Start> = if closed {
+        SHRINK_FACTORS.into_iter().map(Start::Shrunk).collect()
+    } else if free_body {
         vec![Start::Rolled]
     } else {
         START_PULLS.into_iter().map(Start::Pulled).collect()
@@ -816,6 +858,7 @@ pub fn simulation(
                 Alignment::of(&x, deployed).apply(&x)
             }
             Start::Pulled(pull) => pulled(linkage, pull),
+            Start::Shrunk(factor) => shrunk(deployed, factor),
         };
         run.sheet.merge(&mut x);
         run.steps_max = if k + 1 == starts.len() {
@@ -845,16 +888,18 @@ pub fn simulation(
     // under the carry load. Then the load continuation deploys the rest (with a tube's rims
     // where the design has them). Only the last stage of each must be near its answer: the
     // others are a path to it.
-    let carry = (1..=CARRY_STAGES).filter(|_| free_body).map(|k| Phase {
-        strain: CARRY_STRAIN,
-        tolerance: if k == CARRY_STAGES {
-            STAGE_TOLERANCE
-        } else {
-            CARRY_TOLERANCE
-        },
-        carried: Some(k as f64 / CARRY_STAGES as f64),
-        follows: false,
-    });
+    let carry = (1..=CARRY_STAGES)
+        .filter(|_| free_body && !closed)
+        .map(|k| Phase {
+            strain: CARRY_STRAIN,
+            tolerance: if k == CARRY_STAGES {
+                STAGE_TOLERANCE
+            } else {
+                CARRY_TOLERANCE
+            },
+            carried: Some(k as f64 / CARRY_STAGES as f64),
+            follows: false,
+        });
     let continuation = CONTINUATION_STRAINS
         .into_iter()
         .enumerate()
@@ -909,7 +954,7 @@ pub fn simulation(
         end.steps = steps;
     }
     let converged = end.reached && start.reached;
-    let stability = converged.then(|| stability::stability(&mut run.sheet, &x, &load));
+    let stability = converged.then(|| stability::stability(&mut run.sheet, &x, &load, closed));
     let mut frames = frames.finish(run.steps_total, &x);
     // A tube's position is the balloon's, so it is measured, and shown, after a rigid
     // alignment with the design (which moves it little: its rims end where the design has them).

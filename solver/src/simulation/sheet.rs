@@ -65,6 +65,9 @@ pub(super) struct Sheet {
     representative: Vec<usize>,
     n_free: usize,
     triangles: Vec<[usize; 3]>,
+    /// The openings that carry pressure (a closed linkage's, oriented like the triangles, in
+    /// representatives; empty otherwise).
+    loaded_openings: Vec<Vec<usize>>,
     rest_areas: Vec<f64>,
     /// Three per triangle: edge 3t + k joins corners k and k + 1.
     edges: Vec<Edge>,
@@ -90,8 +93,11 @@ pub struct SheetError(String);
 impl Sheet {
     /// Sets up the springs of `linkage`'s rest triangles and the matrix pattern, with its
     /// seam pairs merged and the vertices `held` fixed where they are. The linkage's indices
-    /// must already be checked.
-    pub fn new(linkage: &Linkage, held: &[usize]) -> Result<Self, SheetError> {
+    /// must already be checked. With `load_openings` (a closed linkage) the pressure also acts
+    /// on the openings, as the balloon's skin spans them: the triangles and openings then
+    /// close, and the load is the gradient of p times the enclosed volume, with no net force
+    /// or torque, so a free body is in equilibrium where its shape is.
+    pub fn new(linkage: &Linkage, held: &[usize], load_openings: bool) -> Result<Self, SheetError> {
         let n = linkage.n_vertices();
         let rest = &linkage.vertices_rest;
         let representative = representatives(n, &linkage.seams);
@@ -138,6 +144,11 @@ impl Sheet {
             .iter()
             .map(|t| t.map(|v| representative[v]))
             .collect();
+        let loaded_openings = if load_openings {
+            oriented_openings(&triangles, &linkage.openings, &representative)
+        } else {
+            Vec::new()
+        };
         let mut mass = vec![0.0; n_free];
         for (t, tri) in triangles.iter().enumerate() {
             for &v in tri {
@@ -208,6 +219,7 @@ impl Sheet {
             representative,
             n_free,
             triangles,
+            loaded_openings,
             rest_areas,
             edges,
             mass,
@@ -219,6 +231,47 @@ impl Sheet {
             factor_scratch,
             solve_scratch,
         })
+    }
+
+    /// The rigid motions of the free vertices (three translations, three rotations about the
+    /// centroid) as unknown vectors, orthonormal: the null space of a free body's matrix.
+    pub fn rigid_modes(&self, x: &[DVec3]) -> Vec<Vec<f64>> {
+        let n = self.n_unknowns();
+        let blocks: Vec<DVec3> = {
+            let mut p = vec![DVec3::ZERO; self.n_free];
+            for (v, &i) in self.block_of.iter().enumerate() {
+                if i != FIXED {
+                    p[i] = x[v];
+                }
+            }
+            p
+        };
+        let centre = blocks.iter().sum::<DVec3>() / blocks.len().max(1) as f64;
+        let mut modes: Vec<Vec<f64>> = Vec::with_capacity(6);
+        for axis in [DVec3::X, DVec3::Y, DVec3::Z] {
+            for rotation in [false, true] {
+                let mut m = vec![0.0; n];
+                for (i, p) in blocks.iter().enumerate() {
+                    let d = if rotation {
+                        axis.cross(*p - centre)
+                    } else {
+                        axis
+                    };
+                    m[3 * i..3 * i + 3].copy_from_slice(&d.to_array());
+                }
+                // Gram-Schmidt against the modes so far.
+                for q in &modes {
+                    let c: f64 = m.iter().zip(q).map(|(a, b)| a * b).sum();
+                    m.iter_mut().zip(q).for_each(|(a, b)| *a -= c * b);
+                }
+                let norm = m.iter().map(|a| a * a).sum::<f64>().sqrt();
+                if norm > 1e-12 {
+                    m.iter_mut().for_each(|a| *a /= norm);
+                    modes.push(m);
+                }
+            }
+        }
+        modes
     }
 
     /// Number of unknowns (three per free vertex).
@@ -247,6 +300,26 @@ impl Sheet {
             };
             for &v in tri {
                 forces[v] += f;
+            }
+        }
+        // An opening is loaded as the fan of triangles round its vertices' mean c: each fan
+        // triangle's force goes a third to each corner, c's third shared by all the vertices
+        // (c moves with their mean), which is the gradient of the fan's volume.
+        if load.deployment == Deployment::Inflation {
+            for opening in &self.loaded_openings {
+                let k = opening.len();
+                let c = opening.iter().map(|&v| x[v]).sum::<DVec3>() / k as f64;
+                let mut centre_share = DVec3::ZERO;
+                for i in 0..k {
+                    let (a, b) = (opening[i], opening[(i + 1) % k]);
+                    let f = (x[a] - c).cross(x[b] - c) * (load.per_area / 6.0);
+                    forces[a] += f;
+                    forces[b] += f;
+                    centre_share += f;
+                }
+                for &v in opening {
+                    forces[v] += centre_share / k as f64;
+                }
             }
         }
     }
@@ -457,7 +530,13 @@ impl Sheet {
                 add_block(values, s, &(-block));
             }
         }
-        if curvature == Curvature::Exact && load.deployment == Deployment::Inflation {
+        // A closed linkage's load also acts on its openings, whose fans couple vertices that
+        // share no triangle, outside the pattern; its derivative is left out whole (relative
+        // size h / R), since the triangles' share alone would not vanish on rigid motions.
+        if curvature == Curvature::Exact
+            && load.deployment == Deployment::Inflation
+            && self.loaded_openings.is_empty()
+        {
             // The corner force (p / 6) (x1 - x0) x (x2 - x0) has the derivative
             // -(p / 6) [e_j]x in corner j, with e_j = x_(j+1) - x_(j+2) the edge opposite j,
             // so the Hessian of the load's potential has the symmetric blocks
@@ -552,4 +631,34 @@ fn skew(w: DVec3) -> DMat3 {
         DVec3::new(-w.z, 0.0, w.x),
         DVec3::new(w.y, -w.x, 0.0),
     )
+}
+
+/// The openings as cycles of representatives, each turned to run against the triangles'
+/// orientation on the edges it shares with them, so that triangles and openings form one
+/// consistently oriented closed surface. An opening that is not a cycle of triangle edges
+/// (after merging) is left out.
+fn oriented_openings(
+    triangles: &[[usize; 3]],
+    openings: &[Vec<usize>],
+    representative: &[usize],
+) -> Vec<Vec<usize>> {
+    let mut directed = std::collections::BTreeSet::new();
+    for t in triangles {
+        for k in 0..3 {
+            directed.insert((t[k], t[(k + 1) % 3]));
+        }
+    }
+    openings
+        .iter()
+        .filter_map(|cycle| {
+            let mut cycle: Vec<usize> = cycle.iter().map(|&v| representative[v]).collect();
+            let k = cycle.len();
+            let along = (0..k).all(|i| directed.contains(&(cycle[i], cycle[(i + 1) % k])));
+            let against = (0..k).all(|i| directed.contains(&(cycle[(i + 1) % k], cycle[i])));
+            if along {
+                cycle.reverse();
+            }
+            (k >= 3 && (along || against)).then_some(cycle)
+        })
+        .collect()
 }

@@ -16,6 +16,9 @@ const LANCZOS_STEPS: usize = 20;
 /// Shifts tried, each ten times the last, when the Hessian is not positive definite: the
 /// first shift that makes it definite bounds how negative its smallest eigenvalue is.
 const SHIFTS_MAX: usize = 40;
+/// A free body's shift, over the geometric stiffness scale: enough to factor the six rigid
+/// modes, far below any eigenvalue of the shape that the margin reports.
+const FREE_BODY_SHIFT: f64 = 1e-9;
 
 /// What the stability check found.
 #[derive(Clone, Debug, PartialEq)]
@@ -33,9 +36,26 @@ pub struct Stability {
 
 /// Checks the equilibrium `x` under `load`: factors the exact Hessian (shifted until it is
 /// definite if it is not) and runs Lanczos on the inverse of the factored matrix.
-pub(super) fn stability(sheet: &mut Sheet, x: &[DVec3], load: &Load) -> Stability {
+///
+/// A free body (`free_body`: a closed linkage, held by nothing) can move rigidly at no cost,
+/// so its Hessian is singular: it is factored with a shift far below the stiffness scale, and
+/// Lanczos runs on the motions that are not rigid (its vectors kept orthogonal to the six
+/// rigid modes). Its stability is then that of the shape. Its Hessian leaves out the load's
+/// derivative (`Sheet::assemble`; of relative size h / R, edge length over radius), so the
+/// margin is that of the springs' pre-stress, an estimate.
+pub(super) fn stability(sheet: &mut Sheet, x: &[DVec3], load: &Load, free_body: bool) -> Stability {
     let scale = sheet.geometric_stiffness_scale(x).max(f64::MIN_POSITIVE);
-    let mut shift = 0.0;
+    let floor = if free_body {
+        FREE_BODY_SHIFT * scale
+    } else {
+        0.0
+    };
+    let rigid = if free_body {
+        sheet.rigid_modes(x)
+    } else {
+        Vec::new()
+    };
+    let mut shift = floor;
     let mut factored = false;
     for attempt in 0..=SHIFTS_MAX {
         sheet.assemble(x, load, Curvature::Exact, shift);
@@ -47,7 +67,8 @@ pub(super) fn stability(sheet: &mut Sheet, x: &[DVec3], load: &Load) -> Stabilit
             1e-6 * scale
         } else {
             10.0 * shift
-        };
+        }
+        .max(10.0 * floor);
     }
     if !factored || sheet.n_unknowns() == 0 {
         return Stability {
@@ -60,14 +81,18 @@ pub(super) fn stability(sheet: &mut Sheet, x: &[DVec3], load: &Load) -> Stabilit
     // The mass shift on the diagonal is in the metric of the lumped areas, so the estimate
     // is of the shifted matrix's eigenvalue; it is exact when no shift was needed, and when
     // one was, its sign is what matters.
-    let (theta, steps) = largest_eigenvalue_of_inverse(sheet);
+    let (theta, steps) = largest_eigenvalue_of_inverse(sheet, &rigid);
     let eigenvalue_min = if theta > 0.0 {
         1.0 / theta - shift
     } else {
         -shift
     };
     Stability {
-        stable: shift == 0.0,
+        stable: if free_body {
+            shift == floor && eigenvalue_min > 0.0
+        } else {
+            shift == 0.0
+        },
         eigenvalue_min,
         eigenvalue_min_relative: eigenvalue_min / scale,
         lanczos_steps: steps,
@@ -76,13 +101,17 @@ pub(super) fn stability(sheet: &mut Sheet, x: &[DVec3], load: &Load) -> Stabilit
 
 /// The largest eigenvalue of the inverse of the factored matrix by Lanczos with full
 /// reorthogonalisation from a fixed start vector (deterministic), and the steps taken.
-fn largest_eigenvalue_of_inverse(sheet: &mut Sheet) -> (f64, usize) {
+fn largest_eigenvalue_of_inverse(sheet: &mut Sheet, excluded: &[Vec<f64>]) -> (f64, usize) {
     let n = sheet.n_unknowns();
     let m = LANCZOS_STEPS.min(n);
     // A fixed, non-symmetric start so no eigenvector is missed by symmetry.
     let mut q: Vec<f64> = (0..n)
         .map(|i| 1.0 + ((i as f64 * 0.618_033_988_749_895).fract() - 0.5))
         .collect();
+    for b in excluded {
+        let c = dot(&q, b);
+        q.iter_mut().zip(b).for_each(|(qi, bi)| *qi -= c * bi);
+    }
     normalise(&mut q);
     let mut basis: Vec<Vec<f64>> = Vec::with_capacity(m);
     let (mut alpha, mut beta) = (Vec::with_capacity(m), Vec::with_capacity(m));
@@ -92,7 +121,7 @@ fn largest_eigenvalue_of_inverse(sheet: &mut Sheet) -> (f64, usize) {
         let a = dot(&w, &q);
         basis.push(q.clone());
         // Full reorthogonalisation: 20 vectors are cheap next to the solves.
-        for b in &basis {
+        for b in excluded.iter().chain(&basis) {
             let c = dot(&w, b);
             w.iter_mut().zip(b).for_each(|(wi, bi)| *wi -= c * bi);
         }

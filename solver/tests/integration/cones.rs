@@ -360,7 +360,7 @@ fn cone_parameters_out_of_range_are_refused() {
             vec![cone_at([f64::NAN, 0.0, 0.0], 300.0)],
             "three finite numbers",
         ),
-        (vec![cone_at([0.0; 3], 300.0); 3], "at most 2"),
+        (vec![cone_at([0.0; 3], 300.0); 13], "at most 12"),
     ] {
         let params = DesignParams {
             cones,
@@ -374,8 +374,13 @@ fn cone_parameters_out_of_range_are_refused() {
             panic!("{says}: not refused as a parameter");
         };
     }
-    // On the rim, or two cones on one vertex: refused naming `cones`.
+    // On the rim, two cones on one vertex, or three on a disk: refused naming `cones`.
     for cones in [
+        vec![
+            cone_at([0.0, 0.0, 50.0], 300.0),
+            cone_at([20.0, 0.0, 45.0], 300.0),
+            cone_at([-20.0, 0.0, 45.0], 300.0),
+        ],
         vec![cone_at([50.0, 0.0, 0.0], 300.0)],
         vec![
             cone_at([0.0, 0.0, 50.0], 300.0),

@@ -1,5 +1,6 @@
 //! The solver's integration tests, one module per area, linked as one binary (linking is what costs on two cores).
 
+mod closed;
 mod common;
 mod cones;
 mod corpus;

@@ -67,15 +67,10 @@ fn box_is_triangulated_then_rejected_as_closed() {
         "box.obj is expected to have polygons"
     );
     assert_eq!(raw.mesh.n_faces(), expected);
-    let err = validated_mesh(raw, &ValidationLimits::default()).unwrap_err();
-    assert_eq!(
-        err,
-        ValidationError::UnsupportedTopology {
-            kind: SurfaceKind::Sphere
-        }
-    );
-    assert_eq!(err.code(), "unsupported_topology");
-    assert!(err.to_string().contains("genus 0"), "{err}");
+    // A closed box is a sphere to the pipeline: accepted, designed with cones.
+    let valid = validated_mesh(raw, &ValidationLimits::default()).unwrap();
+    assert_eq!(valid.kind, SurfaceKind::Sphere);
+    assert!(valid.topology.boundary_loops.is_empty());
 }
 
 #[test]
@@ -562,7 +557,7 @@ fn validation_error_several_components() {
 }
 
 #[test]
-fn a_tube_is_accepted_and_a_closed_surface_refused() {
+fn a_tube_and_a_closed_surface_are_accepted() {
     let tube = corpus::cylinder_patch(1.0, std::f64::consts::TAU, 2.0, 8);
     // The generated patch repeats the seam vertices; weld them to close the tube.
     let tube = weld(&tube);
@@ -586,14 +581,8 @@ fn a_tube_is_accepted_and_a_closed_surface_refused() {
             .iter()
             .map(|f| [lower(f[0]), lower(f[2]), lower(f[1])]),
     );
-    let err = validate(closed).unwrap_err();
-    assert_eq!(
-        err,
-        ValidationError::UnsupportedTopology {
-            kind: SurfaceKind::Sphere
-        }
-    );
-    assert!(err.to_string().contains("not yet supported"), "{err}");
+    let valid = validate(closed).unwrap();
+    assert_eq!(valid.kind, SurfaceKind::Sphere);
 }
 
 /// Merges vertices closer than 1e-9 (test helper for closing generated patches).

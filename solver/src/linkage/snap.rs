@@ -1,0 +1,481 @@
+//! Snapping a closed surface's cut flattening onto a lattice: every cone image is moved to a lattice node and the map follows by one sparse least-squares solve, so that every transition across the cut is a lattice symmetry.
+//!
+//! A closed surface has at least six cones, and their images cannot all be lattice nodes by
+//! choosing the lattice alone (four degrees of freedom: origin, rotation, spacing). The cut
+//! tree's branch points are cones (`analysis::cones`), so the cut disk's boundary is a polygon
+//! whose corners are cone images and whose sides pair up: side s, from corner c_s to c_s+1,
+//! is carried onto its twin t by x -> R x + tau, so the twin's vector is D_t = -R D_s. The
+//! polygon closes: sum over pairs of (I - R) D_s = 0. Rounding, in the manner of Integer-Grid
+//! Maps (Bommes et al. 2013) adapted to the triangular lattice as in HexCover:
+//!
+//! 1. The lattice: its origin at the first corner, its rotation and spacing such that the
+//!    first side is a lattice vector (`periodic::periodic_frame`), near `triangles_target`.
+//! 2. The side vectors are rounded to lattice vectors one at a time, the one nearest to a
+//!    lattice vector first, the others relaxed after each (the least change that keeps the
+//!    polygon closed). The last is solved exactly in integers from the closure, which holds
+//!    for a side whose pair turns by 60 degrees, since I - R(60) is a unit of the Eisenstein
+//!    integers. Every corner is then a node and every transition a lattice symmetry.
+//! 3. The map: the least change of the flat positions in the cut Laplacian's energy,
+//!    (x - x0)^T L (x - x0), with the corners on their nodes and each twin side's vertices
+//!    the images of their partners. Substituting the twins leaves one sparse symmetric
+//!    positive definite solve (faer's Cholesky).
+//!
+//! The solve moves triangles near a cone most; a flipped triangle is an error, not a warning,
+//! since the lattice would fold there.
+
+use crate::analysis::cones::{ConeFlattening, FlatMaps, boundary_edge_groups, flat_maps};
+use crate::analysis::flatten::map_distortion;
+use crate::linkage::periodic::periodic_frame;
+use crate::linkage::quotient::LatticeFrame;
+use crate::mesh::operators::cotan_laplacian;
+use crate::mesh::topology::topology;
+use faer::Side;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{SparseColMat, Triplet};
+use faer::{Mat, prelude::Solve};
+use glam::{DMat2, DVec2};
+use std::f64::consts::FRAC_PI_3;
+
+/// What the snapping moved.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SnapFigures {
+    /// Largest distance a cone image moved, in lattice spacings.
+    pub cone_shift_max_spacings: f64,
+    /// Largest distance any vertex of the flat map moved, in lattice spacings.
+    pub shift_max_spacings: f64,
+}
+
+/// Why a cut flattening could not be snapped.
+#[derive(Debug, thiserror::Error)]
+pub enum SnapError {
+    #[error("the cut flattening is not a disk whose boundary runs from cone to cone")]
+    NotACutDisk,
+    #[error(
+        "the cone images cannot be rounded onto lattice nodes so that the cut closes (residual {residual:.3e} lattice units)"
+    )]
+    NotIntegral { residual: f64 },
+    #[error(
+        "moving the cone images onto lattice nodes flips {flipped} triangles of the flat map; use fewer triangles (a coarser lattice) or other cones"
+    )]
+    Flipped { flipped: usize },
+    #[error("the snapping solve could not be factored: {reason}")]
+    Factorisation { reason: String },
+}
+
+/// A lattice vector in integer coordinates (i, j) of the basis (e1, e2 = e1 turned by 60).
+type Vector = [i64; 2];
+
+/// Turns a lattice vector by `turns` times 60 degrees: (i, j) -> (-j, i + j) per turn.
+fn turned(v: Vector, turns: u8) -> Vector {
+    (0..turns % 6).fold(v, |[i, j], _| [-j, i + j])
+}
+
+/// The side of the cut polygon: corners (loop positions) and its twin with the turn between.
+struct Side2 {
+    start: usize,
+    len: usize,
+    twin: usize,
+    turns: u8,
+}
+
+/// A cut-mesh vertex after the substitution: fixed, or a turned variable plus an offset.
+#[derive(Clone, Copy)]
+enum Role {
+    Fixed(DVec2),
+    Var {
+        index: usize,
+        turns: u8,
+        offset: DVec2,
+    },
+}
+
+/// The flattening `flat` of a closed surface with its cone images on the nodes of a lattice
+/// of about `spacing_target` (see the module documentation), the lattice, and what moved.
+pub fn snapped_flattening(
+    flat: &ConeFlattening,
+    spacing_target: f64,
+    rotation_deg: f64,
+) -> Result<(ConeFlattening, LatticeFrame, SnapFigures), SnapError> {
+    let topo = topology(&flat.cut_mesh).map_err(|_| SnapError::NotACutDisk)?;
+    let [lp] = topo.boundary_loops.as_slice() else {
+        return Err(SnapError::NotACutDisk);
+    };
+    let b = lp.len();
+    let x0 = &flat.positions;
+    let is_cone = |w: usize| flat.cones.iter().any(|c| c.vertex == flat.cut_original[w]);
+    let corners: Vec<usize> = (0..b).filter(|&i| is_cone(lp[i])).collect();
+    let k = corners.len();
+    if k < 2 {
+        return Err(SnapError::NotACutDisk);
+    }
+    let groups = boundary_edge_groups(lp, &flat.cut_original);
+    let mut side_of_edge = vec![0usize; b];
+    for s in 0..k {
+        let (from, to) = (corners[s], corners[(s + 1) % k]);
+        let len = (to + b - from) % b;
+        for q in 0..len {
+            side_of_edge[(from + q) % b] = s;
+        }
+    }
+    let mut sides = Vec::with_capacity(k);
+    for s in 0..k {
+        let start = corners[s];
+        let len = (corners[(s + 1) % k] + b - start) % b;
+        let twin_edge = (0..b)
+            .find(|&j| j != start && groups[j] == groups[start])
+            .ok_or(SnapError::NotACutDisk)?;
+        sides.push(Side2 {
+            start,
+            len,
+            twin: side_of_edge[twin_edge],
+            turns: 0,
+        });
+    }
+    let at = |i: usize| x0[lp[i % b]];
+    for s in 0..k {
+        let t = sides[s].twin;
+        if sides[t].twin != s || sides[t].len != sides[s].len {
+            return Err(SnapError::NotACutDisk);
+        }
+        // T(c_s) = c_t+1 and T(c_s+1) = c_t.
+        let (a, bb) = (at(sides[s].start), at(sides[s].start + sides[s].len));
+        let (a2, b2) = (at(sides[t].start + sides[t].len), at(sides[t].start));
+        let angle = ((b2 - a2).to_angle() - (bb - a).to_angle()).rem_euclid(std::f64::consts::TAU);
+        sides[s].turns = ((angle / FRAC_PI_3).round() as i64).rem_euclid(6) as u8;
+    }
+
+    // 1. The lattice.
+    let first = at(sides[0].start + sides[0].len) - at(sides[0].start);
+    let (frame, _) = periodic_frame(first, spacing_target, rotation_deg);
+    let frame = LatticeFrame {
+        origin: at(corners[0]),
+        ..frame
+    };
+
+    // 2. The side vectors, rounded. Free: the first side of each pair.
+    let free: Vec<usize> = (0..k).filter(|&s| s < sides[s].twin).collect();
+    let real: Vec<DVec2> = free
+        .iter()
+        .map(|&s| frame.vector_coordinates(at(sides[s].start + sides[s].len) - at(sides[s].start)))
+        .collect();
+    let vectors = rounded_sides(
+        &free.iter().map(|&s| sides[s].turns).collect::<Vec<_>>(),
+        &real,
+    )?;
+    let mut side_vector = vec![[0i64; 2]; k];
+    for (p, &s) in free.iter().enumerate() {
+        side_vector[s] = vectors[p];
+        let [i, j] = turned(vectors[p], sides[s].turns);
+        side_vector[sides[s].twin] = [-i, -j];
+    }
+    let mut corner_node = vec![[0i64; 2]; k];
+    for s in 1..k {
+        let [i, j] = corner_node[s - 1];
+        let [di, dj] = side_vector[s - 1];
+        corner_node[s] = [i + di, j + dj];
+    }
+
+    // 3. The map.
+    let m = flat.cut_mesh.n_vertices();
+    let mut role: Vec<Option<Role>> = vec![None; m];
+    for (s, &c) in corners.iter().enumerate() {
+        role[lp[c]] = Some(Role::Fixed(frame.position(corner_node[s])));
+    }
+    let mut n_vars = 0;
+    let var = |n_vars: &mut usize| {
+        *n_vars += 1;
+        *n_vars - 1
+    };
+    for &s in &free {
+        let side = &sides[s];
+        let twin = &sides[side.twin];
+        // The transition x -> R x + tau with tau = c_t+1 - R c_s.
+        let r = DMat2::from_angle(f64::from(side.turns) * FRAC_PI_3);
+        let c_s = frame.position(corner_node[s]);
+        let c_t1 = frame.position(corner_node[(side.twin + 1) % k]);
+        let tau = c_t1 - r * c_s;
+        for q in 1..side.len {
+            let w = lp[(side.start + q) % b];
+            let index = var(&mut n_vars);
+            role[w] = Some(Role::Var {
+                index,
+                turns: 0,
+                offset: DVec2::ZERO,
+            });
+            let w2 = lp[(twin.start + side.len - q) % b];
+            role[w2] = Some(Role::Var {
+                index,
+                turns: side.turns,
+                offset: tau,
+            });
+        }
+    }
+    for r in role.iter_mut() {
+        if r.is_none() {
+            *r = Some(Role::Var {
+                index: var(&mut n_vars),
+                turns: 0,
+                offset: DVec2::ZERO,
+            });
+        }
+    }
+    let role: Vec<Role> = role
+        .into_iter()
+        .map(|r| r.unwrap_or(Role::Fixed(DVec2::ZERO)))
+        .collect();
+
+    let laplacian = cotan_laplacian(&flat.cut_mesh);
+    let mut triplets = Vec::new();
+    let mut rhs = Mat::<f64>::zeros(2 * n_vars, 1);
+    let parts = |w: usize| match role[w] {
+        Role::Fixed(p) => (None, p),
+        Role::Var {
+            index,
+            turns,
+            offset,
+        } => (
+            Some((index, DMat2::from_angle(f64::from(turns) * FRAC_PI_3))),
+            offset,
+        ),
+    };
+    let add_block =
+        |triplets: &mut Vec<Triplet<usize, usize, f64>>, i: usize, j: usize, block: DMat2| {
+            for r in 0..2 {
+                for c in 0..2 {
+                    triplets.push(Triplet::new(2 * i + r, 2 * j + c, block.col(c)[r]));
+                }
+            }
+        };
+    let symbolic = laplacian.symbolic();
+    for col in 0..m {
+        let range = symbolic.col_ptr()[col]..symbolic.col_ptr()[col + 1];
+        for (slot, &row) in symbolic.row_idx()[range.clone()].iter().enumerate() {
+            if row <= col {
+                continue;
+            }
+            let w = -laplacian.val()[range.start + slot];
+            let (a, bb) = (row, col);
+            let (va, oa) = parts(a);
+            let (vb, ob) = (parts(bb).0, parts(bb).1);
+            let c = oa - ob - (x0[a] - x0[bb]);
+            // The term w |M_a y_A - M_b y_B + c|^2.
+            match (va, vb) {
+                (Some((ia, ma)), Some((ib, mb))) if ia == ib => {
+                    let d = ma - mb;
+                    add_block(&mut triplets, ia, ia, d.transpose() * d * w);
+                    let g = d.transpose() * c * w;
+                    rhs[(2 * ia, 0)] -= g.x;
+                    rhs[(2 * ia + 1, 0)] -= g.y;
+                }
+                (va, vb) => {
+                    if let Some((ia, ma)) = va {
+                        add_block(&mut triplets, ia, ia, DMat2::IDENTITY * w);
+                        let g = ma.transpose() * c * w;
+                        rhs[(2 * ia, 0)] -= g.x;
+                        rhs[(2 * ia + 1, 0)] -= g.y;
+                    }
+                    if let Some((ib, mb)) = vb {
+                        add_block(&mut triplets, ib, ib, DMat2::IDENTITY * w);
+                        let g = mb.transpose() * c * w;
+                        rhs[(2 * ib, 0)] += g.x;
+                        rhs[(2 * ib + 1, 0)] += g.y;
+                    }
+                    if let (Some((ia, ma)), Some((ib, mb))) = (va, vb) {
+                        add_block(&mut triplets, ia, ib, ma.transpose() * mb * -w);
+                        add_block(&mut triplets, ib, ia, mb.transpose() * ma * -w);
+                    }
+                }
+            }
+        }
+    }
+    let matrix =
+        SparseColMat::try_new_from_triplets(2 * n_vars, 2 * n_vars, &triplets).map_err(|e| {
+            SnapError::Factorisation {
+                reason: format!("{e:?}"),
+            }
+        })?;
+    let factorisation = |e: faer::sparse::FaerError| SnapError::Factorisation {
+        reason: format!("{e:?}"),
+    };
+    let symbolic = SymbolicLlt::try_new(matrix.symbolic(), Side::Lower).map_err(factorisation)?;
+    let llt = Llt::try_new_with_symbolic(symbolic, matrix.as_ref(), Side::Lower).map_err(|e| {
+        SnapError::Factorisation {
+            reason: format!("{e:?}"),
+        }
+    })?;
+    let y = llt.solve(&rhs);
+    let positions: Vec<DVec2> = (0..m)
+        .map(|w| match role[w] {
+            Role::Fixed(p) => p,
+            Role::Var {
+                index,
+                turns,
+                offset,
+            } => {
+                DMat2::from_angle(f64::from(turns) * FRAC_PI_3)
+                    * DVec2::new(y[(2 * index, 0)], y[(2 * index + 1, 0)])
+                    + offset
+            }
+        })
+        .collect();
+    let flipped = map_distortion(&flat.cut_mesh, &positions).flipped_triangles;
+    if flipped > 0 || positions.iter().any(|p| !p.is_finite()) {
+        return Err(SnapError::Flipped { flipped });
+    }
+    let spacing = frame.spacing;
+    let shift = |w: usize| positions[w].distance(x0[w]) / spacing;
+    let figures = SnapFigures {
+        cone_shift_max_spacings: corners.iter().map(|&c| shift(lp[c])).fold(0.0, f64::max),
+        shift_max_spacings: (0..m).map(shift).fold(0.0, f64::max),
+    };
+    let FlatMaps {
+        transitions,
+        true_boundary,
+        cut_sides,
+        mismatch,
+    } = flat_maps(lp, &groups, &positions);
+    let snapped = ConeFlattening {
+        cone_images: flat.cones.iter().map(|c| positions[c.vertex]).collect(),
+        positions,
+        transitions,
+        true_boundary,
+        cut_sides,
+        seam_mismatch_flat_mm: mismatch,
+        ..flat.clone()
+    };
+    Ok((snapped, frame, figures))
+}
+
+/// Rounds the free side vectors `real` (lattice coordinates, pair p turning by `turns[p]`) to
+/// lattice vectors that keep the polygon closed, sum over p of (I - R_p) D_p = 0.
+fn rounded_sides(turns: &[u8], real: &[DVec2]) -> Result<Vec<Vector>, SnapError> {
+    let n = real.len();
+    // I - R in the plane's metric is a rotation and scaling, (I - R)(I - R)^T = |1 - w|^2 I;
+    // in lattice coordinates the relaxation works on the Cartesian images.
+    let cart = |v: DVec2| DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y);
+    let lattice = |p: DVec2| {
+        let j = p.y / 0.75f64.sqrt();
+        DVec2::new(p.x - 0.5 * j, j)
+    };
+    let minus_r = |t: u8| DMat2::IDENTITY - DMat2::from_angle(f64::from(t) * FRAC_PI_3);
+    let norm = |t: u8| 2.0 - 2.0 * (f64::from(t) * FRAC_PI_3).cos();
+    let nearest = |v: DVec2| -> Vector {
+        let mut best = ([0i64, 0i64], f64::INFINITY);
+        for i in [v.x.floor(), v.x.ceil()] {
+            for j in [v.y.floor(), v.y.ceil()] {
+                let d = cart(DVec2::new(i, j) - v).length();
+                if d < best.1 {
+                    best = ([i as i64, j as i64], d);
+                }
+            }
+        }
+        best.0
+    };
+    // The last one solved from the closure: the smallest non-zero |1 - w|^2 (a unit at 60).
+    let last = (0..n)
+        .filter(|&p| !turns[p].is_multiple_of(6))
+        .min_by(|&a, &b| norm(turns[a]).total_cmp(&norm(turns[b])).then(a.cmp(&b)));
+    let mut fixed: Vec<Option<Vector>> = vec![None; n];
+    loop {
+        let open: Vec<usize> = (0..n)
+            .filter(|&p| fixed[p].is_none() && Some(p) != last)
+            .collect();
+        // The relaxed values of the open sides and the last, keeping the polygon closed.
+        let mut sum = DVec2::ZERO;
+        let mut weight = 0.0;
+        for p in 0..n {
+            let v = match fixed[p] {
+                Some([i, j]) => cart(DVec2::new(i as f64, j as f64)),
+                None => {
+                    weight += norm(turns[p]);
+                    cart(real[p])
+                }
+            };
+            sum += minus_r(turns[p]) * v;
+        }
+        let lambda = if weight > 0.0 {
+            sum / weight
+        } else {
+            DVec2::ZERO
+        };
+        let relaxed = |p: usize| lattice(cart(real[p]) - minus_r(turns[p]).transpose() * lambda);
+        let Some(&p) = open.iter().min_by(|&&a, &&b| {
+            let da = cart(relaxed(a) - int_f(nearest(relaxed(a)))).length();
+            let db = cart(relaxed(b) - int_f(nearest(relaxed(b)))).length();
+            da.total_cmp(&db).then(a.cmp(&b))
+        }) else {
+            break;
+        };
+        fixed[p] = Some(nearest(relaxed(p)));
+    }
+    if let Some(l) = last {
+        // (I - R_l) D_l = -sum of the others, solved in integers.
+        let mut rest = [0i64; 2];
+        for p in (0..n).filter(|&p| p != l) {
+            let v = fixed[p].unwrap_or([0, 0]);
+            let r = turned(v, turns[p]);
+            rest[0] += v[0] - r[0];
+            rest[1] += v[1] - r[1];
+        }
+        // The matrix of I - R^t on integer coordinates, by its columns' images.
+        let col = |e: Vector| {
+            let r = turned(e, turns[l]);
+            [e[0] - r[0], e[1] - r[1]]
+        };
+        let (c1, c2) = (col([1, 0]), col([0, 1]));
+        let det = (c1[0] * c2[1] - c2[0] * c1[1]) as f64;
+        let (bx, by) = (-rest[0] as f64, -rest[1] as f64);
+        let real_solution = DVec2::new(
+            (bx * c2[1] as f64 - c2[0] as f64 * by) / det,
+            (c1[0] as f64 * by - bx * c1[1] as f64) / det,
+        );
+        let d = [
+            real_solution.x.round() as i64,
+            real_solution.y.round() as i64,
+        ];
+        let check = col_apply(c1, c2, d);
+        if check != [-rest[0], -rest[1]] {
+            return Err(SnapError::NotIntegral {
+                residual: (real_solution - int_f(d)).length(),
+            });
+        }
+        fixed[l] = Some(d);
+    }
+    Ok(fixed.into_iter().map(|v| v.unwrap_or([0, 0])).collect())
+}
+
+fn int_f(v: Vector) -> DVec2 {
+    DVec2::new(v[0] as f64, v[1] as f64)
+}
+
+fn col_apply(c1: Vector, c2: Vector, d: Vector) -> Vector {
+    [c1[0] * d[0] + c2[0] * d[1], c1[1] * d[0] + c2[1] * d[1]]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_turn_of_sixty_degrees_six_times_is_the_identity_and_i_minus_r_is_a_unit() {
+        for v in [[1, 0], [0, 1], [3, -2]] {
+            assert_eq!(turned(v, 6), v);
+            assert_eq!(turned(turned(v, 1), 5), v);
+        }
+        // Three sides round a triangle of 60 degree turns close after rounding.
+        let turns = [1u8, 1, 1];
+        let real = [
+            DVec2::new(2.1, 0.05),
+            DVec2::new(-0.1, 1.9),
+            DVec2::new(0.9, 1.2),
+        ];
+        let d = rounded_sides(&turns, &real).unwrap();
+        let mut sum = [0i64; 2];
+        for (v, &t) in d.iter().zip(&turns) {
+            let r = turned(*v, t);
+            sum[0] += v[0] - r[0];
+            sum[1] += v[1] - r[1];
+        }
+        assert_eq!(sum, [0, 0]);
+    }
+}
