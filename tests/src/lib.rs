@@ -67,6 +67,12 @@ pub fn dome_obj() -> Vec<u8> {
 }
 
 /// The OBJ text of a hemisphere: its conformal scale ratio is 2, beyond the default limit 1.8.
+/// A closed sphere of radius 40 mm (an icosahedral geodesic sphere of 320 faces).
+pub fn sphere_obj() -> Vec<u8> {
+    let mesh = solver::corpus::geodesic_sphere(40.0, solver::corpus::Solid::Icosahedron, 4);
+    solver::input::formats::obj_bytes(&mesh.positions, &mesh.faces)
+}
+
 pub fn hemisphere_obj() -> Vec<u8> {
     let mesh = solver::corpus::sphere_cap(40.0, std::f64::consts::FRAC_PI_2, 8);
     solver::input::formats::obj_bytes(&mesh.positions, &mesh.faces)

@@ -5,7 +5,7 @@ use std::collections::BTreeSet;
 use std::time::Duration;
 
 use api::{ClientError, DesignParams, JobEvent, JobStatus, SubmitOptions};
-use e2e::{Server, dome_obj, hemisphere_obj, small_params, submit_dome};
+use e2e::{Server, dome_obj, hemisphere_obj, small_params, sphere_obj, submit_dome};
 use futures::StreamExt;
 use sha2::{Digest, Sha256};
 
@@ -212,6 +212,13 @@ async fn bad_requests_answer_problem_json_and_never_become_jobs() {
             (
                 r#"{"cones": [{"position_mm": [50, 0, 0], "angle_deg": 300}]}"#,
                 dome_obj(),
+                "cones",
+                422,
+            ),
+            // On a closed surface the defects must sum to 720 degrees: two cones give 120.
+            (
+                r#"{"cones": [{"position_mm": [0, 0, 40], "angle_deg": 300}, {"position_mm": [0, 0, -40], "angle_deg": 300}]}"#,
+                sphere_obj(),
                 "cones",
                 422,
             ),
