@@ -221,9 +221,10 @@ pub struct ConeSpec {
 /// across the cut) in [240, 360). At 180 degrees and below the opening at the cone is a
 /// triangle of three rigid sides, which can never change shape and locks the linkage.
 pub const CONE_ANGLES_DEG: [f64; 2] = [240.0, 300.0];
-/// Most cones on one disk: one or two can be made lattice nodes exactly by choosing the
-/// lattice's origin, rotation and spacing; more need a snapping solve not built yet.
-pub const CONES_MAX: usize = 2;
+/// Most cones on one disk: one or two are made lattice nodes exactly by choosing the
+/// lattice's origin, rotation and spacing; the others are snapped to their nearest nodes
+/// (`linkage::snap`), which bends the map near them.
+pub const CONES_MAX: usize = 4;
 /// Most cones on a closed surface: their defects sum to 720 degrees, so twelve 300 degree
 /// cones, or six 240 degree ones, or a mix.
 pub const CONES_MAX_CLOSED: usize = 12;

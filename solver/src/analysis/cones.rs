@@ -120,9 +120,7 @@ pub enum ConeError {
     },
     #[error("is for disks and closed surfaces: a tube's lattice closes around it without cones")]
     Tube,
-    #[error(
-        "may hold at most {max} cones on a disk (one or two are made lattice nodes exactly; more are not supported yet), got {count}"
-    )]
+    #[error("may hold at most {max} cones on a disk, got {count}")]
     TooManyOnDisk { count: usize, max: usize },
     #[error(
         "on a closed surface the cones' defects (360 minus the angle) must sum to 720 degrees (Gauss-Bonnet for a sphere), got {sum_deg} degrees from {count} cones"
@@ -767,9 +765,15 @@ pub fn automatic_cones(
 /// mesh's resolution rather than the surface (the lattice's first ring sits a spacing away).
 pub fn away_from_cones(flat: &ConeFlattening, radius: f64) -> Vec<bool> {
     let n = flat.log_scale.len();
+    // Every image of a cone: on a closed surface a cone has one per cut branch at it, and a
+    // vertex next to it may lie (by its first copy) next to any of them.
+    let images: Vec<DVec2> = (0..flat.positions.len())
+        .filter(|&w| flat.cones.iter().any(|c| c.vertex == flat.cut_original[w]))
+        .map(|w| flat.positions[w])
+        .collect();
     (0..n)
         .map(|v| {
-            flat.cone_images
+            images
                 .iter()
                 .all(|z| flat.positions[v].distance(*z) > radius)
         })

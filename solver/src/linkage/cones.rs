@@ -351,11 +351,11 @@ pub fn cone_linkage_design(
     monitor.check()?;
     monitor.report(Stage::Lattice, 0.0, None, None);
     let start = Instant::now();
-    // A closed surface's cones are moved onto lattice nodes first (`snap`); a disk's one or
-    // two are nodes by the choice of the lattice.
+    // A closed surface's cones, and a disk's beyond two, are moved onto lattice nodes first
+    // (`snap`); a disk's one or two are nodes by the choice of the lattice.
     let spacing_target = flat.spacing_target(params.triangles_target);
     let snapped;
-    let (flat, frame, snap) = if flat.closed {
+    let (flat, frame, snap) = if flat.closed || flat.cones.len() > 2 {
         let (s, frame, figures) =
             snapped_flattening(flat, spacing_target, params.lattice_rotation_deg)?;
         snapped = s;

@@ -34,7 +34,7 @@ use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Mat, prelude::Solve};
 use glam::{DMat2, DVec2};
-use std::f64::consts::FRAC_PI_3;
+use std::f64::consts::{FRAC_PI_3, TAU};
 
 /// What the snapping moved.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -100,6 +100,92 @@ pub fn snapped_flattening(
     let [lp] = topo.boundary_loops.as_slice() else {
         return Err(SnapError::NotACutDisk);
     };
+    let groups = boundary_edge_groups(lp, &flat.cut_original);
+    let constraints = if flat.closed {
+        closed_constraints(flat, lp, &groups, spacing_target, rotation_deg)?
+    } else {
+        disk_constraints(flat, lp, &groups, spacing_target, rotation_deg)?
+    };
+    solved_map(flat, lp, &groups, constraints)
+}
+
+/// What the map must keep: cut-mesh vertices fixed at lattice nodes, and pairs of copies
+/// (free, dependent, turns, translation) with x_dependent = R(turns) x_free + translation.
+struct Constraints {
+    frame: LatticeFrame,
+    fixed: Vec<(usize, DVec2)>,
+    partners: Vec<(usize, usize, u8, DVec2)>,
+}
+
+/// A disk's cones are leaves of their own cuts, so each cut's two sides turn about its cone's
+/// image: rounding each image to its nearest node (the first two stay where `cone_frame` put
+/// them, nodes already) makes every transition a lattice symmetry, with no closure to keep
+/// (the disk's own boundary is free).
+fn disk_constraints(
+    flat: &ConeFlattening,
+    lp: &[usize],
+    groups: &[usize],
+    spacing_target: f64,
+    rotation_deg: f64,
+) -> Result<Constraints, SnapError> {
+    let b = lp.len();
+    let x0 = &flat.positions;
+    let frame = crate::linkage::cones::cone_frame(&flat.cone_images, spacing_target, rotation_deg);
+    let mut fixed = Vec::new();
+    let mut partners = Vec::new();
+    for cone in &flat.cones {
+        let i = (0..b)
+            .find(|&i| flat.cut_original[lp[i]] == cone.vertex)
+            .ok_or(SnapError::NotACutDisk)?;
+        let c = frame.coordinates(x0[lp[i]]);
+        let node = nearest_node(c);
+        let z = frame.position(node);
+        fixed.push((lp[i], z));
+        // Walk down both sides of the cut from the cone while their edges are copies.
+        let mut q = 1;
+        let turns = {
+            let (a, a2) = (x0[lp[(i + 1) % b]], x0[lp[(i + b - 1) % b]]);
+            let z0 = x0[lp[i]];
+            let angle = ((a2 - z0).to_angle() - (a - z0).to_angle()).rem_euclid(TAU);
+            ((angle / FRAC_PI_3).round() as i64).rem_euclid(6) as u8
+        };
+        let r = DMat2::from_angle(f64::from(turns) * FRAC_PI_3);
+        let tau = z - r * z;
+        while q < b / 2 && groups[(i + q - 1) % b] == groups[(i + b - q) % b] {
+            partners.push((lp[(i + q) % b], lp[(i + b - q) % b], turns, tau));
+            q += 1;
+        }
+    }
+    Ok(Constraints {
+        frame,
+        fixed,
+        partners,
+    })
+}
+
+/// The nearest lattice node to real lattice coordinates `c`.
+fn nearest_node(c: DVec2) -> Vector {
+    let cart = |v: DVec2| DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y);
+    let mut best = ([0i64, 0i64], f64::INFINITY);
+    for i in [c.x.floor(), c.x.ceil()] {
+        for j in [c.y.floor(), c.y.ceil()] {
+            let d = cart(DVec2::new(i, j) - c).length();
+            if d < best.1 {
+                best = ([i as i64, j as i64], d);
+            }
+        }
+    }
+    best.0
+}
+
+/// A closed surface's cut polygon, rounded so that it still closes (module documentation).
+fn closed_constraints(
+    flat: &ConeFlattening,
+    lp: &[usize],
+    groups: &[usize],
+    spacing_target: f64,
+    rotation_deg: f64,
+) -> Result<Constraints, SnapError> {
     let b = lp.len();
     let x0 = &flat.positions;
     let is_cone = |w: usize| flat.cones.iter().any(|c| c.vertex == flat.cut_original[w]);
@@ -108,7 +194,6 @@ pub fn snapped_flattening(
     if k < 2 {
         return Err(SnapError::NotACutDisk);
     }
-    let groups = boundary_edge_groups(lp, &flat.cut_original);
     let mut side_of_edge = vec![0usize; b];
     for s in 0..k {
         let (from, to) = (corners[s], corners[(s + 1) % k]);
@@ -175,17 +260,11 @@ pub fn snapped_flattening(
         corner_node[s] = [i + di, j + dj];
     }
 
-    // 3. The map.
-    let m = flat.cut_mesh.n_vertices();
-    let mut role: Vec<Option<Role>> = vec![None; m];
+    let mut fixed = Vec::new();
+    let mut partners = Vec::new();
     for (s, &c) in corners.iter().enumerate() {
-        role[lp[c]] = Some(Role::Fixed(frame.position(corner_node[s])));
+        fixed.push((lp[c], frame.position(corner_node[s])));
     }
-    let mut n_vars = 0;
-    let var = |n_vars: &mut usize| {
-        *n_vars += 1;
-        *n_vars - 1
-    };
     for &s in &free {
         let side = &sides[s];
         let twin = &sides[side.twin];
@@ -195,20 +274,60 @@ pub fn snapped_flattening(
         let c_t1 = frame.position(corner_node[(side.twin + 1) % k]);
         let tau = c_t1 - r * c_s;
         for q in 1..side.len {
-            let w = lp[(side.start + q) % b];
-            let index = var(&mut n_vars);
-            role[w] = Some(Role::Var {
-                index,
-                turns: 0,
-                offset: DVec2::ZERO,
-            });
-            let w2 = lp[(twin.start + side.len - q) % b];
-            role[w2] = Some(Role::Var {
-                index,
-                turns: side.turns,
-                offset: tau,
-            });
+            partners.push((
+                lp[(side.start + q) % b],
+                lp[(twin.start + side.len - q) % b],
+                side.turns,
+                tau,
+            ));
         }
+    }
+    Ok(Constraints {
+        frame,
+        fixed,
+        partners,
+    })
+}
+
+/// The least change of the flat map in the cut Laplacian's energy under `constraints`, the
+/// flattening it gives, its lattice and what moved.
+fn solved_map(
+    flat: &ConeFlattening,
+    lp: &[usize],
+    groups: &[usize],
+    constraints: Constraints,
+) -> Result<(ConeFlattening, LatticeFrame, SnapFigures), SnapError> {
+    let Constraints {
+        frame,
+        fixed,
+        partners,
+    } = constraints;
+    let x0 = &flat.positions;
+    let m = flat.cut_mesh.n_vertices();
+    let mut role: Vec<Option<Role>> = vec![None; m];
+    for &(w, p) in &fixed {
+        role[w] = Some(Role::Fixed(p));
+    }
+    let mut n_vars = 0;
+    let var = |n_vars: &mut usize| {
+        *n_vars += 1;
+        *n_vars - 1
+    };
+    for &(w, w2, turns, offset) in &partners {
+        if role[w].is_some() || role[w2].is_some() {
+            continue;
+        }
+        let index = var(&mut n_vars);
+        role[w] = Some(Role::Var {
+            index,
+            turns: 0,
+            offset: DVec2::ZERO,
+        });
+        role[w2] = Some(Role::Var {
+            index,
+            turns,
+            offset,
+        });
     }
     for r in role.iter_mut() {
         if r.is_none() {
@@ -325,7 +444,7 @@ pub fn snapped_flattening(
     let spacing = frame.spacing;
     let shift = |w: usize| positions[w].distance(x0[w]) / spacing;
     let figures = SnapFigures {
-        cone_shift_max_spacings: corners.iter().map(|&c| shift(lp[c])).fold(0.0, f64::max),
+        cone_shift_max_spacings: fixed.iter().map(|&(w, _)| shift(w)).fold(0.0, f64::max),
         shift_max_spacings: (0..m).map(shift).fold(0.0, f64::max),
     };
     let FlatMaps {
@@ -333,7 +452,7 @@ pub fn snapped_flattening(
         true_boundary,
         cut_sides,
         mismatch,
-    } = flat_maps(lp, &groups, &positions);
+    } = flat_maps(lp, groups, &positions);
     let snapped = ConeFlattening {
         cone_images: flat.cones.iter().map(|c| positions[c.vertex]).collect(),
         positions,

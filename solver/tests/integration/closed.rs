@@ -215,7 +215,14 @@ fn automatic_cones_design_a_sphere_and_an_ellipsoid() {
         // up along the cut polygon: a cone moves by up to a couple of spacings (1.26 measured
         // on the sphere), which the solve spreads over the map without a flip.
         let shift = number(&report["cone_lattice"]["snap"]["cone_shift_max_spacings"]);
-        eprintln!("stretch {stretch}: cone shift {shift} spacings");
+        eprintln!(
+            "stretch {stretch}: cone shift {shift} spacings, ratio {} (lattice {}), deviation {}, triangles {}, equilateral {}",
+            report["scale"]["ratio"],
+            report["cone_lattice"]["scale_ratio_lattice"],
+            report["simulation"]["deviation_max"],
+            report["quality"]["triangles"],
+            report["quality"]["equilateral_error"]
+        );
         assert!(shift < 2.0, "{stretch}: {shift}");
         assert_eq!(
             report["flattening"]["flipped_triangles"], 0,
@@ -249,4 +256,30 @@ fn cones_that_do_not_sum_to_720_degrees_are_refused_on_a_closed_surface() {
         let e = design(&obj, Some("sphere.obj"), &params, &Monitor::silent()).unwrap_err();
         assert!(matches!(e, DesignError::Params(_)), "{e}");
     }
+    // A closed surface has no support to hang from.
+    let gravity = DesignParams {
+        deployment: solver::params::Deployment::Gravity,
+        ..DesignParams::default()
+    };
+    let e = check_input(&obj, Some("sphere.obj"), &gravity).unwrap_err();
+    assert!(matches!(e, DesignError::Gravity(_)), "{e}");
+}
+
+/// T6: round a 240 degree cone the scale grows like r^(-1/3), so the octahedral sphere's
+/// ratio (away from the cones, half a spacing round each left out) grows as the lattice
+/// refines: at twice the lattice frequency (four times the faces) by more than 15%.
+#[test]
+fn an_octahedral_spheres_ratio_grows_with_resolution() {
+    let obj = sphere_obj(&geodesic_sphere(50.0, Solid::Octahedron, 24));
+    let ratio = |triangles_target: usize| {
+        let params = DesignParams {
+            triangles_target,
+            cones: solid_cones(Solid::Octahedron, 50.0),
+            ..DesignParams::default()
+        };
+        let a = analyze(&obj, Some("octa.obj"), &params, &Monitor::silent()).unwrap();
+        a.report.surface.scale.ratio.unwrap()
+    };
+    let (coarse, fine) = (ratio(72), ratio(288));
+    assert!(fine > 1.15 * coarse, "{coarse} {fine}");
 }

@@ -374,12 +374,14 @@ fn cone_parameters_out_of_range_are_refused() {
             panic!("{says}: not refused as a parameter");
         };
     }
-    // On the rim, two cones on one vertex, or three on a disk: refused naming `cones`.
+    // On the rim, two cones on one vertex, or five on a disk: refused naming `cones`.
     for cones in [
         vec![
             cone_at([0.0, 0.0, 50.0], 300.0),
             cone_at([20.0, 0.0, 45.0], 300.0),
             cone_at([-20.0, 0.0, 45.0], 300.0),
+            cone_at([0.0, 20.0, 45.0], 300.0),
+            cone_at([0.0, -20.0, 45.0], 300.0),
         ],
         vec![cone_at([50.0, 0.0, 0.0], 300.0)],
         vec![
@@ -470,6 +472,68 @@ fn two_cones_are_both_lattice_nodes_and_each_cut_is_a_seam() {
         report["simulation"]["converged"], true,
         "{}",
         report["simulation"]
+    );
+    let q = &report["quality"];
+    assert_eq!(
+        (q["overlapping_pairs"].as_u64(), q["mirrored"].as_u64()),
+        (Some(0), Some(0))
+    );
+}
+
+/// Three 300 degree cones on the hemisphere, 28 to 35 degrees off its pole: the lattice
+/// makes the first two nodes, and the third is snapped to its nearest node (at most
+/// a spacing over sqrt 3 away) with the map bent to follow, so every cut is still a lattice
+/// symmetry and the quotient lattice has three pentagons.
+#[test]
+fn a_third_cone_on_a_disk_is_snapped_to_a_lattice_node() {
+    // Placed off any symmetry, so that the third image is not a node already.
+    let cones = [(0.0, 35.0), (120.0, 35.0), (230.0, 28.0)]
+        .into_iter()
+        .map(|(azimuth, polar): (f64, f64)| {
+            let (phi, theta) = (azimuth.to_radians(), polar.to_radians());
+            cone_at(
+                [
+                    50.0 * theta.sin() * phi.cos(),
+                    50.0 * theta.sin() * phi.sin(),
+                    50.0 * theta.cos(),
+                ],
+                300.0,
+            )
+        })
+        .collect();
+    let params = DesignParams {
+        triangles_target: 2000,
+        cones,
+        ..DesignParams::default()
+    };
+    let d = design(
+        &hemisphere(),
+        Some("hemisphere.obj"),
+        &params,
+        &Monitor::silent(),
+    )
+    .unwrap();
+    let report = json_artifact(&d.artifacts, "report.json");
+    let lattice = &report["cone_lattice"];
+    assert_eq!(
+        lattice["cone_degrees"],
+        serde_json::json!([5, 5, 5]),
+        "{lattice}"
+    );
+    let shift = number(&lattice["snap"]["cone_shift_max_spacings"]);
+    assert!(shift > 1e-3 && shift <= 1.0 / 3f64.sqrt() + 1e-9, "{shift}");
+    assert_eq!(number(&lattice["seam_gap_deployed_max_mm"]), 0.0);
+    assert_eq!(
+        report["simulation"]["converged"], true,
+        "{}",
+        report["simulation"]
+    );
+    eprintln!(
+        "three cones: ratio {} lattice {} deviation {} verified {} shift {shift}",
+        report["scale"]["ratio"],
+        lattice["scale_ratio_lattice"],
+        report["simulation"]["deviation_max"],
+        report["simulation"]["verified"]
     );
     let q = &report["quality"];
     assert_eq!(
