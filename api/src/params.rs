@@ -215,22 +215,24 @@ pub struct DesignParams {
     #[schema(default = "keep_length")]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tube_ends: Option<TubeEnds>,
-    /// Disks only: cone singularities, a list of at most two, or `"auto"`. Each listed cone
+    /// Disks and closed surfaces: cone singularities, a list, or `"auto"`. Each listed cone
     /// snaps to the interior vertex nearest to its position (`report.json` `cones` says
-    /// which); a cone nearest to the boundary, or two on one vertex, are refused. A 300 degree
-    /// cone at the pole brings a hemisphere's scale ratio from 2 to 1.5. `"auto"` places 300
-    /// degree cones where the scale is smallest, one at a time while each lowers the ratio,
-    /// until it is within `scale_ratio_max` or two are placed; none if the surface is
-    /// feasible without.
+    /// which); a cone nearest to the boundary, or two on one vertex, are refused. A disk takes
+    /// at most four: a 300 degree cone at the pole brings a hemisphere's scale ratio from 2 to
+    /// 1.5, and `"auto"` places 300 degree cones where the scale is smallest, one at a time
+    /// while each lowers the ratio, until it is within `scale_ratio_max` or four are placed;
+    /// none if the surface is feasible without. A closed surface takes at most twelve, whose
+    /// defects (360 minus the angle) must sum to 720 degrees; without a list (or with
+    /// `"auto"`) it gets twelve automatic 300 degree cones. Tubes take none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cones: Option<Cones>,
 }
 
-/// The cones of a disk: listed, or placed automatically.
+/// The cones of a disk or closed surface: listed, or placed automatically.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(untagged)]
 pub enum Cones {
-    /// At most two cones placed by the user.
+    /// Cones placed by the user: at most four on a disk, twelve on a closed surface.
     Listed(Vec<Cone>),
     /// `"auto"`.
     Automatic(AutomaticCones),

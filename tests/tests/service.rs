@@ -1006,3 +1006,48 @@ async fn the_workbench_page_and_its_files_are_served_from_the_binary() {
         "application/problem+json"
     );
 }
+
+/// A closed sphere (no boundary) designs over HTTP: twelve 300 degree cones at the
+/// icosahedron's vertices, a closed linkage with no anchors, its deployment check verified.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_closed_sphere_designs_with_twelve_cones() {
+    let server = Server::start(&[], &[]);
+    let client = &server.client;
+    let (corners, _) = solver::corpus::Solid::Icosahedron.vertices_and_faces();
+    let params = api::DesignParams {
+        cones: Some(api::Cones::Listed(
+            corners
+                .iter()
+                .map(|v| api::Cone {
+                    position_mm: (*v * 40.0).to_array().to_vec(),
+                    angle_deg: 300.0,
+                })
+                .collect(),
+        )),
+        ..small_params()
+    };
+    let job = client
+        .submit(
+            sphere_obj(),
+            "sphere.obj",
+            Some(&params),
+            &SubmitOptions::default(),
+        )
+        .await
+        .unwrap();
+    let (_, done) = all_events(client, job.id, None).await;
+    assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&client.artifact(job.id, "report.json").await.unwrap().bytes)
+            .unwrap();
+    assert_eq!(
+        report["cone_lattice"]["cone_degrees"],
+        serde_json::Value::from(vec![5; 12])
+    );
+    assert_eq!(report["quality"]["anchors"], 0);
+    assert_eq!(
+        report["simulation"]["verified"], true,
+        "{}",
+        report["simulation"]
+    );
+}
