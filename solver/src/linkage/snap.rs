@@ -11,8 +11,8 @@
 //! 1. The lattice: its origin at the first corner, its rotation and spacing such that the
 //!    first side is a lattice vector (`periodic::periodic_frame`), near `triangles_target`.
 //! 2. The side vectors are rounded to lattice vectors one at a time, the one nearest to a
-//!    lattice vector first, the others relaxed after each (the least change that keeps the
-//!    polygon closed). The last is solved exactly in integers from the closure, which holds
+//!    lattice vector first, the others relaxed after each (the least move of the corners that
+//!    keeps the polygon closed). The last is solved exactly in integers from the closure, which holds
 //!    for a side whose pair turns by 60 degrees, since I - R(60) is a unit of the Eisenstein
 //!    integers. Every corner is then a node and every transition a lattice symmetry.
 //! 3. The map: the least change of the flat positions in the cut Laplacian's energy,
@@ -239,13 +239,22 @@ fn closed_constraints(
 
     // 2. The side vectors, rounded. Free: the first side of each pair.
     let free: Vec<usize> = (0..k).filter(|&s| s < sides[s].twin).collect();
-    let real: Vec<DVec2> = free
-        .iter()
-        .map(|&s| frame.vector_coordinates(at(sides[s].start + sides[s].len) - at(sides[s].start)))
+    // Per side in loop order its pair (numbered as `free`) and whether it is the free one;
+    // the corners in lattice coordinates.
+    let layout: Vec<(usize, bool)> = (0..k)
+        .map(|s| {
+            let first = s.min(sides[s].twin);
+            (
+                free.iter().position(|&f| f == first).unwrap_or(0),
+                s == first,
+            )
+        })
         .collect();
+    let corners_lattice: Vec<DVec2> = corners.iter().map(|&c| frame.coordinates(at(c))).collect();
     let vectors = rounded_sides(
         &free.iter().map(|&s| sides[s].turns).collect::<Vec<_>>(),
-        &real,
+        &layout,
+        &corners_lattice,
     )?;
     let mut side_vector = vec![[0i64; 2]; k];
     for (p, &s) in free.iter().enumerate() {
@@ -467,65 +476,34 @@ fn solved_map(
 
 /// Rounds the free side vectors `real` (lattice coordinates, pair p turning by `turns[p]`) to
 /// lattice vectors that keep the polygon closed, sum over p of (I - R_p) D_p = 0.
-fn rounded_sides(turns: &[u8], real: &[DVec2]) -> Result<Vec<Vector>, SnapError> {
-    let n = real.len();
-    // I - R in the plane's metric is a rotation and scaling, (I - R)(I - R)^T = |1 - w|^2 I;
-    // in lattice coordinates the relaxation works on the Cartesian images.
+fn rounded_sides(
+    turns: &[u8],
+    layout: &[(usize, bool)],
+    corners: &[DVec2],
+) -> Result<Vec<Vector>, SnapError> {
+    let n = turns.len();
     let cart = |v: DVec2| DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y);
-    let lattice = |p: DVec2| {
-        let j = p.y / 0.75f64.sqrt();
-        DVec2::new(p.x - 0.5 * j, j)
-    };
-    let minus_r = |t: u8| DMat2::IDENTITY - DMat2::from_angle(f64::from(t) * FRAC_PI_3);
     let norm = |t: u8| 2.0 - 2.0 * (f64::from(t) * FRAC_PI_3).cos();
-    let nearest = |v: DVec2| -> Vector {
-        let mut best = ([0i64, 0i64], f64::INFINITY);
-        for i in [v.x.floor(), v.x.ceil()] {
-            for j in [v.y.floor(), v.y.ceil()] {
-                let d = cart(DVec2::new(i, j) - v).length();
-                if d < best.1 {
-                    best = ([i as i64, j as i64], d);
-                }
-            }
-        }
-        best.0
-    };
     // The last one solved from the closure: the smallest non-zero |1 - w|^2 (a unit at 60).
     let last = (0..n)
         .filter(|&p| !turns[p].is_multiple_of(6))
         .min_by(|&a, &b| norm(turns[a]).total_cmp(&norm(turns[b])).then(a.cmp(&b)));
     let mut fixed: Vec<Option<Vector>> = vec![None; n];
     loop {
-        let open: Vec<usize> = (0..n)
-            .filter(|&p| fixed[p].is_none() && Some(p) != last)
-            .collect();
-        // The relaxed values of the open sides and the last, keeping the polygon closed.
-        let mut sum = DVec2::ZERO;
-        let mut weight = 0.0;
-        for p in 0..n {
-            let v = match fixed[p] {
-                Some([i, j]) => cart(DVec2::new(i as f64, j as f64)),
-                None => {
-                    weight += norm(turns[p]);
-                    cart(real[p])
-                }
-            };
-            sum += minus_r(turns[p]) * v;
-        }
-        let lambda = if weight > 0.0 {
-            sum / weight
-        } else {
-            DVec2::ZERO
+        let open: Vec<usize> = (0..n).filter(|&p| fixed[p].is_none()).collect();
+        let relaxed = relaxed_sides(turns, layout, corners, &fixed, &open)
+            .ok_or(SnapError::NotIntegral { residual: f64::NAN })?;
+        let distance = |q: usize| {
+            let v = relaxed[q];
+            cart(v - int_f(nearest_node(v))).length()
         };
-        let relaxed = |p: usize| lattice(cart(real[p]) - minus_r(turns[p]).transpose() * lambda);
-        let Some(&p) = open.iter().min_by(|&&a, &&b| {
-            let da = cart(relaxed(a) - int_f(nearest(relaxed(a)))).length();
-            let db = cart(relaxed(b) - int_f(nearest(relaxed(b)))).length();
-            da.total_cmp(&db).then(a.cmp(&b))
-        }) else {
+        let Some(q) = (0..open.len())
+            .filter(|&q| Some(open[q]) != last)
+            .min_by(|&a, &b| distance(a).total_cmp(&distance(b)).then(a.cmp(&b)))
+        else {
             break;
         };
-        fixed[p] = Some(nearest(relaxed(p)));
+        fixed[open[q]] = Some(nearest_node(relaxed[q]));
     }
     if let Some(l) = last {
         // (I - R_l) D_l = -sum of the others, solved in integers.
@@ -563,6 +541,95 @@ fn rounded_sides(turns: &[u8], real: &[DVec2]) -> Result<Vec<Vector>, SnapError>
     Ok(fixed.into_iter().map(|v| v.unwrap_or([0, 0])).collect())
 }
 
+/// The side vectors of the `open` pairs (lattice coordinates) that keep the cut polygon
+/// closed and move its corners least from `corners` (lattice coordinates from the first
+/// corner), the others `fixed`: a small least-squares problem with the closure as its one
+/// (two-component) constraint, solved through its KKT system. `layout` gives per side, in loop
+/// order, its pair and whether it is the pair's free side (the twin's vector is -R D).
+fn relaxed_sides(
+    turns: &[u8],
+    layout: &[(usize, bool)],
+    corners: &[DVec2],
+    fixed: &[Option<Vector>],
+    open: &[usize],
+) -> Option<Vec<DVec2>> {
+    let cart = |v: DVec2| DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y);
+    let lattice = |p: DVec2| {
+        let j = p.y / 0.75f64.sqrt();
+        DVec2::new(p.x - 0.5 * j, j)
+    };
+    let rotation = |p: usize| DMat2::from_angle(f64::from(turns[p]) * FRAC_PI_3);
+    let k = layout.len();
+    let column = |p: usize| open.iter().position(|&q| q == p);
+    let unknowns = 2 * open.len();
+    let rows = 2 * k.saturating_sub(1);
+    let mut a = Mat::<f64>::zeros(rows, unknowns);
+    let mut target = Mat::<f64>::zeros(rows, 1);
+    let mut coefficient = vec![DMat2::ZERO; open.len()];
+    let mut known = DVec2::ZERO;
+    for s in 1..k {
+        let (p, free) = layout[s - 1];
+        let m = if free { DMat2::IDENTITY } else { -rotation(p) };
+        match (column(p), fixed[p]) {
+            (Some(q), _) => coefficient[q] += m,
+            (None, Some(v)) => known += m * cart(int_f(v)),
+            (None, None) => {}
+        }
+        let row = 2 * (s - 1);
+        for (q, c) in coefficient.iter().enumerate() {
+            for r in 0..2 {
+                for col in 0..2 {
+                    a[(row + r, 2 * q + col)] = c.col(col)[r];
+                }
+            }
+        }
+        let want = cart(corners[s]) - known;
+        target[(row, 0)] = want.x;
+        target[(row + 1, 0)] = want.y;
+    }
+    // KKT: [A^T A, C^T; C, 0] [D; lambda] = [A^T b; d].
+    let size = unknowns + 2;
+    let ata = a.transpose() * &a;
+    let atb = a.transpose() * &target;
+    let mut kkt = Mat::<f64>::zeros(size, size);
+    let mut rhs = Mat::<f64>::zeros(size, 1);
+    for i in 0..unknowns {
+        for j in 0..unknowns {
+            kkt[(i, j)] = ata[(i, j)];
+        }
+        rhs[(i, 0)] = atb[(i, 0)];
+    }
+    let mut closure = DVec2::ZERO;
+    for (p, v) in fixed.iter().enumerate() {
+        if let Some(v) = v {
+            closure -= (DMat2::IDENTITY - rotation(p)) * cart(int_f(*v));
+        }
+    }
+    for (q, &p) in open.iter().enumerate() {
+        let c = DMat2::IDENTITY - rotation(p);
+        for r in 0..2 {
+            for col in 0..2 {
+                kkt[(unknowns + r, 2 * q + col)] = c.col(col)[r];
+                kkt[(2 * q + col, unknowns + r)] = c.col(col)[r];
+            }
+        }
+    }
+    rhs[(unknowns, 0)] = closure.x;
+    rhs[(unknowns + 1, 0)] = closure.y;
+    // With no open pair that turns, the closure is fixed already: keep the equations solvable.
+    if open.iter().all(|&p| turns[p].is_multiple_of(6)) {
+        kkt[(unknowns, unknowns)] = 1.0;
+        kkt[(unknowns + 1, unknowns + 1)] = 1.0;
+        rhs[(unknowns, 0)] = 0.0;
+        rhs[(unknowns + 1, 0)] = 0.0;
+    }
+    let solution = kkt.partial_piv_lu().solve(&rhs);
+    let values: Vec<DVec2> = (0..open.len())
+        .map(|q| lattice(DVec2::new(solution[(2 * q, 0)], solution[(2 * q + 1, 0)])))
+        .collect();
+    values.iter().all(|v| v.is_finite()).then_some(values)
+}
+
 fn int_f(v: Vector) -> DVec2 {
     DVec2::new(v[0] as f64, v[1] as f64)
 }
@@ -581,14 +648,26 @@ mod tests {
             assert_eq!(turned(v, 6), v);
             assert_eq!(turned(turned(v, 1), 5), v);
         }
-        // Three sides round a triangle of 60 degree turns close after rounding.
+        // A star of three cut branches from one cone to three leaves, each turning by 60
+        // degrees, with corners off the lattice: the rounded sides close the polygon.
         let turns = [1u8, 1, 1];
-        let real = [
-            DVec2::new(2.1, 0.05),
-            DVec2::new(-0.1, 1.9),
-            DVec2::new(0.9, 1.2),
+        let layout = [
+            (0, true),
+            (0, false),
+            (1, true),
+            (1, false),
+            (2, true),
+            (2, false),
         ];
-        let d = rounded_sides(&turns, &real).unwrap();
+        let corners = [
+            DVec2::ZERO,
+            DVec2::new(2.1, 0.05),
+            DVec2::new(0.1, -0.2),
+            DVec2::new(-0.1, 1.9),
+            DVec2::new(0.3, 0.1),
+            DVec2::new(-1.2, -0.9),
+        ];
+        let d = rounded_sides(&turns, &layout, &corners).unwrap();
         let mut sum = [0i64; 2];
         for (v, &t) in d.iter().zip(&turns) {
             let r = turned(*v, t);

@@ -211,9 +211,10 @@ fn automatic_cones_design_a_sphere_and_an_ellipsoid() {
             report["cone_lattice"]["cone_degrees"],
             Value::from(vec![5; 12])
         );
-        // The snap rounds side vectors one after another, so a corner's rounding errors add
-        // up along the cut polygon: a cone moves by up to a couple of spacings (1.26 measured
-        // on the sphere), which the solve spreads over the map without a flip.
+        // The snap rounds side vectors one after another, each time relaxing the others so
+        // that the corners move least; the side solved last from the closure takes what is
+        // left, so a cone can move by more than a spacing (1.23 measured on the sphere, 0.47
+        // on the ellipsoid), which the solve spreads over the map without a flip.
         let shift = number(&report["cone_lattice"]["snap"]["cone_shift_max_spacings"]);
         eprintln!(
             "stretch {stretch}: cone shift {shift} spacings, ratio {} (lattice {}), deviation {}, triangles {}, equilateral {}",
