@@ -295,3 +295,41 @@ pub fn geodesic_sphere(radius: f64, solid: Solid, frequency: usize) -> TriMesh {
     }
     TriMesh::new(positions, faces)
 }
+
+/// A latitude-longitude sphere as CAD tools export one: `segments` around, `rings` from pole
+/// to pole, fans of `segments` triangles at the poles and slivers next to them. Faces point
+/// outwards.
+pub fn uv_sphere(radius: f64, segments: usize, rings: usize) -> TriMesh {
+    let (nu, nv) = (segments.max(3), rings.max(2));
+    let mut positions = vec![DVec3::new(0.0, 0.0, radius)];
+    for i in 1..nv {
+        let theta = PI * i as f64 / nv as f64;
+        for j in 0..nu {
+            let phi = 2.0 * PI * j as f64 / nu as f64;
+            positions.push(
+                radius
+                    * DVec3::new(
+                        theta.sin() * phi.cos(),
+                        theta.sin() * phi.sin(),
+                        theta.cos(),
+                    ),
+            );
+        }
+    }
+    positions.push(DVec3::new(0.0, 0.0, -radius));
+    let at = |i: usize, j: usize| 1 + (i - 1) * nu + j % nu;
+    let south = positions.len() - 1;
+    let mut faces = Vec::new();
+    for j in 0..nu {
+        faces.push([0, at(1, j), at(1, j + 1)]);
+        faces.push([south, at(nv - 1, j + 1), at(nv - 1, j)]);
+    }
+    for i in 1..nv - 1 {
+        for j in 0..nu {
+            let (a, b, c, d) = (at(i, j), at(i, j + 1), at(i + 1, j), at(i + 1, j + 1));
+            faces.push([a, c, d]);
+            faces.push([a, d, b]);
+        }
+    }
+    TriMesh::new(positions, faces)
+}

@@ -234,6 +234,30 @@ fn automatic_cones_design_a_sphere_and_an_ellipsoid() {
     }
 }
 
+/// A sphere triangulated as CAD tools export it (latitude-longitude, fans of 48 triangles at
+/// the poles, slivers beside them) designs with its automatic cones and deploys.
+#[test]
+fn a_cad_like_uv_sphere_designs_with_automatic_cones() {
+    let obj = sphere_obj(&solver::corpus::uv_sphere(40.0, 48, 24));
+    let params = DesignParams {
+        triangles_target: 800,
+        ..DesignParams::default()
+    };
+    let d = design(&obj, Some("uv.obj"), &params, &Monitor::silent()).unwrap();
+    let report = json_artifact(&d.artifacts, "report.json");
+    assert_eq!(report["cones"]["cones"].as_array().unwrap().len(), 12);
+    assert_eq!(
+        report["cone_lattice"]["cone_degrees"],
+        Value::from(vec![5; 12])
+    );
+    assert!(
+        number(&report["scale"]["ratio"]) < 1.8,
+        "{}",
+        report["scale"]
+    );
+    assert_verified_closed(&report);
+}
+
 /// T9: on a closed surface the defects must sum to 720 degrees; the error names the sum, at
 /// submission already. A tube and a disk keep their own rules.
 #[test]
