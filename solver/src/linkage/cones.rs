@@ -269,45 +269,60 @@ fn split_sheet(lattice: &QuotientLattice, kagome: &Kagome) -> SplitSheet {
     }
 }
 
-/// Orders the seam pairs along each seam from its cone: by the cone nearest to the pair
-/// (deployed), then by the distance from it, so the pattern's tags `S<k>` count outwards
-/// from each cone, the order in which the seam is joined.
-/// Returns the cone of each pair in the new order.
-fn order_seams_from_cones(
+/// Orders the seam pairs along the cuts: each pair goes with the cut path that passes nearest
+/// to it (deployed, against the paths' vertices on `surface`), and along that path by its
+/// nearest vertex, from the path's start, which is a cone. So the pattern's tags `S<k>` count
+/// outwards from each cone, the order in which the seam is joined, and on a closed surface
+/// each branch of the cut tree (between two cones) is a seam of its own.
+/// Returns the cut path of each pair in the new order.
+fn order_seams_along_cuts(
     sheet: &mut SplitSheet,
     deployed: &[DVec3],
     flat: &ConeFlattening,
+    surface: &TriMesh,
 ) -> Vec<usize> {
-    let cones: Vec<DVec3> = flat.cones.iter().map(|c| c.position_mm).collect();
-    let key = |pair: &[usize; 2]| -> (usize, f64) {
+    let key = |pair: &[usize; 2]| -> (usize, usize) {
         let p = deployed[pair[0]];
-        cones
+        flat.cut_paths
             .iter()
             .enumerate()
-            .map(|(i, c)| (i, p.distance(*c)))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .unwrap_or((0, 0.0))
+            .flat_map(|(i, path)| path.iter().enumerate().map(move |(k, &v)| (i, k, v)))
+            .map(|(i, k, v)| {
+                let q = surface.positions.get(v).copied();
+                ((i, k), q.map_or(f64::INFINITY, |q| p.distance(q)))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+            .map_or((0, 0), |(key, _)| key)
     };
+    let keys: Vec<(usize, usize)> = sheet.seams.iter().map(key).collect();
     let mut order: Vec<usize> = (0..sheet.seams.len()).collect();
-    order.sort_by(|&a, &b| {
-        let (ka, kb) = (key(&sheet.seams[a]), key(&sheet.seams[b]));
-        ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1)).then(a.cmp(&b))
-    });
-    let cone_of = order.iter().map(|&i| key(&sheet.seams[i]).0).collect();
+    order.sort_by(|&a, &b| keys[a].cmp(&keys[b]).then(a.cmp(&b)));
+    let path_of = order.iter().map(|&i| keys[i].0).collect();
     sheet.seams = order.iter().map(|&i| sheet.seams[i]).collect();
     sheet.seam_turns = order.iter().map(|&i| sheet.seam_turns[i]).collect();
-    cone_of
+    path_of
 }
 
-/// One seam path per cone: its pairs in joining order and the rotation across them.
-fn seam_paths(cone_of: &[usize], seam_turns: &[u8], cones: usize) -> Vec<SeamPath> {
-    (0..cones)
-        .filter_map(|c| {
-            let pairs: Vec<usize> = (0..cone_of.len()).filter(|&k| cone_of[k] == c).collect();
+/// One seam path per cut path that has pairs: its pairs in joining order, the cones it runs
+/// between (one on a disk, whose cuts end on the boundary; two on a closed surface), and the
+/// rotation across it.
+fn seam_paths(path_of: &[usize], seam_turns: &[u8], flat: &ConeFlattening) -> Vec<SeamPath> {
+    let cone_at = |v: usize| flat.cones.iter().position(|c| c.vertex == v);
+    flat.cut_paths
+        .iter()
+        .enumerate()
+        .filter_map(|(i, path)| {
+            let pairs: Vec<usize> = (0..path_of.len()).filter(|&k| path_of[k] == i).collect();
             let turns = seam_turns.get(*pairs.first()?).copied().unwrap_or(0);
+            let mut cones: Vec<usize> = [path.first(), path.last()]
+                .into_iter()
+                .flatten()
+                .filter_map(|&v| cone_at(v))
+                .collect();
+            cones.dedup();
             Some(SeamPath {
                 kind: SeamKind::Cone,
-                cones: vec![c],
+                cones,
                 rotation_deg: f64::from(turns) * 60.0,
                 rest_period_mm: None,
                 joinable_closed: pairs.iter().all(|&k| joins_closed(seam_turns[k])),
@@ -405,8 +420,8 @@ pub fn cone_linkage_design(
     let start = Instant::now();
     let mut sheet = split_sheet(&quotient, &kagome);
     let sheet_deployed: Vec<DVec3> = sheet.origin.iter().map(|&v| deployed[v]).collect();
-    let cone_of = order_seams_from_cones(&mut sheet, &sheet_deployed, flat);
-    let paths = seam_paths(&cone_of, &sheet.seam_turns, flat.cones.len());
+    let path_of = order_seams_along_cuts(&mut sheet, &sheet_deployed, flat, target);
+    let paths = seam_paths(&path_of, &sheet.seam_turns, flat);
     let placement = RestPlacement {
         face_corners,
         face_up: quotient.face_up.clone(),

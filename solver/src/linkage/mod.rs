@@ -45,7 +45,9 @@ pub struct Linkage {
 #[derive(Clone, Debug, PartialEq)]
 pub struct SeamPath {
     pub kind: SeamKind,
-    /// The cones the cut starts from (indices into `report.json` `cones`); empty for a period.
+    /// The cones the cut runs between (indices into `report.json` `cones`), the one it starts
+    /// from first: one on a disk, whose cuts end on the boundary; two on a closed surface, one
+    /// per branch of its cut tree; none for a period.
     pub cones: Vec<usize>,
     /// Indices into `seams`, in joining order (from the cone outward).
     pub pairs: Vec<usize>,

@@ -179,6 +179,27 @@ fn an_icosahedral_sphere_designs_a_closed_linkage_that_deploys() {
     let seams = linkage["seams"].as_array().unwrap();
     assert_eq!(seams.len(), number(&lattice["seam_pairs"]) as usize);
     assert!(!seams.is_empty());
+    // One seam path per branch of the cut tree (eleven, between two cones each), together
+    // covering every pair once.
+    let paths = linkage["seam_paths"].as_array().unwrap();
+    assert_eq!(paths.len(), 11, "{paths:?}");
+    assert!(
+        paths
+            .iter()
+            .all(|p| p["cones"].as_array().unwrap().len() == 2)
+    );
+    let mut covered: Vec<u64> = paths
+        .iter()
+        .flat_map(|p| {
+            p["pairs"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|k| k.as_u64().unwrap())
+        })
+        .collect();
+    covered.sort_unstable();
+    assert_eq!(covered, (0..seams.len() as u64).collect::<Vec<_>>());
     gltf_validator::assert_valid(artifact(&d.artifacts, "deployed.glb"), "closed sphere");
     let again = design(&obj, Some("sphere.obj"), &params, &Monitor::silent()).unwrap();
     assert_same_artifacts(&d.artifacts, &again.artifacts);
