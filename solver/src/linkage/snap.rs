@@ -482,12 +482,79 @@ fn rounded_sides(
     corners: &[DVec2],
 ) -> Result<Vec<Vector>, SnapError> {
     let n = turns.len();
-    let cart = |v: DVec2| DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y);
     let norm = |t: u8| 2.0 - 2.0 * (f64::from(t) * FRAC_PI_3).cos();
-    // The last one solved from the closure: the smallest non-zero |1 - w|^2 (a unit at 60).
-    let last = (0..n)
+    // The side solved last takes what the closure leaves, so each candidate (the pairs of the
+    // smallest non-zero |1 - w|^2, units at 60 degrees) is tried and the rounding that moves
+    // the corners least is kept.
+    let smallest = (0..n)
         .filter(|&p| !turns[p].is_multiple_of(6))
-        .min_by(|&a, &b| norm(turns[a]).total_cmp(&norm(turns[b])).then(a.cmp(&b)));
+        .map(|p| norm(turns[p]))
+        .fold(f64::INFINITY, f64::min);
+    let candidates: Vec<Option<usize>> = if smallest.is_finite() {
+        (0..n)
+            .filter(|&p| !turns[p].is_multiple_of(6) && norm(turns[p]) <= smallest + 1e-9)
+            .map(Some)
+            .collect()
+    } else {
+        vec![None]
+    };
+    let mut best: Option<(f64, Vec<Vector>)> = None;
+    let mut failure = None;
+    for last in candidates {
+        match rounded_with_last(turns, layout, corners, last) {
+            Ok(d) => {
+                let shift = corner_shift_max(turns, layout, corners, &d);
+                if best.as_ref().is_none_or(|(b, _)| shift < *b) {
+                    best = Some((shift, d));
+                }
+            }
+            Err(e) => failure = Some(e),
+        }
+    }
+    match (best, failure) {
+        (Some((_, d)), _) => Ok(d),
+        (None, Some(e)) => Err(e),
+        (None, None) => Err(SnapError::NotIntegral { residual: f64::NAN }),
+    }
+}
+
+/// The largest distance (in spacings) between the corners of the polygon with side vectors
+/// `d` and `corners`.
+fn corner_shift_max(
+    turns: &[u8],
+    layout: &[(usize, bool)],
+    corners: &[DVec2],
+    d: &[Vector],
+) -> f64 {
+    let cart = |v: DVec2| DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y);
+    let mut at = [0i64; 2];
+    let mut worst: f64 = 0.0;
+    for (s, &(p, free)) in layout
+        .iter()
+        .enumerate()
+        .take(corners.len().saturating_sub(1))
+    {
+        let v = if free {
+            d[p]
+        } else {
+            let [i, j] = turned(d[p], turns[p]);
+            [-i, -j]
+        };
+        at = [at[0] + v[0], at[1] + v[1]];
+        worst = worst.max(cart(int_f(at) - corners[s + 1]).length());
+    }
+    worst
+}
+
+/// The rounding with side `last` solved from the closure.
+fn rounded_with_last(
+    turns: &[u8],
+    layout: &[(usize, bool)],
+    corners: &[DVec2],
+    last: Option<usize>,
+) -> Result<Vec<Vector>, SnapError> {
+    let n = turns.len();
+    let cart = |v: DVec2| DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y);
     let mut fixed: Vec<Option<Vector>> = vec![None; n];
     loop {
         let open: Vec<usize> = (0..n).filter(|&p| fixed[p].is_none()).collect();

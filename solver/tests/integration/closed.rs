@@ -234,8 +234,9 @@ fn automatic_cones_design_a_sphere_and_an_ellipsoid() {
         );
         // The snap rounds side vectors one after another, each time relaxing the others so
         // that the corners move least; the side solved last from the closure takes what is
-        // left, so a cone can move by more than a spacing (1.23 measured on the sphere, 0.47
-        // on the ellipsoid), which the solve spreads over the map without a flip.
+        // left, chosen among the candidates to move the corners least: under a spacing here
+        // (0.96 measured on the sphere, 0.47 on the ellipsoid), which the solve spreads over
+        // the map without a flip.
         let shift = number(&report["cone_lattice"]["snap"]["cone_shift_max_spacings"]);
         eprintln!(
             "stretch {stretch}: cone shift {shift} spacings, ratio {} (lattice {}), deviation {}, triangles {}, equilateral {}",
@@ -245,7 +246,7 @@ fn automatic_cones_design_a_sphere_and_an_ellipsoid() {
             report["quality"]["triangles"],
             report["quality"]["equilateral_error"]
         );
-        assert!(shift < 2.0, "{stretch}: {shift}");
+        assert!(shift < 1.0, "{stretch}: {shift}");
         assert_eq!(
             report["flattening"]["flipped_triangles"], 0,
             "{}",
