@@ -241,8 +241,6 @@ pub enum SimulationError {
     NoAnchors,
     #[error("a linkage held by nothing can only be inflated: gravity needs a support frame")]
     GravityUnsupported,
-    #[error("the tube's linkage has no free corners at its rims for the balloon to carry")]
-    NoRim,
     #[error("the bounding-box diagonal {0} is not a positive finite length")]
     Scale(f64),
     #[error("deployment simulation: {0}")]
