@@ -80,13 +80,15 @@ pub struct SurfaceSections {
     pub cones: Option<ConesSection>,
 }
 
-/// A disk's cones as the analysis placed them (`analysis::cones`).
+/// The cones of a disk or closed surface as the analysis placed them (`analysis::cones`).
 #[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
 pub struct ConesSection {
-    /// The cones were placed automatically (`"cones": "auto"`), not by the user.
+    /// The cones were placed automatically (`"cones": "auto"`, or a closed surface given
+    /// none), not by the user.
     pub automatic: bool,
     pub cones: Vec<ConeSite>,
-    /// Vertices on the cut from the cones to the boundary, and its length on the surface.
+    /// Vertices on the cut (from the cones to the boundary, or the tree through them on a
+    /// closed surface), and its length on the surface.
     pub cut_vertices: usize,
     pub seam_length_mm: f64,
     /// Largest difference between a cut edge's two flat copies after the rotation across the
@@ -219,6 +221,19 @@ pub struct DesignTimings {
 pub struct InputSection {
     pub vertices: usize,
     pub faces: usize,
+    /// What the surface is, which decides how it is cut open: a disk (one boundary loop), a
+    /// tube (two) or a closed surface (none, cut along a tree through its cones).
+    pub kind: SurfaceKindName,
+    pub boundary_loops: usize,
+}
+
+/// The kinds of surface the pipeline takes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SurfaceKindName {
+    Disk,
+    Tube,
+    Closed,
 }
 
 /// Whether the input was flipped so that its outward (inflated) side has positive total mean
@@ -488,6 +503,12 @@ impl SurfaceSections {
             input: InputSection {
                 vertices: a.mesh.n_vertices(),
                 faces: a.mesh.n_faces(),
+                kind: match a.topology.boundary_loops.len() {
+                    0 => SurfaceKindName::Closed,
+                    2 => SurfaceKindName::Tube,
+                    _ => SurfaceKindName::Disk,
+                },
+                boundary_loops: a.topology.boundary_loops.len(),
             },
             orientation: OrientationSection {
                 flipped: a.flipped,

@@ -173,6 +173,8 @@ fn an_icosahedral_sphere_designs_a_closed_linkage_that_deploys() {
     assert!(number(&lattice["snap"]["cone_shift_max_spacings"]) <= 0.02);
     assert_eq!(lattice["seam_gap_deployed_max_mm"], 0.0);
     assert_eq!(report["cones"]["automatic"], false);
+    assert_eq!(report["input"]["kind"], "closed");
+    assert_eq!(report["input"]["boundary_loops"], 0);
     assert_verified_closed(&report);
     // The sheet: every seam pair is two corners of one triangle each, apart at rest.
     let linkage = json_artifact(&d.artifacts, "linkage.json");

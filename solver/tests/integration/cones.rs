@@ -203,6 +203,7 @@ fn a_hemisphere_designs_with_one_pentagon_cone_at_its_pole() {
         "{lattice}"
     );
     assert_eq!(report["flattening"]["method"], "boundary_first_with_cones");
+    assert_eq!(report["input"]["kind"], "disk");
     let cone = &report["cones"]["cones"][0];
     assert_eq!(cone["angle_deg"], 300.0);
     assert!(
