@@ -319,11 +319,15 @@ pub fn cut_open(mesh: &TriMesh, topology: &Topology, is_cut: &[bool]) -> (TriMes
     (TriMesh::new(positions, faces), original)
 }
 
+/// An angle (radians, any sign) rounded to the nearest multiple of 60 degrees, in turns 0 to 5.
+pub(crate) fn turns_of_angle(angle: f64) -> u8 {
+    ((angle.rem_euclid(TAU) / FRAC_PI_3).round() as i64).rem_euclid(6) as u8
+}
+
 /// The flat map of two corresponding point pairs, a -> a2 and b -> b2, rounded to a rotation
 /// by a multiple of 60 degrees: (turns, translation).
-fn flat_map_of(a: DVec2, b: DVec2, a2: DVec2, b2: DVec2) -> (u8, DVec2) {
-    let angle = ((b2 - a2).to_angle() - (b - a).to_angle()).rem_euclid(TAU);
-    let turns = ((angle / FRAC_PI_3).round() as i64).rem_euclid(6) as u8;
+pub(crate) fn flat_map_of(a: DVec2, b: DVec2, a2: DVec2, b2: DVec2) -> (u8, DVec2) {
+    let turns = turns_of_angle((b2 - a2).to_angle() - (b - a).to_angle());
     let r = DVec2::from_angle(f64::from(turns) * FRAC_PI_3);
     (turns, a2 - r.rotate(a))
 }

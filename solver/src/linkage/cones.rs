@@ -13,7 +13,7 @@
 //! 60 degrees, which takes up triangles to down triangles, so its pairs cannot be joined
 //! while the sheet is closed; across a 240 degree cone it turns by 120 degrees and they can.
 
-use crate::analysis::cones::ConeFlattening;
+use crate::analysis::cones::{ConeFlattening, turns_of_angle};
 use crate::error::DesignError;
 use crate::linkage::design::{LinkageDesign, LinkageTimings, lifted_and_deployed, linkage_quality};
 use crate::linkage::kagome::{Kagome, TriangleOfPair};
@@ -344,8 +344,7 @@ fn turns_between(lattice: &QuotientLattice, f: usize, g: usize) -> u8 {
                 let pg = lattice.face_positions(g);
                 let df = pf[(i + 1) % 3] - pf[i];
                 let dg = pg[j] - pg[(j + 1) % 3];
-                let angle = dg.to_angle() - df.to_angle();
-                return ((angle / std::f64::consts::FRAC_PI_3).round() as i64).rem_euclid(6) as u8;
+                return turns_of_angle(dg.to_angle() - df.to_angle());
             }
         }
     }

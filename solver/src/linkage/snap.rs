@@ -23,7 +23,9 @@
 //! The solve moves triangles near a cone most; a flipped triangle is an error, not a warning,
 //! since the lattice would fold there.
 
-use crate::analysis::cones::{ConeFlattening, FlatMaps, boundary_edge_groups, flat_maps};
+use crate::analysis::cones::{
+    ConeFlattening, FlatMaps, boundary_edge_groups, flat_map_of, flat_maps,
+};
 use crate::analysis::flatten::map_distortion;
 use crate::linkage::periodic::periodic_frame;
 use crate::linkage::quotient::LatticeFrame;
@@ -34,7 +36,7 @@ use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Mat, prelude::Solve};
 use glam::{DMat2, DVec2};
-use std::f64::consts::{FRAC_PI_3, TAU};
+use std::f64::consts::FRAC_PI_3;
 
 /// What the snapping moved.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -70,8 +72,27 @@ fn turned(v: Vector, turns: u8) -> Vector {
     (0..turns % 6).fold(v, |[i, j], _| [-j, i + j])
 }
 
-/// The side of the cut polygon: corners (loop positions) and its twin with the turn between.
-struct Side2 {
+/// (I - R(turns)) v: how far a side and its turned twin fall short of closing.
+fn minus_turned(v: Vector, turns: u8) -> Vector {
+    let r = turned(v, turns);
+    [v[0] - r[0], v[1] - r[1]]
+}
+
+/// Lattice coordinates (i, j) as a point of the unit lattice in the plane, where distances
+/// and rotations are Euclidean: i (1, 0) + j (1/2, sqrt 3 / 2).
+fn cartesian(v: DVec2) -> DVec2 {
+    DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y)
+}
+
+/// The inverse of `cartesian`.
+fn lattice_coordinates(p: DVec2) -> DVec2 {
+    let j = p.y / 0.75f64.sqrt();
+    DVec2::new(p.x - 0.5 * j, j)
+}
+
+/// A side of the cut polygon: where it starts in the boundary loop, its length in edges, its
+/// twin side and the turn that carries it onto the twin.
+struct PolygonSide {
     start: usize,
     len: usize,
     twin: usize,
@@ -143,12 +164,9 @@ fn disk_constraints(
         fixed.push((lp[i], z));
         // Walk down both sides of the cut from the cone while their edges are copies.
         let mut q = 1;
-        let turns = {
-            let (a, a2) = (x0[lp[(i + 1) % b]], x0[lp[(i + b - 1) % b]]);
-            let z0 = x0[lp[i]];
-            let angle = ((a2 - z0).to_angle() - (a - z0).to_angle()).rem_euclid(TAU);
-            ((angle / FRAC_PI_3).round() as i64).rem_euclid(6) as u8
-        };
+        // The rotation about the cone taking one side's first edge onto the other's.
+        let z0 = x0[lp[i]];
+        let (turns, _) = flat_map_of(z0, x0[lp[(i + 1) % b]], z0, x0[lp[(i + b - 1) % b]]);
         let r = DMat2::from_angle(f64::from(turns) * FRAC_PI_3);
         let tau = z - r * z;
         while q < b / 2 && groups[(i + q - 1) % b] == groups[(i + b - q) % b] {
@@ -165,11 +183,10 @@ fn disk_constraints(
 
 /// The nearest lattice node to real lattice coordinates `c`.
 fn nearest_node(c: DVec2) -> Vector {
-    let cart = |v: DVec2| DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y);
     let mut best = ([0i64, 0i64], f64::INFINITY);
     for i in [c.x.floor(), c.x.ceil()] {
         for j in [c.y.floor(), c.y.ceil()] {
-            let d = cart(DVec2::new(i, j) - c).length();
+            let d = cartesian(DVec2::new(i, j) - c).length();
             if d < best.1 {
                 best = ([i as i64, j as i64], d);
             }
@@ -209,7 +226,7 @@ fn closed_constraints(
         let twin_edge = (0..b)
             .find(|&j| j != start && groups[j] == groups[start])
             .ok_or(SnapError::NotACutDisk)?;
-        sides.push(Side2 {
+        sides.push(PolygonSide {
             start,
             len,
             twin: side_of_edge[twin_edge],
@@ -225,8 +242,7 @@ fn closed_constraints(
         // T(c_s) = c_t+1 and T(c_s+1) = c_t.
         let (a, bb) = (at(sides[s].start), at(sides[s].start + sides[s].len));
         let (a2, b2) = (at(sides[t].start + sides[t].len), at(sides[t].start));
-        let angle = ((b2 - a2).to_angle() - (bb - a).to_angle()).rem_euclid(std::f64::consts::TAU);
-        sides[s].turns = ((angle / FRAC_PI_3).round() as i64).rem_euclid(6) as u8;
+        sides[s].turns = flat_map_of(a, bb, a2, b2).0;
     }
 
     // 1. The lattice.
@@ -526,7 +542,6 @@ fn corner_shift_max(
     corners: &[DVec2],
     d: &[Vector],
 ) -> f64 {
-    let cart = |v: DVec2| DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y);
     let mut at = [0i64; 2];
     let mut worst: f64 = 0.0;
     for (s, &(p, free)) in layout
@@ -541,7 +556,7 @@ fn corner_shift_max(
             [-i, -j]
         };
         at = [at[0] + v[0], at[1] + v[1]];
-        worst = worst.max(cart(int_f(at) - corners[s + 1]).length());
+        worst = worst.max(cartesian(int_f(at) - corners[s + 1]).length());
     }
     worst
 }
@@ -554,15 +569,17 @@ fn rounded_with_last(
     last: Option<usize>,
 ) -> Result<Vec<Vector>, SnapError> {
     let n = turns.len();
-    let cart = |v: DVec2| DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y);
     let mut fixed: Vec<Option<Vector>> = vec![None; n];
     loop {
         let open: Vec<usize> = (0..n).filter(|&p| fixed[p].is_none()).collect();
-        let relaxed = relaxed_sides(turns, layout, corners, &fixed, &open)
-            .ok_or(SnapError::NotIntegral { residual: f64::NAN })?;
+        let relaxed = relaxed_sides(turns, layout, corners, &fixed, &open).ok_or_else(|| {
+            SnapError::Factorisation {
+                reason: "the rounding's least-squares system is singular".into(),
+            }
+        })?;
         let distance = |q: usize| {
             let v = relaxed[q];
-            cart(v - int_f(nearest_node(v))).length()
+            cartesian(v - int_f(nearest_node(v))).length()
         };
         let Some(q) = (0..open.len())
             .filter(|&q| Some(open[q]) != last)
@@ -576,17 +593,14 @@ fn rounded_with_last(
         // (I - R_l) D_l = -sum of the others, solved in integers.
         let mut rest = [0i64; 2];
         for p in (0..n).filter(|&p| p != l) {
-            let v = fixed[p].unwrap_or([0, 0]);
-            let r = turned(v, turns[p]);
-            rest[0] += v[0] - r[0];
-            rest[1] += v[1] - r[1];
+            let [i, j] = minus_turned(fixed[p].unwrap_or([0, 0]), turns[p]);
+            rest = [rest[0] + i, rest[1] + j];
         }
         // The matrix of I - R^t on integer coordinates, by its columns' images.
-        let col = |e: Vector| {
-            let r = turned(e, turns[l]);
-            [e[0] - r[0], e[1] - r[1]]
-        };
-        let (c1, c2) = (col([1, 0]), col([0, 1]));
+        let (c1, c2) = (
+            minus_turned([1, 0], turns[l]),
+            minus_turned([0, 1], turns[l]),
+        );
         let det = (c1[0] * c2[1] - c2[0] * c1[1]) as f64;
         let (bx, by) = (-rest[0] as f64, -rest[1] as f64);
         let real_solution = DVec2::new(
@@ -620,11 +634,6 @@ fn relaxed_sides(
     fixed: &[Option<Vector>],
     open: &[usize],
 ) -> Option<Vec<DVec2>> {
-    let cart = |v: DVec2| DVec2::new(v.x + 0.5 * v.y, 0.75f64.sqrt() * v.y);
-    let lattice = |p: DVec2| {
-        let j = p.y / 0.75f64.sqrt();
-        DVec2::new(p.x - 0.5 * j, j)
-    };
     let rotation = |p: usize| DMat2::from_angle(f64::from(turns[p]) * FRAC_PI_3);
     let k = layout.len();
     let column = |p: usize| open.iter().position(|&q| q == p);
@@ -639,7 +648,7 @@ fn relaxed_sides(
         let m = if free { DMat2::IDENTITY } else { -rotation(p) };
         match (column(p), fixed[p]) {
             (Some(q), _) => coefficient[q] += m,
-            (None, Some(v)) => known += m * cart(int_f(v)),
+            (None, Some(v)) => known += m * cartesian(int_f(v)),
             (None, None) => {}
         }
         let row = 2 * (s - 1);
@@ -650,7 +659,7 @@ fn relaxed_sides(
                 }
             }
         }
-        let want = cart(corners[s]) - known;
+        let want = cartesian(corners[s]) - known;
         target[(row, 0)] = want.x;
         target[(row + 1, 0)] = want.y;
     }
@@ -669,7 +678,7 @@ fn relaxed_sides(
     let mut closure = DVec2::ZERO;
     for (p, v) in fixed.iter().enumerate() {
         if let Some(v) = v {
-            closure -= (DMat2::IDENTITY - rotation(p)) * cart(int_f(*v));
+            closure -= (DMat2::IDENTITY - rotation(p)) * cartesian(int_f(*v));
         }
     }
     for (q, &p) in open.iter().enumerate() {
@@ -692,7 +701,7 @@ fn relaxed_sides(
     }
     let solution = kkt.partial_piv_lu().solve(&rhs);
     let values: Vec<DVec2> = (0..open.len())
-        .map(|q| lattice(DVec2::new(solution[(2 * q, 0)], solution[(2 * q + 1, 0)])))
+        .map(|q| lattice_coordinates(DVec2::new(solution[(2 * q, 0)], solution[(2 * q + 1, 0)])))
         .collect();
     values.iter().all(|v| v.is_finite()).then_some(values)
 }
@@ -710,7 +719,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_turn_of_sixty_degrees_six_times_is_the_identity_and_i_minus_r_is_a_unit() {
+    fn six_turns_are_the_identity_and_rounded_sides_close_the_polygon() {
         for v in [[1, 0], [0, 1], [3, -2]] {
             assert_eq!(turned(v, 6), v);
             assert_eq!(turned(turned(v, 1), 5), v);
@@ -737,9 +746,8 @@ mod tests {
         let d = rounded_sides(&turns, &layout, &corners).unwrap();
         let mut sum = [0i64; 2];
         for (v, &t) in d.iter().zip(&turns) {
-            let r = turned(*v, t);
-            sum[0] += v[0] - r[0];
-            sum[1] += v[1] - r[1];
+            let [i, j] = minus_turned(*v, t);
+            sum = [sum[0] + i, sum[1] + j];
         }
         assert_eq!(sum, [0, 0]);
     }

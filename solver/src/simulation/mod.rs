@@ -518,9 +518,10 @@ fn shrunk(deployed: &[DVec3], factor: f64) -> Vec<DVec3> {
         .collect()
 }
 
-/// The volume the deployed triangles and openings enclose, signed by their orientation
-/// (positive when the triangles face outwards).
-fn enclosed_volume(linkage: &Linkage) -> f64 {
+/// The volume of the cones from the deployed state's centroid to its triangles, signed by
+/// their orientation: positive when they face outwards. The openings would add to it with the
+/// same sign, so for the sign of the load the triangles alone are enough.
+fn triangles_volume(linkage: &Linkage) -> f64 {
     let x = &linkage.vertices_deployed;
     let centre = x.iter().sum::<DVec3>() / x.len().max(1) as f64;
     linkage
@@ -811,7 +812,7 @@ pub fn simulation(
     // Pressure pushes along each triangle's normal; a tube's triangles may face inwards, and
     // its balloon pushes outwards.
     let outward = if closed {
-        enclosed_volume(linkage).signum()
+        triangles_volume(linkage).signum()
     } else if free_body {
         outward_sign(linkage)
     } else {
