@@ -86,6 +86,18 @@ pub struct ConeFlattening {
 }
 
 impl ConeFlattening {
+    /// Whether cut-mesh vertex `w` is a copy of a cone: on a disk each cone has one, on a
+    /// closed surface one per branch of the cut tree at it, each an image of the cone.
+    pub fn is_cone_copy(&self, w: usize) -> bool {
+        self.cones.iter().any(|c| c.vertex == self.cut_original[w])
+    }
+
+    /// The cut-mesh copies of cone `cone` (see `is_cone_copy`).
+    pub fn cone_copies(&self, cone: usize) -> impl Iterator<Item = usize> + '_ {
+        let v = self.cones[cone].vertex;
+        (0..self.cut_original.len()).filter(move |&w| self.cut_original[w] == v)
+    }
+
     /// Area of the flat cut disk.
     pub fn area_flat(&self) -> f64 {
         flat_area(&self.cut_mesh.faces, &self.positions)
@@ -772,7 +784,7 @@ pub fn away_from_cones(flat: &ConeFlattening, radius: f64) -> Vec<bool> {
     // Every image of a cone: on a closed surface a cone has one per cut branch at it, and a
     // vertex next to it may lie (by its first copy) next to any of them.
     let images: Vec<DVec2> = (0..flat.positions.len())
-        .filter(|&w| flat.cones.iter().any(|c| c.vertex == flat.cut_original[w]))
+        .filter(|&w| flat.is_cone_copy(w))
         .map(|w| flat.positions[w])
         .collect();
     (0..n)

@@ -456,12 +456,9 @@ pub fn cone_linkage_design(
     // Every image of a cone is a node of its class (on a disk the cone has one image; on a
     // closed surface one per cut branch at it), and the class's canonical copy is one of
     // them, since all lie on the cut disk.
-    let cone_degrees = flat
-        .cones
-        .iter()
+    let cone_degrees = (0..flat.cones.len())
         .map(|cone| {
-            (0..flat.positions.len())
-                .filter(|&w| flat.cut_original[w] == cone.vertex)
+            flat.cone_copies(cone)
                 .find_map(|w| {
                     let c = quotient.frame.coordinates(flat.positions[w]);
                     let node = [c.x.round() as i64, c.y.round() as i64];

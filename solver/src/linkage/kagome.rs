@@ -1,8 +1,7 @@
 //! The Kagome linkage of a triangle lattice: a vertex per lattice edge, a medial triangle per face, an opening per interior vertex.
 
 use crate::linkage::lattice::Lattice;
-use crate::mesh::TriMesh;
-use crate::mesh::topology::{NO_FACE, Topology, TopologyError, topology};
+use crate::mesh::topology::{NO_FACE, Topology, TopologyError};
 use glam::DVec2;
 
 /// The combinatorics of the linkage and how it sits on the lattice.
@@ -59,11 +58,7 @@ impl KagomeError {
 
 /// Builds the Kagome linkage of a lattice.
 pub fn kagome_linkage(lattice: &Lattice) -> Result<Kagome, KagomeError> {
-    let mesh = TriMesh::new(
-        lattice.positions.iter().map(|p| p.extend(0.0)).collect(),
-        lattice.faces.clone(),
-    );
-    let topo = topology(&mesh)?;
+    let topo = lattice.topology()?;
     let vertex_edge = topo.edges.clone();
     let vertex_flat = vertex_edge
         .iter()

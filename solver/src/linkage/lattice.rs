@@ -2,7 +2,7 @@
 
 use crate::linkage::lift::FlatLocator;
 use crate::mesh::TriMesh;
-use crate::mesh::topology::{DisjointSets, topology};
+use crate::mesh::topology::{DisjointSets, Topology, TopologyError, topology};
 use crate::progress::{Cancelled, Monitor, Stage, StageError, Stop};
 use glam::DVec2;
 use rstar::RTree;
@@ -18,6 +18,17 @@ pub struct Lattice {
     /// Edge length of the lattice in flat units.
     pub spacing: f64,
     pub rotation_deg: f64,
+}
+
+impl Lattice {
+    /// The lattice's combinatorics as a surface (laid flat at z = 0): its edges, boundary
+    /// loops and Euler characteristic.
+    pub fn topology(&self) -> Result<Topology, TopologyError> {
+        topology(&TriMesh::new(
+            self.positions.iter().map(|p| p.extend(0.0)).collect(),
+            self.faces.clone(),
+        ))
+    }
 }
 
 /// Why no lattice could be built in the domain.

@@ -415,13 +415,7 @@ mod tests {
             let q = &lattice.quotient;
             let c = lattice.chirality;
             eprintln!("{ends:?} {rotation}: {c:?}, {} faces", q.faces.len());
-            let tm = TriMesh::new(
-                (0..q.nodes.len())
-                    .map(|c| q.node_position(c).extend(0.0))
-                    .collect(),
-                q.faces.clone(),
-            );
-            let topo = topology(&tm).unwrap();
+            let topo = q.as_lattice().topology().unwrap();
             assert_eq!(topo.euler_characteristic(), 0, "{ends:?}");
             assert_eq!(topo.boundary_loops.len(), 2);
             if rotation == 0.0 {

@@ -205,8 +205,7 @@ fn closed_constraints(
 ) -> Result<Constraints, SnapError> {
     let b = lp.len();
     let x0 = &flat.positions;
-    let is_cone = |w: usize| flat.cones.iter().any(|c| c.vertex == flat.cut_original[w]);
-    let corners: Vec<usize> = (0..b).filter(|&i| is_cone(lp[i])).collect();
+    let corners: Vec<usize> = (0..b).filter(|&i| flat.is_cone_copy(lp[i])).collect();
     let k = corners.len();
     if k < 2 {
         return Err(SnapError::NotACutDisk);
