@@ -36,6 +36,13 @@ async fn all_events(
     panic!("the stream ended without `done`");
 }
 
+/// Waits for job `id` to succeed and returns its `report.json`.
+async fn succeeded_report(client: &api::Client, id: uuid::Uuid) -> serde_json::Value {
+    let (_, done) = all_events(client, id, None).await;
+    assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
+    serde_json::from_slice(&client.artifact(id, "report.json").await.unwrap().bytes).unwrap()
+}
+
 fn seq_of(e: &JobEvent) -> u64 {
     match e {
         JobEvent::Status { seq, .. } | JobEvent::Progress { seq, .. } => *seq,
@@ -568,11 +575,7 @@ async fn a_hemisphere_designs_with_a_cone_at_its_pole() {
         "{:?}",
         job.params.cones
     );
-    let (_, done) = all_events(client, job.id, None).await;
-    assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
-    let report: serde_json::Value =
-        serde_json::from_slice(&client.artifact(job.id, "report.json").await.unwrap().bytes)
-            .unwrap();
+    let report = succeeded_report(client, job.id).await;
     let cone = &report["cones"]["cones"][0];
     assert_eq!(cone["angle_deg"], 300.0, "{}", report["cones"]);
     assert_eq!(cone["position_mm"][2], 40.0, "{cone}");
@@ -1035,11 +1038,7 @@ async fn a_closed_sphere_designs_with_twelve_cones() {
         )
         .await
         .unwrap();
-    let (_, done) = all_events(client, job.id, None).await;
-    assert_eq!(done.status, JobStatus::Succeeded, "{done:?}");
-    let report: serde_json::Value =
-        serde_json::from_slice(&client.artifact(job.id, "report.json").await.unwrap().bytes)
-            .unwrap();
+    let report = succeeded_report(client, job.id).await;
     assert_eq!(
         report["cone_lattice"]["cone_degrees"],
         serde_json::Value::from(vec![5; 12])

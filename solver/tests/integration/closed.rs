@@ -62,13 +62,7 @@ fn lattice_of(
     let (snapped, frame, figures) = snapped_flattening(&flat, spacing, 0.0).unwrap();
     let locator = FlatLocator::new(&snapped.cut_mesh, &snapped.positions).unwrap();
     let q = cone_quotient(&snapped, &locator, frame, &Monitor::silent()).unwrap();
-    let tm = TriMesh::new(
-        (0..q.nodes.len())
-            .map(|c| q.node_position(c).extend(0.0))
-            .collect(),
-        q.faces.clone(),
-    );
-    let qt = topology(&tm).unwrap();
+    let qt = q.as_lattice().topology().unwrap();
     assert_eq!(qt.euler_characteristic(), 2);
     assert!(qt.boundary_loops.is_empty());
     let mut degree = vec![0usize; q.nodes.len()];

@@ -120,13 +120,7 @@ fn a_developable_cone_flattens_isometrically_with_one_pentagon_at_its_apex() {
     let locator = FlatLocator::new(&cut.cut_mesh, &cut.positions).unwrap();
     for (triangles, rotation) in [(400, 0.0), (2000, 17.0)] {
         let (q, _) = cone_lattice(cut, &locator, triangles, rotation, &Monitor::silent()).unwrap();
-        let tm = TriMesh::new(
-            (0..q.nodes.len())
-                .map(|c| q.node_position(c).extend(0.0))
-                .collect(),
-            q.faces.clone(),
-        );
-        let qt = topology(&tm).unwrap();
+        let qt = q.as_lattice().topology().unwrap();
         assert_eq!(qt.euler_characteristic(), 1, "{triangles}");
         assert_eq!(qt.boundary_loops.len(), 1);
         let boundary = qt.boundary_vertex_flags(q.nodes.len());
@@ -414,6 +408,35 @@ fn cone_parameters_out_of_range_are_refused() {
     assert_eq!(e.code(), "invalid_parameters", "{e}");
 }
 
+/// The hemisphere designed at 2000 triangles with `cones`: its report and linkage.json.
+fn hemisphere_design_with(cones: Vec<ConeSpec>) -> (Value, Value) {
+    let params = DesignParams {
+        triangles_target: 2000,
+        cones,
+        ..DesignParams::default()
+    };
+    let d = design(
+        &hemisphere(),
+        Some("hemisphere.obj"),
+        &params,
+        &Monitor::silent(),
+    )
+    .unwrap();
+    (
+        json_artifact(&d.artifacts, "report.json"),
+        json_artifact(&d.artifacts, "linkage.json"),
+    )
+}
+
+/// The rest state has no overlapping and no mirrored triangle.
+fn assert_no_overlaps(report: &Value) {
+    let q = &report["quality"];
+    assert_eq!(
+        (q["overlapping_pairs"].as_u64(), q["mirrored"].as_u64()),
+        (Some(0), Some(0))
+    );
+}
+
 /// Two 300 degree cones 35 degrees either side of the hemisphere's pole: the lattice's
 /// spacing is chosen so that both cone images are nodes (the second a lattice vector from
 /// the first), each cut to the rim is a seam of its own, turning one way at one cone and the
@@ -426,19 +449,10 @@ fn two_cones_are_both_lattice_nodes_and_each_cut_is_a_seam() {
         50.0 * 35f64.to_radians().sin(),
         50.0 * 35f64.to_radians().cos(),
     );
-    let params = DesignParams {
-        triangles_target: 2000,
-        cones: vec![cone_at([s, 0.0, c], 300.0), cone_at([-s, 0.0, c], 300.0)],
-        ..DesignParams::default()
-    };
-    let d = design(
-        &hemisphere(),
-        Some("hemisphere.obj"),
-        &params,
-        &Monitor::silent(),
-    )
-    .unwrap();
-    let report = json_artifact(&d.artifacts, "report.json");
+    let (report, linkage) = hemisphere_design_with(vec![
+        cone_at([s, 0.0, c], 300.0),
+        cone_at([-s, 0.0, c], 300.0),
+    ]);
     let lattice = &report["cone_lattice"];
     assert_eq!(
         lattice["cone_degrees"],
@@ -460,7 +474,6 @@ fn two_cones_are_both_lattice_nodes_and_each_cut_is_a_seam() {
     let seam = number(&report["cones"]["seam_length_mm"]);
     let expected = 2.0 * 50.0 * 55f64.to_radians();
     assert!((seam / expected - 1.0).abs() < 0.02, "{seam} {expected}");
-    let linkage = json_artifact(&d.artifacts, "linkage.json");
     let paths = linkage["seam_paths"].as_array().unwrap();
     assert_eq!(paths.len(), 2, "{paths:?}");
     let covered: usize = paths
@@ -474,11 +487,7 @@ fn two_cones_are_both_lattice_nodes_and_each_cut_is_a_seam() {
         "{}",
         report["simulation"]
     );
-    let q = &report["quality"];
-    assert_eq!(
-        (q["overlapping_pairs"].as_u64(), q["mirrored"].as_u64()),
-        (Some(0), Some(0))
-    );
+    assert_no_overlaps(&report);
 }
 
 /// Three 300 degree cones on the hemisphere, 28 to 35 degrees off its pole: the lattice
@@ -502,19 +511,7 @@ fn a_third_cone_on_a_disk_is_snapped_to_a_lattice_node() {
             )
         })
         .collect();
-    let params = DesignParams {
-        triangles_target: 2000,
-        cones,
-        ..DesignParams::default()
-    };
-    let d = design(
-        &hemisphere(),
-        Some("hemisphere.obj"),
-        &params,
-        &Monitor::silent(),
-    )
-    .unwrap();
-    let report = json_artifact(&d.artifacts, "report.json");
+    let (report, _) = hemisphere_design_with(cones);
     let lattice = &report["cone_lattice"];
     assert_eq!(
         lattice["cone_degrees"],
@@ -529,18 +526,7 @@ fn a_third_cone_on_a_disk_is_snapped_to_a_lattice_node() {
         "{}",
         report["simulation"]
     );
-    eprintln!(
-        "three cones: ratio {} lattice {} deviation {} verified {} shift {shift}",
-        report["scale"]["ratio"],
-        lattice["scale_ratio_lattice"],
-        report["simulation"]["deviation_max"],
-        report["simulation"]["verified"]
-    );
-    let q = &report["quality"];
-    assert_eq!(
-        (q["overlapping_pairs"].as_u64(), q["mirrored"].as_u64()),
-        (Some(0), Some(0))
-    );
+    assert_no_overlaps(&report);
 }
 
 /// `"cones": "auto"` places a 300 degree cone where the scale is smallest, which on a
