@@ -216,10 +216,10 @@ pub fn analysis(
     if is_tube && (!params.cones.is_empty() || params.cones_auto) {
         return Err(ConeError::Tube.into());
     }
-    // Automatic cones only where the surface needs them: none when the plain flattening is
-    // feasible already, which is then the one used.
-    // A closed surface always has cones (Gauss-Bonnet): the user's, else automatic ones.
     let is_closed = oriented.topology.boundary_loops.is_empty();
+    // A closed surface always has cones (Gauss-Bonnet): the user's, else automatic ones. On a
+    // disk automatic cones go only where the surface needs them: none when the plain
+    // flattening is feasible already, which is then the one used.
     let (plain, with_cones) = if is_tube {
         (None, None)
     } else if is_closed {

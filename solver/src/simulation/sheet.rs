@@ -233,8 +233,9 @@ impl Sheet {
         })
     }
 
-    /// The rigid motions of the free vertices (three translations, three rotations about the
-    /// centroid) as unknown vectors, orthonormal: the null space of a free body's matrix.
+    /// The rigid motions of the free vertices as unknown vectors, not normalised: per axis
+    /// its translation, then the rotation about it through the centroid. They span the null
+    /// space of a free body's matrix.
     pub fn rigid_modes(&self, x: &[DVec3]) -> Vec<Vec<f64>> {
         let n = self.n_unknowns();
         let blocks: Vec<DVec3> = {
@@ -259,16 +260,7 @@ impl Sheet {
                     };
                     m[3 * i..3 * i + 3].copy_from_slice(&d.to_array());
                 }
-                // Gram-Schmidt against the modes so far.
-                for q in &modes {
-                    let c: f64 = m.iter().zip(q).map(|(a, b)| a * b).sum();
-                    m.iter_mut().zip(q).for_each(|(a, b)| *a -= c * b);
-                }
-                let norm = m.iter().map(|a| a * a).sum::<f64>().sqrt();
-                if norm > 1e-12 {
-                    m.iter_mut().for_each(|a| *a /= norm);
-                    modes.push(m);
-                }
+                modes.push(m);
             }
         }
         modes

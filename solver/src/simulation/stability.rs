@@ -51,7 +51,7 @@ pub(super) fn stability(sheet: &mut Sheet, x: &[DVec3], load: &Load, free_body: 
         0.0
     };
     let rigid = if free_body {
-        sheet.rigid_modes(x)
+        orthonormal_basis(sheet.rigid_modes(x))
     } else {
         Vec::new()
     };
@@ -88,11 +88,7 @@ pub(super) fn stability(sheet: &mut Sheet, x: &[DVec3], load: &Load, free_body: 
         -shift
     };
     Stability {
-        stable: if free_body {
-            shift == floor && eigenvalue_min > 0.0
-        } else {
-            shift == 0.0
-        },
+        stable: shift == floor && (!free_body || eigenvalue_min > 0.0),
         eigenvalue_min,
         eigenvalue_min_relative: eigenvalue_min / scale,
         lanczos_steps: steps,
@@ -108,10 +104,7 @@ fn largest_eigenvalue_of_inverse(sheet: &mut Sheet, excluded: &[Vec<f64>]) -> (f
     let mut q: Vec<f64> = (0..n)
         .map(|i| 1.0 + ((i as f64 * 0.618_033_988_749_895).fract() - 0.5))
         .collect();
-    for b in excluded {
-        let c = dot(&q, b);
-        q.iter_mut().zip(b).for_each(|(qi, bi)| *qi -= c * bi);
-    }
+    orthogonalise(&mut q, excluded.iter());
     normalise(&mut q);
     let mut basis: Vec<Vec<f64>> = Vec::with_capacity(m);
     let (mut alpha, mut beta) = (Vec::with_capacity(m), Vec::with_capacity(m));
@@ -121,10 +114,7 @@ fn largest_eigenvalue_of_inverse(sheet: &mut Sheet, excluded: &[Vec<f64>]) -> (f
         let a = dot(&w, &q);
         basis.push(q.clone());
         // Full reorthogonalisation: 20 vectors are cheap next to the solves.
-        for b in excluded.iter().chain(&basis) {
-            let c = dot(&w, b);
-            w.iter_mut().zip(b).for_each(|(wi, bi)| *wi -= c * bi);
-        }
+        orthogonalise(&mut w, excluded.iter().chain(&basis));
         alpha.push(a);
         let norm = dot(&w, &w).sqrt();
         // An invariant subspace (or a NaN) ends the recurrence: its eigenvalues are exact.
@@ -150,6 +140,29 @@ fn largest_eigenvalue_of_inverse(sheet: &mut Sheet, excluded: &[Vec<f64>]) -> (f
         .and_then(|v| v.into_iter().reduce(f64::max))
         .unwrap_or(0.0);
     (largest, k)
+}
+
+/// Takes out of `v` its components along each of `basis` (orthonormal), in turn.
+fn orthogonalise<'a>(v: &mut [f64], basis: impl Iterator<Item = &'a Vec<f64>>) {
+    for b in basis {
+        let c = dot(v, b);
+        v.iter_mut().zip(b).for_each(|(vi, bi)| *vi -= c * bi);
+    }
+}
+
+/// An orthonormal basis of the span of `vectors` by Gram-Schmidt in their order, leaving out
+/// those that depend on the ones before.
+fn orthonormal_basis(vectors: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+    let mut basis: Vec<Vec<f64>> = Vec::with_capacity(vectors.len());
+    for mut v in vectors {
+        orthogonalise(&mut v, basis.iter());
+        let norm = dot(&v, &v).sqrt();
+        if norm > 1e-12 {
+            v.iter_mut().for_each(|x| *x /= norm);
+            basis.push(v);
+        }
+    }
+    basis
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
