@@ -1,10 +1,13 @@
 //! Deployed triangle size against the conformal scale, per triangle: prints the ratio by how many openings hold a triangle's corners and draws the flat linkage coloured by it.
 //!
 //! `cargo run -p solver --example size_map -- SURFACE [--triangles N] [--svg FILE]
-//! [--no-repair] [--epsilon E] [--sim]`, where SURFACE is an OBJ file in millimetres or one of `double_dome`,
-//! `two_bump`, `cap`, `paraboloid` (generated here). The ratio of a triangle is its mean
-//! deployed side over half the flat lattice spacing times e^-u at its lattice face's centroid
-//! (`solver::linkage::sizes`); 1 means the deployed state follows the conformal map there.
+//! [--no-repair] [--epsilon E] [--sim] [--colour equilateral]`, where SURFACE is an OBJ file
+//! in millimetres, a corpus surface (`auxetic example --list`, clean triangulation) or one of
+//! `double_dome`, `two_bump`, `cap`, `paraboloid` (generated here). With `--colour
+//! equilateral` the drawing shows each triangle's equilateral error against its target instead.
+//! The ratio of a triangle is its mean deployed side over half the flat lattice spacing times
+//! e^-u at its lattice face's centroid (`solver::linkage::sizes`); 1 means the deployed state
+//! follows the conformal map there.
 
 use glam::{DVec2, DVec3};
 use solver::analysis::analysis;
@@ -69,6 +72,9 @@ fn surface(name: &str) -> TriMesh {
         "crease" => corpus::height_field(28, 50.0, |x, y| {
             30.0 * (1.0 - (x * x + y * y) / 2500.0) - 3.0 * (-y * y / 18.0).exp()
         }),
+        name if corpus::surface(name).is_some() => corpus::surface(name)
+            .map(|s| s.mesh(corpus::Triangulation::Clean))
+            .unwrap_or_else(|| unreachable!()),
         path => {
             let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{path}: {e}"));
             valid_mesh_from_bytes(&bytes, Some(path), &ValidationLimits::default())
@@ -235,8 +241,34 @@ fn main() {
             1.04 * size.x,
             1.04 * size.y
         );
-        let full = 1.5f64.ln();
-        for (t, r) in kagome.triangles.iter().zip(&ratios) {
+        // With `--colour equilateral`, each triangle's equilateral error against the target:
+        // white at a tenth of it, full red at ten times it.
+        let by_equilateral = value("--colour").as_deref() == Some("equilateral");
+        let errors = solver::linkage::quality::equilateral_errors(&deployed, &kagome.triangles);
+        let shade = |k: usize| {
+            if by_equilateral {
+                (errors[k] / solver::targets::EQUILATERAL_ERROR_MAX)
+                    .log10()
+                    .max(-1.0)
+            } else {
+                ratios[k].ln() / 1.5f64.ln()
+            }
+        };
+        if by_equilateral {
+            let worst = (0..errors.len()).max_by(|&a, &b| errors[a].total_cmp(&errors[b]));
+            if let Some(w) = worst {
+                let c = kagome.triangles[w]
+                    .map(|v| deployed[v])
+                    .iter()
+                    .sum::<DVec3>()
+                    / 3.0;
+                println!(
+                    "equilateral worst {:.2e} at triangle {w}, deployed centroid {c:.2}",
+                    errors[w]
+                );
+            }
+        }
+        for (k, t) in kagome.triangles.iter().enumerate() {
             let pts: Vec<String> = t
                 .iter()
                 .map(|&v| format!("{:.4},{:.4}", flat[v].x, -flat[v].y))
@@ -245,7 +277,7 @@ fn main() {
                 svg,
                 r#"<polygon points="{}" fill="{}" stroke="black" stroke-width="{:.4}"/>"#,
                 pts.join(" "),
-                colour(r.ln() / full),
+                colour(shade(k)),
                 0.002 * size.x
             );
         }

@@ -35,6 +35,7 @@
 //! the pressure alone deploys the rest, and the equilibrium is rigidly aligned with the
 //! design before it is measured.
 
+mod krylov;
 mod sheet;
 mod stability;
 
@@ -44,6 +45,7 @@ use crate::params::Deployment;
 use crate::progress::{Cancelled, Monitor, Stage, StageError, Stop};
 use crate::targets::DEVIATION_MAX;
 use glam::{DMat3, DVec2, DVec3};
+use krylov::krylov_step;
 pub use sheet::SheetError;
 use sheet::{Curvature, Load, Sheet};
 pub use stability::Stability;
@@ -54,16 +56,24 @@ use std::f64::consts::PI;
 /// force of about p R h / 2, and with unit axial stiffness the force is the strain. So
 /// p = 2 strain / (R h), with R the bbox diagonal. The shape of a rigid-triangle equilibrium
 /// does not depend on the load's size; a small strain keeps the springs' own give (the sheet
-/// stretching by about this strain) well below the figures measured.
-const LOAD_STRAIN: f64 = 1e-6;
+/// stretching by about this strain) well below the figures measured, here a hundred times
+/// below the deviation's limit. It must not be smaller: the load on a vertex shrinks with
+/// h / R while the rounding of its spring forces does not (`Sheet::residual_floor`), and under
+/// a strain of 1e-6 the floor on the 100,000-triangle cap was 1.6e-4 of the load, so its
+/// residual was rounding noise and Newton stopped at the step cap (measured: converged and
+/// stable in 171 steps under 1e-5).
+const LOAD_STRAIN: f64 = 1e-5;
 /// Load continuation, downwards: the sheet first deploys under a load that strains it by
-/// 1e-3, then the load shrinks by tenfold stages to `LOAD_STRAIN`, each stage starting next
+/// 1e-2, then the load shrinks by tenfold stages to `LOAD_STRAIN`, each stage starting next
 /// to its answer (they differ by the springs' give). A Newton step along the mechanism leaves
 /// the rigid configurations to second order, and the springs then cut the step to where the
 /// stretch costs no more than the load gains, a length that grows with the square root of
 /// the load's strain: under the final load alone the deployment creeps over hundreds of
-/// steps (measured: 425 on the 60 degree cap at 600 triangles).
-const CONTINUATION_STRAINS: [f64; 4] = [1e-3, 1e-4, 1e-5, LOAD_STRAIN];
+/// steps (measured: 425 on the 60 degree cap at 600 triangles). Deploying first under 1e-2
+/// rather than 1e-3 takes the 8000-triangle cap's deployment from 41 steps to 30, and the
+/// 100,000-triangle cap's first stage to equilibrium in 36 steps, where under 1e-3 it was
+/// still wandering after 90.
+const CONTINUATION_STRAINS: [f64; 4] = [1e-2, 1e-3, 1e-4, LOAD_STRAIN];
 /// Residual of the intermediate stages, relative to their load: near enough for the next
 /// stage to start next to its answer.
 const STAGE_TOLERANCE: f64 = 1e-3;
@@ -81,6 +91,11 @@ const START_STRAIN_MAX: f64 = 0.1 * LOAD_STRAIN;
 /// out (measured: the 2000-triangle corpus vase ends "no descent" after 222 steps); a smaller
 /// pull starts it closer, still many tolerances away.
 const START_PULLS: [f64; 3] = [0.5, 0.2, 0.05];
+/// Near equilibrium (a residual below this fraction of the load), a step with the Newton
+/// matrix is refined towards the exact Hessian's (`krylov`). Farther out the path runs along
+/// the mechanism, where the exact model is worth less than the damped step: refining every
+/// Newton-matrix step took the 8000-triangle cap's deployment from 41 steps to 52.
+const KRYLOV_RESIDUAL_MAX: f64 = 1.0;
 /// After the exact Hessian failed to factor, this many steps use the Newton matrix before the
 /// exact one is tried again: far from equilibrium it fails step after step (measured: every
 /// step of the 8000-triangle cap's start), and each failure costs a factorisation.
@@ -427,29 +442,36 @@ impl Run<'_, '_> {
 
             // The exact Hessian where it is definite (quadratic convergence), else the Newton
             // matrix without its indefinite parts, with the shift grown until it factors.
-            let mut factored = false;
+            let mut factored = None;
             'shifts: for _ in 0..REFACTOR_MAX {
-                for curvature in [Curvature::Exact, Curvature::Newton] {
-                    if curvature == Curvature::Exact && steps < exact_after {
-                        continue;
-                    }
-                    self.sheet.assemble(x, load, curvature, shift);
+                self.sheet.assemble(x, load, Curvature::Exact, shift);
+                if steps >= exact_after {
                     self.factorisations += 1;
                     if self.sheet.factor() {
-                        factored = true;
+                        factored = Some(Curvature::Exact);
                         break 'shifts;
                     }
-                    if curvature == Curvature::Exact {
-                        exact_after = steps + EXACT_RETRY_STEPS;
-                    }
+                    exact_after = steps + EXACT_RETRY_STEPS;
+                }
+                self.sheet.keep_operator();
+                self.sheet.assemble(x, load, Curvature::Newton, shift);
+                self.factorisations += 1;
+                if self.sheet.factor() {
+                    factored = Some(Curvature::Newton);
+                    break 'shifts;
                 }
                 shift *= 10.0 * SHIFT_FACTOR;
             }
-            if !factored {
-                return Ok(end(SimulationStop::NoDescent, steps));
+            match factored {
+                None => return Ok(end(SimulationStop::NoDescent, steps)),
+                Some(Curvature::Newton) if residual_relative <= KRYLOV_RESIDUAL_MAX => {
+                    krylov_step(&mut self.sheet, &residual, &mut step);
+                }
+                Some(_) => {
+                    step.iter_mut().zip(&residual).for_each(|(s, r)| *s = -r);
+                    self.sheet.solve(&mut step);
+                }
             }
-            step.iter_mut().zip(&residual).for_each(|(s, r)| *s = -r);
-            self.sheet.solve(&mut step);
             let slope: f64 = dot(&residual, &step);
             let load_along = dot(&free_load, &step);
             steps += 1;

@@ -80,6 +80,9 @@ pub(super) struct Sheet {
     /// Per edge between two free blocks (hi > lo): where (3 hi, 3 lo + c) is stored, for c.
     edge_slots: Vec<Option<[usize; 3]>>,
     symbolic: SymbolicCholesky<usize>,
+    /// The values of a matrix kept by `keep_operator` for `operator_product` (the exact
+    /// Hessian while the Newton matrix is what factors).
+    operator: Vec<f64>,
     factor: Vec<f64>,
     factor_scratch: MemBuffer,
     solve_scratch: MemBuffer,
@@ -224,6 +227,7 @@ impl Sheet {
             edges,
             mass,
             factor: vec![0.0; symbolic.len_val()],
+            operator: vec![0.0; matrix.val().len()],
             matrix,
             diag_slots,
             edge_slots,
@@ -555,6 +559,28 @@ impl Sheet {
             for (i, slots) in diag_slots.iter().enumerate() {
                 for &s in slots {
                     values[s] += shift * mass[i];
+                }
+            }
+        }
+    }
+
+    /// Keeps the assembled matrix for `operator_product`, so that another one can be assembled
+    /// and factored while this one is still applied.
+    pub fn keep_operator(&mut self) {
+        self.operator.copy_from_slice(self.matrix.val());
+    }
+
+    /// `out = A v` for the matrix `keep_operator` kept, from its stored lower triangle.
+    pub fn operator_product(&self, v: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        let s = self.matrix.symbolic();
+        let (col_ptr, row_idx) = (s.col_ptr(), s.row_idx());
+        for c in 0..v.len() {
+            for k in col_ptr[c]..col_ptr[c + 1] {
+                let (r, a) = (row_idx[k], self.operator[k]);
+                out[r] += a * v[c];
+                if r != c {
+                    out[c] += a * v[r];
                 }
             }
         }

@@ -8,6 +8,7 @@
 //! plain Lanczos recurrence on the inverse gives in about 20 solves, because the smallest
 //! eigenvalue of the Hessian is the largest of its inverse and well separated from the rest.
 
+use super::dot;
 use super::sheet::{Curvature, Load, Sheet};
 use glam::DVec3;
 
@@ -163,10 +164,6 @@ fn orthonormal_basis(vectors: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
         }
     }
     basis
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 fn normalise(v: &mut [f64]) {
