@@ -576,8 +576,8 @@ impl Sheet {
         let s = self.matrix.symbolic();
         let (col_ptr, row_idx) = (s.col_ptr(), s.row_idx());
         for c in 0..v.len() {
-            for k in col_ptr[c]..col_ptr[c + 1] {
-                let (r, a) = (row_idx[k], self.operator[k]);
+            let column = col_ptr[c]..col_ptr[c + 1];
+            for (&r, &a) in row_idx[column.clone()].iter().zip(&self.operator[column]) {
                 out[r] += a * v[c];
                 if r != c {
                     out[c] += a * v[r];
