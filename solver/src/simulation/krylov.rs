@@ -97,11 +97,18 @@ mod tests {
             .collect()
     }
 
-    fn gradient(sheet: &Sheet, x: &[DVec3]) -> Vec<f64> {
+    /// The strip's sheet at `positions(scale)`, its unloaded residual there, and the exact
+    /// Hessian with `shift` assembled and kept as the operator.
+    fn sheet_with_exact_operator(scale: f64, shift: f64) -> (Sheet, Vec<DVec3>, Vec<f64>) {
+        let (linkage, held) = strip();
+        let mut sheet = Sheet::new(&linkage, &held, false).unwrap();
+        let x = positions(&linkage, scale);
         let forces = vec![DVec3::ZERO; sheet.n_vertices];
         let mut r = vec![0.0; sheet.n_unknowns()];
-        sheet.residual(x, &forces, &mut r);
-        r
+        sheet.residual(&x, &forces, &mut r);
+        sheet.assemble(&x, &NO_LOAD, Curvature::Exact, shift);
+        sheet.keep_operator();
+        (sheet, x, r)
     }
 
     /// r . d + d . H d / 2 with H the kept operator.
@@ -118,12 +125,7 @@ mod tests {
 
     #[test]
     fn with_the_exact_hessian_factored_the_step_is_its_newton_step() {
-        let (linkage, held) = strip();
-        let mut sheet = Sheet::new(&linkage, &held, false).unwrap();
-        let x = positions(&linkage, 1.01);
-        let r = gradient(&sheet, &x);
-        sheet.assemble(&x, &NO_LOAD, Curvature::Exact, 1e-3);
-        sheet.keep_operator();
+        let (mut sheet, _, r) = sheet_with_exact_operator(1.01, 1e-3);
         assert!(sheet.factor(), "a stretched strip with a shift is definite");
         let mut direct: Vec<f64> = r.iter().map(|v| -v).collect();
         sheet.solve(&mut direct);
@@ -143,13 +145,8 @@ mod tests {
 
     #[test]
     fn with_compressed_edges_the_step_descends_and_improves_on_the_newton_matrix() {
-        let (linkage, held) = strip();
-        let mut sheet = Sheet::new(&linkage, &held, false).unwrap();
-        let x = positions(&linkage, 0.99);
-        let r = gradient(&sheet, &x);
         let shift = 1e-2;
-        sheet.assemble(&x, &NO_LOAD, Curvature::Exact, shift);
-        sheet.keep_operator();
+        let (mut sheet, x, r) = sheet_with_exact_operator(0.99, shift);
         sheet.assemble(&x, &NO_LOAD, Curvature::Newton, shift);
         assert!(sheet.factor());
         let mut newton: Vec<f64> = r.iter().map(|v| -v).collect();
