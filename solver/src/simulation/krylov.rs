@@ -6,8 +6,8 @@
 //! its step cap. Those steps do not need the exact Hessian factored, only applied: conjugate
 //! gradients on H d = -r with the Newton matrix's factor as the preconditioner start from that
 //! matrix's own step and correct it towards the exact one, at one solve and one product per
-//! iteration against one factorisation per Newton step (the same cap then converged, to a
-//! stable equilibrium, in 171 steps). Where the exact Hessian has negative curvature the
+//! iteration against one factorisation per Newton step (the same cap, under the same final load
+//! of 1e-5, then converged to a stable equilibrium in 171 steps). Where the exact Hessian has negative curvature the
 //! iteration stops before it, as in Steihaug's truncated conjugate gradients, so the step is
 //! always a descent direction of the quadratic model.
 

@@ -10,7 +10,8 @@
 //! Each Newton step is one numeric Cholesky factorisation on the symbolic analysis made once:
 //! of the exact Hessian where that is positive definite, else of a Newton matrix without what
 //! makes it indefinite (compressed edges' geometric stiffness and the pressure's derivative,
-//! see `sheet::Curvature`, one more factorisation); both carry a damping shift
+//! see `sheet::Curvature`, one more factorisation, whose step near equilibrium is refined
+//! towards the exact Hessian's by `krylov`); both carry a damping shift
 //! mu M (M the lumped areas) that shrinks after every full step and grows when the line
 //! search has to cut one; a step solves (K + mu M) dx = -r, which is one backward-Euler step
 //! of the sheet moving through a viscous medium with time step 1 / mu. The line search
@@ -60,8 +61,9 @@ use std::f64::consts::PI;
 /// below the deviation's limit. It must not be smaller: the load on a vertex shrinks with
 /// h / R while the rounding of its spring forces does not (`Sheet::residual_floor`), and under
 /// a strain of 1e-6 the floor on the 100,000-triangle cap was 1.6e-4 of the load, so its
-/// residual was rounding noise and Newton stopped at the step cap (measured: converged and
-/// stable in 171 steps under 1e-5).
+/// residual was rounding noise and Newton stopped at the step cap (measured: under 1e-5 and
+/// with `krylov`'s refinement, converged and stable in 171 steps; under 1e-5 without it, still
+/// the step cap).
 const LOAD_STRAIN: f64 = 1e-5;
 /// Load continuation, downwards: the sheet first deploys under a load that strains it by
 /// 1e-2, then the load shrinks by tenfold stages to `LOAD_STRAIN`, each stage starting next
@@ -442,9 +444,14 @@ impl Run<'_, '_> {
 
             // The exact Hessian where it is definite (quadratic convergence), else the Newton
             // matrix without its indefinite parts, with the shift grown until it factors.
+            // Near equilibrium a Newton-matrix step is refined with the exact Hessian, which
+            // is then assembled and kept even where it is not tried.
+            let refine = residual_relative <= KRYLOV_RESIDUAL_MAX;
             let mut factored = None;
             'shifts: for _ in 0..REFACTOR_MAX {
-                self.sheet.assemble(x, load, Curvature::Exact, shift);
+                if refine || steps >= exact_after {
+                    self.sheet.assemble(x, load, Curvature::Exact, shift);
+                }
                 if steps >= exact_after {
                     self.factorisations += 1;
                     if self.sheet.factor() {
@@ -453,7 +460,9 @@ impl Run<'_, '_> {
                     }
                     exact_after = steps + EXACT_RETRY_STEPS;
                 }
-                self.sheet.keep_operator();
+                if refine {
+                    self.sheet.keep_operator();
+                }
                 self.sheet.assemble(x, load, Curvature::Newton, shift);
                 self.factorisations += 1;
                 if self.sheet.factor() {
@@ -464,7 +473,7 @@ impl Run<'_, '_> {
             }
             match factored {
                 None => return Ok(end(SimulationStop::NoDescent, steps)),
-                Some(Curvature::Newton) if residual_relative <= KRYLOV_RESIDUAL_MAX => {
+                Some(Curvature::Newton) if refine => {
                     krylov_step(&mut self.sheet, &residual, &mut step);
                 }
                 Some(_) => {

@@ -34,7 +34,7 @@ pub(super) enum Curvature {
     /// positive semi-definite and a positive shift makes it definite. The load's derivative
     /// is of relative size h / R (edge length over radius) against the tension's geometric
     /// stiffness, so leaving it out costs little; compressed edges cost more (linear
-    /// convergence where they matter).
+    /// convergence where they matter, which `krylov` refines near equilibrium).
     Newton,
     /// The whole symmetric Hessian: every geometric term and the symmetric part of the load's
     /// derivative. Its definiteness is the stability of an equilibrium.

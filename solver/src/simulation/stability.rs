@@ -8,8 +8,8 @@
 //! plain Lanczos recurrence on the inverse gives in about 20 solves, because the smallest
 //! eigenvalue of the Hessian is the largest of its inverse and well separated from the rest.
 
-use super::dot;
 use super::sheet::{Curvature, Load, Sheet};
+use super::{dot, norm};
 use glam::DVec3;
 
 /// Lanczos steps on the inverse (each one solve with the factor).
@@ -117,13 +117,13 @@ fn largest_eigenvalue_of_inverse(sheet: &mut Sheet, excluded: &[Vec<f64>]) -> (f
         // Full reorthogonalisation: 20 vectors are cheap next to the solves.
         orthogonalise(&mut w, excluded.iter().chain(&basis));
         alpha.push(a);
-        let norm = dot(&w, &w).sqrt();
+        let length = norm(&w);
         // An invariant subspace (or a NaN) ends the recurrence: its eigenvalues are exact.
-        if norm.is_nan() || norm <= 1e-14 * a.abs() {
+        if length.is_nan() || length <= 1e-14 * a.abs() {
             break;
         }
-        beta.push(norm);
-        w.iter_mut().for_each(|wi| *wi /= norm);
+        beta.push(length);
+        w.iter_mut().for_each(|wi| *wi /= length);
         q = w;
     }
     let k = alpha.len();
@@ -157,9 +157,9 @@ fn orthonormal_basis(vectors: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
     let mut basis: Vec<Vec<f64>> = Vec::with_capacity(vectors.len());
     for mut v in vectors {
         orthogonalise(&mut v, basis.iter());
-        let norm = dot(&v, &v).sqrt();
-        if norm > 1e-12 {
-            v.iter_mut().for_each(|x| *x /= norm);
+        let length = norm(&v);
+        if length > 1e-12 {
+            v.iter_mut().for_each(|x| *x /= length);
             basis.push(v);
         }
     }
@@ -167,7 +167,7 @@ fn orthonormal_basis(vectors: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
 }
 
 fn normalise(v: &mut [f64]) {
-    let n = dot(v, v).sqrt();
+    let n = norm(v);
     if n > 0.0 {
         v.iter_mut().for_each(|x| *x /= n);
     }
